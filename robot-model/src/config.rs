@@ -1,0 +1,274 @@
+//! The robot configuration file (TOML) beside the model, and the error type every configuration
+//! file of the stack uses: it names the file, the key and the allowed range.
+//!
+//! # Examples
+//!
+//! ```
+//! let cfg = robot_model::RobotConfig::hrp4c_defaults().unwrap();
+//! assert_eq!(cfg.feet.left_sole, "LeftFootCenter");
+//! ```
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::model::{Model, ModelError};
+
+/// A configuration value refused: the file, the key (dotted path) and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The file.
+    pub file: String,
+    /// The key, as a dotted path (`sensors.latency_cycles`); empty when the file itself is bad.
+    pub key: String,
+    /// What is wrong, with the allowed range where there is one.
+    pub message: String,
+}
+
+impl ConfigError {
+    /// An error about `key` of `file`.
+    pub fn new(file: impl Into<String>, key: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { file: file.into(), key: key.into(), message: message.into() }
+    }
+
+    /// Converts a TOML parse or type error, locating the key from the error's span.
+    pub fn from_toml(file: &str, text: &str, err: &toml::de::Error) -> Self {
+        let message = err.message().trim().to_string();
+        let Some(span) = err.span() else {
+            return Self::new(file, "", message);
+        };
+        let line_no = text[..span.start.min(text.len())].matches('\n').count() + 1;
+        let line_start = text[..span.start.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+        let line = text[line_start..].lines().next().unwrap_or("");
+        // The innermost table header above the line gives the key's table.
+        let table = text[..line_start]
+            .lines()
+            .rev()
+            .find_map(|l| {
+                let l = l.trim();
+                l.starts_with('[').then(|| l.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+            })
+            .unwrap_or_default();
+        let key = match line.split_once('=') {
+            Some((k, _)) if !line.trim_start().starts_with('[') => {
+                let k = k.trim().trim_matches('"');
+                if table.is_empty() { k.to_string() } else { format!("{table}.{k}") }
+            }
+            _ => table,
+        };
+        Self::new(file, key, format!("line {line_no}: {message}"))
+    }
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}: {}", self.file, self.message)
+        } else {
+            write!(f, "{}: key `{}`: {}", self.file, self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Checks that `value` lies in `[lo, hi]` (and is finite).
+pub fn check_range(file: &str, key: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::new(file, key, format!("{value} is out of range: allowed [{lo}, {hi}] {unit}").trim_end().to_string()))
+    }
+}
+
+/// Sole surfaces and their rectangles.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeetConfig {
+    /// Frame (link) at the centre of the left sole, on the sole plane.
+    pub left_sole: String,
+    /// Frame (link) at the centre of the right sole.
+    pub right_sole: String,
+    /// Extent of both soles along their x axis, `[min, max]` [m].
+    pub sole_x: [f64; 2],
+    /// Extent of the left sole along its y axis, `[min, max]` [m].
+    pub left_sole_y: [f64; 2],
+    /// Extent of the right sole along its y axis, `[min, max]` [m].
+    pub right_sole_y: [f64; 2],
+}
+
+/// Sensor frames.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsConfig {
+    /// Frame of the left ankle force/torque sensor.
+    pub left_force_sensor: String,
+    /// Frame of the right ankle force/torque sensor.
+    pub right_force_sensor: String,
+    /// Frame of the waist IMU.
+    pub imu: String,
+}
+
+/// Real-time settings of the processes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtConfig {
+    /// Core the rt-loop is pinned to.
+    pub core: usize,
+    /// SCHED_FIFO priority of the rt-loop (1..=99).
+    pub priority: i32,
+    /// Core the pattern worker is pinned to.
+    pub worker_core: usize,
+    /// Nice value of the pattern worker (0..=19): it runs below the rt-loop.
+    pub worker_nice: i32,
+    /// SCHED_FIFO priority of the HAL in real-time mode (1..=99); above the rt-loop, as the
+    /// robot's I/O thread is.
+    pub hal_priority: i32,
+}
+
+/// The robot configuration: what is robot-specific, beside the model file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Path of the URDF model, relative to the configuration file.
+    pub model: PathBuf,
+    /// Sole surfaces.
+    pub feet: FeetConfig,
+    /// Sensor frames.
+    pub sensors: SensorsConfig,
+    /// Initial posture (half-sitting) by joint name [rad]; joints not listed are at 0.
+    pub half_sitting: BTreeMap<String, f64>,
+    /// Real-time settings.
+    pub rt: RtConfig,
+    /// The file the configuration was read from (set by the loader).
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+/// The shipped HRP-4C configuration, embedded so that tools work from any directory.
+const HRP4C_CONFIG: &str = include_str!("../models/hrp4c/robot.toml");
+/// The shipped HRP-4C model.
+const HRP4C_URDF: &str = include_str!("../models/hrp4c/hrp4c.urdf");
+
+/// Path of the shipped HRP-4C configuration in the source tree.
+pub fn hrp4c_config_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("models/hrp4c/robot.toml")
+}
+
+impl RobotConfig {
+    /// Reads and checks a robot configuration file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::new(&file, "", format!("cannot read: {e}")))?;
+        let mut cfg = Self::from_str(&text, &file)?;
+        cfg.source = path.to_path_buf();
+        Ok(cfg)
+    }
+
+    /// The shipped HRP-4C configuration.
+    pub fn hrp4c_defaults() -> Result<Self, ConfigError> {
+        let mut cfg = Self::from_str(HRP4C_CONFIG, "hrp4c/robot.toml")?;
+        cfg.source = hrp4c_config_path();
+        Ok(cfg)
+    }
+
+    fn from_str(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::from_toml(file, text, &e))?;
+        check_range(file, "rt.priority", f64::from(cfg.rt.priority), 1.0, 99.0, "")?;
+        check_range(file, "rt.hal_priority", f64::from(cfg.rt.hal_priority), 1.0, 99.0, "")?;
+        check_range(file, "rt.worker_nice", f64::from(cfg.rt.worker_nice), 0.0, 19.0, "")?;
+        for (key, [lo, hi]) in [
+            ("feet.sole_x", cfg.feet.sole_x),
+            ("feet.left_sole_y", cfg.feet.left_sole_y),
+            ("feet.right_sole_y", cfg.feet.right_sole_y),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi && hi - lo <= 1.0) {
+                return Err(ConfigError::new(file, key, format!("[{lo}, {hi}] must be an interval [min, max] no longer than 1 m")));
+            }
+        }
+        for (name, value) in &cfg.half_sitting {
+            check_range(file, &format!("half_sitting.{name}"), *value, -std::f64::consts::PI, std::f64::consts::PI, "rad")?;
+        }
+        Ok(cfg)
+    }
+
+    /// Loads the model the configuration names, and checks that every frame and joint the
+    /// configuration names exists in it and that the half-sitting posture is within limits.
+    pub fn load_model(&self) -> Result<Model, ConfigError> {
+        let file = self.source.display().to_string();
+        let model = if self.source == hrp4c_config_path() && !self.source.exists() {
+            Model::from_urdf_str(HRP4C_URDF, "hrp4c.urdf")
+        } else {
+            let dir = self.source.parent().unwrap_or(Path::new("."));
+            Model::from_urdf_file(&dir.join(&self.model))
+        }
+        .map_err(|e: ModelError| ConfigError::new(&file, "model", e.to_string()))?;
+        for (key, frame) in [
+            ("feet.left_sole", &self.feet.left_sole),
+            ("feet.right_sole", &self.feet.right_sole),
+            ("sensors.left_force_sensor", &self.sensors.left_force_sensor),
+            ("sensors.right_force_sensor", &self.sensors.right_force_sensor),
+            ("sensors.imu", &self.sensors.imu),
+        ] {
+            if model.link(frame).is_none() {
+                return Err(ConfigError::new(&file, key, format!("no link or frame {frame:?} in the model")));
+            }
+        }
+        for (name, value) in &self.half_sitting {
+            let key = format!("half_sitting.{name}");
+            let j = model.joint(name).ok_or_else(|| ConfigError::new(&file, &key, "no actuated joint of that name in the model"))?;
+            let joint = &model.joints[j];
+            check_range(&file, &key, *value, joint.lower, joint.upper, "rad (the joint's limits)")?;
+        }
+        Ok(model)
+    }
+
+    /// The half-sitting posture as a joint vector of `model`.
+    pub fn half_sitting_posture(&self, model: &Model) -> Vec<f64> {
+        let mut q = vec![0.0; model.joint_count()];
+        for (name, value) in &self.half_sitting {
+            if let Some(j) = model.joint(name) {
+                q[j] = *value;
+            }
+        }
+        q
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_configuration_loads_its_model() {
+        let cfg = RobotConfig::hrp4c_defaults().unwrap();
+        let model = cfg.load_model().unwrap();
+        assert_eq!(model.joint_count(), 30);
+        assert!((model.total_mass - 42.77).abs() < 0.01, "mass {}", model.total_mass);
+    }
+
+    #[test]
+    fn an_unknown_key_is_refused_with_its_name() {
+        let text = HRP4C_CONFIG.replace("[rt]", "[rt]\nspeed = 3");
+        let err = RobotConfig::from_str(&text, "robot.toml").unwrap_err();
+        assert_eq!(err.key, "rt.speed", "{err}");
+        assert!(err.to_string().contains("unknown field"), "{err}");
+    }
+
+    #[test]
+    fn an_out_of_range_priority_is_refused_with_the_range() {
+        let text = HRP4C_CONFIG.replace("priority = 80", "priority = 120");
+        let err = RobotConfig::from_str(&text, "robot.toml").unwrap_err();
+        assert_eq!(err.key, "rt.priority");
+        assert!(err.message.contains("[1, 99]"), "{err}");
+    }
+
+    #[test]
+    fn a_wrong_type_names_the_key() {
+        let text = HRP4C_CONFIG.replace("core = 1", "core = \"one\"");
+        let err = RobotConfig::from_str(&text, "robot.toml").unwrap_err();
+        assert_eq!(err.key, "rt.core", "{err}");
+    }
+}

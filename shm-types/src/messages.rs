@@ -1,0 +1,554 @@
+//! The payload types exchanged between the processes.
+//!
+//! Sizes are fixed at compile time ([`MAX_JOINTS`], [`PREVIEW_CAPACITY`]); a message carries the
+//! number of entries in use. Vectors are `[f64; 3]` in the world frame unless the field's doc says
+//! otherwise; quaternions are `[w, x, y, z]`.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the binary layout of every message. Bumped whenever a field changes, so that a
+/// process built from another revision refuses the data instead of misreading it.
+pub const ABI_VERSION: u32 = 1;
+
+/// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
+/// and hand joints are fixed; 48 leaves room for other robots of the family.
+pub const MAX_JOINTS: usize = 48;
+
+/// Number of samples in a [`Preview`]: 2 s at the 5 ms control period.
+pub const PREVIEW_CAPACITY: usize = 400;
+
+/// Header at the start of every message.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct Header {
+    /// [`ABI_VERSION`] of the publisher.
+    pub abi_version: u32,
+    /// Message-specific flags (see the `FLAG_*` constants of each message).
+    pub flags: u32,
+    /// Sequence number, incremented by one for every message of this service.
+    pub seq: u64,
+    /// Time of the robot or the simulation at which the data is valid [ns].
+    pub stamp_ns: u64,
+    /// `CLOCK_MONOTONIC` time at which the message was published [ns]; used to measure the
+    /// latency between processes.
+    pub publish_mono_ns: u64,
+}
+
+impl Header {
+    /// A header with the current ABI version and every other field zero.
+    pub const fn new() -> Self {
+        Self { abi_version: ABI_VERSION, flags: 0, seq: 0, stamp_ns: 0, publish_mono_ns: 0 }
+    }
+
+    /// Whether the publisher was built with the same message layout as this process.
+    pub fn is_compatible(&self) -> bool {
+        self.abi_version == ABI_VERSION
+    }
+}
+
+impl Default for Header {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A 6D force/torque measurement or command, expressed in the frame named by its owner.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct Wrench {
+    /// Force [N].
+    pub force: [f64; 3],
+    /// Torque [N m].
+    pub torque: [f64; 3],
+}
+
+/// Inertial measurement of the waist IMU.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct Imu {
+    /// Orientation of the IMU frame in the world, quaternion `[w, x, y, z]`.
+    pub orientation: [f64; 4],
+    /// Angular velocity in the IMU frame [rad/s].
+    pub angular_velocity: [f64; 3],
+    /// Specific force (linear acceleration minus gravity) in the IMU frame [m/s^2]; a robot at
+    /// rest reads `[0, 0, +9.81]` when upright.
+    pub linear_acceleration: [f64; 3],
+}
+
+impl Default for Imu {
+    fn default() -> Self {
+        Self {
+            orientation: [1.0, 0.0, 0.0, 0.0],
+            angular_velocity: [0.0; 3],
+            linear_acceleration: [0.0; 3],
+        }
+    }
+}
+
+/// Index of the left foot in per-foot arrays.
+pub const LEFT: usize = 0;
+/// Index of the right foot in per-foot arrays.
+pub const RIGHT: usize = 1;
+
+/// One sample of the robot's sensors, published by the HAL every control period.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::SensorFrame")]
+pub struct SensorFrame {
+    /// Header; `stamp_ns` is the robot (or simulated) time of the measurement.
+    pub header: Header,
+    /// Number of joints in use in `q` and `dq`.
+    pub joint_count: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// Measured joint positions [rad], in the model's actuated-joint order.
+    pub q: [f64; MAX_JOINTS],
+    /// Measured joint velocities [rad/s].
+    pub dq: [f64; MAX_JOINTS],
+    /// Ankle force/torque sensors, `[LEFT, RIGHT]`, in each sensor's frame.
+    pub foot_wrench: [Wrench; 2],
+    /// Waist IMU.
+    pub imu: Imu,
+}
+
+impl SensorFrame {
+    /// Set in `header.flags` on the last frame of a run: the rt-loop answers it and stops.
+    pub const FLAG_LAST: u32 = 1;
+
+    /// A frame with every measurement zero (IMU upright).
+    pub const fn zeroed() -> Self {
+        Self {
+            header: Header::new(),
+            joint_count: 0,
+            reserved: 0,
+            q: [0.0; MAX_JOINTS],
+            dq: [0.0; MAX_JOINTS],
+            foot_wrench: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
+            imu: Imu {
+                orientation: [1.0, 0.0, 0.0, 0.0],
+                angular_velocity: [0.0; 3],
+                linear_acceleration: [0.0; 3],
+            },
+        }
+    }
+
+    /// The joint positions in use.
+    pub fn joints(&self) -> &[f64] {
+        &self.q[..(self.joint_count as usize).min(MAX_JOINTS)]
+    }
+
+    /// Whether every number in the frame is finite.
+    pub fn is_finite(&self) -> bool {
+        let n = (self.joint_count as usize).min(MAX_JOINTS);
+        self.q[..n].iter().chain(&self.dq[..n]).all(|v| v.is_finite())
+            && self
+                .foot_wrench
+                .iter()
+                .all(|w| w.force.iter().chain(&w.torque).all(|v| v.is_finite()))
+            && self
+                .imu
+                .orientation
+                .iter()
+                .chain(&self.imu.angular_velocity)
+                .chain(&self.imu.linear_acceleration)
+                .all(|v| v.is_finite())
+    }
+}
+
+/// Joint position command, published by the rt-loop in answer to one sensor frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::JointCommand")]
+pub struct JointCommand {
+    /// Header; `stamp_ns` is the time of the sensor frame answered.
+    pub header: Header,
+    /// `header.seq` of the sensor frame this command answers.
+    pub sensor_seq: u64,
+    /// Number of joints in use in `q`.
+    pub joint_count: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// Commanded joint positions [rad].
+    pub q: [f64; MAX_JOINTS],
+}
+
+impl JointCommand {
+    /// Set in `header.flags` when the rt-loop stops after this command.
+    pub const FLAG_LAST: u32 = 1;
+
+    /// A command with every position zero.
+    pub const fn zeroed() -> Self {
+        Self { header: Header::new(), sensor_seq: 0, joint_count: 0, reserved: 0, q: [0.0; MAX_JOINTS] }
+    }
+}
+
+/// Contact phase of the walking pattern. Carried in messages as a `u32` (see
+/// [`ContactPhase::from_raw`]) so that a corrupted value from another process is an error, not
+/// undefined behaviour.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContactPhase {
+    /// Both feet on the ground.
+    DoubleSupport = 0,
+    /// Only the left foot on the ground.
+    LeftSupport = 1,
+    /// Only the right foot on the ground.
+    RightSupport = 2,
+}
+
+impl ContactPhase {
+    /// The phase of a raw message value, `None` when the value is not a phase.
+    pub fn from_raw(raw: u32) -> Option<Self> {
+        match raw {
+            0 => Some(Self::DoubleSupport),
+            1 => Some(Self::LeftSupport),
+            2 => Some(Self::RightSupport),
+            _ => None,
+        }
+    }
+
+    /// The raw message value.
+    pub const fn raw(self) -> u32 {
+        self as u32
+    }
+}
+
+/// Request for a new walking pattern, published by the rt-loop (never waited on).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::PlanRequest")]
+pub struct PlanRequest {
+    /// Header; `stamp_ns` is the control time of the request.
+    pub header: Header,
+    /// Control cycle at which the request was made.
+    pub cycle: u64,
+    /// CoM position from which to plan [m].
+    pub com: [f64; 3],
+    /// CoM velocity [m/s].
+    pub com_velocity: [f64; 3],
+    /// CoM acceleration [m/s^2].
+    pub com_acceleration: [f64; 3],
+    /// Current ZMP [m].
+    pub zmp: [f64; 3],
+    /// Current contact phase ([`ContactPhase::raw`]).
+    pub phase: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// Index of the footstep being executed (0: initial stance).
+    pub step_index: u32,
+    /// Padding, zero.
+    pub reserved2: u32,
+}
+
+impl PlanRequest {
+    /// A request at cycle 0 with every state zero.
+    pub const fn zeroed() -> Self {
+        Self {
+            header: Header::new(),
+            cycle: 0,
+            com: [0.0; 3],
+            com_velocity: [0.0; 3],
+            com_acceleration: [0.0; 3],
+            zmp: [0.0; 3],
+            phase: ContactPhase::DoubleSupport.raw(),
+            reserved: 0,
+            step_index: 0,
+            reserved2: 0,
+        }
+    }
+}
+
+/// One sample of the reference pattern.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct PreviewSample {
+    /// CoM position [m].
+    pub com: [f64; 3],
+    /// CoM velocity [m/s].
+    pub com_velocity: [f64; 3],
+    /// CoM acceleration [m/s^2].
+    pub com_acceleration: [f64; 3],
+    /// ZMP [m].
+    pub zmp: [f64; 3],
+    /// DCM [m].
+    pub dcm: [f64; 3],
+    /// Natural frequency of the pendulum [1/s] (`sqrt(g / h)` for the LIPM).
+    pub omega: f64,
+    /// VHIP stiffness `lambda` [1/s^2]; `omega^2` for the LIPM.
+    pub lambda: f64,
+    /// Share of the vertical force carried by the left foot, in [0, 1].
+    pub left_foot_ratio: f64,
+    /// Contact phase ([`ContactPhase::raw`]).
+    pub phase: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+}
+
+impl PreviewSample {
+    /// A sample with every quantity zero, in double support.
+    pub const fn zeroed() -> Self {
+        Self {
+            com: [0.0; 3],
+            com_velocity: [0.0; 3],
+            com_acceleration: [0.0; 3],
+            zmp: [0.0; 3],
+            dcm: [0.0; 3],
+            omega: 0.0,
+            lambda: 0.0,
+            left_foot_ratio: 0.5,
+            phase: ContactPhase::DoubleSupport.raw(),
+            reserved: 0,
+        }
+    }
+}
+
+/// A reference pattern over the next [`PREVIEW_CAPACITY`] control periods, published by the
+/// pattern worker in answer to a [`PlanRequest`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::Preview")]
+pub struct Preview {
+    /// Header.
+    pub header: Header,
+    /// `header.seq` of the request answered.
+    pub request_seq: u64,
+    /// Control cycle of the first sample.
+    pub start_cycle: u64,
+    /// Time between samples [ns].
+    pub sample_period_ns: u64,
+    /// Number of samples in use.
+    pub sample_count: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// The samples.
+    pub samples: [PreviewSample; PREVIEW_CAPACITY],
+}
+
+impl Preview {
+    /// An empty preview.
+    pub const fn zeroed() -> Self {
+        Self {
+            header: Header::new(),
+            request_seq: 0,
+            start_cycle: 0,
+            sample_period_ns: 0,
+            sample_count: 0,
+            reserved: 0,
+            samples: [PreviewSample::zeroed(); PREVIEW_CAPACITY],
+        }
+    }
+
+    /// The sample for control cycle `cycle`: the one at that cycle, the last one once the
+    /// preview has run out, `None` before it starts or when it is empty.
+    pub fn sample_at(&self, cycle: u64) -> Option<&PreviewSample> {
+        if self.sample_count == 0 || cycle < self.start_cycle {
+            return None;
+        }
+        let count = (self.sample_count as usize).min(PREVIEW_CAPACITY);
+        let index = ((cycle - self.start_cycle) as usize).min(count - 1);
+        Some(&self.samples[index])
+    }
+
+    /// Whether the preview has run out at control cycle `cycle`.
+    pub fn is_exhausted_at(&self, cycle: u64) -> bool {
+        cycle >= self.start_cycle + u64::from(self.sample_count)
+    }
+}
+
+/// Per-stage compute times of one control cycle [ns].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct StageTimes {
+    /// Reading and checking the sensor frame.
+    pub read_ns: u32,
+    /// State observer.
+    pub observer_ns: u32,
+    /// Reference sampling.
+    pub reference_ns: u32,
+    /// Controller (stabilizer, distribution, admittance, IK).
+    pub control_ns: u32,
+    /// Publishing command and telemetry.
+    pub publish_ns: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+}
+
+/// Telemetry of one control cycle, published by the rt-loop every cycle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::Telemetry")]
+pub struct Telemetry {
+    /// Header; `stamp_ns` is the control time of the cycle.
+    pub header: Header,
+    /// Control cycle.
+    pub cycle: u64,
+    /// Sequence number of the sensor frame used.
+    pub sensor_seq: u64,
+    /// Deadline misses since start.
+    pub deadline_misses: u64,
+    /// Rejected sensor frames since start (non-finite, out of order, wrong ABI).
+    pub rejected_frames: u64,
+    /// Heap allocations in the rt-loop process since the end of warm-up.
+    pub heap_allocations_in_loop: u64,
+    /// Wake-up latency of this cycle [ns]: for clock `own` the lateness against the absolute
+    /// deadline, for clock `hal` the time from the HAL's publish to the rt-loop's wake-up.
+    pub wake_latency_ns: u64,
+    /// Time from the HAL's publish of the sensor frame to its receipt by the rt-loop [ns].
+    pub hal_to_rt_ns: u64,
+    /// Compute time of the whole cycle, from wake-up to the command's publish [ns].
+    pub compute_ns: u64,
+    /// Per-stage compute times.
+    pub stages: StageTimes,
+    /// Age of the preview in use [cycles]; `u32::MAX` when none has arrived.
+    pub preview_age_cycles: u32,
+    /// Whether the reference is held because the preview ran out or is stale (graceful stop).
+    pub reference_held: u32,
+    /// Reference CoM [m].
+    pub com_ref: [f64; 3],
+    /// Estimated CoM [m].
+    pub com: [f64; 3],
+    /// Estimated CoM velocity [m/s].
+    pub com_velocity: [f64; 3],
+    /// Reference DCM [m].
+    pub dcm_ref: [f64; 3],
+    /// Estimated DCM [m].
+    pub dcm: [f64; 3],
+    /// Reference ZMP [m].
+    pub zmp_ref: [f64; 3],
+    /// Measured ZMP [m].
+    pub zmp: [f64; 3],
+    /// Measured foot wrenches in the sensor frames, `[LEFT, RIGHT]`.
+    pub foot_wrench: [Wrench; 2],
+}
+
+impl Telemetry {
+    /// A sample with every quantity zero.
+    pub const fn zeroed() -> Self {
+        Self {
+            header: Header::new(),
+            cycle: 0,
+            sensor_seq: 0,
+            deadline_misses: 0,
+            rejected_frames: 0,
+            heap_allocations_in_loop: 0,
+            wake_latency_ns: 0,
+            hal_to_rt_ns: 0,
+            compute_ns: 0,
+            stages: StageTimes {
+                read_ns: 0,
+                observer_ns: 0,
+                reference_ns: 0,
+                control_ns: 0,
+                publish_ns: 0,
+                reserved: 0,
+            },
+            preview_age_cycles: u32::MAX,
+            reference_held: 0,
+            com_ref: [0.0; 3],
+            com: [0.0; 3],
+            com_velocity: [0.0; 3],
+            dcm_ref: [0.0; 3],
+            dcm: [0.0; 3],
+            zmp_ref: [0.0; 3],
+            zmp: [0.0; 3],
+            foot_wrench: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
+        }
+    }
+}
+
+/// State of the HAL, published every period for supervision and logs.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::HalStatus")]
+pub struct HalStatus {
+    /// Header; `stamp_ns` is the robot or simulated time.
+    pub header: Header,
+    /// Sensor frames published.
+    pub frames_sent: u64,
+    /// Commands received.
+    pub commands_received: u64,
+    /// Commands that did not answer the newest sensor frame (lockstep) or went back in sequence.
+    pub commands_out_of_order: u64,
+    /// Periods in which no new command arrived and the last one was held.
+    pub commands_missed: u64,
+    /// Whether the HAL is holding the last safe posture because commands stopped.
+    pub holding: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+}
+
+impl HalStatus {
+    /// A status with every counter zero.
+    pub const fn zeroed() -> Self {
+        Self {
+            header: Header::new(),
+            frames_sent: 0,
+            commands_received: 0,
+            commands_out_of_order: 0,
+            commands_missed: 0,
+            holding: 0,
+            reserved: 0,
+        }
+    }
+}
+
+/// Returns the `CLOCK_MONOTONIC` time [ns].
+pub fn monotonic_ns() -> u64 {
+    let mut ts = Timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `clock_gettime` writes into the timespec we own; CLOCK_MONOTONIC always exists on
+    // Linux.
+    unsafe { clock_gettime(CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+const CLOCK_MONOTONIC: i32 = 1;
+
+extern "C" {
+    fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preview_sample_at_holds_the_last_sample_once_run_out() {
+        let mut p = Preview::zeroed();
+        p.start_cycle = 10;
+        p.sample_count = 3;
+        for (i, s) in p.samples.iter_mut().take(3).enumerate() {
+            s.com[0] = i as f64;
+        }
+        assert!(p.sample_at(9).is_none());
+        assert_eq!(p.sample_at(10).unwrap().com[0], 0.0);
+        assert_eq!(p.sample_at(12).unwrap().com[0], 2.0);
+        assert_eq!(p.sample_at(100).unwrap().com[0], 2.0);
+        assert!(!p.is_exhausted_at(12));
+        assert!(p.is_exhausted_at(13));
+    }
+
+    #[test]
+    fn a_frame_with_a_nan_is_not_finite() {
+        let mut f = SensorFrame::zeroed();
+        f.joint_count = 3;
+        assert!(f.is_finite());
+        f.q[2] = f64::NAN;
+        assert!(!f.is_finite());
+        f.q[2] = 0.0;
+        f.foot_wrench[RIGHT].torque[1] = f64::INFINITY;
+        assert!(!f.is_finite());
+    }
+
+    #[test]
+    fn monotonic_clock_advances() {
+        let a = monotonic_ns();
+        let b = monotonic_ns();
+        assert!(b >= a && a > 0);
+    }
+}

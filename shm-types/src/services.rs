@@ -1,0 +1,311 @@
+//! Service names and quality of service of every stream of the stack, in one place.
+//!
+//! Each stream is an iceoryx2 publish-subscribe service with a single publisher
+//! (`max_publishers = 1`), paired with an event service where the receiver is woken. A stack
+//! instance lives in a *domain*: the iceoryx2 resource prefix, so that several stacks (parallel
+//! tests, for example) never see each other's data, and the resources of one run can be found and
+//! removed.
+//!
+//! # Examples
+//!
+//! ```
+//! use iceoryx2::prelude::*;
+//! use shm_types::services::{self, Domain};
+//! # fn main() -> Result<(), Box<dyn core::error::Error>> {
+//! let domain = Domain::new("doctest_services")?;
+//! let node = domain.node("example")?;
+//! let sensors = services::sensors(&node)?;
+//! let publisher = sensors.publisher_builder().create()?;
+//! // A second publisher on the same service is refused.
+//! assert!(sensors.publisher_builder().create().is_err());
+//! # drop(publisher);
+//! # Ok(())
+//! # }
+//! ```
+
+use core::fmt;
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use crate::{HalStatus, JointCommand, PlanRequest, Preview, SensorFrame, Telemetry};
+
+/// Sensor frames, HAL to rt-loop (and logger).
+pub const SENSORS: &str = "hrp4/sensors";
+/// Joint commands, rt-loop to HAL.
+pub const COMMANDS: &str = "hrp4/commands";
+/// Plan requests, rt-loop to pattern worker.
+pub const PLAN_REQUESTS: &str = "hrp4/plan_requests";
+/// Previews, pattern worker to rt-loop.
+pub const PREVIEWS: &str = "hrp4/previews";
+/// Telemetry, rt-loop to logger and supervisor.
+pub const TELEMETRY: &str = "hrp4/telemetry";
+/// HAL status, HAL to supervisor and logger.
+pub const HAL_STATUS: &str = "hrp4/hal_status";
+
+/// Default domain of a stack started by hand.
+pub const DEFAULT_DOMAIN: &str = "hrp4";
+
+/// Every stream, for tools that must visit them all (cleanup, listing).
+pub const ALL_STREAMS: [&str; 6] = [SENSORS, COMMANDS, PLAN_REQUESTS, PREVIEWS, TELEMETRY, HAL_STATUS];
+
+/// Buffer of a telemetry subscriber [samples]: 10 s of telemetry at 200 Hz, so that a logger
+/// reading in bursts does not lose samples even when lockstep runs far faster than real time.
+pub const TELEMETRY_BUFFER: usize = 2048;
+
+/// Errors when opening a domain or a service.
+#[derive(Debug)]
+pub enum ServiceError {
+    /// The domain name is empty, too long, or holds characters other than `[a-z0-9_]`.
+    InvalidDomain(String),
+    /// The node could not be created.
+    Node(String),
+    /// A publish-subscribe service could not be opened or created.
+    PublishSubscribe(&'static str, PublishSubscribeOpenOrCreateError),
+    /// An event service could not be opened or created.
+    Event(&'static str, EventOpenOrCreateError),
+}
+
+impl fmt::Display for ServiceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidDomain(d) => {
+                write!(f, "invalid domain {d:?}: 1 to 40 characters out of [a-z0-9_]")
+            }
+            Self::Node(e) => write!(f, "cannot create iceoryx2 node: {e}"),
+            Self::PublishSubscribe(name, e) => write!(f, "cannot open service {name}: {e:?}"),
+            Self::Event(name, e) => write!(f, "cannot open event service {name}: {e:?}"),
+        }
+    }
+}
+
+impl std::error::Error for ServiceError {}
+
+/// The iceoryx2 resource domain of one stack instance.
+#[derive(Debug, Clone)]
+pub struct Domain {
+    name: String,
+    config: Config,
+}
+
+impl Domain {
+    /// A domain named `name` (`[a-z0-9_]`, 1 to 40 characters). Its iceoryx2 resources are
+    /// prefixed `<name>_`.
+    pub fn new(name: &str) -> Result<Self, ServiceError> {
+        let valid = !name.is_empty()
+            && name.len() <= 40
+            && name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
+        if !valid {
+            return Err(ServiceError::InvalidDomain(name.to_string()));
+        }
+        let mut config = Config::global_config().clone();
+        let prefix = format!("{name}_");
+        config.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|_| ServiceError::InvalidDomain(name.to_string()))?;
+        Ok(Self { name: name.to_string(), config })
+    }
+
+    /// The domain's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The prefix of every file the domain's iceoryx2 resources use.
+    pub fn resource_prefix(&self) -> String {
+        format!("{}_", self.name)
+    }
+
+    /// The iceoryx2 configuration of the domain.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// Creates a node named `node_name` in the domain. The node does not install signal
+    /// handlers: each process handles SIGINT and SIGTERM itself.
+    pub fn node(&self, node_name: &str) -> Result<Node<ipc::Service>, ServiceError> {
+        let name = NodeName::new(node_name).map_err(|e| ServiceError::Node(format!("{e:?}")))?;
+        NodeBuilder::new()
+            .name(&name)
+            .config(&self.config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| ServiceError::Node(format!("{e:?}")))
+    }
+
+    /// Removes the stale resources of every dead node of the domain (a process killed with
+    /// SIGKILL leaves them behind). Returns how many dead nodes were found and how many could
+    /// not be cleaned.
+    pub fn remove_stale_resources(&self) -> (usize, usize) {
+        let mut found = 0;
+        let mut failed = 0;
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Dead(dead) = state {
+                found += 1;
+                if dead.try_remove_stale_resources().is_err() {
+                    failed += 1;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        (found, failed)
+    }
+
+    /// Number of nodes (alive or dead) registered in the domain.
+    pub fn node_count(&self) -> usize {
+        let mut count = 0;
+        let _ = Node::<ipc::Service>::list(&self.config, |_| {
+            count += 1;
+            CallbackProgression::Continue
+        });
+        count
+    }
+
+    /// Number of services existing in the domain.
+    pub fn service_count(&self) -> usize {
+        let mut count = 0;
+        let _ = ipc::Service::list(&self.config, |_| {
+            count += 1;
+            CallbackProgression::Continue
+        });
+        count
+    }
+}
+
+/// A publish-subscribe service of the stack.
+pub type PubSub<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
+/// An event service of the stack.
+pub type Event = event::PortFactory<ipc::Service>;
+
+/// Quality of service of one publish-subscribe stream.
+#[derive(Debug, Clone, Copy)]
+struct Qos {
+    buffer: usize,
+    history: usize,
+    max_subscribers: usize,
+}
+
+fn open_pubsub<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &'static str,
+    qos: Qos,
+) -> Result<PubSub<T>, ServiceError> {
+    let service_name: ServiceName = name.try_into().expect("service names are valid constants");
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .max_publishers(1)
+        .max_subscribers(qos.max_subscribers)
+        .subscriber_max_buffer_size(qos.buffer)
+        .history_size(qos.history)
+        // The newest data wins: a slow reader loses old samples, the writer never blocks.
+        .enable_safe_overflow(true)
+        .subscriber_max_borrowed_samples(2)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| ServiceError::PublishSubscribe(name, e))
+}
+
+fn open_event(node: &Node<ipc::Service>, name: &'static str) -> Result<Event, ServiceError> {
+    let service_name: ServiceName = name.try_into().expect("service names are valid constants");
+    node.service_builder(&service_name)
+        .event()
+        .max_notifiers(2)
+        .max_listeners(4)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| ServiceError::Event(name, e))
+}
+
+/// Sensor frames: newest wins, 4 frames buffered per subscriber.
+pub fn sensors(node: &Node<ipc::Service>) -> Result<PubSub<SensorFrame>, ServiceError> {
+    open_pubsub(node, SENSORS, Qos { buffer: 4, history: 0, max_subscribers: 4 })
+}
+
+/// Wake-up event of a new sensor frame.
+pub fn sensors_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
+    open_event(node, SENSORS)
+}
+
+/// Joint commands: one publisher only (a second one fails to attach), newest wins.
+pub fn commands(node: &Node<ipc::Service>) -> Result<PubSub<JointCommand>, ServiceError> {
+    open_pubsub(node, COMMANDS, Qos { buffer: 4, history: 0, max_subscribers: 4 })
+}
+
+/// Wake-up event of a new joint command (used by the HAL in lockstep).
+pub fn commands_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
+    open_event(node, COMMANDS)
+}
+
+/// Plan requests: newest wins; a late worker gets the last request.
+pub fn plan_requests(node: &Node<ipc::Service>) -> Result<PubSub<PlanRequest>, ServiceError> {
+    open_pubsub(node, PLAN_REQUESTS, Qos { buffer: 4, history: 1, max_subscribers: 4 })
+}
+
+/// Wake-up event of a new plan request.
+pub fn plan_requests_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
+    open_event(node, PLAN_REQUESTS)
+}
+
+/// Previews: newest wins; a restarted rt-loop gets the last preview.
+pub fn previews(node: &Node<ipc::Service>) -> Result<PubSub<Preview>, ServiceError> {
+    open_pubsub(node, PREVIEWS, Qos { buffer: 2, history: 1, max_subscribers: 4 })
+}
+
+/// Wake-up event of a new preview (used by the rt-loop in lockstep only, to model the worker's
+/// latency deterministically).
+pub fn previews_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
+    open_event(node, PREVIEWS)
+}
+
+/// Telemetry: every cycle, deep buffers for the logger.
+pub fn telemetry(node: &Node<ipc::Service>) -> Result<PubSub<Telemetry>, ServiceError> {
+    open_pubsub(node, TELEMETRY, Qos { buffer: TELEMETRY_BUFFER, history: 0, max_subscribers: 4 })
+}
+
+/// HAL status: every period.
+pub fn hal_status(node: &Node<ipc::Service>) -> Result<PubSub<HalStatus>, ServiceError> {
+    open_pubsub(node, HAL_STATUS, Qos { buffer: 64, history: 1, max_subscribers: 4 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn domain_names_are_checked() {
+        assert!(Domain::new("hrp4_test_1").is_ok());
+        assert!(Domain::new("").is_err());
+        assert!(Domain::new("Bad-Name").is_err());
+        assert!(Domain::new(&"x".repeat(41)).is_err());
+    }
+
+    #[test]
+    fn a_second_command_publisher_fails_to_attach() {
+        let domain = Domain::new(&format!("unit_cmd_{}", std::process::id())).unwrap();
+        let node_a = domain.node("rt_loop").unwrap();
+        let node_b = domain.node("rogue").unwrap();
+        let service_a = commands(&node_a).unwrap();
+        let _first = service_a.publisher_builder().create().unwrap();
+        let service_b = commands(&node_b).unwrap();
+        let second = service_b.publisher_builder().create();
+        assert!(second.is_err(), "a second command publisher must be refused");
+    }
+
+    #[test]
+    fn a_sensor_frame_crosses_shared_memory_unchanged() {
+        let domain = Domain::new(&format!("unit_sens_{}", std::process::id())).unwrap();
+        let node = domain.node("t").unwrap();
+        let service = sensors(&node).unwrap();
+        let publisher = service.publisher_builder().create().unwrap();
+        let subscriber = service.subscriber_builder().create().unwrap();
+        let mut frame = crate::SensorFrame::zeroed();
+        frame.header.seq = 42;
+        frame.joint_count = 2;
+        frame.q[1] = 0.5;
+        let sample = publisher.loan_uninit().unwrap().write_payload(frame);
+        sample.send().unwrap();
+        let received = subscriber.receive().unwrap().expect("one sample");
+        assert_eq!(*received, frame);
+    }
+}
