@@ -11,6 +11,7 @@ pub mod config;
 pub mod kinematics;
 pub mod model;
 pub mod pendulum;
+pub mod scenario;
 #[cfg(test)]
 mod test_models;
 

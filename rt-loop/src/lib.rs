@@ -1,0 +1,15 @@
+//! The real-time process of the HRP-4 stack (DESIGN §4, §5): a pinned, SCHED_FIFO, 5 ms loop
+//! that allocates nothing, locks nothing and does no I/O after start-up.
+//!
+//! One algorithm per file: [`anchor_estimate`] (standing base and CoM estimate),
+//! [`hold_posture`] (the controller of `stabilizer = "none"`), [`reference`] (preview sampling);
+//! [`process`] wires them into the cycle.
+
+#![warn(missing_docs)]
+
+pub mod anchor_estimate;
+pub mod controller;
+pub mod hold_posture;
+pub mod process;
+pub mod reference;
+pub mod stats;

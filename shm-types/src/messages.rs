@@ -492,27 +492,6 @@ impl HalStatus {
     }
 }
 
-/// Returns the `CLOCK_MONOTONIC` time [ns].
-pub fn monotonic_ns() -> u64 {
-    let mut ts = Timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `clock_gettime` writes into the timespec we own; CLOCK_MONOTONIC always exists on
-    // Linux.
-    unsafe { clock_gettime(CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-#[repr(C)]
-struct Timespec {
-    tv_sec: i64,
-    tv_nsec: i64,
-}
-
-const CLOCK_MONOTONIC: i32 = 1;
-
-extern "C" {
-    fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -543,12 +522,5 @@ mod tests {
         f.q[2] = 0.0;
         f.foot_wrench[RIGHT].torque[1] = f64::INFINITY;
         assert!(!f.is_finite());
-    }
-
-    #[test]
-    fn monotonic_clock_advances() {
-        let a = monotonic_ns();
-        let b = monotonic_ns();
-        assert!(b >= a && a > 0);
     }
 }

@@ -184,6 +184,7 @@ struct Qos {
     buffer: usize,
     history: usize,
     max_subscribers: usize,
+    borrowed: usize,
 }
 
 fn open_pubsub<T: core::fmt::Debug + ZeroCopySend + 'static>(
@@ -200,7 +201,7 @@ fn open_pubsub<T: core::fmt::Debug + ZeroCopySend + 'static>(
         .history_size(qos.history)
         // The newest data wins: a slow reader loses old samples, the writer never blocks.
         .enable_safe_overflow(true)
-        .subscriber_max_borrowed_samples(2)
+        .subscriber_max_borrowed_samples(qos.borrowed)
         .max_nodes(16)
         .open_or_create()
         .map_err(|e| ServiceError::PublishSubscribe(name, e))
@@ -219,7 +220,7 @@ fn open_event(node: &Node<ipc::Service>, name: &'static str) -> Result<Event, Se
 
 /// Sensor frames: newest wins, 4 frames buffered per subscriber.
 pub fn sensors(node: &Node<ipc::Service>) -> Result<PubSub<SensorFrame>, ServiceError> {
-    open_pubsub(node, SENSORS, Qos { buffer: 4, history: 0, max_subscribers: 4 })
+    open_pubsub(node, SENSORS, Qos { buffer: 4, history: 0, max_subscribers: 4, borrowed: 2 })
 }
 
 /// Wake-up event of a new sensor frame.
@@ -229,7 +230,7 @@ pub fn sensors_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
 
 /// Joint commands: one publisher only (a second one fails to attach), newest wins.
 pub fn commands(node: &Node<ipc::Service>) -> Result<PubSub<JointCommand>, ServiceError> {
-    open_pubsub(node, COMMANDS, Qos { buffer: 4, history: 0, max_subscribers: 4 })
+    open_pubsub(node, COMMANDS, Qos { buffer: 4, history: 0, max_subscribers: 4, borrowed: 2 })
 }
 
 /// Wake-up event of a new joint command (used by the HAL in lockstep).
@@ -239,7 +240,7 @@ pub fn commands_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> 
 
 /// Plan requests: newest wins; a late worker gets the last request.
 pub fn plan_requests(node: &Node<ipc::Service>) -> Result<PubSub<PlanRequest>, ServiceError> {
-    open_pubsub(node, PLAN_REQUESTS, Qos { buffer: 4, history: 1, max_subscribers: 4 })
+    open_pubsub(node, PLAN_REQUESTS, Qos { buffer: 4, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
 /// Wake-up event of a new plan request.
@@ -247,9 +248,10 @@ pub fn plan_requests_event(node: &Node<ipc::Service>) -> Result<Event, ServiceEr
     open_event(node, PLAN_REQUESTS)
 }
 
-/// Previews: newest wins; a restarted rt-loop gets the last preview.
+/// Previews: newest wins; a restarted rt-loop gets the last preview. A subscriber may hold three
+/// previews at once (the one in use, the next one, and one being received).
 pub fn previews(node: &Node<ipc::Service>) -> Result<PubSub<Preview>, ServiceError> {
-    open_pubsub(node, PREVIEWS, Qos { buffer: 2, history: 1, max_subscribers: 4 })
+    open_pubsub(node, PREVIEWS, Qos { buffer: 2, history: 1, max_subscribers: 4, borrowed: 3 })
 }
 
 /// Wake-up event of a new preview (used by the rt-loop in lockstep only, to model the worker's
@@ -260,12 +262,12 @@ pub fn previews_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> 
 
 /// Telemetry: every cycle, deep buffers for the logger.
 pub fn telemetry(node: &Node<ipc::Service>) -> Result<PubSub<Telemetry>, ServiceError> {
-    open_pubsub(node, TELEMETRY, Qos { buffer: TELEMETRY_BUFFER, history: 0, max_subscribers: 4 })
+    open_pubsub(node, TELEMETRY, Qos { buffer: TELEMETRY_BUFFER, history: 0, max_subscribers: 4, borrowed: 2 })
 }
 
 /// HAL status: every period.
 pub fn hal_status(node: &Node<ipc::Service>) -> Result<PubSub<HalStatus>, ServiceError> {
-    open_pubsub(node, HAL_STATUS, Qos { buffer: 64, history: 1, max_subscribers: 4 })
+    open_pubsub(node, HAL_STATUS, Qos { buffer: 64, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
 #[cfg(test)]

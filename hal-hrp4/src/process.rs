@@ -1,0 +1,378 @@
+//! The HAL process: publishes sensor frames, applies joint commands, in lockstep or real time
+//! (DESIGN §4).
+//!
+//! * Lockstep: publish frame k, wait for the command answering frame k, step the plant by one
+//!   period. Simulated time advances by exactly one period per command, so a run is
+//!   deterministic whatever the machine's load.
+//! * Real time: every 5 ms on the wall clock (absolute deadlines, SCHED_FIFO where permitted),
+//!   apply the newest command, step, publish.
+//!
+//! Sensor faults of the scenario (`nan_sensors_at`, `freeze_sensors_at`) are injected here, after
+//! the backend, so that they reach the rt-loop exactly as corrupted hardware data would.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use robot_model::scenario::{Mode, Scenario, CONTROL_PERIOD_NS, CONTROL_PERIOD_S};
+use robot_model::ConfigError;
+use rt_support::{clock, rt_setup, signals};
+use shm_types::services::{self, Domain, ServiceError};
+use shm_types::{HalStatus, JointCommand, SensorFrame};
+
+use crate::backend::Backend;
+use crate::kinematic_loopback::{self, KinematicLoopback};
+use crate::safety_filter::{SafetyFilter, Verdict};
+
+/// How long the HAL waits for the rt-loop to attach at start [s].
+const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
+/// Wall time without a command after which the lockstep HAL reports that the rt-loop is not
+/// answering (it keeps holding the last safe posture and waiting).
+const LOCKSTEP_WATCHDOG: Duration = Duration::from_secs(2);
+/// Number of frames a `nan_sensors_at` fault corrupts (DESIGN §9).
+const NAN_FRAMES: u64 = 10;
+/// Duration of a `freeze_sensors_at` fault [s] (DESIGN §9).
+const FREEZE_S: f64 = 0.5;
+
+/// Errors that stop the HAL.
+#[derive(Debug)]
+pub enum HalError {
+    /// The scenario or robot configuration is invalid.
+    Config(ConfigError),
+    /// Shared memory could not be set up.
+    Service(ServiceError),
+    /// A port could not be created.
+    Port(String),
+    /// The rt-loop did not attach in time.
+    RtLoopAbsent,
+    /// The summary could not be written.
+    Summary(String),
+}
+
+impl fmt::Display for HalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "{e}"),
+            Self::Service(e) => write!(f, "{e}"),
+            Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::RtLoopAbsent => write!(f, "the rt-loop did not attach within {} s", ATTACH_TIMEOUT.as_secs()),
+            Self::Summary(e) => write!(f, "cannot write summary: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for HalError {}
+
+impl From<ConfigError> for HalError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl From<ServiceError> for HalError {
+    fn from(e: ServiceError) -> Self {
+        Self::Service(e)
+    }
+}
+
+fn port_err(e: impl fmt::Debug) -> HalError {
+    HalError::Port(format!("{e:?}"))
+}
+
+/// What the HAL reports at the end of a run.
+#[derive(Debug, Clone, Default)]
+pub struct HalSummary {
+    /// Sensor frames published.
+    pub frames_sent: u64,
+    /// Commands received.
+    pub commands_received: u64,
+    /// Commands that answered the frame they were due for.
+    pub commands_matched: u64,
+    /// Commands that answered another frame (stale, duplicate or out of order).
+    pub commands_out_of_order: u64,
+    /// Periods without a new command (real time) or watchdog expiries (lockstep).
+    pub commands_missed: u64,
+    /// Commands refused by the safety filter.
+    pub commands_rejected: u64,
+    /// Commands clamped or rate-limited by the safety filter.
+    pub commands_limited: u64,
+    /// Simulated or robot time at the end [s].
+    pub sim_time_s: f64,
+    /// Ground-truth base position at the end [m].
+    pub final_base_position: Option<[f64; 3]>,
+    /// Whether the robot fell.
+    pub fell: bool,
+    /// Time of the fall [s].
+    pub fall_time_s: Option<f64>,
+    /// Wall time of the run loop [s].
+    pub wall_time_s: f64,
+    /// Whether the run stopped early on SIGINT/SIGTERM.
+    pub interrupted: bool,
+    /// Faults observed or injected, one line each.
+    pub faults: Vec<String>,
+}
+
+impl HalSummary {
+    /// The summary as JSON.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "frames_sent": self.frames_sent,
+            "commands_received": self.commands_received,
+            "commands_matched": self.commands_matched,
+            "commands_out_of_order": self.commands_out_of_order,
+            "commands_missed": self.commands_missed,
+            "commands_rejected": self.commands_rejected,
+            "commands_limited": self.commands_limited,
+            "sim_time_s": self.sim_time_s,
+            "final_base_position": self.final_base_position,
+            "fell": self.fell,
+            "fall_time_s": self.fall_time_s,
+            "wall_time_s": self.wall_time_s,
+            "interrupted": self.interrupted,
+            "faults": self.faults,
+        })
+    }
+}
+
+/// Injects the scenario's sensor faults into outgoing frames.
+#[derive(Debug, Clone, Default)]
+struct FaultInjector {
+    nan_from: Option<u64>,
+    freeze_from: Option<u64>,
+    freeze_cycles: u64,
+    frozen: Option<SensorFrame>,
+}
+
+impl FaultInjector {
+    fn new(scenario: &Scenario) -> Self {
+        let cycle = |t: f64| (t / CONTROL_PERIOD_S).round() as u64;
+        Self {
+            nan_from: scenario.faults.nan_sensors_at.map(cycle),
+            freeze_from: scenario.faults.freeze_sensors_at.map(cycle),
+            freeze_cycles: cycle(FREEZE_S),
+            frozen: None,
+        }
+    }
+
+    /// Corrupts `frame` (measurements only; the header is the HAL's) if cycle `k` is faulty.
+    /// Returns a description the first time a fault starts.
+    fn apply(&mut self, k: u64, frame: &mut SensorFrame) -> Option<String> {
+        let mut started = None;
+        if let Some(from) = self.freeze_from {
+            if k >= from && k < from + self.freeze_cycles {
+                let header = frame.header;
+                match self.frozen {
+                    None => {
+                        self.frozen = Some(*frame);
+                        started = Some(format!("sensor stream frozen at t={:.3} s for {FREEZE_S} s (injected)", k as f64 * CONTROL_PERIOD_S));
+                    }
+                    Some(frozen) => *frame = frozen,
+                }
+                frame.header = header;
+            }
+        }
+        if let Some(from) = self.nan_from {
+            if k >= from && k < from + NAN_FRAMES {
+                let n = frame.joint_count as usize;
+                frame.q[..n].fill(f64::NAN);
+                frame.foot_wrench[0].force[2] = f64::NAN;
+                if k == from {
+                    started = Some(format!("NaN in {NAN_FRAMES} sensor frames from t={:.3} s (injected)", k as f64 * CONTROL_PERIOD_S));
+                }
+            }
+        }
+        started
+    }
+}
+
+/// Options of the HAL process.
+#[derive(Debug, Clone)]
+pub struct HalOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// iceoryx2 domain.
+    pub domain: String,
+    /// Where to write the summary JSON.
+    pub summary_out: Option<PathBuf>,
+}
+
+/// Runs the HAL until the scenario's duration is over or SIGINT/SIGTERM; writes the summary.
+pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
+    signals::install_termination_handler();
+    let scenario = Scenario::from_file(&options.scenario)?;
+    scenario.check_supported()?;
+    let robot = scenario.robot_config()?;
+    let model = robot.load_model()?;
+    let mut plant = KinematicLoopback::new(model.clone(), &robot, kinematic_loopback::Params::default());
+
+    let domain = Domain::new(&options.domain)?;
+    let node = domain.node("hal")?;
+    let sensors = services::sensors(&node)?;
+    let sensor_publisher = sensors.publisher_builder().create().map_err(port_err)?;
+    let sensor_event = services::sensors_event(&node)?;
+    let sensor_notifier = sensor_event.notifier_builder().create().map_err(port_err)?;
+    let commands = services::commands(&node)?;
+    let command_subscriber = commands.subscriber_builder().create().map_err(port_err)?;
+    let command_event = services::commands_event(&node)?;
+    let command_listener = command_event.listener_builder().create().map_err(port_err)?;
+    let status = services::hal_status(&node)?;
+    let status_publisher = status.publisher_builder().create().map_err(port_err)?;
+
+    if scenario.mode == Mode::Realtime {
+        let report = rt_setup::apply(&rt_setup::RtSettings {
+            core: Some(robot.rt.worker_core),
+            fifo_priority: Some(robot.rt.hal_priority),
+            lock_memory: true,
+            prefault_stack_bytes: 256 * 1024,
+            ..Default::default()
+        });
+        report.warn("hal-hrp4");
+    }
+
+    // Wait for the rt-loop: its command publisher exists once its sensor subscriber does.
+    let attach_start = Instant::now();
+    while commands.dynamic_config().number_of_publishers() == 0 {
+        if signals::termination_requested() {
+            return finish(options, HalSummary { interrupted: true, ..Default::default() });
+        }
+        if attach_start.elapsed() > ATTACH_TIMEOUT {
+            return Err(HalError::RtLoopAbsent);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+
+    let n = plant.joint_count();
+    let mut frame = SensorFrame::zeroed();
+    plant.read_sensors(&mut frame);
+    let mut filter = SafetyFilter::new(&model, &frame.q[..n], CONTROL_PERIOD_S);
+    let mut faults = FaultInjector::new(&scenario);
+    let mut summary = HalSummary::default();
+    let mut hal_status = HalStatus::zeroed();
+    let cycles = scenario.cycles();
+    let wall_start = Instant::now();
+    let mut next_deadline = clock::monotonic_ns();
+    let mut last_command_seen = Instant::now();
+    let mut watchdog_reported = false;
+
+    let apply_command = |cmd: &JointCommand, filter: &mut SafetyFilter, summary: &mut HalSummary| {
+        let count = (cmd.joint_count as usize).min(shm_types::MAX_JOINTS);
+        match filter.apply(&cmd.q[..count]) {
+            Verdict::Passed => {}
+            Verdict::Limited => summary.commands_limited += 1,
+            Verdict::Rejected => summary.commands_rejected += 1,
+        }
+    };
+
+    'run: for k in 0..cycles {
+        if signals::termination_requested() {
+            summary.interrupted = true;
+            break;
+        }
+        let seq = k + 1;
+        if scenario.mode == Mode::Realtime {
+            next_deadline += CONTROL_PERIOD_NS;
+            clock::sleep_until_ns(next_deadline);
+            // Newest command first; anything that is not the answer to the previous frame is
+            // counted as out of order.
+            let mut newest: Option<JointCommand> = None;
+            while let Ok(Some(sample)) = command_subscriber.receive() {
+                summary.commands_received += 1;
+                newest = Some(*sample);
+            }
+            match newest {
+                Some(cmd) => {
+                    if cmd.sensor_seq + 1 == seq {
+                        summary.commands_matched += 1;
+                    } else {
+                        summary.commands_out_of_order += 1;
+                    }
+                    apply_command(&cmd, &mut filter, &mut summary);
+                }
+                None if k > 0 => summary.commands_missed += 1,
+                None => {}
+            }
+            plant.write_command(filter.output());
+            plant.step();
+        }
+
+        frame.header.seq = seq;
+        frame.header.flags = if k + 1 == cycles { SensorFrame::FLAG_LAST } else { 0 };
+        frame.header.stamp_ns = plant.time_ns();
+        plant.read_sensors(&mut frame);
+        if let Some(fault) = faults.apply(k, &mut frame) {
+            summary.faults.push(fault);
+        }
+        frame.header.publish_mono_ns = clock::monotonic_ns();
+        if let Ok(sample) = sensor_publisher.loan_uninit() {
+            let _ = sample.write_payload(frame).send();
+        }
+        let _ = sensor_notifier.notify();
+        summary.frames_sent += 1;
+
+        if scenario.mode == Mode::Lockstep {
+            // Wait for the command answering this frame.
+            loop {
+                let mut answer: Option<JointCommand> = None;
+                while let Ok(Some(sample)) = command_subscriber.receive() {
+                    summary.commands_received += 1;
+                    if sample.sensor_seq == seq {
+                        answer = Some(*sample);
+                    } else {
+                        summary.commands_out_of_order += 1;
+                    }
+                }
+                if let Some(cmd) = answer {
+                    summary.commands_matched += 1;
+                    apply_command(&cmd, &mut filter, &mut summary);
+                    last_command_seen = Instant::now();
+                    watchdog_reported = false;
+                    break;
+                }
+                if signals::termination_requested() {
+                    summary.interrupted = true;
+                    break 'run;
+                }
+                if !watchdog_reported && last_command_seen.elapsed() > LOCKSTEP_WATCHDOG {
+                    summary.commands_missed += 1;
+                    summary.faults.push(format!(
+                        "hal: no command for frame {seq} (t={:.3} s) within {} s; holding the last safe posture",
+                        k as f64 * CONTROL_PERIOD_S,
+                        LOCKSTEP_WATCHDOG.as_secs()
+                    ));
+                    watchdog_reported = true;
+                }
+                let _ = command_listener.timed_wait(|_| {}, Duration::from_millis(50));
+            }
+            plant.write_command(filter.output());
+            plant.step();
+        }
+
+        hal_status.header.seq = seq;
+        hal_status.header.stamp_ns = plant.time_ns();
+        hal_status.header.publish_mono_ns = clock::monotonic_ns();
+        hal_status.frames_sent = summary.frames_sent;
+        hal_status.commands_received = summary.commands_received;
+        hal_status.commands_out_of_order = summary.commands_out_of_order;
+        hal_status.commands_missed = summary.commands_missed;
+        if let Ok(sample) = status_publisher.loan_uninit() {
+            let _ = sample.write_payload(hal_status).send();
+        }
+    }
+
+    summary.wall_time_s = wall_start.elapsed().as_secs_f64();
+    summary.sim_time_s = plant.time_ns() as f64 * 1e-9;
+    if let Some(truth) = plant.ground_truth() {
+        summary.final_base_position = Some(truth.base.translation.vector.into());
+        summary.fell = truth.fell;
+    }
+    finish(options, summary)
+}
+
+fn finish(options: &HalOptions, summary: HalSummary) -> Result<HalSummary, HalError> {
+    if let Some(path) = &options.summary_out {
+        let bytes = serde_json::to_vec_pretty(&summary.to_json()).expect("a JSON value serialises");
+        rt_support::fs::write_atomically(path, &bytes).map_err(|e| HalError::Summary(format!("{}: {e}", path.display())))?;
+    }
+    Ok(summary)
+}

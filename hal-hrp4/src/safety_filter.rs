@@ -1,0 +1,102 @@
+//! The command safety filter every backend goes through (DESIGN §7): non-finite commands are
+//! rejected (the last safe command is held), joint limits are clamped, and the change per period
+//! is rate-limited by the joints' velocity limits.
+
+use robot_model::Model;
+
+/// Outcome of filtering one command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Passed unchanged.
+    Passed,
+    /// Passed after clamping to position limits or rate limiting.
+    Limited,
+    /// Refused (non-finite or wrong joint count); the last safe command is held.
+    Rejected,
+}
+
+/// State of the safety filter: the last safe command.
+#[derive(Debug, Clone)]
+pub struct SafetyFilter {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    max_step: Vec<f64>,
+    last: Vec<f64>,
+}
+
+impl SafetyFilter {
+    /// A filter for `model`, holding `initial` until the first command and stepping by at most
+    /// `velocity limit * period` per command.
+    pub fn new(model: &Model, initial: &[f64], period: f64) -> Self {
+        Self {
+            lower: model.joints.iter().map(|j| j.lower).collect(),
+            upper: model.joints.iter().map(|j| j.upper).collect(),
+            max_step: model.joints.iter().map(|j| j.velocity * period).collect(),
+            last: initial.to_vec(),
+        }
+    }
+
+    /// Filters `command` (joint positions [rad]); the safe command is then [`Self::output`].
+    pub fn apply(&mut self, command: &[f64]) -> Verdict {
+        if command.len() != self.last.len() || command.iter().any(|v| !v.is_finite()) {
+            return Verdict::Rejected;
+        }
+        let mut verdict = Verdict::Passed;
+        for (i, &target) in command.iter().enumerate() {
+            let clamped = target.clamp(self.lower[i], self.upper[i]);
+            let step = (clamped - self.last[i]).clamp(-self.max_step[i], self.max_step[i]);
+            let safe = self.last[i] + step;
+            if safe != target {
+                verdict = Verdict::Limited;
+            }
+            self.last[i] = safe;
+        }
+        verdict
+    }
+
+    /// The last safe command.
+    pub fn output(&self) -> &[f64] {
+        &self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robot_model::RobotConfig;
+
+    fn filter() -> (Model, Vec<f64>, SafetyFilter) {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let q0 = config.half_sitting_posture(&model);
+        let f = SafetyFilter::new(&model, &q0, 0.005);
+        (model, q0, f)
+    }
+
+    #[test]
+    fn a_non_finite_command_is_rejected_and_the_last_safe_one_held() {
+        let (_, q0, mut f) = filter();
+        let mut cmd: Vec<f64> = q0.iter().map(|q| q + 0.001).collect();
+        let safe = cmd.clone();
+        assert_eq!(f.apply(&cmd), Verdict::Passed);
+        cmd[3] = f64::NAN;
+        assert_eq!(f.apply(&cmd), Verdict::Rejected);
+        assert_eq!(f.output(), &safe[..]);
+        assert_eq!(f.apply(&cmd[..2]), Verdict::Rejected);
+    }
+
+    #[test]
+    fn joint_limits_are_clamped_and_steps_rate_limited() {
+        let (model, q0, mut f) = filter();
+        let j = model.joint("L_KNEE_P").unwrap();
+        let mut cmd = q0.clone();
+        cmd[j] = 10.0;
+        assert_eq!(f.apply(&cmd), Verdict::Limited);
+        let step = model.joints[j].velocity * 0.005;
+        assert!((f.output()[j] - (q0[j] + step)).abs() < 1e-12);
+        for _ in 0..10_000 {
+            f.apply(&cmd);
+        }
+        assert_eq!(f.output()[j], model.joints[j].upper);
+    }
+}

@@ -1,0 +1,132 @@
+//! The worker process: waits for plan requests, answers each newest one with a preview, at lower
+//! priority on the other core. It may allocate and may be slow; the rt-loop never waits for it in
+//! real time.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use robot_model::scenario::Scenario;
+use robot_model::ConfigError;
+use rt_support::{rt_setup, signals, LatencyHistogram};
+use serde_json::json;
+use shm_types::services::{self, Domain, ServiceError};
+use shm_types::{PlanRequest, Preview};
+
+use crate::standing;
+
+/// Errors that stop the worker.
+#[derive(Debug)]
+pub enum WorkerError {
+    /// Invalid scenario or robot configuration.
+    Config(ConfigError),
+    /// Shared memory could not be set up.
+    Service(ServiceError),
+    /// A port could not be created.
+    Port(String),
+    /// The summary could not be written.
+    Summary(String),
+}
+
+impl fmt::Display for WorkerError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "{e}"),
+            Self::Service(e) => write!(f, "{e}"),
+            Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::Summary(e) => write!(f, "cannot write summary: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for WorkerError {}
+
+impl From<ConfigError> for WorkerError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl From<ServiceError> for WorkerError {
+    fn from(e: ServiceError) -> Self {
+        Self::Service(e)
+    }
+}
+
+fn port_err(e: impl fmt::Debug) -> WorkerError {
+    WorkerError::Port(format!("{e:?}"))
+}
+
+/// Options of the worker process.
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// iceoryx2 domain.
+    pub domain: String,
+    /// Where to write the summary JSON.
+    pub summary_out: Option<PathBuf>,
+}
+
+/// Runs the worker until SIGINT/SIGTERM.
+pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
+    signals::install_termination_handler();
+    let scenario = Scenario::from_file(&options.scenario)?;
+    scenario.check_supported()?;
+    let robot = scenario.robot_config()?;
+
+    let domain = Domain::new(&options.domain)?;
+    let node = domain.node("pattern_worker")?;
+    let requests = services::plan_requests(&node)?;
+    let request_subscriber = requests.subscriber_builder().create().map_err(port_err)?;
+    let request_event = services::plan_requests_event(&node)?;
+    let request_listener = request_event.listener_builder().create().map_err(port_err)?;
+    let previews = services::previews(&node)?;
+    let preview_publisher = previews.publisher_builder().create().map_err(port_err)?;
+    let preview_event = services::previews_event(&node)?;
+    let preview_notifier = preview_event.notifier_builder().create().map_err(port_err)?;
+
+    let report = rt_setup::apply(&rt_setup::RtSettings {
+        core: Some(robot.rt.worker_core),
+        nice: Some(robot.rt.worker_nice),
+        ..Default::default()
+    });
+    report.warn("pattern-worker");
+
+    let params = standing::Params::default();
+    let mut preview = Box::new(Preview::zeroed());
+    let mut answered = 0u64;
+    let mut solve = LatencyHistogram::new();
+    while !signals::termination_requested() {
+        let _ = request_listener.timed_wait(|_| {}, Duration::from_millis(100));
+        let mut newest: Option<PlanRequest> = None;
+        while let Ok(Some(sample)) = request_subscriber.receive() {
+            if sample.header.is_compatible() {
+                newest = Some(*sample);
+            }
+        }
+        let Some(request) = newest else { continue };
+        let start = Instant::now();
+        standing::plan_once(&params, &request, &mut preview);
+        solve.record(start.elapsed().as_nanos() as u64);
+        preview.header.seq = answered + 1;
+        preview.header.stamp_ns = request.header.stamp_ns;
+        preview.header.publish_mono_ns = rt_support::clock::monotonic_ns();
+        if let Ok(sample) = preview_publisher.loan_uninit() {
+            let _ = sample.write_payload(*preview).send();
+            answered += 1;
+        }
+        let _ = preview_notifier.notify();
+    }
+    if let Some(path) = &options.summary_out {
+        let value = json!({
+            "generator": "standing",
+            "previews_published": answered,
+            "solve_us_p50": solve.quantile(0.5) as f64 / 1000.0,
+            "solve_us_max": solve.max() as f64 / 1000.0,
+        });
+        let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
+        rt_support::fs::write_atomically(path, &bytes).map_err(|e| WorkerError::Summary(format!("{}: {e}", path.display())))?;
+    }
+    Ok(answered)
+}

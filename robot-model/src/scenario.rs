@@ -1,0 +1,532 @@
+//! Scenario files (DESIGN §9): what one run of the stack does.
+//!
+//! The `stack` launcher validates the file before anything starts; every child process reads the
+//! same file through [`Scenario::from_file`], so that all of them agree on it. Unknown keys, wrong
+//! types and out-of-range values are refused with the file, the key and the allowed range.
+//!
+//! Keys of DESIGN §9 whose feature is not built yet are still parsed and range-checked (the file
+//! format is a contract), but [`Scenario::check_supported`] refuses them with a message saying so,
+//! rather than silently ignoring them.
+//!
+//! # Examples
+//!
+//! ```
+//! use robot_model::scenario::{Mode, Scenario};
+//! let s = Scenario::from_str("name = \"stand\"\nduration = 10.0\nmode = \"lockstep\"\n", "stand.toml").unwrap();
+//! assert_eq!(s.mode, Mode::Lockstep);
+//! assert_eq!(s.cycles(), 2000);
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::config::{check_range, ConfigError};
+
+/// Control period of the stack [s] (DESIGN §4).
+pub const CONTROL_PERIOD_S: f64 = 0.005;
+/// Control period of the stack [ns].
+pub const CONTROL_PERIOD_NS: u64 = 5_000_000;
+
+/// How simulated time advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// One period per command received: deterministic, as fast as the machine goes.
+    Lockstep,
+    /// Paced by the wall clock.
+    Realtime,
+}
+
+/// Pattern generator of the worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Generator {
+    /// Linear model-predictive control of the LIPM.
+    Lmpc,
+    /// Foot-guided control.
+    FootGuided,
+    /// VHIP capturability.
+    Vhip,
+}
+
+/// Balance stabilizer of the rt-loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stabilizer {
+    /// 3D DCM feedback with whole-body admittance.
+    Dcm,
+    /// 4D VHIP DCM by least-squares pole placement.
+    Vhip,
+    /// Hold the initial posture, no balance feedback.
+    None,
+}
+
+/// Clock that paces the rt-loop (DESIGN §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// Woken by the HAL's sensor event.
+    Hal,
+    /// Absolute-deadline `clock_nanosleep`.
+    Own,
+}
+
+/// HAL backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HalBackend {
+    /// Simulation.
+    Loopback,
+    /// The real robot through hrpsys' iob library.
+    Iob,
+}
+
+/// Scene kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SceneKind {
+    /// Flat ground.
+    Flat,
+    /// A staircase.
+    Stairs,
+}
+
+/// `[scene]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Flat ground or stairs.
+    pub kind: SceneKind,
+    /// Step rise [m].
+    #[serde(default)]
+    pub rise: f64,
+    /// Step tread [m].
+    #[serde(default)]
+    pub tread: f64,
+    /// Number of steps.
+    #[serde(default)]
+    pub steps: u32,
+    /// x of the first step's front edge [m].
+    #[serde(default)]
+    pub start_x: f64,
+    /// Extension of the last step [m].
+    #[serde(default = "default_landing")]
+    pub landing: f64,
+    /// Width of the steps, centred on y = 0 [m].
+    #[serde(default = "default_width")]
+    pub width: f64,
+}
+
+fn default_landing() -> f64 {
+    0.6
+}
+
+fn default_width() -> f64 {
+    1.0
+}
+
+/// One `[[push]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Push {
+    /// Start time [s].
+    pub t: f64,
+    /// Force in the world frame [N].
+    pub force: [f64; 3],
+    /// Duration [s].
+    pub duration: f64,
+    /// Link pushed.
+    pub link: String,
+}
+
+/// `[model_error]`: applied to the simulated robot only.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelError {
+    /// Scale of every link mass.
+    #[serde(default = "one")]
+    pub mass_scale: f64,
+    /// Offset of the CoM [m].
+    #[serde(default)]
+    pub com_offset: [f64; 3],
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `[sensors]`: noise and imperfections of the simulated sensors.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensors {
+    /// Force/torque noise standard deviation [N, N m].
+    #[serde(default)]
+    pub ft_noise_std: f64,
+    /// Gyro noise standard deviation [rad/s].
+    #[serde(default)]
+    pub imu_gyro_noise_std: f64,
+    /// Accelerometer noise standard deviation [m/s^2].
+    #[serde(default)]
+    pub imu_acc_noise_std: f64,
+    /// Encoder noise standard deviation [rad].
+    #[serde(default)]
+    pub encoder_noise_std: f64,
+    /// Sensor latency [cycles].
+    #[serde(default)]
+    pub latency_cycles: u32,
+    /// Probability that a frame is dropped.
+    #[serde(default)]
+    pub dropout_probability: f64,
+}
+
+/// `[faults]`: injected faults, times in seconds of simulated time.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Faults {
+    /// SIGKILL the pattern worker (the supervisor restarts it).
+    pub kill_worker_at: Option<f64>,
+    /// SIGKILL the HAL.
+    pub kill_hal_at: Option<f64>,
+    /// SIGKILL the rt-loop.
+    pub kill_rt_loop_at: Option<f64>,
+    /// NaN in 10 consecutive sensor frames.
+    pub nan_sensors_at: Option<f64>,
+    /// One sensor frame repeated for 0.5 s.
+    pub freeze_sensors_at: Option<f64>,
+}
+
+/// `[iob]`: the real robot's I/O library.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Iob {
+    /// Path of the vendor's iob shared library.
+    pub library: PathBuf,
+    /// Model joint name of each iob joint id, in id order.
+    pub joint_map: Vec<String>,
+}
+
+/// `[rt]`: real-time settings of this run (the defaults come from the robot configuration).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rt {
+    /// Clock source of the rt-loop.
+    #[serde(default = "default_clock")]
+    pub clock: Clock,
+    /// Cycles of a bare `clock_nanosleep` loop the rt-loop measures before its own loop, on the
+    /// same core, as the baseline of its wake-up latency (realtime mode only).
+    #[serde(default)]
+    pub baseline_cycles: u32,
+    /// Worker latency modelled in lockstep: a preview requested at cycle k is used from cycle
+    /// k + `preview_latency_cycles` (DESIGN §4).
+    #[serde(default = "default_preview_latency")]
+    pub preview_latency_cycles: u32,
+    /// Cycles between two plan requests.
+    #[serde(default = "default_replan")]
+    pub replan_every_cycles: u32,
+}
+
+fn default_clock() -> Clock {
+    Clock::Hal
+}
+
+fn default_preview_latency() -> u32 {
+    2
+}
+
+fn default_replan() -> u32 {
+    20
+}
+
+impl Default for Rt {
+    fn default() -> Self {
+        Self {
+            clock: default_clock(),
+            baseline_cycles: 0,
+            preview_latency_cycles: default_preview_latency(),
+            replan_every_cycles: default_replan(),
+        }
+    }
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, reported in the summary.
+    pub name: String,
+    /// Duration [s] of simulated (or robot) time.
+    pub duration: f64,
+    /// Lockstep or realtime.
+    pub mode: Mode,
+    /// Seed of every random draw of the run.
+    #[serde(default)]
+    pub seed: u64,
+    /// Pattern generator.
+    #[serde(default = "default_generator")]
+    pub generator: Generator,
+    /// Stabilizer.
+    #[serde(default = "default_stabilizer")]
+    pub stabilizer: Stabilizer,
+    /// Footstep plan, relative to the scenario file; none: stand in the initial stance.
+    pub plan: Option<PathBuf>,
+    /// Robot configuration, relative to the scenario file; none: the shipped HRP-4C one.
+    pub robot: Option<PathBuf>,
+    /// HAL backend.
+    #[serde(default = "default_hal")]
+    pub hal: HalBackend,
+    /// Scene; none: flat ground.
+    pub scene: Option<Scene>,
+    /// Pushes.
+    #[serde(default)]
+    pub push: Vec<Push>,
+    /// Model error of the simulated robot.
+    pub model_error: Option<ModelError>,
+    /// Sensor imperfections.
+    pub sensors: Option<Sensors>,
+    /// Injected faults.
+    #[serde(default)]
+    pub faults: Faults,
+    /// iob backend settings.
+    pub iob: Option<Iob>,
+    /// Real-time settings.
+    #[serde(default)]
+    pub rt: Rt,
+    /// The file the scenario was read from (set by the loader).
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+fn default_generator() -> Generator {
+    Generator::Lmpc
+}
+
+fn default_stabilizer() -> Stabilizer {
+    Stabilizer::None
+}
+
+fn default_hal() -> HalBackend {
+    HalBackend::Loopback
+}
+
+/// Longest run a scenario may ask for [s].
+pub const MAX_DURATION_S: f64 = 3600.0;
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::new(&file, "", format!("cannot read: {e}")))?;
+        let mut s = Self::from_str(&text, &file)?;
+        s.source = path.to_path_buf();
+        Ok(s)
+    }
+
+    /// Parses and validates scenario text; `file` names it in errors.
+    pub fn from_str(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let s: Self = toml::from_str(text).map_err(|e| ConfigError::from_toml(file, text, &e))?;
+        s.validate(file)?;
+        Ok(s)
+    }
+
+    fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        if self.name.trim().is_empty() {
+            return Err(ConfigError::new(file, "name", "must not be empty"));
+        }
+        check_range(file, "duration", self.duration, CONTROL_PERIOD_S, MAX_DURATION_S, "s")?;
+        if let Some(scene) = &self.scene {
+            if scene.kind == SceneKind::Stairs {
+                check_range(file, "scene.rise", scene.rise, 0.01, 0.3, "m")?;
+                check_range(file, "scene.tread", scene.tread, 0.1, 1.0, "m")?;
+                check_range(file, "scene.steps", f64::from(scene.steps), 1.0, 50.0, "")?;
+            }
+            check_range(file, "scene.start_x", scene.start_x, -10.0, 10.0, "m")?;
+            check_range(file, "scene.landing", scene.landing, 0.0, 10.0, "m")?;
+            check_range(file, "scene.width", scene.width, 0.3, 10.0, "m")?;
+        }
+        for (i, p) in self.push.iter().enumerate() {
+            check_range(file, &format!("push[{i}].t"), p.t, 0.0, self.duration, "s (within the duration)")?;
+            check_range(file, &format!("push[{i}].duration"), p.duration, 0.0, 5.0, "s")?;
+            for (k, f) in p.force.iter().enumerate() {
+                check_range(file, &format!("push[{i}].force[{k}]"), *f, -2000.0, 2000.0, "N")?;
+            }
+        }
+        if let Some(m) = &self.model_error {
+            check_range(file, "model_error.mass_scale", m.mass_scale, 0.5, 2.0, "")?;
+            for (k, c) in m.com_offset.iter().enumerate() {
+                check_range(file, &format!("model_error.com_offset[{k}]"), *c, -0.1, 0.1, "m")?;
+            }
+        }
+        if let Some(s) = &self.sensors {
+            check_range(file, "sensors.ft_noise_std", s.ft_noise_std, 0.0, 50.0, "N, N m")?;
+            check_range(file, "sensors.imu_gyro_noise_std", s.imu_gyro_noise_std, 0.0, 1.0, "rad/s")?;
+            check_range(file, "sensors.imu_acc_noise_std", s.imu_acc_noise_std, 0.0, 5.0, "m/s^2")?;
+            check_range(file, "sensors.encoder_noise_std", s.encoder_noise_std, 0.0, 0.1, "rad")?;
+            check_range(file, "sensors.latency_cycles", f64::from(s.latency_cycles), 0.0, 20.0, "cycles")?;
+            check_range(file, "sensors.dropout_probability", s.dropout_probability, 0.0, 0.5, "")?;
+        }
+        let f = &self.faults;
+        for (key, t) in [
+            ("faults.kill_worker_at", f.kill_worker_at),
+            ("faults.kill_hal_at", f.kill_hal_at),
+            ("faults.kill_rt_loop_at", f.kill_rt_loop_at),
+            ("faults.nan_sensors_at", f.nan_sensors_at),
+            ("faults.freeze_sensors_at", f.freeze_sensors_at),
+        ] {
+            if let Some(t) = t {
+                check_range(file, key, t, 0.0, self.duration, "s (within the duration)")?;
+            }
+        }
+        check_range(file, "rt.baseline_cycles", f64::from(self.rt.baseline_cycles), 0.0, 1_000_000.0, "cycles")?;
+        check_range(file, "rt.preview_latency_cycles", f64::from(self.rt.preview_latency_cycles), 0.0, 100.0, "cycles")?;
+        check_range(file, "rt.replan_every_cycles", f64::from(self.rt.replan_every_cycles), 1.0, 200.0, "cycles")?;
+        match (self.hal, &self.iob) {
+            (HalBackend::Iob, None) => return Err(ConfigError::new(file, "iob", "hal = \"iob\" needs an [iob] section (library, joint_map)")),
+            (HalBackend::Loopback, Some(_)) => return Err(ConfigError::new(file, "iob", "an [iob] section needs hal = \"iob\"")),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Refuses the keys whose feature this build of the stack does not have yet, so that a
+    /// scenario never runs with part of it silently ignored.
+    pub fn check_supported(&self) -> Result<(), ConfigError> {
+        let file = self.source.display().to_string();
+        let missing = |key: &str, what: &str| Err(ConfigError::new(&file, key, format!("{what} is not supported by this build of the stack yet")));
+        if self.plan.is_some() {
+            return missing("plan", "walking from a footstep plan");
+        }
+        if self.stabilizer != Stabilizer::None {
+            return missing("stabilizer", "a balance stabilizer other than \"none\"");
+        }
+        if self.hal == HalBackend::Iob {
+            return missing("hal", "the iob backend");
+        }
+        if self.scene.as_ref().is_some_and(|s| s.kind != SceneKind::Flat) {
+            return missing("scene.kind", "a scene other than flat ground (the physics simulation)");
+        }
+        if !self.push.is_empty() {
+            return missing("push", "pushing the robot (the physics simulation)");
+        }
+        if self.model_error.is_some() {
+            return missing("model_error", "a model error (the physics simulation)");
+        }
+        if self.sensors.is_some() {
+            return missing("sensors", "sensor noise, latency and dropouts (the physics simulation)");
+        }
+        Ok(())
+    }
+
+    /// Number of control cycles of the run.
+    pub fn cycles(&self) -> u64 {
+        (self.duration / CONTROL_PERIOD_S).round() as u64
+    }
+
+    /// The robot configuration file this scenario uses.
+    pub fn robot_config_path(&self) -> Option<PathBuf> {
+        self.robot.as_ref().map(|r| self.source.parent().unwrap_or(Path::new(".")).join(r))
+    }
+
+    /// Loads the robot configuration this scenario uses.
+    pub fn robot_config(&self) -> Result<crate::RobotConfig, ConfigError> {
+        match self.robot_config_path() {
+            Some(path) => crate::RobotConfig::from_file(&path),
+            None => crate::RobotConfig::hrp4c_defaults(),
+        }
+    }
+
+    /// The generator's name as written in scenario files.
+    pub fn generator_name(&self) -> &'static str {
+        match self.generator {
+            Generator::Lmpc => "lmpc",
+            Generator::FootGuided => "foot-guided",
+            Generator::Vhip => "vhip",
+        }
+    }
+
+    /// The stabilizer's name as written in scenario files.
+    pub fn stabilizer_name(&self) -> &'static str {
+        match self.stabilizer {
+            Stabilizer::Dcm => "dcm",
+            Stabilizer::Vhip => "vhip",
+            Stabilizer::None => "none",
+        }
+    }
+
+    /// The mode's name as written in scenario files.
+    pub fn mode_name(&self) -> &'static str {
+        match self.mode {
+            Mode::Lockstep => "lockstep",
+            Mode::Realtime => "realtime",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> ConfigError {
+        Scenario::from_str(text, "s.toml").unwrap_err()
+    }
+
+    const BASE: &str = "name = \"t\"\nduration = 2.0\nmode = \"lockstep\"\n";
+
+    #[test]
+    fn a_minimal_scenario_takes_the_defaults() {
+        let s = Scenario::from_str(BASE, "s.toml").unwrap();
+        assert_eq!(s.stabilizer, Stabilizer::None);
+        assert_eq!(s.rt.clock, Clock::Hal);
+        assert_eq!(s.cycles(), 400);
+        assert!(s.check_supported().is_ok());
+    }
+
+    #[test]
+    fn bad_toml_is_refused_with_the_line() {
+        let e = err("name = \"t\nduration = 2");
+        assert!(e.message.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn an_unknown_key_is_refused_by_name() {
+        let e = err(&format!("{BASE}durration = 3\n"));
+        assert_eq!(e.key, "durration");
+        assert!(e.message.contains("unknown field"), "{e}");
+        let e = err(&format!("{BASE}[faults]\nkill_worker = 1.0\n"));
+        assert_eq!(e.key, "faults.kill_worker", "{e}");
+    }
+
+    #[test]
+    fn a_wrong_type_is_refused_by_key() {
+        let e = err("name = \"t\"\nduration = \"long\"\nmode = \"lockstep\"\n");
+        assert_eq!(e.key, "duration", "{e}");
+        let e = err("name = \"t\"\nduration = 1.0\nmode = \"fast\"\n");
+        assert_eq!(e.key, "mode", "{e}");
+        assert!(e.message.contains("lockstep"), "the allowed values are listed: {e}");
+    }
+
+    #[test]
+    fn an_out_of_range_value_is_refused_with_the_range() {
+        let e = err("name = \"t\"\nduration = -1.0\nmode = \"lockstep\"\n");
+        assert_eq!(e.key, "duration");
+        assert!(e.message.contains("[0.005, 3600]"), "{e}");
+        let e = err(&format!("{BASE}[faults]\nkill_worker_at = 5.0\n"));
+        assert_eq!(e.key, "faults.kill_worker_at");
+        let e = err(&format!("{BASE}[sensors]\ndropout_probability = 0.9\n"));
+        assert_eq!(e.key, "sensors.dropout_probability");
+    }
+
+    #[test]
+    fn a_nan_is_refused() {
+        let e = err("name = \"t\"\nduration = nan\nmode = \"lockstep\"\n");
+        assert_eq!(e.key, "duration", "{e}");
+    }
+
+    #[test]
+    fn features_not_built_yet_are_refused_not_ignored() {
+        let s = Scenario::from_str(&format!("{BASE}stabilizer = \"dcm\"\n"), "s.toml").unwrap();
+        let e = s.check_supported().unwrap_err();
+        assert_eq!(e.key, "stabilizer");
+        assert!(e.message.contains("not supported"), "{e}");
+    }
+}

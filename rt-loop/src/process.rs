@@ -1,0 +1,462 @@
+//! The rt-loop process: set-up, then the 5 ms cycle (DESIGN §4, §5).
+//!
+//! Everything is allocated and connected before the loop; the loop then reads the newest sensor
+//! frame, estimates, samples the reference, runs the controller, publishes the command (echoing
+//! the sensor sequence number), the plan request and the telemetry. It never blocks on the worker:
+//! the one exception is lockstep, where simulated time stands still and the loop waits (bounded in
+//! wall time) for the preview whose modelled latency is due, so that the run stays deterministic.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use robot_model::scenario::{Clock, Mode, Scenario, CONTROL_PERIOD_NS};
+use robot_model::{ConfigError, Model};
+use rt_support::{alloc_counter, clock, rt_setup, signals};
+use serde_json::json;
+use shm_types::services::{self, Domain, ServiceError};
+use shm_types::{ContactPhase, JointCommand, PlanRequest, SensorFrame, Telemetry, MAX_JOINTS};
+
+use crate::anchor_estimate::AnchorEstimate;
+use crate::controller::{Controller, CycleInput};
+use crate::hold_posture::HoldPosture;
+use crate::reference::PreviewTracker;
+use crate::stats::{percentiles_us, RunStats};
+
+/// Cycles before allocation counting starts (first connections, first samples).
+pub const WARMUP_CYCLES: u64 = 50;
+/// Wall time without a sensor frame after which the rt-loop gives up on the HAL.
+const SENSOR_TIMEOUT: Duration = Duration::from_secs(3);
+/// Wall time the lockstep loop waits for a preview that is due before it declares the worker
+/// unresponsive and carries on with the last preview.
+const LOCKSTEP_PREVIEW_WAIT: Duration = Duration::from_millis(500);
+
+/// Errors that stop the rt-loop before its loop starts.
+#[derive(Debug)]
+pub enum RtLoopError {
+    /// Invalid scenario or robot configuration.
+    Config(ConfigError),
+    /// Shared memory could not be set up.
+    Service(ServiceError),
+    /// A port could not be created.
+    Port(String),
+    /// No valid first sensor frame arrived.
+    NoSensorFrame,
+    /// The model has more joints than the messages carry.
+    TooManyJoints(usize),
+    /// The summary could not be written.
+    Summary(String),
+}
+
+impl fmt::Display for RtLoopError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "{e}"),
+            Self::Service(e) => write!(f, "{e}"),
+            Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::NoSensorFrame => write!(f, "no valid sensor frame within {} s", SENSOR_TIMEOUT.as_secs()),
+            Self::TooManyJoints(n) => write!(f, "the model has {n} joints, messages carry at most {MAX_JOINTS}"),
+            Self::Summary(e) => write!(f, "cannot write summary: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for RtLoopError {}
+
+impl From<ConfigError> for RtLoopError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl From<ServiceError> for RtLoopError {
+    fn from(e: ServiceError) -> Self {
+        Self::Service(e)
+    }
+}
+
+fn port_err(e: impl fmt::Debug) -> RtLoopError {
+    RtLoopError::Port(format!("{e:?}"))
+}
+
+/// Options of the rt-loop process.
+#[derive(Debug, Clone)]
+pub struct RtLoopOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// iceoryx2 domain.
+    pub domain: String,
+    /// Where to write the summary JSON.
+    pub summary_out: Option<PathBuf>,
+}
+
+/// Why the loop stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The HAL's last frame was answered.
+    Completed,
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// No sensor frame for [`SENSOR_TIMEOUT`].
+    SensorTimeout,
+}
+
+/// Runs a bare absolute-deadline `clock_nanosleep` loop of `cycles` periods (the cyclictest
+/// equivalent) and records each wake-up's lateness.
+pub fn baseline_loop(cycles: u32, histogram: &mut rt_support::LatencyHistogram) {
+    let mut deadline = clock::monotonic_ns() + CONTROL_PERIOD_NS;
+    for _ in 0..cycles {
+        clock::sleep_until_ns(deadline);
+        histogram.record(clock::monotonic_ns().saturating_sub(deadline));
+        deadline += CONTROL_PERIOD_NS;
+        if signals::termination_requested() {
+            return;
+        }
+    }
+}
+
+/// Runs the rt-loop until the HAL's last frame, a signal, or a sensor timeout; writes the summary.
+pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
+    signals::install_termination_handler();
+    let scenario = Scenario::from_file(&options.scenario)?;
+    scenario.check_supported()?;
+    let robot = scenario.robot_config()?;
+    let model: Model = robot.load_model()?;
+    let n = model.joint_count();
+    if n > MAX_JOINTS {
+        return Err(RtLoopError::TooManyJoints(n));
+    }
+    let lockstep = scenario.mode == Mode::Lockstep;
+    let clock_source = if lockstep { Clock::Hal } else { scenario.rt.clock };
+
+    let domain = Domain::new(&options.domain)?;
+    let node = domain.node("rt_loop")?;
+    // The sensor subscriber exists before the command publisher: the HAL starts publishing once
+    // it sees the command publisher.
+    let sensors = services::sensors(&node)?;
+    let sensor_subscriber = sensors.subscriber_builder().create().map_err(port_err)?;
+    let sensor_event = services::sensors_event(&node)?;
+    let sensor_listener = sensor_event.listener_builder().create().map_err(port_err)?;
+    let previews = services::previews(&node)?;
+    let preview_subscriber = previews.subscriber_builder().create().map_err(port_err)?;
+    let preview_event = services::previews_event(&node)?;
+    let preview_listener = preview_event.listener_builder().create().map_err(port_err)?;
+    let plan_requests = services::plan_requests(&node)?;
+    let plan_publisher = plan_requests.publisher_builder().create().map_err(port_err)?;
+    let plan_event = services::plan_requests_event(&node)?;
+    let plan_notifier = plan_event.notifier_builder().create().map_err(port_err)?;
+    let telemetry = services::telemetry(&node)?;
+    let telemetry_publisher = telemetry.publisher_builder().create().map_err(port_err)?;
+    let command_event = services::commands_event(&node)?;
+    let command_notifier = command_event.notifier_builder().create().map_err(port_err)?;
+    let commands = services::commands(&node)?;
+    let command_publisher = commands.publisher_builder().create().map_err(port_err)?;
+
+    let mut stats = RunStats::new();
+    let report = rt_setup::apply(&rt_setup::RtSettings {
+        core: Some(robot.rt.core),
+        fifo_priority: Some(robot.rt.priority),
+        lock_memory: true,
+        prefault_stack_bytes: 512 * 1024,
+        prefault_heap_bytes: 8 << 20,
+        ..Default::default()
+    });
+    report.warn("rt-loop");
+    if !lockstep && scenario.rt.baseline_cycles > 0 {
+        baseline_loop(scenario.rt.baseline_cycles, &mut stats.baseline_wake_latency);
+    }
+
+    // First valid frame: the controller starts from it.
+    let mut frame;
+    let wait_start = clock::monotonic_ns();
+    loop {
+        if let Ok(Some(sample)) = sensor_subscriber.receive() {
+            if sample.header.is_compatible() && sample.is_finite() && sample.joint_count as usize == n {
+                frame = *sample;
+                break;
+            }
+        }
+        if signals::termination_requested() {
+            return finish(options, &scenario, &report, stats, StopReason::Signal);
+        }
+        if clock::monotonic_ns() - wait_start > SENSOR_TIMEOUT.as_nanos() as u64 {
+            return Err(RtLoopError::NoSensorFrame);
+        }
+        let _ = sensor_listener.timed_wait(|_| {}, Duration::from_millis(10));
+    }
+    let mut controller = HoldPosture::new(n);
+    controller.start(&frame);
+    let mut estimate = AnchorEstimate::new(&model, &robot);
+    estimate.update(&model, &frame);
+    let mut previews_in_use = PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
+    let mut command = JointCommand::zeroed();
+    command.joint_count = n as u32;
+    let mut telemetry_sample = Telemetry::zeroed();
+    let mut request = PlanRequest::zeroed();
+    let mut last_seq = 0u64;
+    let mut pending_request_cycle: Option<u64> = None;
+    let mut worker_unresponsive = false;
+    let mut alloc_base = alloc_counter::allocations();
+    let period_ns = CONTROL_PERIOD_NS;
+    let mut next_deadline = clock::monotonic_ns() + period_ns;
+    let mut have_frame = true; // the first frame is processed in the first cycle
+    let mut last_frame_wall = clock::monotonic_ns();
+    let mut miss_window_start = last_frame_wall;
+    let mut cycle = 0u64;
+
+    let stop = loop {
+        // 1. Wait for and read the newest sensor frame.
+        let mut wake_latency = 0u64;
+        match clock_source {
+            Clock::Hal => {
+                while !have_frame {
+                    while let Ok(Some(sample)) = sensor_subscriber.receive() {
+                        if sample.header.seq <= last_seq {
+                            stats.out_of_order_frames += 1;
+                            continue;
+                        }
+                        frame = *sample;
+                        have_frame = true;
+                    }
+                    if have_frame {
+                        break;
+                    }
+                    if signals::termination_requested() {
+                        break;
+                    }
+                    let now = clock::monotonic_ns();
+                    if now - last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
+                        break;
+                    }
+                    // Real time: a frame missing for 1.5 periods is a deadline miss.
+                    if !lockstep && now - miss_window_start > period_ns * 3 / 2 {
+                        stats.deadline_misses += 1;
+                        miss_window_start = now;
+                    }
+                    let _ = sensor_listener.timed_wait(|_| {}, Duration::from_micros(period_ns / 2000));
+                }
+            }
+            Clock::Own => {
+                clock::sleep_until_ns(next_deadline);
+                wake_latency = clock::monotonic_ns().saturating_sub(next_deadline);
+                next_deadline += period_ns;
+                while let Ok(Some(sample)) = sensor_subscriber.receive() {
+                    if sample.header.seq <= last_seq {
+                        stats.out_of_order_frames += 1;
+                        continue;
+                    }
+                    frame = *sample;
+                    have_frame = true;
+                }
+                if !have_frame && clock::monotonic_ns() - last_frame_wall > period_ns * 3 / 2 {
+                    stats.deadline_misses += 1;
+                }
+            }
+        }
+        if signals::termination_requested() {
+            break StopReason::Signal;
+        }
+        let t_wake = clock::monotonic_ns();
+        if !have_frame {
+            if t_wake - last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
+                break StopReason::SensorTimeout;
+            }
+            continue;
+        }
+        have_frame = false;
+        last_frame_wall = t_wake;
+        miss_window_start = t_wake;
+        let hal_to_rt = t_wake.saturating_sub(frame.header.publish_mono_ns);
+        if clock_source == Clock::Hal {
+            wake_latency = hal_to_rt;
+        }
+        last_seq = frame.header.seq;
+        let valid = frame.header.is_compatible() && frame.is_finite() && frame.joint_count as usize == n;
+        let t_read = clock::monotonic_ns();
+
+        // 2. Estimate.
+        if valid {
+            estimate.update(&model, &frame);
+        } else {
+            stats.rejected_frames += 1;
+        }
+        let t_observer = clock::monotonic_ns();
+
+        // 3. Reference. In lockstep, the preview requested L cycles ago is due now: wait for it
+        // (simulated time stands still) unless the worker is known to be unresponsive.
+        previews_in_use.poll(&preview_subscriber, cycle);
+        if let Some(requested) = pending_request_cycle {
+            if lockstep && cycle >= requested + u64::from(scenario.rt.preview_latency_cycles) {
+                if !previews_in_use.has_answer_to(requested) && !worker_unresponsive {
+                    let wait_start = clock::monotonic_ns();
+                    while !previews_in_use.has_answer_to(requested) {
+                        if clock::monotonic_ns() - wait_start > LOCKSTEP_PREVIEW_WAIT.as_nanos() as u64 || signals::termination_requested() {
+                            worker_unresponsive = true;
+                            stats.worker_timeouts += 1;
+                            break;
+                        }
+                        let _ = preview_listener.timed_wait(|_| {}, Duration::from_millis(5));
+                        previews_in_use.poll(&preview_subscriber, cycle);
+                    }
+                }
+                pending_request_cycle = None;
+            }
+        }
+        if worker_unresponsive && previews_in_use.has_answer_to(request.cycle) {
+            worker_unresponsive = false;
+        }
+        let reference = previews_in_use.reference(cycle);
+        let t_reference = clock::monotonic_ns();
+
+        // 4-7. Control (rejected frames: hold the last command).
+        if valid {
+            let input = CycleInput { frame: &frame, reference: reference.sample.as_ref() };
+            controller.process(&input, &mut command.q[..n]);
+        }
+        let t_control = clock::monotonic_ns();
+
+        // 8. Publish the command, echoing the frame it answers.
+        let last = frame.header.flags & SensorFrame::FLAG_LAST != 0;
+        command.header.seq = cycle + 1;
+        command.header.stamp_ns = frame.header.stamp_ns;
+        command.header.flags = if last { JointCommand::FLAG_LAST } else { 0 };
+        command.sensor_seq = frame.header.seq;
+        command.header.publish_mono_ns = clock::monotonic_ns();
+        if let Ok(sample) = command_publisher.loan_uninit() {
+            let _ = sample.write_payload(command).send();
+        }
+        let _ = command_notifier.notify();
+        let t_command = clock::monotonic_ns();
+
+        if cycle % u64::from(scenario.rt.replan_every_cycles) == 0 {
+            request.header.seq += 1;
+            request.header.stamp_ns = frame.header.stamp_ns;
+            request.header.publish_mono_ns = t_command;
+            request.cycle = cycle;
+            match reference.sample {
+                Some(s) => {
+                    request.com = s.com;
+                    request.com_velocity = s.com_velocity;
+                    request.com_acceleration = s.com_acceleration;
+                    request.zmp = s.zmp;
+                    request.phase = s.phase;
+                }
+                None => {
+                    request.com = estimate.com.into();
+                    request.zmp = [estimate.com.x, estimate.com.y, 0.0];
+                    request.phase = ContactPhase::DoubleSupport.raw();
+                }
+            }
+            if let Ok(sample) = plan_publisher.loan_uninit() {
+                let _ = sample.write_payload(request).send();
+            }
+            let _ = plan_notifier.notify();
+            if pending_request_cycle.is_none() {
+                pending_request_cycle = Some(cycle);
+            }
+        }
+
+        // Statistics and telemetry.
+        if cycle + 1 == WARMUP_CYCLES {
+            alloc_base = alloc_counter::allocations();
+        }
+        if cycle >= WARMUP_CYCLES {
+            stats.heap_allocations_in_loop = alloc_counter::allocations() - alloc_base;
+        }
+        let compute = t_command - t_wake;
+        if compute > period_ns {
+            stats.deadline_misses += 1;
+        }
+        stats.cycles += 1;
+        stats.compute.record(compute);
+        stats.wake_latency.record(wake_latency);
+        stats.hal_to_rt.record(hal_to_rt);
+        stats.sensor_to_command.record(t_command.saturating_sub(frame.header.publish_mono_ns));
+
+        let t = &mut telemetry_sample;
+        t.header.seq = cycle + 1;
+        t.header.stamp_ns = frame.header.stamp_ns;
+        t.cycle = cycle;
+        t.sensor_seq = frame.header.seq;
+        t.deadline_misses = stats.deadline_misses;
+        t.rejected_frames = stats.rejected_frames;
+        t.heap_allocations_in_loop = stats.heap_allocations_in_loop;
+        t.wake_latency_ns = wake_latency;
+        t.hal_to_rt_ns = hal_to_rt;
+        t.compute_ns = compute;
+        t.stages.read_ns = (t_read - t_wake) as u32;
+        t.stages.observer_ns = (t_observer - t_read) as u32;
+        t.stages.reference_ns = (t_reference - t_observer) as u32;
+        t.stages.control_ns = (t_control - t_reference) as u32;
+        t.stages.publish_ns = (t_command - t_control) as u32;
+        t.preview_age_cycles = reference.age_cycles;
+        t.reference_held = u32::from(reference.held);
+        t.com = estimate.com.into();
+        if let Some(s) = reference.sample {
+            t.com_ref = s.com;
+            t.dcm_ref = s.dcm;
+            t.zmp_ref = s.zmp;
+        }
+        t.foot_wrench = frame.foot_wrench;
+        t.header.publish_mono_ns = clock::monotonic_ns();
+        if let Ok(sample) = telemetry_publisher.loan_uninit() {
+            let _ = sample.write_payload(*t).send();
+        }
+
+        if last {
+            break StopReason::Completed;
+        }
+        cycle += 1;
+    };
+    if stats.worker_timeouts > 0 {
+        stats.faults.push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
+    }
+    if stop == StopReason::SensorTimeout {
+        stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
+    }
+    if stats.rejected_frames > 0 {
+        stats.faults.push(format!("rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held", stats.rejected_frames));
+    }
+    stats.previews_received = previews_in_use.received;
+    stats.preview_age_max_cycles = (previews_in_use.received > 0).then_some(previews_in_use.age_max_cycles);
+    finish(options, &scenario, &report, stats, stop)
+}
+
+fn finish(
+    options: &RtLoopOptions,
+    scenario: &Scenario,
+    report: &rt_setup::RtSetupReport,
+    stats: RunStats,
+    stop: StopReason,
+) -> Result<RunStats, RtLoopError> {
+    if let Some(path) = &options.summary_out {
+        let value = json!({
+            "stop": format!("{stop:?}"),
+            "mode": scenario.mode_name(),
+            "clock": if scenario.mode == Mode::Lockstep || scenario.rt.clock == Clock::Hal { "hal" } else { "own" },
+            "cycles": stats.cycles,
+            "deadline_misses": stats.deadline_misses,
+            "rejected_frames": stats.rejected_frames,
+            "out_of_order_frames": stats.out_of_order_frames,
+            "heap_allocations_in_loop": stats.heap_allocations_in_loop,
+            "warmup_cycles": WARMUP_CYCLES,
+            "cycle_compute_us": percentiles_us(&stats.compute),
+            "wake_latency_us": percentiles_us(&stats.wake_latency),
+            "hal_to_rt_us": percentiles_us(&stats.hal_to_rt),
+            "sensor_to_command_us": percentiles_us(&stats.sensor_to_command),
+            "baseline_wake_latency_us": percentiles_us(&stats.baseline_wake_latency),
+            "worker_timeouts": stats.worker_timeouts,
+            "previews_received": stats.previews_received,
+            "preview_age_max_cycles": stats.preview_age_max_cycles,
+            "rt_setup": {
+                "pinned_core": report.pinned_core,
+                "sched_fifo": report.fifo,
+                "memory_locked": report.memory_locked,
+            },
+            "faults": stats.faults,
+        });
+        let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
+        rt_support::fs::write_atomically(path, &bytes).map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;
+    }
+    Ok(stats)
+}

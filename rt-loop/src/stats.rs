@@ -1,0 +1,65 @@
+//! Run statistics of the rt-loop, collected every cycle without allocating, reported as JSON
+//! once the loop has stopped.
+
+use rt_support::LatencyHistogram;
+use serde_json::{json, Value};
+
+/// Counters and histograms of one run.
+#[derive(Debug, Clone, Default)]
+pub struct RunStats {
+    /// Cycles run (commands published).
+    pub cycles: u64,
+    /// Deadline misses: compute past the period, or (real time) no sensor frame within 1.5
+    /// periods.
+    pub deadline_misses: u64,
+    /// Sensor frames refused (non-finite, wrong ABI version).
+    pub rejected_frames: u64,
+    /// Sensor frames dropped as duplicates or out of order.
+    pub out_of_order_frames: u64,
+    /// Heap allocations after warm-up.
+    pub heap_allocations_in_loop: u64,
+    /// Whole-cycle compute time, wake-up to command published [ns].
+    pub compute: LatencyHistogram,
+    /// Wake-up latency [ns] (clock `own`: lateness against the deadline; clock `hal`: HAL publish
+    /// to wake-up).
+    pub wake_latency: LatencyHistogram,
+    /// HAL publish to receipt by the rt-loop [ns].
+    pub hal_to_rt: LatencyHistogram,
+    /// HAL publish of the sensor frame to publish of the command answering it [ns].
+    pub sensor_to_command: LatencyHistogram,
+    /// Bare `clock_nanosleep` loop on the same core, same run [ns].
+    pub baseline_wake_latency: LatencyHistogram,
+    /// Times the lockstep loop waited in vain for a preview (worker unresponsive).
+    pub worker_timeouts: u64,
+    /// Previews received.
+    pub previews_received: u64,
+    /// Largest age of the preview in use [cycles], `None` when no preview arrived.
+    pub preview_age_max_cycles: Option<u32>,
+    /// Faults observed, one line each (written outside the loop's hot path, once per fault).
+    pub faults: Vec<String>,
+}
+
+fn us(ns: u64) -> f64 {
+    (ns as f64 / 1000.0 * 1000.0).round() / 1000.0
+}
+
+/// `{p50, p99, p999, max, count}` of a histogram, in microseconds; null when empty.
+pub fn percentiles_us(h: &LatencyHistogram) -> Value {
+    if h.count() == 0 {
+        return Value::Null;
+    }
+    json!({
+        "p50": us(h.quantile(0.5)),
+        "p99": us(h.quantile(0.99)),
+        "p999": us(h.quantile(0.999)),
+        "max": us(h.max()),
+        "count": h.count(),
+    })
+}
+
+impl RunStats {
+    /// A fresh set of statistics (histograms preallocated).
+    pub fn new() -> Self {
+        Self::default()
+    }
+}

@@ -1,0 +1,30 @@
+//! Real-time platform layer of the stack (the "pal" of iceoryx2's layering): monotonic clock and
+//! absolute-deadline sleeps, real-time set-up (CPU pinning, SCHED_FIFO, `mlockall`, prefaulting),
+//! termination signals, an allocation-free latency histogram, and a counting global allocator.
+//!
+//! Nothing here allocates after construction, so every function may be called from the
+//! real-time loop.
+//!
+//! # Examples
+//!
+//! ```
+//! use rt_support::{clock, LatencyHistogram};
+//! let mut h = LatencyHistogram::new();
+//! let start = clock::monotonic_ns();
+//! clock::sleep_until_ns(start + 100_000);
+//! h.record(clock::monotonic_ns() - start);
+//! assert!(h.max() >= 100_000);
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod alloc_counter;
+pub mod clock;
+pub mod fs;
+pub mod histogram;
+pub mod rt_setup;
+pub mod signals;
+
+pub use alloc_counter::CountingAllocator;
+pub use histogram::LatencyHistogram;
+pub use rt_setup::{RtSettings, RtSetupReport};
