@@ -196,7 +196,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut last_seq = 0u64;
     let mut pending_request_cycle: Option<u64> = None;
     let mut worker_unresponsive = false;
-    let mut alloc_base = alloc_counter::allocations();
+    let mut heap_base = alloc_counter::heap_allocations();
+    let mut pool_base = alloc_counter::pool_allocations();
     let period_ns = CONTROL_PERIOD_NS;
     let mut next_deadline = clock::monotonic_ns() + period_ns;
     let mut have_frame = true; // the first frame is processed in the first cycle
@@ -358,10 +359,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
 
         // Statistics and telemetry.
         if cycle + 1 == WARMUP_CYCLES {
-            alloc_base = alloc_counter::allocations();
+            // Warm-up is over: from now on small allocations come from the preallocated pool
+            // and any call into the system heap is counted against the loop.
+            alloc_counter::activate_pool();
+            heap_base = alloc_counter::heap_allocations();
+            pool_base = alloc_counter::pool_allocations();
         }
         if cycle >= WARMUP_CYCLES {
-            stats.heap_allocations_in_loop = alloc_counter::allocations() - alloc_base;
+            stats.heap_allocations_in_loop = alloc_counter::heap_allocations() - heap_base;
+            stats.pool_allocations_in_loop = alloc_counter::pool_allocations() - pool_base;
         }
         let compute = t_command - t_wake;
         if compute > period_ns {
@@ -381,6 +387,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         t.deadline_misses = stats.deadline_misses;
         t.rejected_frames = stats.rejected_frames;
         t.heap_allocations_in_loop = stats.heap_allocations_in_loop;
+        t.pool_allocations_in_loop = stats.pool_allocations_in_loop;
         t.wake_latency_ns = wake_latency;
         t.hal_to_rt_ns = hal_to_rt;
         t.compute_ns = compute;
@@ -408,6 +415,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         cycle += 1;
     };
+    alloc_counter::deactivate_pool();
+    stats.pool_high_water = alloc_counter::pool_high_water();
     if stats.worker_timeouts > 0 {
         stats.faults.push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
     }
@@ -439,6 +448,8 @@ fn finish(
             "rejected_frames": stats.rejected_frames,
             "out_of_order_frames": stats.out_of_order_frames,
             "heap_allocations_in_loop": stats.heap_allocations_in_loop,
+            "pool_allocations_in_loop": stats.pool_allocations_in_loop,
+            "pool_high_water_blocks": stats.pool_high_water,
             "warmup_cycles": WARMUP_CYCLES,
             "cycle_compute_us": percentiles_us(&stats.compute),
             "wake_latency_us": percentiles_us(&stats.wake_latency),

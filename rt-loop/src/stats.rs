@@ -16,8 +16,12 @@ pub struct RunStats {
     pub rejected_frames: u64,
     /// Sensor frames dropped as duplicates or out of order.
     pub out_of_order_frames: u64,
-    /// Heap allocations after warm-up.
+    /// Calls into the system heap after warm-up.
     pub heap_allocations_in_loop: u64,
+    /// Allocations served by the block pool after warm-up.
+    pub pool_allocations_in_loop: u64,
+    /// Largest number of pool blocks in use at once.
+    pub pool_high_water: usize,
     /// Whole-cycle compute time, wake-up to command published [ns].
     pub compute: LatencyHistogram,
     /// Wake-up latency [ns] (clock `own`: lateness against the deadline; clock `hal`: HAL publish

@@ -1,6 +1,7 @@
 //! Real-time platform layer of the stack (the "pal" of iceoryx2's layering): monotonic clock and
 //! absolute-deadline sleeps, real-time set-up (CPU pinning, SCHED_FIFO, `mlockall`, prefaulting),
-//! termination signals, an allocation-free latency histogram, and a counting global allocator.
+//! termination signals, an allocation-free latency histogram, and the counting global allocator
+//! with its real-time block pool.
 //!
 //! Nothing here allocates after construction, so every function may be called from the
 //! real-time loop.

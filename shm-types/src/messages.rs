@@ -388,8 +388,11 @@ pub struct Telemetry {
     pub deadline_misses: u64,
     /// Rejected sensor frames since start (non-finite, out of order, wrong ABI).
     pub rejected_frames: u64,
-    /// Heap allocations in the rt-loop process since the end of warm-up.
+    /// Calls into the system heap by the rt-loop process since the end of warm-up.
     pub heap_allocations_in_loop: u64,
+    /// Allocations served by the rt-loop's preallocated block pool since the end of warm-up
+    /// (iceoryx2's per-sample bookkeeping; see `rt_support::alloc_counter`).
+    pub pool_allocations_in_loop: u64,
     /// Wake-up latency of this cycle [ns]: for clock `own` the lateness against the absolute
     /// deadline, for clock `hal` the time from the HAL's publish to the rt-loop's wake-up.
     pub wake_latency_ns: u64,
@@ -431,6 +434,7 @@ impl Telemetry {
             deadline_misses: 0,
             rejected_frames: 0,
             heap_allocations_in_loop: 0,
+            pool_allocations_in_loop: 0,
             wake_latency_ns: 0,
             hal_to_rt_ns: 0,
             compute_ns: 0,

@@ -100,7 +100,9 @@ impl Domain {
         if !valid {
             return Err(ServiceError::InvalidDomain(name.to_string()));
         }
-        let mut config = Config::global_config().clone();
+        // The defaults, not `Config::global_config()`: the stack needs no iceoryx2 config file, and
+        // the global one would warn on every start that there is none.
+        let mut config = Config::default();
         let prefix = format!("{name}_");
         config.global.prefix = FileName::new(prefix.as_bytes())
             .map_err(|_| ServiceError::InvalidDomain(name.to_string()))?;
@@ -150,6 +152,52 @@ impl Domain {
             CallbackProgression::Continue
         });
         (found, failed)
+    }
+
+    /// Number of nodes of the domain whose process is alive.
+    pub fn live_node_count(&self) -> usize {
+        let mut count = 0;
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if matches!(state, NodeState::Alive(_)) {
+                count += 1;
+            }
+            CallbackProgression::Continue
+        });
+        count
+    }
+
+    /// Removes the domain's global management segment (a node counter iceoryx2 keeps per domain
+    /// and never removes), once no node of the domain is left. Returns whether it was removed.
+    pub fn remove_global_segment_if_unused(&self) -> bool {
+        if self.node_count() != 0 {
+            return false;
+        }
+        // SAFETY: no node of the domain exists, so no process uses the segment. The function is
+        // in iceoryx2's `testing` module (documentation-hidden) because removing the segment
+        // under a live process would break it; the check above rules that out.
+        unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.config).unwrap_or(false) }
+    }
+
+    /// Files of the domain left in shared memory (`/dev/shm`) or in iceoryx2's directory, for
+    /// tests and diagnostics.
+    pub fn leftover_files(&self) -> Vec<std::path::PathBuf> {
+        fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
+            let Ok(entries) = std::fs::read_dir(dir) else { return };
+            for entry in entries.flatten() {
+                let path = entry.path();
+                if path.is_dir() {
+                    walk(&path, prefix, out);
+                } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+                    out.push(path);
+                }
+            }
+        }
+        let prefix = self.resource_prefix();
+        let mut out = Vec::new();
+        walk(std::path::Path::new("/dev/shm"), &prefix, &mut out);
+        let root = self.config.global.root_path().to_string();
+        walk(std::path::Path::new(&root), &prefix, &mut out);
+        out
     }
 
     /// Number of nodes (alive or dead) registered in the domain.

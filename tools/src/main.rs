@@ -1,1 +1,101 @@
-fn main() {}
+//! `stack`: run scenarios of the HRP-4 stack. See `stack --help`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use serde_json::Value;
+use tools::supervisor::{self, RunError, RunOptions};
+
+/// The HRP-4 humanoid control stack.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Start the HAL, the rt-loop and the pattern worker on a scenario, supervise them, and write
+    /// the summary.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Write the summary JSON here.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// Log every stream to this MCAP file (not built yet: refused).
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// iceoryx2 domain (resource prefix) of this stack; default "hrp4".
+        #[arg(long)]
+        domain: Option<String>,
+    },
+    /// Check a scenario and everything it refers to, without starting anything.
+    Validate {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+    },
+}
+
+fn show(v: &Value) -> String {
+    match v {
+        Value::Null => "n/a".into(),
+        Value::Number(n) => n.to_string(),
+        other => other.to_string(),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Cmd::Validate { scenario } => match supervisor::validate(&scenario) {
+            Ok(s) => {
+                println!("{}: valid ({} s, {}, {} cycles)", scenario.display(), s.duration, s.mode_name(), s.cycles());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+        Cmd::Run { scenario, summary, log, domain } => {
+            if let Some(log) = log {
+                eprintln!("error: --log {}: MCAP logging is not built yet; nothing was started", log.display());
+                return ExitCode::from(2);
+            }
+            let options = RunOptions { scenario, summary, domain, bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from) };
+            match supervisor::run(&options) {
+                Ok(outcome) => {
+                    let s = &outcome.summary;
+                    let faults = s["faults"].as_array().map(|f| f.len()).unwrap_or(0);
+                    println!(
+                        "{}: {} cycles, {} s simulated in {:.2} s wall, deadline misses {}, heap allocations in loop {}, compute p99 {} us, fell {}, faults {}",
+                        show(&s["scenario"]),
+                        show(&s["cycles"]),
+                        show(&s["sim_time_s"]),
+                        s["wall_time_s"].as_f64().unwrap_or(0.0),
+                        show(&s["deadline_misses"]),
+                        show(&s["heap_allocations_in_loop"]),
+                        show(&s["cycle_compute_us"]["p99"]),
+                        show(&s["fell"]),
+                        faults
+                    );
+                    for f in s["faults"].as_array().into_iter().flatten() {
+                        println!("  fault: {}", f.as_str().unwrap_or(""));
+                    }
+                    if outcome.clean { ExitCode::SUCCESS } else { ExitCode::from(1) }
+                }
+                Err(e @ (RunError::Invalid(_) | RunError::DomainInUse(..) | RunError::MissingBinary(_))) => {
+                    eprintln!("error: {e}; nothing was started");
+                    ExitCode::from(2)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+    }
+}

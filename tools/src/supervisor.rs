@@ -1,0 +1,379 @@
+//! `stack run`: validate the scenario, clean stale shared memory, start the HAL, the rt-loop and
+//! the pattern worker as child processes, supervise them, stop them, and write the summary.
+//!
+//! * Nothing starts unless the scenario and the robot configuration are valid.
+//! * Each child runs in its own process group, so a Ctrl-C at the terminal reaches the supervisor
+//!   only, which then stops every child through SIGTERM (each writes its summary and releases its
+//!   shared memory), and SIGKILL after a grace period.
+//! * A dead worker is restarted (the rt-loop keeps standing meanwhile) and named in `faults`; the
+//!   death of the HAL or the rt-loop stops the run and is named in `faults`.
+//! * Faults of the scenario's `[faults]` section that kill a process are injected here, on the
+//!   simulated time the HAL reports.
+
+use std::io::IsTerminal;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus};
+use std::time::{Duration, Instant};
+
+use robot_model::scenario::{Mode, Scenario};
+use robot_model::ConfigError;
+use rt_support::signals;
+use serde_json::Value;
+use shm_types::services::{self, Domain};
+
+use crate::summary::{self, SupervisorReport};
+
+/// Grace period between SIGTERM and SIGKILL when stopping a child.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+/// Most worker restarts in one run.
+const MAX_WORKER_RESTARTS: u32 = 5;
+/// Supervision period.
+const POLL: Duration = Duration::from_millis(5);
+
+/// Errors that stop `stack run` before or while starting the robot.
+#[derive(Debug)]
+pub enum RunError {
+    /// Invalid input: nothing was started.
+    Invalid(ConfigError),
+    /// Another stack is running in the domain.
+    DomainInUse(String, usize),
+    /// A child binary is missing.
+    MissingBinary(PathBuf),
+    /// Shared memory, spawning or the summary failed.
+    Io(String),
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::DomainInUse(d, n) => write!(f, "another stack is running in domain {d:?} ({n} live nodes); stop it or pass --domain"),
+            Self::MissingBinary(p) => write!(f, "{} not found: build the workspace first (cargo build --release)", p.display()),
+            Self::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<ConfigError> for RunError {
+    fn from(e: ConfigError) -> Self {
+        Self::Invalid(e)
+    }
+}
+
+/// Options of `stack run`.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Where to write the summary JSON.
+    pub summary: Option<PathBuf>,
+    /// iceoryx2 domain; `None`: [`services::DEFAULT_DOMAIN`].
+    pub domain: Option<String>,
+    /// Directory of the child binaries; `None`: beside the `stack` executable.
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// Outcome of a run.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// The summary (DESIGN §9).
+    pub summary: Value,
+    /// Whether every process ended as it should (no unexpected death, no timeout, no signal).
+    pub clean: bool,
+}
+
+/// Validates a scenario and everything it refers to, without starting anything.
+pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
+    let scenario = Scenario::from_file(path)?;
+    scenario.check_supported()?;
+    let robot = scenario.robot_config()?;
+    robot.load_model()?;
+    Ok(scenario)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Hal,
+    RtLoop,
+    Worker,
+}
+
+impl Role {
+    fn binary(self) -> &'static str {
+        match self {
+            Self::Hal => "hal-hrp4",
+            Self::RtLoop => "rt-loop",
+            Self::Worker => "pattern-worker",
+        }
+    }
+}
+
+struct Proc {
+    role: Role,
+    child: Option<Child>,
+    status: Option<ExitStatus>,
+    summary_path: PathBuf,
+}
+
+fn describe(status: &ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exit code {code}"),
+        (None, Some(sig)) => format!("signal {sig}{}", if sig == libc::SIGKILL { " (SIGKILL)" } else { "" }),
+        _ => "unknown status".into(),
+    }
+}
+
+fn send_signal(child: &Child, signal: i32) {
+    // SAFETY: plain kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+}
+
+struct Launcher {
+    bin_dir: PathBuf,
+    scenario: PathBuf,
+    domain: String,
+    run_dir: PathBuf,
+}
+
+impl Launcher {
+    fn spawn(&self, role: Role, generation: u32) -> Result<Proc, RunError> {
+        let binary = self.bin_dir.join(role.binary());
+        let summary_path = self.run_dir.join(format!("{}-{generation}.json", role.binary()));
+        let child = Command::new(&binary)
+            .arg("--scenario")
+            .arg(&self.scenario)
+            .arg("--domain")
+            .arg(&self.domain)
+            .arg("--summary-out")
+            .arg(&summary_path)
+            .process_group(0)
+            .spawn()
+            .map_err(|e| RunError::Io(format!("cannot start {}: {e}", binary.display())))?;
+        Ok(Proc { role, child: Some(child), status: None, summary_path })
+    }
+}
+
+fn read_json(path: &Path) -> Option<Value> {
+    std::fs::read(path).ok().and_then(|b| serde_json::from_slice(&b).ok())
+}
+
+/// Runs a scenario end to end.
+pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
+    let wall_start = Instant::now();
+    let scenario = validate(&options.scenario)?;
+    let scenario_path = std::fs::canonicalize(&options.scenario).map_err(|e| RunError::Io(format!("{}: {e}", options.scenario.display())))?;
+    let bin_dir = match &options.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe().map_err(|e| RunError::Io(e.to_string()))?.parent().unwrap_or(Path::new(".")).to_path_buf(),
+    };
+    for role in [Role::Hal, Role::RtLoop, Role::Worker] {
+        let path = bin_dir.join(role.binary());
+        if !path.exists() {
+            return Err(RunError::MissingBinary(path));
+        }
+    }
+    let domain_name = options.domain.clone().unwrap_or_else(|| services::DEFAULT_DOMAIN.to_string());
+    let domain = Domain::new(&domain_name).map_err(|e| RunError::Invalid(ConfigError::new("--domain", "domain", e.to_string())))?;
+    let (stale_nodes_removed, _) = domain.remove_stale_resources();
+    let live = domain.live_node_count();
+    if live > 0 {
+        return Err(RunError::DomainInUse(domain_name, live));
+    }
+    signals::install_termination_handler();
+
+    let run_dir = std::env::temp_dir().join(format!("hrp4-stack-{}-{domain_name}", std::process::id()));
+    std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
+    let launcher = Launcher { bin_dir, scenario: scenario_path, domain: domain_name.clone(), run_dir: run_dir.clone() };
+    let mut report = SupervisorReport { domain: domain_name.clone(), stale_nodes_removed, ..Default::default() };
+
+    // The supervisor's own ports exist before the children, so that the rt-loop connects to
+    // them during its warm-up.
+    let node = domain.node("stack").map_err(|e| RunError::Io(e.to_string()))?;
+    let telemetry = services::telemetry(&node).map_err(|e| RunError::Io(e.to_string()))?;
+    let telemetry_subscriber = telemetry.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
+    let status = services::hal_status(&node).map_err(|e| RunError::Io(e.to_string()))?;
+    let status_subscriber = status.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
+
+    let mut procs = Vec::new();
+    let mut worker_generation = 0;
+    for role in [Role::Worker, Role::RtLoop, Role::Hal] {
+        match launcher.spawn(role, 0) {
+            Ok(p) => procs.push(p),
+            Err(e) => {
+                stop_all(&mut procs);
+                return Err(e);
+            }
+        }
+    }
+    let mut worker_summaries: Vec<PathBuf> = vec![];
+
+    let wall_limit = Duration::from_secs_f64(match scenario.mode {
+        Mode::Lockstep => 120.0 + scenario.duration * 2.0,
+        Mode::Realtime => 30.0 + scenario.duration * 1.5,
+    });
+    let progress = std::io::stderr().is_terminal();
+    let mut last_progress = Instant::now();
+    let (mut sim_time, mut cycles, mut misses) = (0.0f64, 0u64, 0u64);
+    let mut pending_kills: Vec<(f64, Role)> = [
+        (scenario.faults.kill_worker_at, Role::Worker),
+        (scenario.faults.kill_hal_at, Role::Hal),
+        (scenario.faults.kill_rt_loop_at, Role::RtLoop),
+    ]
+    .into_iter()
+    .filter_map(|(t, r)| t.map(|t| (t, r)))
+    .collect();
+    let mut clean = true;
+
+    loop {
+        std::thread::sleep(POLL);
+        while let Ok(Some(s)) = status_subscriber.receive() {
+            sim_time = s.header.stamp_ns as f64 * 1e-9;
+        }
+        while let Ok(Some(t)) = telemetry_subscriber.receive() {
+            cycles = t.cycle + 1;
+            misses = t.deadline_misses;
+        }
+        if signals::termination_requested() {
+            let sig = signals::received_signal();
+            report.faults.push(format!("stack: interrupted by signal {sig} at t={sim_time:.3} s; every process stopped"));
+            clean = false;
+            break;
+        }
+        if wall_start.elapsed() > wall_limit {
+            report.faults.push(format!("stack: the run did not end within {:.0} s of wall time; stopped", wall_limit.as_secs_f64()));
+            clean = false;
+            break;
+        }
+        // Injected kills.
+        pending_kills.retain(|&(t, role)| {
+            if sim_time < t {
+                return true;
+            }
+            if let Some(p) = procs.iter().find(|p| p.role == role && p.status.is_none()) {
+                if let Some(child) = &p.child {
+                    send_signal(child, libc::SIGKILL);
+                    report.faults.push(format!("{} killed with SIGKILL at t={sim_time:.3} s (injected)", role.binary()));
+                }
+            }
+            false
+        });
+        // Child exits.
+        let mut stop_reason: Option<String> = None;
+        let mut restart_worker = false;
+        for p in procs.iter_mut().filter(|p| p.status.is_none()) {
+            let Some(child) = p.child.as_mut() else { continue };
+            if let Ok(Some(status)) = child.try_wait() {
+                p.status = Some(status);
+                let ok = status.success();
+                match p.role {
+                    Role::Worker => {
+                        report.faults.push(format!("pattern-worker died ({}) at t={sim_time:.3} s", describe(&status)));
+                        restart_worker = true;
+                    }
+                    Role::Hal | Role::RtLoop if !ok => {
+                        stop_reason = Some(format!("{} died ({}) at t={sim_time:.3} s; run stopped", p.role.binary(), describe(&status)));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if let Some(reason) = stop_reason {
+            report.faults.push(reason);
+            clean = false;
+            break;
+        }
+        let finished = |role: Role| procs.iter().any(|p| p.role == role && p.status.is_some_and(|s| s.success()));
+        if finished(Role::Hal) && finished(Role::RtLoop) {
+            break;
+        }
+        if restart_worker {
+            if report.worker_restarts >= MAX_WORKER_RESTARTS {
+                report.faults.push(format!("pattern-worker not restarted: {MAX_WORKER_RESTARTS} restarts already"));
+            } else {
+                let (removed, _) = domain.remove_stale_resources();
+                worker_generation += 1;
+                if let Some(old) = procs.iter().position(|p| p.role == Role::Worker) {
+                    worker_summaries.push(procs.remove(old).summary_path);
+                }
+                match launcher.spawn(Role::Worker, worker_generation) {
+                    Ok(p) => {
+                        procs.push(p);
+                        report.worker_restarts += 1;
+                        report.faults.push(format!(
+                            "pattern-worker restarted at t={sim_time:.3} s (stale resources of {removed} dead node(s) removed)"
+                        ));
+                    }
+                    Err(e) => report.faults.push(format!("pattern-worker could not be restarted: {e}")),
+                }
+            }
+        }
+        if progress && last_progress.elapsed() > Duration::from_millis(200) {
+            eprint!("\r[{}] t = {sim_time:7.2} / {:.2} s | cycles {cycles:7} | deadline misses {misses} | faults {}   ", scenario.name, scenario.duration, report.faults.len());
+            last_progress = Instant::now();
+        }
+    }
+    stop_all(&mut procs);
+    if progress {
+        eprintln!();
+    }
+    drop(telemetry_subscriber);
+    drop(status_subscriber);
+    drop(telemetry);
+    drop(status);
+    drop(node);
+    // Killed processes leave their nodes behind: remove them, then the domain's counter segment.
+    domain.remove_stale_resources();
+    domain.remove_global_segment_if_unused();
+
+    let summary_of = |role: Role| procs.iter().find(|p| p.role == role).and_then(|p| read_json(&p.summary_path));
+    let hal = summary_of(Role::Hal);
+    let rt = summary_of(Role::RtLoop);
+    let worker = summary_of(Role::Worker).or_else(|| worker_summaries.iter().rev().find_map(|p| read_json(p)));
+    for p in &procs {
+        if p.role != Role::Worker {
+            if let Some(status) = p.status {
+                if !status.success() && clean {
+                    clean = false;
+                }
+            }
+        }
+    }
+    report.wall_time_s = wall_start.elapsed().as_secs_f64();
+    let summary = summary::build(&scenario, &report, &hal, &rt, &worker);
+    let _ = std::fs::remove_dir_all(&run_dir);
+    if let Some(path) = &options.summary {
+        let bytes = serde_json::to_vec_pretty(&summary).expect("a JSON value serialises");
+        rt_support::fs::write_atomically(path, &bytes).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+    }
+    Ok(RunOutcome { summary, clean })
+}
+
+/// Stops every running child: SIGTERM, then SIGKILL after [`STOP_GRACE`].
+fn stop_all(procs: &mut [Proc]) {
+    for p in procs.iter().filter(|p| p.status.is_none()) {
+        if let Some(child) = &p.child {
+            send_signal(child, libc::SIGTERM);
+        }
+    }
+    let deadline = Instant::now() + STOP_GRACE;
+    for p in procs.iter_mut().filter(|p| p.status.is_none()) {
+        let Some(child) = p.child.as_mut() else { continue };
+        loop {
+            match child.try_wait() {
+                Ok(Some(status)) => {
+                    p.status = Some(status);
+                    break;
+                }
+                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+                _ => {
+                    send_signal(child, libc::SIGKILL);
+                    p.status = child.wait().ok();
+                    break;
+                }
+            }
+        }
+    }
+}
