@@ -430,7 +430,8 @@ impl Scenario {
     /// Loads the robot configuration this scenario uses.
     pub fn robot_config(&self) -> Result<crate::RobotConfig, ConfigError> {
         match self.robot_config_path() {
-            Some(path) => crate::RobotConfig::from_file(&path),
+            Some(path) => crate::RobotConfig::from_file(&path)
+                .map_err(|e| ConfigError::new(self.source.display().to_string(), "robot", e.to_string())),
             None => crate::RobotConfig::hrp4c_defaults(),
         }
     }

@@ -286,6 +286,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         // 3. Reference. In lockstep, the preview requested L cycles ago is due now: wait for it
         // (simulated time stands still) unless the worker is known to be unresponsive.
         previews_in_use.poll(&preview_subscriber, cycle);
+        let mut lockstep_wait_ns = 0;
         if let Some(requested) = pending_request_cycle {
             if lockstep && cycle >= requested + u64::from(scenario.rt.preview_latency_cycles) {
                 if !previews_in_use.has_answer_to(requested) && !worker_unresponsive {
@@ -299,6 +300,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                         let _ = preview_listener.timed_wait(|_| {}, Duration::from_millis(5));
                         previews_in_use.poll(&preview_subscriber, cycle);
                     }
+                    // Simulated time stood still while waiting: not compute time.
+                    lockstep_wait_ns = clock::monotonic_ns() - wait_start;
                 }
                 pending_request_cycle = None;
             }
@@ -369,7 +372,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             stats.heap_allocations_in_loop = alloc_counter::heap_allocations() - heap_base;
             stats.pool_allocations_in_loop = alloc_counter::pool_allocations() - pool_base;
         }
-        let compute = t_command - t_wake;
+        let compute = t_command - t_wake - lockstep_wait_ns;
         if compute > period_ns {
             stats.deadline_misses += 1;
         }
@@ -377,7 +380,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         stats.compute.record(compute);
         stats.wake_latency.record(wake_latency);
         stats.hal_to_rt.record(hal_to_rt);
-        stats.sensor_to_command.record(t_command.saturating_sub(frame.header.publish_mono_ns));
+        stats.sensor_to_command.record(t_command.saturating_sub(frame.header.publish_mono_ns).saturating_sub(lockstep_wait_ns));
 
         let t = &mut telemetry_sample;
         t.header.seq = cycle + 1;
@@ -393,7 +396,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         t.compute_ns = compute;
         t.stages.read_ns = (t_read - t_wake) as u32;
         t.stages.observer_ns = (t_observer - t_read) as u32;
-        t.stages.reference_ns = (t_reference - t_observer) as u32;
+        t.stages.reference_ns = (t_reference - t_observer - lockstep_wait_ns) as u32;
         t.stages.control_ns = (t_control - t_reference) as u32;
         t.stages.publish_ns = (t_command - t_control) as u32;
         t.preview_age_cycles = reference.age_cycles;

@@ -1,0 +1,89 @@
+//! Helpers of the end-to-end tests: locate the built binaries, write scenarios, run `stack`.
+//!
+//! The tests start the real `stack` binary, which starts the real processes; they need the
+//! workspace's binaries built in the same profile (`cargo build --release` before
+//! `cargo test --release`, as `cargo xtask test` and `.ci/run` do).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+
+use serde_json::Value;
+
+/// The directory holding the workspace's binaries of the profile the tests were built in.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> -> target/<profile>
+    let dir = exe.parent().and_then(Path::parent).expect("target directory").to_path_buf();
+    for bin in ["stack", "hal-hrp4", "rt-loop", "pattern-worker"] {
+        assert!(
+            dir.join(bin).exists(),
+            "{} is missing: build the binaries in this profile first (cargo build --release --workspace)",
+            dir.join(bin).display()
+        );
+    }
+    dir
+}
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+/// A fresh temporary directory for one test.
+pub fn temp_dir(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("hrp4-e2e-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create temp dir");
+    dir
+}
+
+/// A domain name unique to this test process and test.
+pub fn domain(test: &str) -> String {
+    format!("t{}_{test}", std::process::id())
+}
+
+/// Writes a scenario file and returns its path.
+pub fn write_scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).expect("write scenario");
+    path
+}
+
+/// `stack run SCENARIO --summary DIR/summary.json --domain DOMAIN` as a command.
+pub fn stack_command(scenario: &Path, summary: &Path, domain: &str) -> Command {
+    let mut cmd = Command::new(bin_dir().join("stack"));
+    cmd.arg("run").arg(scenario).arg("--summary").arg(summary).arg("--domain").arg(domain);
+    cmd.stdin(Stdio::null());
+    cmd
+}
+
+/// Runs the stack to the end; returns its output and the summary (if written).
+pub fn run_stack(scenario: &Path, dir: &Path, domain: &str) -> (Output, Option<Value>) {
+    let summary = dir.join("summary.json");
+    let output = stack_command(scenario, &summary, domain).output().expect("run stack");
+    (output, read_summary(&summary))
+}
+
+/// Starts the stack in the background.
+pub fn spawn_stack(scenario: &Path, dir: &Path, domain: &str) -> Child {
+    stack_command(scenario, &dir.join("summary.json"), domain).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn stack")
+}
+
+/// Reads a summary file, `None` if absent.
+pub fn read_summary(path: &Path) -> Option<Value> {
+    std::fs::read(path).ok().map(|b| serde_json::from_slice(&b).expect("summary is JSON"))
+}
+
+/// The faults of a summary, as strings.
+pub fn faults(summary: &Value) -> Vec<String> {
+    summary["faults"].as_array().map(|a| a.iter().filter_map(|f| f.as_str().map(str::to_string)).collect()).unwrap_or_default()
+}
+
+/// Asserts that no iceoryx2 resource of `domain` is left: no node, no service, no file.
+pub fn assert_no_resources_left(domain: &str) {
+    let d = shm_types::services::Domain::new(domain).expect("domain");
+    assert_eq!(d.node_count(), 0, "nodes left in domain {domain}");
+    assert_eq!(d.service_count(), 0, "services left in domain {domain}");
+    let files = d.leftover_files();
+    assert!(files.is_empty(), "files left in domain {domain}: {files:?}");
+}

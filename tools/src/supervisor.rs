@@ -90,7 +90,9 @@ pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     let scenario = Scenario::from_file(path)?;
     scenario.check_supported()?;
     let robot = scenario.robot_config()?;
-    robot.load_model()?;
+    robot
+        .load_model()
+        .map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
     Ok(scenario)
 }
 

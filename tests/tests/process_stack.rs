@@ -1,0 +1,146 @@
+//! End to end: the real `stack`, HAL, rt-loop and worker processes over real shared memory.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use serde_json::Value;
+use stack_tests::*;
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not an unsigned integer: {v}"))
+}
+
+#[test]
+fn a_lockstep_stand_answers_every_sensor_frame_with_exactly_one_command() {
+    let dir = temp_dir("stand");
+    let domain = domain("stand");
+    let scenario = repo_root().join("scenarios/stand.toml");
+    let (output, summary) = run_stack(&scenario, &dir, &domain);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "stack failed: {stderr}");
+    let s = summary.expect("summary written");
+    assert_eq!(s["scenario"], "stand");
+    assert_eq!(s["mode"], "lockstep");
+    assert_eq!(u(&s["cycles"]), 2000, "10 s at 5 ms");
+    assert_eq!(s["sim_time_s"].as_f64(), Some(10.0));
+    let hal = &s["processes"]["hal"];
+    assert_eq!(u(&hal["frames_sent"]), 2000);
+    assert_eq!(u(&hal["commands_received"]), 2000, "one command per frame, no more");
+    assert_eq!(u(&hal["commands_matched"]), 2000, "each command carries its frame's sequence number");
+    assert_eq!(u(&hal["commands_out_of_order"]), 0);
+    assert_eq!(u(&hal["commands_rejected"]), 0);
+    assert_eq!(u(&s["deadline_misses"]), 0);
+    assert_eq!(u(&s["heap_allocations_in_loop"]), 0, "no call into the system heap after warm-up");
+    let rt = &s["processes"]["rt_loop"];
+    assert!(u(&rt["pool_allocations_in_loop"]) > 0, "the publishes went through the pool");
+    assert!(u(&rt["pool_high_water_blocks"]) <= 4, "the pool does not grow: {}", rt["pool_high_water_blocks"]);
+    assert_eq!(rt["stop"], "Completed");
+    assert!(u(&rt["previews_received"]) >= 90, "a preview about every 20 cycles");
+    assert_eq!(s["fell"], false);
+    assert_eq!(s["goal_reached"], true);
+    assert!(faults(&s).is_empty(), "faults: {:?}", faults(&s));
+    for key in ["dcm_error_rms_m", "dcm_error_max_m", "zmp_saturation_ratio", "logger_dropped"] {
+        assert!(s[key].is_null(), "{key} does not apply yet and must be null");
+    }
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn killing_the_worker_mid_run_leaves_the_rt_loop_running_and_standing() {
+    let dir = temp_dir("kill_worker");
+    let domain = domain("kill_worker");
+    let scenario = write_scenario(
+        &dir,
+        "kill_worker",
+        "name = \"kill-worker\"\nduration = 5.0\nmode = \"lockstep\"\n[faults]\nkill_worker_at = 2.0\n",
+    );
+    let (output, summary) = run_stack(&scenario, &dir, &domain);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "a worker death is survivable: {stderr}");
+    let s = summary.expect("summary written");
+    assert_eq!(u(&s["cycles"]), 1000, "the rt-loop ran to the end");
+    assert_eq!(s["processes"]["rt_loop"]["stop"], "Completed");
+    assert_eq!(s["fell"], false);
+    let f = faults(&s);
+    assert!(f.iter().any(|l| l.starts_with("pattern-worker killed with SIGKILL")), "{f:?}");
+    assert!(f.iter().any(|l| l.starts_with("pattern-worker died (signal 9")), "{f:?}");
+    assert!(f.iter().any(|l| l.starts_with("pattern-worker restarted")), "{f:?}");
+    assert_eq!(u(&s["worker_restarts"]), 1);
+    // The restarted worker answered plan requests again.
+    assert!(u(&s["processes"]["pattern_worker"]["previews_published"]) > 0);
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn killing_the_rt_loop_stops_the_run_and_names_the_fault() {
+    let dir = temp_dir("kill_rt");
+    let domain = domain("kill_rt");
+    let scenario = write_scenario(
+        &dir,
+        "kill_rt",
+        "name = \"kill-rt\"\nduration = 5.0\nmode = \"realtime\"\n[faults]\nkill_rt_loop_at = 1.0\n",
+    );
+    let (output, summary) = run_stack(&scenario, &dir, &domain);
+    assert_eq!(output.status.code(), Some(1), "an rt-loop death is a failed run");
+    let s = summary.expect("summary written even when a process died");
+    let f = faults(&s);
+    assert!(f.iter().any(|l| l.starts_with("rt-loop killed with SIGKILL")), "{f:?}");
+    assert!(f.iter().any(|l| l.starts_with("rt-loop died (signal 9")), "{f:?}");
+    assert_eq!(s["processes"]["hal"]["interrupted"], true, "the HAL was stopped and wrote its summary");
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn a_second_command_publisher_is_refused_while_the_stack_runs() {
+    let dir = temp_dir("rogue");
+    let domain_name = domain("rogue");
+    let scenario = write_scenario(&dir, "rogue", "name = \"rogue\"\nduration = 3.0\nmode = \"realtime\"\n");
+    let mut stack = spawn_stack(&scenario, &dir, &domain_name);
+    {
+        let domain = shm_types::services::Domain::new(&domain_name).unwrap();
+        let start = Instant::now();
+        // Wait until the rt-loop's command publisher is attached.
+        let node = loop {
+            if domain.live_node_count() >= 3 {
+                let node = domain.node("rogue").unwrap();
+                let commands = shm_types::services::commands(&node).unwrap();
+                if commands.dynamic_config().number_of_publishers() == 1 {
+                    let rogue = commands.publisher_builder().create();
+                    assert!(rogue.is_err(), "a second command publisher must fail to attach");
+                    break node;
+                }
+            }
+            assert!(start.elapsed() < Duration::from_secs(10), "the stack did not come up");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        drop(node);
+    }
+    let output = stack.wait_with_output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let s = read_summary(&dir.join("summary.json")).unwrap();
+    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+    assert_no_resources_left(&domain_name);
+}
+
+#[test]
+fn sigint_stops_every_process_cleanly_and_the_summary_is_written() {
+    let dir = temp_dir("sigint");
+    let domain = domain("sigint");
+    let scenario = write_scenario(&dir, "sigint", "name = \"sigint\"\nduration = 30.0\nmode = \"realtime\"\n");
+    let stack = spawn_stack(&scenario, &dir, &domain);
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(stack.id() as libc::pid_t, libc::SIGINT) };
+    let started = Instant::now();
+    let output = stack.wait_with_output().unwrap();
+    assert!(started.elapsed() < Duration::from_secs(10), "the stack stops promptly");
+    assert_eq!(output.status.code(), Some(1), "an interrupted run is not a clean one");
+    let s = read_summary(&dir.join("summary.json")).expect("summary written on Ctrl-C");
+    assert!(faults(&s).iter().any(|f| f.starts_with("stack: interrupted by signal 2")), "{:?}", faults(&s));
+    for p in ["hal", "rt_loop", "pattern_worker"] {
+        assert!(!s["processes"][p].is_null(), "{p} wrote its summary on SIGTERM");
+    }
+    assert_eq!(s["processes"]["rt_loop"]["stop"], "Signal");
+    assert!(u(&s["cycles"]) > 100, "it ran in real time until interrupted");
+    assert_no_resources_left(&domain);
+}

@@ -1,0 +1,108 @@
+//! Malformed scenarios are refused with the file, the key and the allowed range, and nothing is
+//! started: `stack` is pointed at stand-in child binaries that would leave a mark if run.
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use stack_tests::*;
+
+/// Stand-in binaries that record being started.
+fn tripwire_bin_dir(dir: &Path) -> (PathBuf, PathBuf) {
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let marker = dir.join("started");
+    for name in ["hal-hrp4", "rt-loop", "pattern-worker"] {
+        let path = bin.join(name);
+        std::fs::write(&path, format!("#!/bin/sh\necho {name} >> {}\n", marker.display())).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    (bin, marker)
+}
+
+fn refused(test: &str, text: &str, expected: &[&str]) {
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let (bin, marker) = tripwire_bin_dir(&dir);
+    let scenario = write_scenario(&dir, test, text);
+    let summary = dir.join("summary.json");
+    let output = Command::new(bin_dir().join("stack"))
+        .arg("run")
+        .arg(&scenario)
+        .arg("--summary")
+        .arg(&summary)
+        .arg("--domain")
+        .arg(&domain)
+        .env("HRP4_STACK_BIN_DIR", &bin)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "refused with exit code 2: {stderr}");
+    assert!(stderr.contains(&scenario.display().to_string()), "the file is named: {stderr}");
+    for e in expected {
+        assert!(stderr.contains(e), "{e:?} missing from: {stderr}");
+    }
+    assert!(stderr.contains("nothing was started"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!marker.exists(), "a child process was started");
+    assert!(!summary.exists(), "no summary for a run that never started");
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn bad_toml_is_refused() {
+    refused("bad_toml", "name = \"x\nduration = 1.0\n", &["line"]);
+}
+
+#[test]
+fn an_unknown_key_is_refused() {
+    refused("unknown_key", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nspeed = 2\n", &["key `speed`", "unknown field"]);
+}
+
+#[test]
+fn an_unknown_key_in_a_section_is_refused() {
+    refused("unknown_section_key", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[faults]\nkill_everything_at = 1.0\n", &[
+        "key `faults.kill_everything_at`",
+    ]);
+}
+
+#[test]
+fn a_wrong_type_is_refused() {
+    refused("wrong_type", "name = \"x\"\nduration = \"ten\"\nmode = \"lockstep\"\n", &["key `duration`", "invalid type"]);
+}
+
+#[test]
+fn an_unknown_mode_is_refused_with_the_allowed_values() {
+    refused("bad_mode", "name = \"x\"\nduration = 1.0\nmode = \"turbo\"\n", &["key `mode`", "lockstep", "realtime"]);
+}
+
+#[test]
+fn an_out_of_range_value_is_refused_with_the_range() {
+    refused("out_of_range", "name = \"x\"\nduration = 7200.0\nmode = \"lockstep\"\n", &["key `duration`", "allowed [0.005, 3600] s"]);
+}
+
+#[test]
+fn a_fault_time_beyond_the_duration_is_refused() {
+    refused("fault_range", "name = \"x\"\nduration = 2.0\nmode = \"lockstep\"\n[faults]\nkill_worker_at = 3.0\n", &[
+        "key `faults.kill_worker_at`",
+        "within the duration",
+    ]);
+}
+
+#[test]
+fn a_nan_is_refused() {
+    refused("nan", "name = \"x\"\nduration = nan\nmode = \"lockstep\"\n", &["key `duration`"]);
+}
+
+#[test]
+fn a_feature_not_built_yet_is_refused_rather_than_ignored() {
+    refused("unsupported", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[[push]]\nt = 0.5\nforce = [0.0, 50.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n", &[
+        "key `push`",
+        "not supported",
+    ]);
+}
+
+#[test]
+fn a_missing_robot_configuration_is_refused() {
+    refused("no_robot", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nrobot = \"absent/robot.toml\"\n", &["cannot read"]);
+}
