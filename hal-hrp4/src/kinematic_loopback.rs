@@ -120,7 +120,8 @@ impl KinematicLoopback {
         };
         let (sl, sr) = (sole(LEFT), sole(RIGHT));
         let axis = sl - sr;
-        let t = if axis.norm_squared() > 1e-12 { ((c - sr).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0) } else { 0.5 };
+        let t =
+            if axis.norm_squared() > 1e-12 { ((c - sr).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0) } else { 0.5 };
         let offset = c - (sr + axis * t);
         let mut out = [(t * weight, Vector3::zeros()), ((1.0 - t) * weight, Vector3::zeros())];
         for (f, centre) in [(LEFT, sl), (RIGHT, sr)] {
@@ -215,7 +216,11 @@ mod tests {
         assert!((fz - weight).abs() < 1e-9 * weight);
         // ZMP on the ground: x = -My / Fz, y = Mx / Fz.
         let zmp = Vector3::new(-moment.y / fz, moment.x / fz, 0.0);
-        assert!((zmp.x - p.data.com.x).abs() < 1e-9 && (zmp.y - p.data.com.y).abs() < 1e-9, "zmp {zmp:?} com {:?}", p.data.com);
+        assert!(
+            (zmp.x - p.data.com.x).abs() < 1e-9 && (zmp.y - p.data.com.y).abs() < 1e-9,
+            "zmp {zmp:?} com {:?}",
+            p.data.com
+        );
     }
 
     #[test]

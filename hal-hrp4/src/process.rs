@@ -30,6 +30,8 @@ const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
 /// Wall time without a command after which the lockstep HAL reports that the rt-loop is not
 /// answering (it keeps holding the last safe posture and waiting).
 const LOCKSTEP_WATCHDOG: Duration = Duration::from_secs(2);
+/// How long the real-time HAL waits for the answer to its last frame before it exits.
+const LAST_COMMAND_WAIT: Duration = Duration::from_millis(200);
 /// Number of frames a `nan_sensors_at` fault corrupts (DESIGN §9).
 const NAN_FRAMES: u64 = 10;
 /// Duration of a `freeze_sensors_at` fault [s] (DESIGN §9).
@@ -165,7 +167,10 @@ impl FaultInjector {
                 match self.frozen {
                     None => {
                         self.frozen = Some(*frame);
-                        started = Some(format!("sensor stream frozen at t={:.3} s for {FREEZE_S} s (injected)", k as f64 * CONTROL_PERIOD_S));
+                        started = Some(format!(
+                            "sensor stream frozen at t={:.3} s for {FREEZE_S} s (injected)",
+                            k as f64 * CONTROL_PERIOD_S
+                        ));
                     }
                     Some(frozen) => *frame = frozen,
                 }
@@ -178,7 +183,10 @@ impl FaultInjector {
                 frame.q[..n].fill(f64::NAN);
                 frame.foot_wrench[0].force[2] = f64::NAN;
                 if k == from {
-                    started = Some(format!("NaN in {NAN_FRAMES} sensor frames from t={:.3} s (injected)", k as f64 * CONTROL_PERIOD_S));
+                    started = Some(format!(
+                        "NaN in {NAN_FRAMES} sensor frames from t={:.3} s (injected)",
+                        k as f64 * CONTROL_PERIOD_S
+                    ));
                 }
             }
         }
@@ -360,6 +368,20 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
         }
     }
 
+    if scenario.mode == Mode::Realtime && !summary.interrupted {
+        // Let the rt-loop answer the last frame before this process (and its ports) go away.
+        let deadline = Instant::now() + LAST_COMMAND_WAIT;
+        'last: while Instant::now() < deadline {
+            while let Ok(Some(sample)) = command_subscriber.receive() {
+                summary.commands_received += 1;
+                if sample.header.flags & JointCommand::FLAG_LAST != 0 {
+                    summary.commands_matched += 1;
+                    break 'last;
+                }
+            }
+            let _ = command_listener.timed_wait(|_| {}, Duration::from_millis(5));
+        }
+    }
     summary.wall_time_s = wall_start.elapsed().as_secs_f64();
     summary.sim_time_s = plant.time_ns() as f64 * 1e-9;
     if let Some(truth) = plant.ground_truth() {
@@ -372,7 +394,8 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
 fn finish(options: &HalOptions, summary: HalSummary) -> Result<HalSummary, HalError> {
     if let Some(path) = &options.summary_out {
         let bytes = serde_json::to_vec_pretty(&summary.to_json()).expect("a JSON value serialises");
-        rt_support::fs::write_atomically(path, &bytes).map_err(|e| HalError::Summary(format!("{}: {e}", path.display())))?;
+        rt_support::fs::write_atomically(path, &bytes)
+            .map_err(|e| HalError::Summary(format!("{}: {e}", path.display())))?;
     }
     Ok(summary)
 }

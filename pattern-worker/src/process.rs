@@ -126,7 +126,8 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
             "solve_us_max": solve.max() as f64 / 1000.0,
         });
         let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
-        rt_support::fs::write_atomically(path, &bytes).map_err(|e| WorkerError::Summary(format!("{}: {e}", path.display())))?;
+        rt_support::fs::write_atomically(path, &bytes)
+            .map_err(|e| WorkerError::Summary(format!("{}: {e}", path.display())))?;
     }
     Ok(answered)
 }

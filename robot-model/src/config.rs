@@ -54,7 +54,11 @@ impl ConfigError {
         let key = match line.split_once('=') {
             Some((k, _)) if !line.trim_start().starts_with('[') => {
                 let k = k.trim().trim_matches('"');
-                if table.is_empty() { k.to_string() } else { format!("{table}.{k}") }
+                if table.is_empty() {
+                    k.to_string()
+                } else {
+                    format!("{table}.{k}")
+                }
             }
             _ => table,
         };
@@ -79,7 +83,11 @@ pub fn check_range(file: &str, key: &str, value: f64, lo: f64, hi: f64, unit: &s
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {
-        Err(ConfigError::new(file, key, format!("{value} is out of range: allowed [{lo}, {hi}] {unit}").trim_end().to_string()))
+        Err(ConfigError::new(
+            file,
+            key,
+            format!("{value} is out of range: allowed [{lo}, {hi}] {unit}").trim_end().to_string(),
+        ))
     }
 }
 
@@ -161,7 +169,8 @@ impl RobotConfig {
     /// Reads and checks a robot configuration file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::new(&file, "", format!("cannot read: {e}")))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| ConfigError::new(&file, "", format!("cannot read: {e}")))?;
         let mut cfg = Self::from_str(&text, &file)?;
         cfg.source = path.to_path_buf();
         Ok(cfg)
@@ -185,11 +194,22 @@ impl RobotConfig {
             ("feet.right_sole_y", cfg.feet.right_sole_y),
         ] {
             if !(lo.is_finite() && hi.is_finite() && lo < hi && hi - lo <= 1.0) {
-                return Err(ConfigError::new(file, key, format!("[{lo}, {hi}] must be an interval [min, max] no longer than 1 m")));
+                return Err(ConfigError::new(
+                    file,
+                    key,
+                    format!("[{lo}, {hi}] must be an interval [min, max] no longer than 1 m"),
+                ));
             }
         }
         for (name, value) in &cfg.half_sitting {
-            check_range(file, &format!("half_sitting.{name}"), *value, -std::f64::consts::PI, std::f64::consts::PI, "rad")?;
+            check_range(
+                file,
+                &format!("half_sitting.{name}"),
+                *value,
+                -std::f64::consts::PI,
+                std::f64::consts::PI,
+                "rad",
+            )?;
         }
         Ok(cfg)
     }
@@ -218,7 +238,9 @@ impl RobotConfig {
         }
         for (name, value) in &self.half_sitting {
             let key = format!("half_sitting.{name}");
-            let j = model.joint(name).ok_or_else(|| ConfigError::new(&file, &key, "no actuated joint of that name in the model"))?;
+            let j = model
+                .joint(name)
+                .ok_or_else(|| ConfigError::new(&file, &key, "no actuated joint of that name in the model"))?;
             let joint = &model.joints[j];
             check_range(&file, &key, *value, joint.lower, joint.upper, "rad (the joint's limits)")?;
         }

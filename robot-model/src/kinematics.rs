@@ -66,12 +66,14 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, base: &Isometry3<f64>,
             Some(p) => {
                 let motion = match link.joint {
                     JointKind::Fixed => Isometry3::identity(),
-                    JointKind::Revolute { index, axis } => {
-                        Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, q[index]))
-                    }
-                    JointKind::Prismatic { index, axis } => {
-                        Isometry3::from_parts(Translation3::from(axis.into_inner() * q[index]), UnitQuaternion::identity())
-                    }
+                    JointKind::Revolute { index, axis } => Isometry3::from_parts(
+                        Translation3::identity(),
+                        UnitQuaternion::from_axis_angle(&axis, q[index]),
+                    ),
+                    JointKind::Prismatic { index, axis } => Isometry3::from_parts(
+                        Translation3::from(axis.into_inner() * q[index]),
+                        UnitQuaternion::identity(),
+                    ),
                 };
                 data.link_poses[p] * link.joint_origin * motion
             }
@@ -89,7 +91,11 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, base: &Isometry3<f64>,
         let m = data.subtree_moment[i];
         data.subtree_moment[p] += m;
     }
-    data.com = if data.subtree_mass[0] > 0.0 { data.subtree_moment[0] / data.subtree_mass[0] } else { base.translation.vector };
+    data.com = if data.subtree_mass[0] > 0.0 {
+        data.subtree_moment[0] / data.subtree_mass[0]
+    } else {
+        base.translation.vector
+    };
 }
 
 /// World position of a point given in a link's frame [m], after [`forward_kinematics`].
@@ -223,7 +229,12 @@ mod tests {
                     let dp = (point_position(&d2, link, &local) - p0) / eps;
                     let dw = rotation_delta(&pose0, &d2.link_poses[link]) / eps;
                     for k in 0..3 {
-                        assert!((jac[(k, col)] - dp[k]).abs() < 1e-5, "{name} col {col} lin {k}: {} vs {}", jac[(k, col)], dp[k]);
+                        assert!(
+                            (jac[(k, col)] - dp[k]).abs() < 1e-5,
+                            "{name} col {col} lin {k}: {} vs {}",
+                            jac[(k, col)],
+                            dp[k]
+                        );
                         assert!((jac[(3 + k, col)] - dw[k]).abs() < 1e-5, "{name} col {col} ang {k}");
                     }
                 }

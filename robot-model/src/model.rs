@@ -200,7 +200,8 @@ impl Model {
                 return Err(ModelError::NotATree(file(), format!("link {} has two parents", j.child.link)));
             }
         }
-        let roots: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).filter(|n| !parent_joint.contains_key(n)).collect();
+        let roots: Vec<&str> =
+            robot.links.iter().map(|l| l.name.as_str()).filter(|n| !parent_joint.contains_key(n)).collect();
         if roots.len() != 1 {
             return Err(ModelError::NotATree(file(), format!("expected one root link, found {roots:?}")));
         }
@@ -257,7 +258,8 @@ impl Model {
                             }
                             let velocity = if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY };
                             let effort = if j.limit.effort > 0.0 { j.limit.effort } else { f64::INFINITY };
-                            joints[qi] = Some(Joint { name: j.name.clone(), link: index, lower, upper, velocity, effort });
+                            joints[qi] =
+                                Some(Joint { name: j.name.clone(), link: index, lower, upper, velocity, effort });
                             if j.joint_type == urdf_rs::JointType::Prismatic {
                                 JointKind::Prismatic { index: qi, axis }
                             } else {
@@ -271,7 +273,10 @@ impl Model {
             let inertial = &ul.inertial;
             let mass = inertial.mass.value;
             if !(mass.is_finite() && mass >= 0.0) {
-                return Err(ModelError::InvalidValue(file(), format!("link {name}: mass {mass} must be finite and >= 0")));
+                return Err(ModelError::InvalidValue(
+                    file(),
+                    format!("link {name}: mass {mass} must be finite and >= 0"),
+                ));
             }
             let i = &inertial.inertia;
             let rot = pose_to_isometry(&inertial.origin).rotation.to_rotation_matrix();
@@ -390,7 +395,8 @@ mod tests {
 
     #[test]
     fn the_published_hrp4c_description_loads_without_its_meshes_when_present() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/hrp4c_description/urdf/HRP4Cmain.urdf");
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/hrp4c_description/urdf/HRP4Cmain.urdf");
         if !path.exists() {
             eprintln!("skipped: {} is absent (fresh clone)", path.display());
             return;

@@ -316,7 +316,8 @@ impl Scenario {
     /// Reads and validates a scenario file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::new(&file, "", format!("cannot read: {e}")))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| ConfigError::new(&file, "", format!("cannot read: {e}")))?;
         let mut s = Self::from_str(&text, &file)?;
         s.source = path.to_path_buf();
         Ok(s)
@@ -378,11 +379,22 @@ impl Scenario {
             }
         }
         check_range(file, "rt.baseline_cycles", f64::from(self.rt.baseline_cycles), 0.0, 1_000_000.0, "cycles")?;
-        check_range(file, "rt.preview_latency_cycles", f64::from(self.rt.preview_latency_cycles), 0.0, 100.0, "cycles")?;
+        check_range(
+            file,
+            "rt.preview_latency_cycles",
+            f64::from(self.rt.preview_latency_cycles),
+            0.0,
+            100.0,
+            "cycles",
+        )?;
         check_range(file, "rt.replan_every_cycles", f64::from(self.rt.replan_every_cycles), 1.0, 200.0, "cycles")?;
         match (self.hal, &self.iob) {
-            (HalBackend::Iob, None) => return Err(ConfigError::new(file, "iob", "hal = \"iob\" needs an [iob] section (library, joint_map)")),
-            (HalBackend::Loopback, Some(_)) => return Err(ConfigError::new(file, "iob", "an [iob] section needs hal = \"iob\"")),
+            (HalBackend::Iob, None) => {
+                return Err(ConfigError::new(file, "iob", "hal = \"iob\" needs an [iob] section (library, joint_map)"))
+            }
+            (HalBackend::Loopback, Some(_)) => {
+                return Err(ConfigError::new(file, "iob", "an [iob] section needs hal = \"iob\""))
+            }
             _ => {}
         }
         Ok(())
@@ -392,7 +404,9 @@ impl Scenario {
     /// scenario never runs with part of it silently ignored.
     pub fn check_supported(&self) -> Result<(), ConfigError> {
         let file = self.source.display().to_string();
-        let missing = |key: &str, what: &str| Err(ConfigError::new(&file, key, format!("{what} is not supported by this build of the stack yet")));
+        let missing = |key: &str, what: &str| {
+            Err(ConfigError::new(&file, key, format!("{what} is not supported by this build of the stack yet")))
+        };
         if self.plan.is_some() {
             return missing("plan", "walking from a footstep plan");
         }

@@ -6,6 +6,7 @@
 //! [`process`] wires them into the cycle.
 
 #![warn(missing_docs)]
+#![deny(clippy::disallowed_types)]
 
 pub mod anchor_estimate;
 pub mod controller;

@@ -149,8 +149,6 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let telemetry_publisher = telemetry.publisher_builder().create().map_err(port_err)?;
     let command_event = services::commands_event(&node)?;
     let command_notifier = command_event.notifier_builder().create().map_err(port_err)?;
-    let commands = services::commands(&node)?;
-    let command_publisher = commands.publisher_builder().create().map_err(port_err)?;
 
     let mut stats = RunStats::new();
     let report = rt_setup::apply(&rt_setup::RtSettings {
@@ -162,9 +160,13 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         ..Default::default()
     });
     report.warn("rt-loop");
+    // The baseline runs before the command publisher exists: the HAL waits for it, so the
+    // baseline sees the same machine as the loop will, minus the stack's own traffic.
     if !lockstep && scenario.rt.baseline_cycles > 0 {
         baseline_loop(scenario.rt.baseline_cycles, &mut stats.baseline_wake_latency);
     }
+    let commands = services::commands(&node)?;
+    let command_publisher = commands.publisher_builder().create().map_err(port_err)?;
 
     // First valid frame: the controller starts from it.
     let mut frame;
@@ -188,7 +190,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     controller.start(&frame);
     let mut estimate = AnchorEstimate::new(&model, &robot);
     estimate.update(&model, &frame);
-    let mut previews_in_use = PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
+    let mut previews_in_use =
+        PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
     command.joint_count = n as u32;
     let mut telemetry_sample = Telemetry::zeroed();
@@ -241,6 +244,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 clock::sleep_until_ns(next_deadline);
                 wake_latency = clock::monotonic_ns().saturating_sub(next_deadline);
                 next_deadline += period_ns;
+                // The HAL notifies every frame; this clock does not wait for it, so drain it.
+                let _ = sensor_listener.try_wait(|_| {});
                 while let Ok(Some(sample)) = sensor_subscriber.receive() {
                     if sample.header.seq <= last_seq {
                         stats.out_of_order_frames += 1;
@@ -292,7 +297,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 if !previews_in_use.has_answer_to(requested) && !worker_unresponsive {
                     let wait_start = clock::monotonic_ns();
                     while !previews_in_use.has_answer_to(requested) {
-                        if clock::monotonic_ns() - wait_start > LOCKSTEP_PREVIEW_WAIT.as_nanos() as u64 || signals::termination_requested() {
+                        if clock::monotonic_ns() - wait_start > LOCKSTEP_PREVIEW_WAIT.as_nanos() as u64
+                            || signals::termination_requested()
+                        {
                             worker_unresponsive = true;
                             stats.worker_timeouts += 1;
                             break;
@@ -332,7 +339,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         let _ = command_notifier.notify();
         let t_command = clock::monotonic_ns();
 
-        if cycle % u64::from(scenario.rt.replan_every_cycles) == 0 {
+        if cycle.is_multiple_of(u64::from(scenario.rt.replan_every_cycles)) {
             request.header.seq += 1;
             request.header.stamp_ns = frame.header.stamp_ns;
             request.header.publish_mono_ns = t_command;
@@ -370,6 +377,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         if cycle >= WARMUP_CYCLES {
             stats.heap_allocations_in_loop = alloc_counter::heap_allocations() - heap_base;
+            if stats.heap_allocations_in_loop > 0 && stats.first_heap_allocation_cycle.is_none() {
+                stats.first_heap_allocation_cycle = Some(cycle);
+            }
             stats.pool_allocations_in_loop = alloc_counter::pool_allocations() - pool_base;
         }
         let compute = t_command - t_wake - lockstep_wait_ns;
@@ -380,7 +390,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         stats.compute.record(compute);
         stats.wake_latency.record(wake_latency);
         stats.hal_to_rt.record(hal_to_rt);
-        stats.sensor_to_command.record(t_command.saturating_sub(frame.header.publish_mono_ns).saturating_sub(lockstep_wait_ns));
+        stats
+            .sensor_to_command
+            .record(t_command.saturating_sub(frame.header.publish_mono_ns).saturating_sub(lockstep_wait_ns));
 
         let t = &mut telemetry_sample;
         t.header.seq = cycle + 1;
@@ -421,13 +433,18 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     alloc_counter::deactivate_pool();
     stats.pool_high_water = alloc_counter::pool_high_water();
     if stats.worker_timeouts > 0 {
-        stats.faults.push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
+        stats
+            .faults
+            .push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
     }
     if stop == StopReason::SensorTimeout {
         stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
     }
     if stats.rejected_frames > 0 {
-        stats.faults.push(format!("rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held", stats.rejected_frames));
+        stats.faults.push(format!(
+            "rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held",
+            stats.rejected_frames
+        ));
     }
     stats.previews_received = previews_in_use.received;
     stats.preview_age_max_cycles = (previews_in_use.received > 0).then_some(previews_in_use.age_max_cycles);
@@ -451,6 +468,7 @@ fn finish(
             "rejected_frames": stats.rejected_frames,
             "out_of_order_frames": stats.out_of_order_frames,
             "heap_allocations_in_loop": stats.heap_allocations_in_loop,
+            "first_heap_allocation_cycle": stats.first_heap_allocation_cycle,
             "pool_allocations_in_loop": stats.pool_allocations_in_loop,
             "pool_high_water_blocks": stats.pool_high_water,
             "warmup_cycles": WARMUP_CYCLES,
@@ -470,7 +488,8 @@ fn finish(
             "faults": stats.faults,
         });
         let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
-        rt_support::fs::write_atomically(path, &bytes).map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;
+        rt_support::fs::write_atomically(path, &bytes)
+            .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;
     }
     Ok(stats)
 }

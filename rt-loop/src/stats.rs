@@ -18,6 +18,8 @@ pub struct RunStats {
     pub out_of_order_frames: u64,
     /// Calls into the system heap after warm-up.
     pub heap_allocations_in_loop: u64,
+    /// First cycle after warm-up at which the system heap was called, for diagnosis.
+    pub first_heap_allocation_cycle: Option<u64>,
     /// Allocations served by the block pool after warm-up.
     pub pool_allocations_in_loop: u64,
     /// Largest number of pool blocks in use at once.

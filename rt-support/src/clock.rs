@@ -18,7 +18,8 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     loop {
         // SAFETY: plain syscall with a valid timespec; the remainder pointer may be null for
         // TIMER_ABSTIME.
-        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let rc =
+            unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
         if rc != libc::EINTR || crate::signals::termination_requested() {
             return;
         }

@@ -60,7 +60,11 @@ impl LatencyHistogram {
 
     /// Mean [ns], 0 when empty.
     pub fn mean(&self) -> f64 {
-        if self.count == 0 { 0.0 } else { self.sum as f64 / self.count as f64 }
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum as f64 / self.count as f64
+        }
     }
 
     /// The `p`-quantile (`p` in [0, 1]) [ns]: the middle of the bin holding it, the exact maximum

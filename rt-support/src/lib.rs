@@ -18,6 +18,7 @@
 //! ```
 
 #![warn(missing_docs)]
+#![deny(clippy::disallowed_types)]
 
 pub mod alloc_counter;
 pub mod clock;

@@ -77,11 +77,7 @@ pub struct Imu {
 
 impl Default for Imu {
     fn default() -> Self {
-        Self {
-            orientation: [1.0, 0.0, 0.0, 0.0],
-            angular_velocity: [0.0; 3],
-            linear_acceleration: [0.0; 3],
-        }
+        Self { orientation: [1.0, 0.0, 0.0, 0.0], angular_velocity: [0.0; 3], linear_acceleration: [0.0; 3] }
     }
 }
 
@@ -124,11 +120,7 @@ impl SensorFrame {
             q: [0.0; MAX_JOINTS],
             dq: [0.0; MAX_JOINTS],
             foot_wrench: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
-            imu: Imu {
-                orientation: [1.0, 0.0, 0.0, 0.0],
-                angular_velocity: [0.0; 3],
-                linear_acceleration: [0.0; 3],
-            },
+            imu: Imu { orientation: [1.0, 0.0, 0.0, 0.0], angular_velocity: [0.0; 3], linear_acceleration: [0.0; 3] },
         }
     }
 
@@ -141,10 +133,7 @@ impl SensorFrame {
     pub fn is_finite(&self) -> bool {
         let n = (self.joint_count as usize).min(MAX_JOINTS);
         self.q[..n].iter().chain(&self.dq[..n]).all(|v| v.is_finite())
-            && self
-                .foot_wrench
-                .iter()
-                .all(|w| w.force.iter().chain(&w.torque).all(|v| v.is_finite()))
+            && self.foot_wrench.iter().all(|w| w.force.iter().chain(&w.torque).all(|v| v.is_finite()))
             && self
                 .imu
                 .orientation

@@ -104,8 +104,8 @@ impl Domain {
         // the global one would warn on every start that there is none.
         let mut config = Config::default();
         let prefix = format!("{name}_");
-        config.global.prefix = FileName::new(prefix.as_bytes())
-            .map_err(|_| ServiceError::InvalidDomain(name.to_string()))?;
+        config.global.prefix =
+            FileName::new(prefix.as_bytes()).map_err(|_| ServiceError::InvalidDomain(name.to_string()))?;
         Ok(Self { name: name.to_string(), config })
     }
 

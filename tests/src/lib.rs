@@ -66,7 +66,11 @@ pub fn run_stack(scenario: &Path, dir: &Path, domain: &str) -> (Output, Option<V
 
 /// Starts the stack in the background.
 pub fn spawn_stack(scenario: &Path, dir: &Path, domain: &str) -> Child {
-    stack_command(scenario, &dir.join("summary.json"), domain).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn stack")
+    stack_command(scenario, &dir.join("summary.json"), domain)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn stack")
 }
 
 /// Reads a summary file, `None` if absent.
@@ -76,7 +80,10 @@ pub fn read_summary(path: &Path) -> Option<Value> {
 
 /// The faults of a summary, as strings.
 pub fn faults(summary: &Value) -> Vec<String> {
-    summary["faults"].as_array().map(|a| a.iter().filter_map(|f| f.as_str().map(str::to_string)).collect()).unwrap_or_default()
+    summary["faults"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|f| f.as_str().map(str::to_string)).collect())
+        .unwrap_or_default()
 }
 
 /// Asserts that no iceoryx2 resource of `domain` is left: no node, no service, no file.

@@ -95,7 +95,7 @@ fn a_second_command_publisher_is_refused_while_the_stack_runs() {
     let dir = temp_dir("rogue");
     let domain_name = domain("rogue");
     let scenario = write_scenario(&dir, "rogue", "name = \"rogue\"\nduration = 3.0\nmode = \"realtime\"\n");
-    let mut stack = spawn_stack(&scenario, &dir, &domain_name);
+    let stack = spawn_stack(&scenario, &dir, &domain_name);
     {
         let domain = shm_types::services::Domain::new(&domain_name).unwrap();
         let start = Instant::now();
@@ -142,5 +142,26 @@ fn sigint_stops_every_process_cleanly_and_the_summary_is_written() {
     }
     assert_eq!(s["processes"]["rt_loop"]["stop"], "Signal");
     assert!(u(&s["cycles"]) > 100, "it ran in real time until interrupted");
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn nan_sensor_frames_are_rejected_answered_and_named() {
+    let dir = temp_dir("nan");
+    let domain = domain("nan");
+    let scenario = write_scenario(
+        &dir,
+        "nan",
+        "name = \"nan\"\nduration = 2.0\nmode = \"lockstep\"\n[faults]\nnan_sensors_at = 1.0\n",
+    );
+    let (output, summary) = run_stack(&scenario, &dir, &domain);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let s = summary.expect("summary written");
+    assert_eq!(u(&s["processes"]["rt_loop"]["rejected_frames"]), 10, "the 10 corrupted frames, no more");
+    assert_eq!(u(&s["processes"]["hal"]["commands_matched"]), 400, "rejected frames are still answered");
+    assert_eq!(u(&s["processes"]["hal"]["commands_rejected"]), 0, "no NaN reached the joints");
+    let f = faults(&s);
+    assert!(f.iter().any(|l| l.starts_with("NaN in 10 sensor frames from t=1.000 s")), "{f:?}");
+    assert!(f.iter().any(|l| l.starts_with("rt-loop: 10 sensor frames rejected")), "{f:?}");
     assert_no_resources_left(&domain);
 }

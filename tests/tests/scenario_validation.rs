@@ -56,19 +56,29 @@ fn bad_toml_is_refused() {
 
 #[test]
 fn an_unknown_key_is_refused() {
-    refused("unknown_key", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nspeed = 2\n", &["key `speed`", "unknown field"]);
+    refused(
+        "unknown_key",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nspeed = 2\n",
+        &["key `speed`", "unknown field"],
+    );
 }
 
 #[test]
 fn an_unknown_key_in_a_section_is_refused() {
-    refused("unknown_section_key", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[faults]\nkill_everything_at = 1.0\n", &[
-        "key `faults.kill_everything_at`",
-    ]);
+    refused(
+        "unknown_section_key",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[faults]\nkill_everything_at = 1.0\n",
+        &["key `faults.kill_everything_at`"],
+    );
 }
 
 #[test]
 fn a_wrong_type_is_refused() {
-    refused("wrong_type", "name = \"x\"\nduration = \"ten\"\nmode = \"lockstep\"\n", &["key `duration`", "invalid type"]);
+    refused(
+        "wrong_type",
+        "name = \"x\"\nduration = \"ten\"\nmode = \"lockstep\"\n",
+        &["key `duration`", "invalid type"],
+    );
 }
 
 #[test]
@@ -78,15 +88,20 @@ fn an_unknown_mode_is_refused_with_the_allowed_values() {
 
 #[test]
 fn an_out_of_range_value_is_refused_with_the_range() {
-    refused("out_of_range", "name = \"x\"\nduration = 7200.0\nmode = \"lockstep\"\n", &["key `duration`", "allowed [0.005, 3600] s"]);
+    refused(
+        "out_of_range",
+        "name = \"x\"\nduration = 7200.0\nmode = \"lockstep\"\n",
+        &["key `duration`", "allowed [0.005, 3600] s"],
+    );
 }
 
 #[test]
 fn a_fault_time_beyond_the_duration_is_refused() {
-    refused("fault_range", "name = \"x\"\nduration = 2.0\nmode = \"lockstep\"\n[faults]\nkill_worker_at = 3.0\n", &[
-        "key `faults.kill_worker_at`",
-        "within the duration",
-    ]);
+    refused(
+        "fault_range",
+        "name = \"x\"\nduration = 2.0\nmode = \"lockstep\"\n[faults]\nkill_worker_at = 3.0\n",
+        &["key `faults.kill_worker_at`", "within the duration"],
+    );
 }
 
 #[test]
@@ -104,5 +119,9 @@ fn a_feature_not_built_yet_is_refused_rather_than_ignored() {
 
 #[test]
 fn a_missing_robot_configuration_is_refused() {
-    refused("no_robot", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nrobot = \"absent/robot.toml\"\n", &["cannot read"]);
+    refused(
+        "no_robot",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nrobot = \"absent/robot.toml\"\n",
+        &["cannot read"],
+    );
 }

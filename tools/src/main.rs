@@ -43,6 +43,7 @@ fn show(v: &Value) -> String {
     match v {
         Value::Null => "n/a".into(),
         Value::Number(n) => n.to_string(),
+        Value::String(s) => s.clone(),
         other => other.to_string(),
     }
 }
@@ -65,7 +66,12 @@ fn main() -> ExitCode {
                 eprintln!("error: --log {}: MCAP logging is not built yet; nothing was started", log.display());
                 return ExitCode::from(2);
             }
-            let options = RunOptions { scenario, summary, domain, bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from) };
+            let options = RunOptions {
+                scenario,
+                summary,
+                domain,
+                bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from),
+            };
             match supervisor::run(&options) {
                 Ok(outcome) => {
                     let s = &outcome.summary;
@@ -85,7 +91,11 @@ fn main() -> ExitCode {
                     for f in s["faults"].as_array().into_iter().flatten() {
                         println!("  fault: {}", f.as_str().unwrap_or(""));
                     }
-                    if outcome.clean { ExitCode::SUCCESS } else { ExitCode::from(1) }
+                    if outcome.clean {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
                 }
                 Err(e @ (RunError::Invalid(_) | RunError::DomainInUse(..) | RunError::MissingBinary(_))) => {
                     eprintln!("error: {e}; nothing was started");

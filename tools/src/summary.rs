@@ -28,7 +28,13 @@ fn get<'a>(v: &'a Option<Value>, key: &str) -> Option<&'a Value> {
 }
 
 /// Builds the summary object.
-pub fn build(scenario: &Scenario, report: &SupervisorReport, hal: &Option<Value>, rt: &Option<Value>, worker: &Option<Value>) -> Value {
+pub fn build(
+    scenario: &Scenario,
+    report: &SupervisorReport,
+    hal: &Option<Value>,
+    rt: &Option<Value>,
+    worker: &Option<Value>,
+) -> Value {
     let mut faults = report.faults.clone();
     for child in [hal, rt] {
         if let Some(list) = get(child, "faults").and_then(Value::as_array) {

@@ -48,8 +48,12 @@ impl std::fmt::Display for RunError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Invalid(e) => write!(f, "{e}"),
-            Self::DomainInUse(d, n) => write!(f, "another stack is running in domain {d:?} ({n} live nodes); stop it or pass --domain"),
-            Self::MissingBinary(p) => write!(f, "{} not found: build the workspace first (cargo build --release)", p.display()),
+            Self::DomainInUse(d, n) => {
+                write!(f, "another stack is running in domain {d:?} ({n} live nodes); stop it or pass --domain")
+            }
+            Self::MissingBinary(p) => {
+                write!(f, "{} not found: build the workspace first (cargo build --release)", p.display())
+            }
             Self::Io(e) => write!(f, "{e}"),
         }
     }
@@ -90,9 +94,7 @@ pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     let scenario = Scenario::from_file(path)?;
     scenario.check_supported()?;
     let robot = scenario.robot_config()?;
-    robot
-        .load_model()
-        .map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
+    robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
     Ok(scenario)
 }
 
@@ -166,10 +168,15 @@ fn read_json(path: &Path) -> Option<Value> {
 pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let wall_start = Instant::now();
     let scenario = validate(&options.scenario)?;
-    let scenario_path = std::fs::canonicalize(&options.scenario).map_err(|e| RunError::Io(format!("{}: {e}", options.scenario.display())))?;
+    let scenario_path = std::fs::canonicalize(&options.scenario)
+        .map_err(|e| RunError::Io(format!("{}: {e}", options.scenario.display())))?;
     let bin_dir = match &options.bin_dir {
         Some(d) => d.clone(),
-        None => std::env::current_exe().map_err(|e| RunError::Io(e.to_string()))?.parent().unwrap_or(Path::new(".")).to_path_buf(),
+        None => std::env::current_exe()
+            .map_err(|e| RunError::Io(e.to_string()))?
+            .parent()
+            .unwrap_or(Path::new("."))
+            .to_path_buf(),
     };
     for role in [Role::Hal, Role::RtLoop, Role::Worker] {
         let path = bin_dir.join(role.binary());
@@ -178,7 +185,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         }
     }
     let domain_name = options.domain.clone().unwrap_or_else(|| services::DEFAULT_DOMAIN.to_string());
-    let domain = Domain::new(&domain_name).map_err(|e| RunError::Invalid(ConfigError::new("--domain", "domain", e.to_string())))?;
+    let domain = Domain::new(&domain_name)
+        .map_err(|e| RunError::Invalid(ConfigError::new("--domain", "domain", e.to_string())))?;
     let (stale_nodes_removed, _) = domain.remove_stale_resources();
     let live = domain.live_node_count();
     if live > 0 {
@@ -240,12 +248,17 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         }
         if signals::termination_requested() {
             let sig = signals::received_signal();
-            report.faults.push(format!("stack: interrupted by signal {sig} at t={sim_time:.3} s; every process stopped"));
+            report
+                .faults
+                .push(format!("stack: interrupted by signal {sig} at t={sim_time:.3} s; every process stopped"));
             clean = false;
             break;
         }
         if wall_start.elapsed() > wall_limit {
-            report.faults.push(format!("stack: the run did not end within {:.0} s of wall time; stopped", wall_limit.as_secs_f64()));
+            report.faults.push(format!(
+                "stack: the run did not end within {:.0} s of wall time; stopped",
+                wall_limit.as_secs_f64()
+            ));
             clean = false;
             break;
         }
@@ -257,7 +270,9 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             if let Some(p) = procs.iter().find(|p| p.role == role && p.status.is_none()) {
                 if let Some(child) = &p.child {
                     send_signal(child, libc::SIGKILL);
-                    report.faults.push(format!("{} killed with SIGKILL at t={sim_time:.3} s (injected)", role.binary()));
+                    report
+                        .faults
+                        .push(format!("{} killed with SIGKILL at t={sim_time:.3} s (injected)", role.binary()));
                 }
             }
             false
@@ -276,7 +291,11 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
                         restart_worker = true;
                     }
                     Role::Hal | Role::RtLoop if !ok => {
-                        stop_reason = Some(format!("{} died ({}) at t={sim_time:.3} s; run stopped", p.role.binary(), describe(&status)));
+                        stop_reason = Some(format!(
+                            "{} died ({}) at t={sim_time:.3} s; run stopped",
+                            p.role.binary(),
+                            describe(&status)
+                        ));
                     }
                     _ => {}
                 }
@@ -313,7 +332,12 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             }
         }
         if progress && last_progress.elapsed() > Duration::from_millis(200) {
-            eprint!("\r[{}] t = {sim_time:7.2} / {:.2} s | cycles {cycles:7} | deadline misses {misses} | faults {}   ", scenario.name, scenario.duration, report.faults.len());
+            eprint!(
+                "\r[{}] t = {sim_time:7.2} / {:.2} s | cycles {cycles:7} | deadline misses {misses} | faults {}   ",
+                scenario.name,
+                scenario.duration,
+                report.faults.len()
+            );
             last_progress = Instant::now();
         }
     }
