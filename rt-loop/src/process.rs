@@ -276,6 +276,14 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         if clock_source == Clock::Hal {
             wake_latency = hal_to_rt;
         }
+        if last_seq != 0 && frame.header.seq > last_seq + 1 {
+            let skipped = frame.header.seq - last_seq - 1;
+            stats.frames_skipped += skipped;
+            if lockstep {
+                // In lockstep every frame must be answered: a skipped one is a missed deadline.
+                stats.deadline_misses += skipped;
+            }
+        }
         last_seq = frame.header.seq;
         let valid = frame.header.is_compatible() && frame.is_finite() && frame.joint_count as usize == n;
         let t_read = clock::monotonic_ns();
@@ -384,7 +392,12 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         let compute = t_command - t_wake - lockstep_wait_ns;
         if compute > period_ns {
-            stats.deadline_misses += 1;
+            stats.compute_overruns += 1;
+            // In lockstep, simulated time waits for the command: an overrun of wall time is
+            // not a missed deadline (and must not make the run depend on the machine's load).
+            if !lockstep {
+                stats.deadline_misses += 1;
+            }
         }
         stats.cycles += 1;
         stats.compute.record(compute);
@@ -466,6 +479,8 @@ fn finish(
             "cycles": stats.cycles,
             "deadline_misses": stats.deadline_misses,
             "rejected_frames": stats.rejected_frames,
+            "frames_skipped": stats.frames_skipped,
+            "compute_overruns": stats.compute_overruns,
             "out_of_order_frames": stats.out_of_order_frames,
             "heap_allocations_in_loop": stats.heap_allocations_in_loop,
             "first_heap_allocation_cycle": stats.first_heap_allocation_cycle,

@@ -9,9 +9,14 @@ use serde_json::{json, Value};
 pub struct RunStats {
     /// Cycles run (commands published).
     pub cycles: u64,
-    /// Deadline misses: compute past the period, or (real time) no sensor frame within 1.5
-    /// periods.
+    /// Deadline misses. Real time: compute past the period, or no sensor frame within 1.5
+    /// periods. Lockstep: sensor frames skipped (each frame must be answered; wall-clock
+    /// overruns do not count, simulated time waits for the command).
     pub deadline_misses: u64,
+    /// Sensor frames never seen (sequence gaps).
+    pub frames_skipped: u64,
+    /// Cycles whose compute exceeded the period in wall time (all modes).
+    pub compute_overruns: u64,
     /// Sensor frames refused (non-finite, wrong ABI version).
     pub rejected_frames: u64,
     /// Sensor frames dropped as duplicates or out of order.
