@@ -21,6 +21,7 @@
 #![deny(clippy::disallowed_types)]
 
 pub mod alloc_counter;
+pub mod child_process;
 pub mod clock;
 pub mod fs;
 pub mod histogram;
