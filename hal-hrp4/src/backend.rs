@@ -1,20 +1,7 @@
-//! The interface every HAL backend implements: the kinematic loopback now, the physics
-//! simulation and the robot's iob library later, behind the same calls.
+//! The interface every HAL backend implements: the MuJoCo simulation now, the robot's iob library
+//! later, behind the same calls.
 
-use nalgebra::{Isometry3, Vector3};
-use shm_types::SensorFrame;
-
-/// What only a simulation knows: for logs and tests, never for the controller.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GroundTruth {
-    /// Pose of the floating-base link in the world.
-    pub base: Isometry3<f64>,
-    /// Centre of mass in the world [m].
-    pub com: Vector3<f64>,
-    /// Whether the robot has fallen (DESIGN §9: base below 60% of nominal height or trunk tilt
-    /// above 45 degrees).
-    pub fell: bool,
-}
+use shm_types::{GroundTruth, SensorFrame};
 
 /// A source of sensor frames and a sink of joint commands, advanced one control period at a time.
 pub trait Backend {
@@ -33,6 +20,9 @@ pub trait Backend {
     /// Time of the backend [ns] since start.
     fn time_ns(&self) -> u64;
 
-    /// Ground truth, where the backend knows it (simulations).
-    fn ground_truth(&self) -> Option<GroundTruth>;
+    /// Fills the ground truth where the backend knows it (simulations); returns whether it did.
+    fn ground_truth(&self, out: &mut GroundTruth) -> bool;
+
+    /// Time of the fall [ns], where the backend detects falls.
+    fn fall_time_ns(&self) -> Option<u64>;
 }

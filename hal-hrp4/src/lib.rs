@@ -4,13 +4,15 @@
 //! period and applies the joint commands of the rt-loop through the safety filter. Backends sit
 //! behind [`backend::Backend`]:
 //!
-//! * `loopback`: for now the kinematic loopback of [`kinematic_loopback`] (servo lag, static
-//!   wrenches); the physics simulation will replace it behind the same interface;
+//! * `loopback`: the MuJoCo simulation of [`mujoco_sim`], built from the robot model by [`mjcf`],
+//!   with the sensor imperfections of [`sensor_model`];
 //! * `iob`: the real robot through hrpsys' iob library (not built yet).
 
 #![warn(missing_docs)]
 
 pub mod backend;
-pub mod kinematic_loopback;
+pub mod mjcf;
+pub mod mujoco_sim;
 pub mod process;
 pub mod safety_filter;
+pub mod sensor_model;

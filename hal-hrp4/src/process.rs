@@ -22,8 +22,10 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{HalStatus, JointCommand, SensorFrame};
 
 use crate::backend::Backend;
-use crate::kinematic_loopback::{self, KinematicLoopback};
+use crate::mjcf::ModelError;
+use crate::mujoco_sim::{MujocoSim, SimError, SimOptions};
 use crate::safety_filter::{SafetyFilter, Verdict};
+use crate::sensor_model::SensorModel;
 
 /// How long the HAL waits for the rt-loop to attach at start [s].
 const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
@@ -46,6 +48,8 @@ pub enum HalError {
     Service(ServiceError),
     /// A port could not be created.
     Port(String),
+    /// The simulation could not be built.
+    Sim(SimError),
     /// The rt-loop did not attach in time.
     RtLoopAbsent,
     /// The summary could not be written.
@@ -58,6 +62,7 @@ impl fmt::Display for HalError {
             Self::Config(e) => write!(f, "{e}"),
             Self::Service(e) => write!(f, "{e}"),
             Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::Sim(e) => write!(f, "{e}"),
             Self::RtLoopAbsent => write!(f, "the rt-loop did not attach within {} s", ATTACH_TIMEOUT.as_secs()),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
         }
@@ -69,6 +74,12 @@ impl std::error::Error for HalError {}
 impl From<ConfigError> for HalError {
     fn from(e: ConfigError) -> Self {
         Self::Config(e)
+    }
+}
+
+impl From<SimError> for HalError {
+    fn from(e: SimError) -> Self {
+        Self::Sim(e)
     }
 }
 
@@ -87,6 +98,11 @@ fn port_err(e: impl fmt::Debug) -> HalError {
 pub struct HalSummary {
     /// Sensor frames published.
     pub frames_sent: u64,
+    /// Sensor frames dropped by the sensor model (not published).
+    pub frames_dropped: u64,
+    /// FNV-1a hash of every published frame (publish timestamps excluded): two lockstep runs of
+    /// one scenario and seed give the same hash.
+    pub sensor_stream_hash: u64,
     /// Commands received.
     pub commands_received: u64,
     /// Commands that answered the frame they were due for.
@@ -120,6 +136,9 @@ impl HalSummary {
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::json!({
             "frames_sent": self.frames_sent,
+            "frames_dropped": self.frames_dropped,
+            "sensor_stream_hash": format!("{:016x}", self.sensor_stream_hash),
+            "real_time_factor": if self.wall_time_s > 0.0 { Some(self.sim_time_s / self.wall_time_s) } else { None },
             "commands_received": self.commands_received,
             "commands_matched": self.commands_matched,
             "commands_out_of_order": self.commands_out_of_order,
@@ -212,7 +231,18 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     scenario.check_supported()?;
     let robot = scenario.robot_config()?;
     let model = robot.load_model()?;
-    let mut plant = KinematicLoopback::new(model.clone(), &robot, kinematic_loopback::Params::default());
+    let sim_options = SimOptions {
+        scene: scenario.scene.clone(),
+        model_error: scenario
+            .model_error
+            .as_ref()
+            .map(|m| ModelError { mass_scale: m.mass_scale, com_offset: m.com_offset })
+            .unwrap_or_default(),
+        pushes: scenario.push.clone(),
+        ..Default::default()
+    };
+    let mut plant = MujocoSim::new(&model, &robot, &sim_options)?;
+    let mut sensor_model = scenario.sensors.as_ref().map(|s| SensorModel::new(s, scenario.seed));
 
     let domain = Domain::new(&options.domain)?;
     let node = domain.node("hal")?;
@@ -226,6 +256,9 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     let command_listener = command_event.listener_builder().create().map_err(port_err)?;
     let status = services::hal_status(&node)?;
     let status_publisher = status.publisher_builder().create().map_err(port_err)?;
+    let truth = services::ground_truth(&node)?;
+    let truth_publisher = truth.publisher_builder().create().map_err(port_err)?;
+    let mut truth_sample = shm_types::GroundTruth::zeroed();
 
     if scenario.mode == Mode::Realtime {
         let report = rt_setup::apply(&rt_setup::RtSettings {
@@ -304,21 +337,34 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
             plant.step();
         }
 
+        let last_frame = k + 1 == cycles;
         frame.header.seq = seq;
-        frame.header.flags = if k + 1 == cycles { SensorFrame::FLAG_LAST } else { 0 };
+        frame.header.flags = if last_frame { SensorFrame::FLAG_LAST } else { 0 };
         frame.header.stamp_ns = plant.time_ns();
         plant.read_sensors(&mut frame);
+        // The last frame is never dropped: the rt-loop must see the end of the run.
+        let delivered = sensor_model.as_mut().map_or(true, |m| m.apply(&mut frame)) || last_frame;
         if let Some(fault) = faults.apply(k, &mut frame) {
             summary.faults.push(fault);
         }
-        frame.header.publish_mono_ns = clock::monotonic_ns();
-        if let Ok(sample) = sensor_publisher.loan_uninit() {
-            let _ = sample.write_payload(frame).send();
+        if delivered {
+            frame.header.publish_mono_ns = 0;
+            summary.sensor_stream_hash = fnv1a(summary.sensor_stream_hash, &frame);
+            frame.header.publish_mono_ns = clock::monotonic_ns();
+            if let Ok(sample) = sensor_publisher.loan_uninit() {
+                let _ = sample.write_payload(frame).send();
+            }
+            let _ = sensor_notifier.notify();
+            summary.frames_sent += 1;
+        } else {
+            summary.frames_dropped += 1;
         }
-        let _ = sensor_notifier.notify();
-        summary.frames_sent += 1;
 
-        if scenario.mode == Mode::Lockstep {
+        if scenario.mode == Mode::Lockstep && !delivered {
+            // A dropped frame gets no answer: the servos keep the last command for a period.
+            plant.write_command(filter.output());
+            plant.step();
+        } else if scenario.mode == Mode::Lockstep {
             // Wait for the command answering this frame.
             loop {
                 let mut answer: Option<JointCommand> = None;
@@ -356,6 +402,14 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
             plant.step();
         }
 
+        if plant.ground_truth(&mut truth_sample) {
+            truth_sample.header.seq = seq;
+            truth_sample.header.stamp_ns = plant.time_ns();
+            truth_sample.header.publish_mono_ns = clock::monotonic_ns();
+            if let Ok(sample) = truth_publisher.loan_uninit() {
+                let _ = sample.write_payload(truth_sample).send();
+            }
+        }
         hal_status.header.seq = seq;
         hal_status.header.stamp_ns = plant.time_ns();
         hal_status.header.publish_mono_ns = clock::monotonic_ns();
@@ -384,11 +438,25 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     }
     summary.wall_time_s = wall_start.elapsed().as_secs_f64();
     summary.sim_time_s = plant.time_ns() as f64 * 1e-9;
-    if let Some(truth) = plant.ground_truth() {
-        summary.final_base_position = Some(truth.base.translation.vector.into());
-        summary.fell = truth.fell;
+    if plant.ground_truth(&mut truth_sample) {
+        summary.final_base_position = Some(truth_sample.base_position);
     }
+    summary.fall_time_s = plant.fall_time_ns().map(|t| t as f64 * 1e-9);
+    summary.fell = summary.fall_time_s.is_some();
     finish(options, summary)
+}
+
+/// FNV-1a over the bytes of a frame, continuing from `hash` (0 starts a new stream).
+fn fnv1a(hash: u64, frame: &SensorFrame) -> u64 {
+    let mut h = if hash == 0 { 0xcbf2_9ce4_8422_2325 } else { hash };
+    // SAFETY: SensorFrame is `repr(C)`, `Copy`, made of integers and floats; reading its bytes
+    // (padding is explicit and zero) is sound.
+    let bytes = unsafe { std::slice::from_raw_parts((frame as *const SensorFrame).cast::<u8>(), std::mem::size_of::<SensorFrame>()) };
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
 }
 
 fn finish(options: &HalOptions, summary: HalSummary) -> Result<HalSummary, HalError> {

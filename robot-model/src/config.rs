@@ -136,6 +136,67 @@ pub struct RtConfig {
     pub hal_priority: i32,
 }
 
+/// Servo parameters of a group of joints (matched by name prefix).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoGroup {
+    /// Joint name prefixes of the group (`"L_HIP"` matches `L_HIP_Y`, `L_HIP_R`, `L_HIP_P`).
+    pub prefixes: Vec<String>,
+    /// Position gain [N m/rad].
+    pub kp: f64,
+    /// Velocity gain [N m s/rad].
+    pub kv: f64,
+    /// Reflected rotor inertia [kg m^2].
+    pub armature: f64,
+}
+
+/// Parameters of the physics simulation of the robot (the loopback HAL).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationConfig {
+    /// Physics time step [s]; the 5 ms control period must be a multiple of it.
+    pub timestep: f64,
+    /// Constraint solver iterations.
+    pub solver_iterations: u32,
+    /// Sliding friction coefficient of the feet and the scene.
+    pub friction: f64,
+    /// MuJoCo `solref` of the foot contacts: time constant [s], damping ratio.
+    pub foot_solref: [f64; 2],
+    /// MuJoCo `solimp` of the foot contacts: dmin, dmax, width [m].
+    pub foot_solimp: [f64; 3],
+    /// Viscous joint damping [N m s/rad].
+    pub joint_damping: f64,
+    /// Torque limit of joints whose URDF gives none [N m].
+    pub default_torque_limit: f64,
+    /// Delay between a command reaching the HAL and the servos applying it [s].
+    pub servo_delay: f64,
+    /// Servo gains and armature of joints no group matches.
+    pub default_servo: ServoGroup,
+    /// Servo groups, first match wins.
+    #[serde(default)]
+    pub servo_groups: Vec<ServoGroup>,
+}
+
+impl SimulationConfig {
+    fn group(&self, joint: &str) -> &ServoGroup {
+        self.servo_groups
+            .iter()
+            .find(|g| g.prefixes.iter().any(|p| joint.starts_with(p.as_str())))
+            .unwrap_or(&self.default_servo)
+    }
+
+    /// Position and velocity gains of a joint's servo.
+    pub fn servo_gains(&self, joint: &str) -> (f64, f64) {
+        let g = self.group(joint);
+        (g.kp, g.kv)
+    }
+
+    /// Armature of a joint [kg m^2].
+    pub fn armature(&self, joint: &str) -> f64 {
+        self.group(joint).armature
+    }
+}
+
 /// The robot configuration: what is robot-specific, beside the model file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -150,6 +211,8 @@ pub struct RobotConfig {
     pub half_sitting: BTreeMap<String, f64>,
     /// Real-time settings.
     pub rt: RtConfig,
+    /// Physics simulation of the robot.
+    pub simulation: SimulationConfig,
     /// The file the configuration was read from (set by the loader).
     #[serde(skip)]
     pub source: PathBuf,

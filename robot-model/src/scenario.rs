@@ -116,6 +116,22 @@ pub struct Scene {
     /// Width of the steps, centred on y = 0 [m].
     #[serde(default = "default_width")]
     pub width: f64,
+    /// Extra boxes (`[[scene.box]]`).
+    #[serde(default, rename = "box")]
+    pub boxes: Vec<SceneBox>,
+}
+
+/// One `[[scene.box]]`: an extra box in the scene.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneBox {
+    /// Centre in the world [m].
+    pub center: [f64; 3],
+    /// Full extents [m].
+    pub size: [f64; 3],
+    /// Rotation about z [rad].
+    #[serde(default)]
+    pub yaw: f64,
 }
 
 fn default_landing() -> f64 {
@@ -178,6 +194,19 @@ pub struct Sensors {
     /// Probability that a frame is dropped.
     #[serde(default)]
     pub dropout_probability: f64,
+    /// Constant bias of both force/torque sensors `[fx, fy, fz, tx, ty, tz]` [N, N m] (this
+    /// project's addition).
+    #[serde(default)]
+    pub ft_bias: [f64; 6],
+    /// Constant gyro bias [rad/s] (this project's addition).
+    #[serde(default)]
+    pub imu_gyro_bias: [f64; 3],
+    /// Constant accelerometer bias [m/s^2] (this project's addition).
+    #[serde(default)]
+    pub imu_acc_bias: [f64; 3],
+    /// Constant offset of every encoder [rad] (this project's addition).
+    #[serde(default)]
+    pub encoder_bias: f64,
 }
 
 /// `[faults]`: injected faults, times in seconds of simulated time.
@@ -344,6 +373,13 @@ impl Scenario {
             check_range(file, "scene.start_x", scene.start_x, -10.0, 10.0, "m")?;
             check_range(file, "scene.landing", scene.landing, 0.0, 10.0, "m")?;
             check_range(file, "scene.width", scene.width, 0.3, 10.0, "m")?;
+            for (i, b) in scene.boxes.iter().enumerate() {
+                for k in 0..3 {
+                    check_range(file, &format!("scene.box[{i}].center[{k}]"), b.center[k], -50.0, 50.0, "m")?;
+                    check_range(file, &format!("scene.box[{i}].size[{k}]"), b.size[k], 0.001, 20.0, "m")?;
+                }
+                check_range(file, &format!("scene.box[{i}].yaw"), b.yaw, -std::f64::consts::PI, std::f64::consts::PI, "rad")?;
+            }
         }
         for (i, p) in self.push.iter().enumerate() {
             check_range(file, &format!("push[{i}].t"), p.t, 0.0, self.duration, "s (within the duration)")?;
@@ -365,6 +401,14 @@ impl Scenario {
             check_range(file, "sensors.encoder_noise_std", s.encoder_noise_std, 0.0, 0.1, "rad")?;
             check_range(file, "sensors.latency_cycles", f64::from(s.latency_cycles), 0.0, 20.0, "cycles")?;
             check_range(file, "sensors.dropout_probability", s.dropout_probability, 0.0, 0.5, "")?;
+            for k in 0..6 {
+                check_range(file, &format!("sensors.ft_bias[{k}]"), s.ft_bias[k], -100.0, 100.0, "N, N m")?;
+            }
+            for k in 0..3 {
+                check_range(file, &format!("sensors.imu_gyro_bias[{k}]"), s.imu_gyro_bias[k], -0.5, 0.5, "rad/s")?;
+                check_range(file, &format!("sensors.imu_acc_bias[{k}]"), s.imu_acc_bias[k], -2.0, 2.0, "m/s^2")?;
+            }
+            check_range(file, "sensors.encoder_bias", s.encoder_bias, -0.1, 0.1, "rad")?;
         }
         let f = &self.faults;
         for (key, t) in [
@@ -415,18 +459,6 @@ impl Scenario {
         }
         if self.hal == HalBackend::Iob {
             return missing("hal", "the iob backend");
-        }
-        if self.scene.as_ref().is_some_and(|s| s.kind != SceneKind::Flat) {
-            return missing("scene.kind", "a scene other than flat ground (the physics simulation)");
-        }
-        if !self.push.is_empty() {
-            return missing("push", "pushing the robot (the physics simulation)");
-        }
-        if self.model_error.is_some() {
-            return missing("model_error", "a model error (the physics simulation)");
-        }
-        if self.sensors.is_some() {
-            return missing("sensors", "sensor noise, latency and dropouts (the physics simulation)");
         }
         Ok(())
     }

@@ -263,6 +263,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             break StopReason::Signal;
         }
         let t_wake = clock::monotonic_ns();
+        let cpu_wake = if lockstep { clock::thread_cpu_ns() } else { 0 };
         if !have_frame {
             if t_wake - last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
                 break StopReason::SensorTimeout;
@@ -277,12 +278,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             wake_latency = hal_to_rt;
         }
         if last_seq != 0 && frame.header.seq > last_seq + 1 {
-            let skipped = frame.header.seq - last_seq - 1;
-            stats.frames_skipped += skipped;
-            if lockstep {
-                // In lockstep every frame must be answered: a skipped one is a missed deadline.
-                stats.deadline_misses += skipped;
-            }
+            stats.frames_skipped += frame.header.seq - last_seq - 1;
         }
         last_seq = frame.header.seq;
         let valid = frame.header.is_compatible() && frame.is_finite() && frame.joint_count as usize == n;
@@ -393,11 +389,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         let compute = t_command - t_wake - lockstep_wait_ns;
         if compute > period_ns {
             stats.compute_overruns += 1;
-            // In lockstep, simulated time waits for the command: an overrun of wall time is
-            // not a missed deadline (and must not make the run depend on the machine's load).
             if !lockstep {
                 stats.deadline_misses += 1;
             }
+        }
+        // In lockstep, simulated time waits for the command, so wall time says nothing about
+        // the deadline (and must not make the run depend on the machine's load): the cycle
+        // misses it when its own CPU time exceeds the period.
+        if lockstep && clock::thread_cpu_ns() - cpu_wake > period_ns {
+            stats.deadline_misses += 1;
         }
         stats.cycles += 1;
         stats.compute.record(compute);

@@ -9,11 +9,11 @@ use serde_json::{json, Value};
 pub struct RunStats {
     /// Cycles run (commands published).
     pub cycles: u64,
-    /// Deadline misses. Real time: compute past the period, or no sensor frame within 1.5
-    /// periods. Lockstep: sensor frames skipped (each frame must be answered; wall-clock
-    /// overruns do not count, simulated time waits for the command).
+    /// Deadline misses. Real time: compute past the period (wall time), or no sensor frame
+    /// within 1.5 periods. Lockstep: the cycle's own CPU time past the period (simulated time
+    /// waits for the command, so wall-clock overruns caused by preemption do not count).
     pub deadline_misses: u64,
-    /// Sensor frames never seen (sequence gaps).
+    /// Sensor frames never seen (sequence gaps: dropouts, or a loop too slow in real time).
     pub frames_skipped: u64,
     /// Cycles whose compute exceeded the period in wall time (all modes).
     pub compute_overruns: u64,

@@ -8,6 +8,15 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// CPU time consumed by the calling thread [ns] (`CLOCK_THREAD_CPUTIME_ID`): unlike wall time, it
+/// does not grow while the thread is preempted or its CPU is stolen by a hypervisor.
+pub fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `clock_gettime` only writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// Sleeps until the `CLOCK_MONOTONIC` time `deadline_ns` (absolute, so that periods do not drift),
 /// resuming after signals until the deadline has passed or `interrupted` says to stop.
 pub fn sleep_until_ns(deadline_ns: u64) {

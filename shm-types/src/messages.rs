@@ -449,6 +449,52 @@ impl Telemetry {
     }
 }
 
+/// What only a simulation knows, published by the loopback HAL every period on its own service,
+/// for logs and tests only: the controller never reads it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::GroundTruth")]
+pub struct GroundTruth {
+    /// Header; `stamp_ns` is the simulated time.
+    pub header: Header,
+    /// Position of the floating-base link [m].
+    pub base_position: [f64; 3],
+    /// Orientation of the floating-base link, `[w, x, y, z]`.
+    pub base_orientation: [f64; 4],
+    /// Linear velocity of the floating-base link [m/s].
+    pub base_linear_velocity: [f64; 3],
+    /// Angular velocity of the floating-base link, world frame [rad/s].
+    pub base_angular_velocity: [f64; 3],
+    /// Centre of mass [m].
+    pub com: [f64; 3],
+    /// Centre-of-mass velocity [m/s].
+    pub com_velocity: [f64; 3],
+    /// Whether each foot touches the scene, `[LEFT, RIGHT]` (0 or 1).
+    pub foot_contact: [u32; 2],
+    /// Whether the robot has fallen (0 or 1).
+    pub fell: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+}
+
+impl GroundTruth {
+    /// A sample with every quantity zero.
+    pub const fn zeroed() -> Self {
+        Self {
+            header: Header::new(),
+            base_position: [0.0; 3],
+            base_orientation: [1.0, 0.0, 0.0, 0.0],
+            base_linear_velocity: [0.0; 3],
+            base_angular_velocity: [0.0; 3],
+            com: [0.0; 3],
+            com_velocity: [0.0; 3],
+            foot_contact: [0; 2],
+            fell: 0,
+            reserved: 0,
+        }
+    }
+}
+
 /// State of the HAL, published every period for supervision and logs.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

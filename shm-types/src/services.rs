@@ -30,7 +30,7 @@ use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::{HalStatus, JointCommand, PlanRequest, Preview, SensorFrame, Telemetry};
+use crate::{GroundTruth, HalStatus, JointCommand, PlanRequest, Preview, SensorFrame, Telemetry};
 
 /// Sensor frames, HAL to rt-loop (and logger).
 pub const SENSORS: &str = "hrp4/sensors";
@@ -44,12 +44,14 @@ pub const PREVIEWS: &str = "hrp4/previews";
 pub const TELEMETRY: &str = "hrp4/telemetry";
 /// HAL status, HAL to supervisor and logger.
 pub const HAL_STATUS: &str = "hrp4/hal_status";
+/// Simulation ground truth, loopback HAL to logger and tests (never to the controller).
+pub const GROUND_TRUTH: &str = "hrp4/ground_truth";
 
 /// Default domain of a stack started by hand.
 pub const DEFAULT_DOMAIN: &str = "hrp4";
 
 /// Every stream, for tools that must visit them all (cleanup, listing).
-pub const ALL_STREAMS: [&str; 6] = [SENSORS, COMMANDS, PLAN_REQUESTS, PREVIEWS, TELEMETRY, HAL_STATUS];
+pub const ALL_STREAMS: [&str; 7] = [SENSORS, COMMANDS, PLAN_REQUESTS, PREVIEWS, TELEMETRY, HAL_STATUS, GROUND_TRUTH];
 
 /// Buffer of a telemetry subscriber [samples]: 10 s of telemetry at 200 Hz, so that a logger
 /// reading in bursts does not lose samples even when lockstep runs far faster than real time.
@@ -316,6 +318,11 @@ pub fn telemetry(node: &Node<ipc::Service>) -> Result<PubSub<Telemetry>, Service
 /// HAL status: every period.
 pub fn hal_status(node: &Node<ipc::Service>) -> Result<PubSub<HalStatus>, ServiceError> {
     open_pubsub(node, HAL_STATUS, Qos { buffer: 64, history: 1, max_subscribers: 4, borrowed: 2 })
+}
+
+/// Simulation ground truth: every period, for logs and tests only.
+pub fn ground_truth(node: &Node<ipc::Service>) -> Result<PubSub<GroundTruth>, ServiceError> {
+    open_pubsub(node, GROUND_TRUTH, Qos { buffer: 64, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
 #[cfg(test)]

@@ -1,6 +1,10 @@
 //! Project tasks, run as `cargo xtask <task>` (the cargo-xtask convention): one command each for
 //! what a fresh machine needs.
 //!
+//! * `setup`: fetch MuJoCo when missing (DESIGN §7): the PyPI wheel `mujoco==3.17.0` ships
+//!   `libmujoco.so.3.17.0` and its headers; it is downloaded with pip and extracted into the
+//!   git-ignored `third_party/mujoco/` (`lib/`, `include/`), which `.cargo/config.toml` points
+//!   `MUJOCO_DYNAMIC_LINK_DIR` at. Every other task runs it first.
 //! * `demo [SCENARIO]`: build everything, then `stack run` the scenario (default
 //!   `scenarios/stand.toml`).
 //! * `test`: build every binary in release, then run every test in release (the end-to-end tests
@@ -25,7 +29,74 @@ fn cargo(args: &[&str]) -> Result<(), String> {
     }
 }
 
+/// MuJoCo version the `mujoco-rs` crate is built for.
+const MUJOCO_VERSION: &str = "3.17.0";
+
+fn mujoco_dir() -> PathBuf {
+    root().join("third_party/mujoco")
+}
+
+fn setup() -> Result<(), String> {
+    let dir = mujoco_dir();
+    let lib = dir.join("lib");
+    let versioned = lib.join(format!("libmujoco.so.{MUJOCO_VERSION}"));
+    if versioned.is_file() && lib.join("libmujoco.so").exists() && dir.join("include/mujoco/mujoco.h").is_file() {
+        return Ok(());
+    }
+    let download = root().join("target/mujoco-wheel");
+    let _ = std::fs::remove_dir_all(&download);
+    std::fs::create_dir_all(&download).map_err(|e| format!("{}: {e}", download.display()))?;
+    eprintln!("xtask: fetching MuJoCo {MUJOCO_VERSION} (PyPI wheel mujoco=={MUJOCO_VERSION})");
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let status = Command::new(&python)
+        .args(["-m", "pip", "download", "--no-deps", "--only-binary=:all:", "--dest"])
+        .arg(&download)
+        .arg(format!("mujoco=={MUJOCO_VERSION}"))
+        .status()
+        .map_err(|e| format!("cannot run {python} -m pip: {e}"))?;
+    if !status.success() {
+        return Err(format!("pip download mujoco=={MUJOCO_VERSION} failed ({status})"));
+    }
+    // Extract the library and the headers with Python's zipfile (pip implies Python).
+    let script = r#"
+import os, sys, zipfile, glob
+download, dest, version = sys.argv[1], sys.argv[2], sys.argv[3]
+wheels = glob.glob(os.path.join(download, "mujoco-*.whl"))
+if len(wheels) != 1:
+    sys.exit(f"expected one mujoco wheel in {download}, found {wheels}")
+lib = os.path.join(dest, "lib")
+os.makedirs(lib, exist_ok=True)
+with zipfile.ZipFile(wheels[0]) as z:
+    for name in z.namelist():
+        if name == f"mujoco/libmujoco.so.{version}":
+            with open(os.path.join(lib, f"libmujoco.so.{version}"), "wb") as out:
+                out.write(z.read(name))
+        elif name.startswith("mujoco/include/") and not name.endswith("/"):
+            path = os.path.join(dest, name[len("mujoco/"):])
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            with open(path, "wb") as out:
+                out.write(z.read(name))
+link = os.path.join(lib, "libmujoco.so")
+if os.path.lexists(link):
+    os.remove(link)
+os.symlink(f"libmujoco.so.{version}", link)
+"#;
+    let status = Command::new(&python)
+        .args(["-c", script])
+        .arg(&download)
+        .arg(&dir)
+        .arg(MUJOCO_VERSION)
+        .status()
+        .map_err(|e| format!("cannot run {python}: {e}"))?;
+    if !status.success() || !versioned.is_file() {
+        return Err(format!("extracting MuJoCo into {} failed", dir.display()));
+    }
+    eprintln!("xtask: MuJoCo {MUJOCO_VERSION} in {}", dir.display());
+    Ok(())
+}
+
 fn build() -> Result<(), String> {
+    setup()?;
     cargo(&["build", "--release", "--workspace", "--bins"])
 }
 
@@ -57,7 +128,8 @@ fn main() -> ExitCode {
         Some("demo") => demo(args.get(1).map(String::as_str)),
         Some("test") => test(),
         Some("build") => build(),
-        _ => Err("usage: cargo xtask <demo [SCENARIO] | test | build>".into()),
+        Some("setup") => setup(),
+        _ => Err("usage: cargo xtask <setup | build | demo [SCENARIO] | test>".into()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,555 @@
+//! The loopback backend: a rigid-body simulation of the robot in MuJoCo (DESIGN §7).
+//!
+//! Each 5 ms control period runs `0.005 / timestep` physics steps (1 ms by default). Joint
+//! commands reach the position servos after the configured servo delay. The ankle force/torque
+//! sensors are computed from the contact forces on each foot, expressed at and in the sensor
+//! frame; the IMU comes from MuJoCo's gyro, accelerometer and frame-orientation sensors at the IMU
+//! site; the encoders are the joint positions and velocities. Pushes of the scenario are applied
+//! as external forces at the pushed link's centre of mass.
+//!
+//! Single-threaded and deterministic: the same scenario gives the same trajectory bit for bit.
+
+use std::collections::VecDeque;
+use std::fmt;
+
+use mujoco_rs::prelude::*;
+use mujoco_rs::wrappers::mj_data::MjData;
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use robot_model::scenario::{Push, Scene, CONTROL_PERIOD_NS};
+use robot_model::{kinematics, Data, Model, RobotConfig};
+use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
+
+use crate::backend::Backend;
+use crate::mjcf::{self, ModelError, SimSpec};
+
+/// Fall criteria of DESIGN §9.
+const FALL_HEIGHT_RATIO: f64 = 0.6;
+const FALL_TILT_RAD: f64 = std::f64::consts::FRAC_PI_4;
+/// Height of the soles above the scene at start [m]: they settle onto it in the first steps.
+const START_CLEARANCE: f64 = 0.0005;
+
+/// Errors when building the simulation.
+#[derive(Debug)]
+pub enum SimError {
+    /// MuJoCo refused the generated model.
+    Model(String),
+    /// An element the backend needs is missing from the compiled model.
+    Missing(String),
+    /// A pushed link does not exist.
+    UnknownLink(String),
+}
+
+impl fmt::Display for SimError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Model(e) => write!(f, "MuJoCo refused the generated model: {e}"),
+            Self::Missing(e) => write!(f, "the generated model has no {e}"),
+            Self::UnknownLink(l) => write!(f, "push: no link {l:?} in the model"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+/// Options of the simulation beyond the robot configuration.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    /// Midpoint of the sole centres at start, on the support surface [m].
+    pub stance: Vector3<f64>,
+    /// Scene; `None`: flat floor.
+    pub scene: Option<Scene>,
+    /// Model error of the simulated robot.
+    pub model_error: ModelError,
+    /// Pushes.
+    pub pushes: Vec<Push>,
+    /// Gravity (off only for free-body tests).
+    pub gravity: bool,
+    /// Floor present (absent only for free-body tests).
+    pub floor: bool,
+    /// Initial joint positions; `None`: the configuration's half-sitting posture.
+    pub initial_posture: Option<Vec<f64>>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            stance: Vector3::zeros(),
+            scene: None,
+            model_error: ModelError::default(),
+            pushes: Vec::new(),
+            gravity: true,
+            floor: true,
+            initial_posture: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ScheduledPush {
+    start_ns: u64,
+    end_ns: u64,
+    body: usize,
+    force: [f64; 3],
+}
+
+/// The MuJoCo simulation of the robot.
+pub struct MujocoSim {
+    data: MjData<Box<MjModel>>,
+    joint_qpos: Vec<usize>,
+    joint_dof: Vec<usize>,
+    actuators: Vec<usize>,
+    foot_bodies: [usize; 2],
+    ft_sites: [usize; 2],
+    gyro_adr: usize,
+    acc_adr: usize,
+    quat_adr: usize,
+    com_adr: usize,
+    com_vel_adr: usize,
+    substeps: u32,
+    servo_delay_ns: u64,
+    pending: VecDeque<(u64, [f64; MAX_JOINTS])>,
+    pushes: Vec<ScheduledPush>,
+    nominal_base_height: f64,
+    base_reference_height: f64,
+    fall_time_ns: Option<u64>,
+    time_ns: u64,
+    total_mass: f64,
+}
+
+impl fmt::Debug for MujocoSim {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("MujocoSim").field("time_ns", &self.time_ns).field("substeps", &self.substeps).finish()
+    }
+}
+
+/// The root pose that puts the soles of `q` on the support at `stance`, upright.
+pub fn standing_root_pose(model: &Model, config: &RobotConfig, q: &[f64], stance: &Vector3<f64>) -> Isometry3<f64> {
+    let mut data = Data::new(model);
+    kinematics::forward_kinematics(model, &mut data, &Isometry3::identity(), q);
+    let sole = |name: &str| data.link_poses[model.link(name).expect("checked")].translation.vector;
+    let (l, r) = (sole(&config.feet.left_sole), sole(&config.feet.right_sole));
+    let mid = (l + r) / 2.0;
+    let t = Vector3::new(stance.x - mid.x, stance.y - mid.y, stance.z - l.z.min(r.z) + START_CLEARANCE);
+    Isometry3::from_parts(Translation3::from(t), UnitQuaternion::identity())
+}
+
+impl MujocoSim {
+    /// Builds the simulation of `model` with `config` and `options`.
+    pub fn new(model: &Model, config: &RobotConfig, options: &SimOptions) -> Result<Self, SimError> {
+        let q0 = options.initial_posture.clone().unwrap_or_else(|| config.half_sitting_posture(model));
+        let root_pose = standing_root_pose(model, config, &q0, &options.stance);
+        let spec = SimSpec {
+            model,
+            config,
+            scene: options.scene.as_ref(),
+            model_error: options.model_error,
+            gravity: options.gravity,
+            floor: options.floor,
+        };
+        let xml = mjcf::generate(&spec, &root_pose);
+        let mj = MjModel::from_xml_string(&xml).map_err(|e| SimError::Model(format!("{e:?}")))?;
+        let id = |kind: MjtObjBase, name: &str, what: &str| {
+            mj.name_to_id(kind, name).ok_or_else(|| SimError::Missing(format!("{what} {name:?}")))
+        };
+        let mut joint_qpos = Vec::with_capacity(model.joint_count());
+        let mut joint_dof = Vec::with_capacity(model.joint_count());
+        let mut actuators = Vec::with_capacity(model.joint_count());
+        for j in &model.joints {
+            let jid = id(MjtObjBase::mjOBJ_JOINT, &j.name, "joint")?;
+            joint_qpos.push(mj.jnt_qposadr()[jid] as usize);
+            joint_dof.push(mj.jnt_dofadr()[jid] as usize);
+            actuators.push(id(MjtObjBase::mjOBJ_ACTUATOR, &mjcf::actuator_name(&j.name), "actuator")?);
+        }
+        let feet = mjcf::foot_links(model, config);
+        let foot_bodies = [
+            id(MjtObjBase::mjOBJ_BODY, &model.links[feet[LEFT]].name, "body")?,
+            id(MjtObjBase::mjOBJ_BODY, &model.links[feet[RIGHT]].name, "body")?,
+        ];
+        let ft_sites = [
+            id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(&config.sensors.left_force_sensor), "site")?,
+            id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(&config.sensors.right_force_sensor), "site")?,
+        ];
+        let root_body = id(MjtObjBase::mjOBJ_BODY, &model.links[0].name, "body")?;
+        let sensor = |name: &str| -> Result<usize, SimError> { Ok(mj.sensor_adr()[id(MjtObjBase::mjOBJ_SENSOR, name, "sensor")?] as usize) };
+        let (gyro_adr, acc_adr, quat_adr, com_adr, com_vel_adr) =
+            (sensor("imu_gyro")?, sensor("imu_acc")?, sensor("imu_quat")?, sensor("com")?, sensor("com_vel")?);
+        let mut pushes = Vec::with_capacity(options.pushes.len());
+        for p in &options.pushes {
+            let link = model.link(&p.link).ok_or_else(|| SimError::UnknownLink(p.link.clone()))?;
+            let body = id(MjtObjBase::mjOBJ_BODY, &model.links[link].name, "body")?;
+            let start_ns = (p.t * 1e9).round() as u64;
+            pushes.push(ScheduledPush { start_ns, end_ns: start_ns + (p.duration * 1e9).round() as u64, body, force: p.force });
+        }
+        let substeps = (0.005 / config.simulation.timestep).round() as u32;
+        let mut data = MjData::new(Box::new(mj));
+        {
+            let qpos = data.qpos_mut();
+            let t = root_pose.translation.vector;
+            let r = root_pose.rotation;
+            qpos[..7].copy_from_slice(&[t.x, t.y, t.z, r.w, r.i, r.j, r.k]);
+            for (k, &adr) in joint_qpos.iter().enumerate() {
+                qpos[adr] = q0[k];
+            }
+        }
+        {
+            let ctrl = data.ctrl_mut();
+            for (k, &a) in actuators.iter().enumerate() {
+                ctrl[a] = q0[k];
+            }
+        }
+        data.forward();
+        let total_mass = data.model().body_subtreemass()[root_body];
+        let nominal_base_height = root_pose.translation.vector.z - options.stance.z;
+        Ok(Self {
+            data,
+            joint_qpos,
+            joint_dof,
+            actuators,
+            foot_bodies,
+            ft_sites,
+            gyro_adr,
+            acc_adr,
+            quat_adr,
+            com_adr,
+            com_vel_adr,
+            substeps,
+            servo_delay_ns: (config.simulation.servo_delay * 1e9).round() as u64,
+            pending: VecDeque::with_capacity(64),
+            pushes,
+            nominal_base_height,
+            base_reference_height: options.stance.z,
+            fall_time_ns: None,
+            time_ns: 0,
+            total_mass,
+        })
+    }
+
+    /// Total simulated mass [kg] (with the model error).
+    pub fn total_mass(&self) -> f64 {
+        self.total_mass
+    }
+
+    /// Net contact wrench on foot `f`, in the world frame, about the world origin:
+    /// `(force [N], moment [N m])`, and whether the foot touches anything.
+    pub fn foot_contact_wrench(&self, f: usize) -> (Vector3<f64>, Vector3<f64>, bool) {
+        let model = self.data.model();
+        let geom_body = model.geom_bodyid();
+        let mut force = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        let mut touching = false;
+        for (i, c) in self.data.contact().iter().enumerate() {
+            let b1 = geom_body[c.geom[0] as usize] as usize;
+            let b2 = geom_body[c.geom[1] as usize] as usize;
+            let sign = if b2 == self.foot_bodies[f] {
+                1.0
+            } else if b1 == self.foot_bodies[f] {
+                -1.0
+            } else {
+                continue;
+            };
+            touching = true;
+            let local = self.data.contact_force(i);
+            let frame = Matrix3::from_row_slice(&c.frame);
+            // Rows of `frame` are the contact axes (normal first) in the world frame; the force
+            // returned acts on the second geom.
+            let world = frame.transpose() * Vector3::new(local[0], local[1], local[2]) * sign;
+            let point = Vector3::from(c.pos);
+            force += world;
+            moment += point.cross(&world);
+        }
+        (force, moment, touching)
+    }
+
+    fn site_pose(&self, site: usize) -> Isometry3<f64> {
+        let p = self.data.site_xpos()[site];
+        let m = Matrix3::from_row_slice(&self.data.site_xmat()[site]);
+        let rot = UnitQuaternion::from_matrix(&m);
+        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rot)
+    }
+
+    fn base_pose(&self) -> Isometry3<f64> {
+        let q = self.data.qpos();
+        Isometry3::from_parts(
+            Translation3::new(q[0], q[1], q[2]),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[4], q[5], q[6])),
+        )
+    }
+
+    fn apply_pushes(&mut self, t_ns: u64) {
+        for k in 0..self.pushes.len() {
+            let p = self.pushes[k];
+            let active = t_ns >= p.start_ns && t_ns < p.end_ns;
+            let xfrc = &mut self.data.xfrc_applied_mut()[p.body];
+            for i in 0..3 {
+                xfrc[i] = if active { p.force[i] } else { 0.0 };
+            }
+        }
+    }
+
+    fn update_fall(&mut self) {
+        if self.fall_time_ns.is_some() {
+            return;
+        }
+        let base = self.base_pose();
+        let height = base.translation.vector.z - self.base_reference_height;
+        let up = base.rotation * Vector3::z();
+        let tilt = up.z.clamp(-1.0, 1.0).acos();
+        if height < FALL_HEIGHT_RATIO * self.nominal_base_height || tilt > FALL_TILT_RAD {
+            self.fall_time_ns = Some(self.time_ns);
+        }
+    }
+
+    fn fill_ground_truth(&self, out: &mut shm_types::GroundTruth) {
+        let q = self.data.qpos();
+        let v = self.data.qvel();
+        let s = self.data.sensordata();
+        out.base_position = [q[0], q[1], q[2]];
+        out.base_orientation = [q[3], q[4], q[5], q[6]];
+        out.base_linear_velocity = [v[0], v[1], v[2]];
+        // MuJoCo's free-joint angular velocity is in the body frame.
+        let w = self.base_pose().rotation * Vector3::new(v[3], v[4], v[5]);
+        out.base_angular_velocity = w.into();
+        out.com = [s[self.com_adr], s[self.com_adr + 1], s[self.com_adr + 2]];
+        out.com_velocity = [s[self.com_vel_adr], s[self.com_vel_adr + 1], s[self.com_vel_adr + 2]];
+        for f in [LEFT, RIGHT] {
+            out.foot_contact[f] = u32::from(self.foot_contact_wrench(f).2);
+        }
+        out.fell = u32::from(self.fall_time_ns.is_some());
+    }
+
+    /// Linear momentum of the whole robot [kg m/s].
+    pub fn linear_momentum(&self) -> Vector3<f64> {
+        let s = self.data.sensordata();
+        Vector3::new(s[self.com_vel_adr], s[self.com_vel_adr + 1], s[self.com_vel_adr + 2]) * self.total_mass
+    }
+}
+
+impl Backend for MujocoSim {
+    fn joint_count(&self) -> usize {
+        self.joint_qpos.len()
+    }
+
+    fn read_sensors(&mut self, frame: &mut SensorFrame) {
+        let n = self.joint_qpos.len();
+        frame.joint_count = n as u32;
+        {
+            let qpos = self.data.qpos();
+            let qvel = self.data.qvel();
+            for k in 0..n {
+                frame.q[k] = qpos[self.joint_qpos[k]];
+                frame.dq[k] = qvel[self.joint_dof[k]];
+            }
+        }
+        for f in [LEFT, RIGHT] {
+            let (force, moment, _) = self.foot_contact_wrench(f);
+            let sensor = self.site_pose(self.ft_sites[f]);
+            let o = sensor.translation.vector;
+            // Moment about the sensor origin, then both in the sensor frame.
+            let torque = moment - o.cross(&force);
+            let inv = sensor.rotation.inverse();
+            frame.foot_wrench[f] = Wrench { force: (inv * force).into(), torque: (inv * torque).into() };
+        }
+        let s = self.data.sensordata();
+        frame.imu.angular_velocity = [s[self.gyro_adr], s[self.gyro_adr + 1], s[self.gyro_adr + 2]];
+        frame.imu.linear_acceleration = [s[self.acc_adr], s[self.acc_adr + 1], s[self.acc_adr + 2]];
+        frame.imu.orientation = [s[self.quat_adr], s[self.quat_adr + 1], s[self.quat_adr + 2], s[self.quat_adr + 3]];
+    }
+
+    fn write_command(&mut self, q: &[f64]) {
+        let mut target = [0.0; MAX_JOINTS];
+        let n = q.len().min(self.actuators.len());
+        target[..n].copy_from_slice(&q[..n]);
+        if self.pending.len() == self.pending.capacity() {
+            self.pending.pop_front();
+        }
+        self.pending.push_back((self.time_ns + self.servo_delay_ns, target));
+    }
+
+    fn step(&mut self) {
+        let dt_ns = CONTROL_PERIOD_NS / u64::from(self.substeps);
+        for _ in 0..self.substeps {
+            while let Some(&(apply_ns, target)) = self.pending.front() {
+                if apply_ns > self.time_ns {
+                    break;
+                }
+                let ctrl = self.data.ctrl_mut();
+                for (k, &a) in self.actuators.iter().enumerate() {
+                    ctrl[a] = target[k];
+                }
+                self.pending.pop_front();
+            }
+            self.apply_pushes(self.time_ns);
+            self.data.step();
+            self.time_ns += dt_ns;
+        }
+        // Sensors, sites and contacts of the state reached.
+        self.data.forward();
+        self.update_fall();
+    }
+
+    fn time_ns(&self) -> u64 {
+        self.time_ns
+    }
+
+    fn ground_truth(&self, out: &mut shm_types::GroundTruth) -> bool {
+        self.fill_ground_truth(out);
+        true
+    }
+
+    fn fall_time_ns(&self) -> Option<u64> {
+        self.fall_time_ns
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robot_model::pendulum::GRAVITY;
+    use robot_model::scenario::SceneKind;
+
+    fn robot() -> (Model, RobotConfig) {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        (model, config)
+    }
+
+    /// Holds the initial posture for `seconds`.
+    fn hold(sim: &mut MujocoSim, q: &[f64], seconds: f64) {
+        for _ in 0..(seconds / 0.005).round() as usize {
+            sim.write_command(q);
+            sim.step();
+        }
+    }
+
+    fn sole_height(sim: &MujocoSim, config: &RobotConfig, f: usize) -> f64 {
+        let name = if f == LEFT { &config.feet.left_sole } else { &config.feet.right_sole };
+        let site = sim.data.model().name_to_id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(name)).unwrap();
+        sim.data.site_xpos()[site][2]
+    }
+
+    #[test]
+    fn standing_still_the_force_sensors_carry_the_total_weight() {
+        let (model, config) = robot();
+        let mut sim = MujocoSim::new(&model, &config, &SimOptions::default()).unwrap();
+        let q0 = config.half_sitting_posture(&model);
+        hold(&mut sim, &q0, 1.5);
+        let mut frame = SensorFrame::zeroed();
+        let (mut sum, mut n) = (0.0, 0);
+        for _ in 0..100 {
+            hold(&mut sim, &q0, 0.005);
+            sim.read_sensors(&mut frame);
+            for f in [LEFT, RIGHT] {
+                let sensor = sim.site_pose(sim.ft_sites[f]);
+                sum += (sensor.rotation * Vector3::from(frame.foot_wrench[f].force)).z;
+            }
+            n += 1;
+        }
+        let weight = sim.total_mass() * GRAVITY;
+        let measured = sum / n as f64;
+        assert!((measured - weight).abs() < 0.01 * weight, "vertical force {measured} N, weight {weight} N");
+        // Massless frames get MuJoCo's bound mass (1e-6 kg each).
+        assert!((sim.total_mass() - model.total_mass).abs() < 1e-4, "{} vs {}", sim.total_mass(), model.total_mass);
+        // Static sole deflection under full body weight (documented in the README).
+        let deflection = -(sole_height(&sim, &config, LEFT) + sole_height(&sim, &config, RIGHT)) / 2.0;
+        eprintln!("static sole deflection under the full weight: {:.2} mm", deflection * 1e3);
+        assert!(deflection > 0.0 && deflection < 0.005, "deflection {deflection} m");
+        assert!(sim.fall_time_ns().is_none());
+    }
+
+    #[test]
+    fn the_soles_rotate_about_their_pitch_axis_under_a_quasi_static_moment() {
+        // A steady forward force on the waist shifts the CoP forward; the contact's rotational
+        // compliance lets the soles pitch by M / k. The figure is documented in the README.
+        let (model, config) = robot();
+        let push = Push { t: 1.0, force: [20.0, 0.0, 0.0], duration: 2.0, link: "BODY".into() };
+        let mut sim = MujocoSim::new(&model, &config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
+        let q0 = config.half_sitting_posture(&model);
+        let sole = sim.data.model().name_to_id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(&config.feet.left_sole)).unwrap();
+        let pitch = |sim: &MujocoSim| {
+            let m = sim.data.site_xmat()[sole];
+            // x axis of the sole frame: its z component is -sin(pitch).
+            (-m[6]).asin()
+        };
+        let moment_y = |sim: &MujocoSim| {
+            let (mut m, mut fz) = (0.0, 0.0);
+            for f in [LEFT, RIGHT] {
+                let (force, moment, _) = sim.foot_contact_wrench(f);
+                m += moment.y;
+                fz += force.z;
+            }
+            (m, fz)
+        };
+        hold(&mut sim, &q0, 0.9);
+        let (p0, (m0, _)) = (pitch(&sim), moment_y(&sim));
+        hold(&mut sim, &q0, 1.5);
+        let (p1, (m1, fz)) = (pitch(&sim), moment_y(&sim));
+        let stiffness = (m1 - m0).abs() / (p1 - p0).abs().max(1e-12);
+        eprintln!(
+            "sole pitch {:.3} mrad under a ground-moment change of {:.1} N m (CoP shift {:.1} mm): rotational stiffness {:.0} N m/rad (both feet)",
+            (p1 - p0) * 1e3,
+            m1 - m0,
+            (m1 - m0).abs() / fz * 1e3,
+            stiffness
+        );
+        assert!(p1 - p0 > 0.0, "the soles pitch forward (toes down) under a forward push");
+        assert!(sim.fall_time_ns().is_none());
+    }
+
+    #[test]
+    fn a_push_of_known_impulse_changes_the_momentum_of_the_free_robot_by_that_impulse() {
+        let (model, config) = robot();
+        let push = Push { t: 0.05, force: [120.0, -40.0, 30.0], duration: 0.1, link: "BODY".into() };
+        let options = SimOptions { gravity: false, floor: false, pushes: vec![push.clone()], ..Default::default() };
+        let mut sim = MujocoSim::new(&model, &config, &options).unwrap();
+        let q0 = config.half_sitting_posture(&model);
+        hold(&mut sim, &q0, 0.04);
+        let before = sim.linear_momentum();
+        hold(&mut sim, &q0, 0.2);
+        let after = sim.linear_momentum();
+        let expected = Vector3::from(push.force) * push.duration;
+        let change = after - before;
+        assert!((change - expected).norm() < 0.02 * expected.norm(), "momentum change {change:?}, impulse {expected:?}");
+    }
+
+    #[test]
+    fn a_foot_placed_on_tread_k_is_in_contact_at_height_k_times_rise() {
+        let (model, config) = robot();
+        let scene = Scene {
+            kind: SceneKind::Stairs,
+            rise: 0.185,
+            tread: 0.24,
+            steps: 3,
+            start_x: 0.3,
+            landing: 0.6,
+            width: 1.0,
+            boxes: Vec::new(),
+        };
+        for k in 1..=3u32 {
+            let stance = Vector3::new(scene.start_x + (f64::from(k) - 0.5) * scene.tread, 0.0, f64::from(k) * scene.rise);
+            let options = SimOptions { scene: Some(scene.clone()), stance, ..Default::default() };
+            let mut sim = MujocoSim::new(&model, &config, &options).unwrap();
+            let q0 = config.half_sitting_posture(&model);
+            hold(&mut sim, &q0, 0.5);
+            for f in [LEFT, RIGHT] {
+                let (force, _, touching) = sim.foot_contact_wrench(f);
+                assert!(touching && force.z > 50.0, "step {k}: foot {f} carries {force:?}");
+                let z = sole_height(&sim, &config, f);
+                assert!((z - f64::from(k) * scene.rise).abs() < 0.003, "step {k}: sole at {z} m");
+            }
+            assert!(sim.fall_time_ns().is_none());
+        }
+    }
+
+    #[test]
+    fn the_same_commands_give_the_same_trajectory_bit_for_bit() {
+        let (model, config) = robot();
+        let run = || {
+            let push = Push { t: 0.2, force: [0.0, 60.0, 0.0], duration: 0.1, link: "BODY".into() };
+            let mut sim = MujocoSim::new(&model, &config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
+            let q0 = config.half_sitting_posture(&model);
+            hold(&mut sim, &q0, 1.0);
+            sim.data.qpos().to_vec()
+        };
+        assert_eq!(run(), run());
+    }
+}
