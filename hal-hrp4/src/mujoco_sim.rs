@@ -170,7 +170,9 @@ impl MujocoSim {
             id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(&config.sensors.right_force_sensor), "site")?,
         ];
         let root_body = id(MjtObjBase::mjOBJ_BODY, &model.links[0].name, "body")?;
-        let sensor = |name: &str| -> Result<usize, SimError> { Ok(mj.sensor_adr()[id(MjtObjBase::mjOBJ_SENSOR, name, "sensor")?] as usize) };
+        let sensor = |name: &str| -> Result<usize, SimError> {
+            Ok(mj.sensor_adr()[id(MjtObjBase::mjOBJ_SENSOR, name, "sensor")?] as usize)
+        };
         let (gyro_adr, acc_adr, quat_adr, com_adr, com_vel_adr) =
             (sensor("imu_gyro")?, sensor("imu_acc")?, sensor("imu_quat")?, sensor("com")?, sensor("com_vel")?);
         let mut pushes = Vec::with_capacity(options.pushes.len());
@@ -178,7 +180,12 @@ impl MujocoSim {
             let link = model.link(&p.link).ok_or_else(|| SimError::UnknownLink(p.link.clone()))?;
             let body = id(MjtObjBase::mjOBJ_BODY, &model.links[link].name, "body")?;
             let start_ns = (p.t * 1e9).round() as u64;
-            pushes.push(ScheduledPush { start_ns, end_ns: start_ns + (p.duration * 1e9).round() as u64, body, force: p.force });
+            pushes.push(ScheduledPush {
+                start_ns,
+                end_ns: start_ns + (p.duration * 1e9).round() as u64,
+                body,
+                force: p.force,
+            });
         }
         let substeps = (0.005 / config.simulation.timestep).round() as u32;
         let mut data = MjData::new(Box::new(mj));
@@ -276,12 +283,18 @@ impl MujocoSim {
     }
 
     fn apply_pushes(&mut self, t_ns: u64) {
+        // Clear every pushed body, then add the active pushes (overlapping pushes sum).
+        for k in 0..self.pushes.len() {
+            let body = self.pushes[k].body;
+            self.data.xfrc_applied_mut()[body][..3].fill(0.0);
+        }
         for k in 0..self.pushes.len() {
             let p = self.pushes[k];
-            let active = t_ns >= p.start_ns && t_ns < p.end_ns;
-            let xfrc = &mut self.data.xfrc_applied_mut()[p.body];
-            for i in 0..3 {
-                xfrc[i] = if active { p.force[i] } else { 0.0 };
+            if t_ns >= p.start_ns && t_ns < p.end_ns {
+                let xfrc = &mut self.data.xfrc_applied_mut()[p.body];
+                for (x, f) in xfrc.iter_mut().zip(p.force) {
+                    *x += f;
+                }
             }
         }
     }
@@ -462,9 +475,11 @@ mod tests {
         // compliance lets the soles pitch by M / k. The figure is documented in the README.
         let (model, config) = robot();
         let push = Push { t: 1.0, force: [20.0, 0.0, 0.0], duration: 2.0, link: "BODY".into() };
-        let mut sim = MujocoSim::new(&model, &config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
+        let mut sim =
+            MujocoSim::new(&model, &config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
         let q0 = config.half_sitting_posture(&model);
-        let sole = sim.data.model().name_to_id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(&config.feet.left_sole)).unwrap();
+        let sole =
+            sim.data.model().name_to_id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(&config.feet.left_sole)).unwrap();
         let pitch = |sim: &MujocoSim| {
             let m = sim.data.site_xmat()[sole];
             // x axis of the sole frame: its z component is -sin(pitch).
@@ -508,7 +523,10 @@ mod tests {
         let after = sim.linear_momentum();
         let expected = Vector3::from(push.force) * push.duration;
         let change = after - before;
-        assert!((change - expected).norm() < 0.02 * expected.norm(), "momentum change {change:?}, impulse {expected:?}");
+        assert!(
+            (change - expected).norm() < 0.02 * expected.norm(),
+            "momentum change {change:?}, impulse {expected:?}"
+        );
     }
 
     #[test]
@@ -525,7 +543,8 @@ mod tests {
             boxes: Vec::new(),
         };
         for k in 1..=3u32 {
-            let stance = Vector3::new(scene.start_x + (f64::from(k) - 0.5) * scene.tread, 0.0, f64::from(k) * scene.rise);
+            let stance =
+                Vector3::new(scene.start_x + (f64::from(k) - 0.5) * scene.tread, 0.0, f64::from(k) * scene.rise);
             let options = SimOptions { scene: Some(scene.clone()), stance, ..Default::default() };
             let mut sim = MujocoSim::new(&model, &config, &options).unwrap();
             let q0 = config.half_sitting_posture(&model);
@@ -545,7 +564,8 @@ mod tests {
         let (model, config) = robot();
         let run = || {
             let push = Push { t: 0.2, force: [0.0, 60.0, 0.0], duration: 0.1, link: "BODY".into() };
-            let mut sim = MujocoSim::new(&model, &config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
+            let mut sim =
+                MujocoSim::new(&model, &config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
             let q0 = config.half_sitting_posture(&model);
             hold(&mut sim, &q0, 1.0);
             sim.data.qpos().to_vec()

@@ -343,7 +343,7 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
         frame.header.stamp_ns = plant.time_ns();
         plant.read_sensors(&mut frame);
         // The last frame is never dropped: the rt-loop must see the end of the run.
-        let delivered = sensor_model.as_mut().map_or(true, |m| m.apply(&mut frame)) || last_frame;
+        let delivered = sensor_model.as_mut().is_none_or(|m| m.apply(&mut frame)) || last_frame;
         if let Some(fault) = faults.apply(k, &mut frame) {
             summary.faults.push(fault);
         }
@@ -451,7 +451,9 @@ fn fnv1a(hash: u64, frame: &SensorFrame) -> u64 {
     let mut h = if hash == 0 { 0xcbf2_9ce4_8422_2325 } else { hash };
     // SAFETY: SensorFrame is `repr(C)`, `Copy`, made of integers and floats; reading its bytes
     // (padding is explicit and zero) is sound.
-    let bytes = unsafe { std::slice::from_raw_parts((frame as *const SensorFrame).cast::<u8>(), std::mem::size_of::<SensorFrame>()) };
+    let bytes = unsafe {
+        std::slice::from_raw_parts((frame as *const SensorFrame).cast::<u8>(), std::mem::size_of::<SensorFrame>())
+    };
     for &b in bytes {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0000_0100_0000_01b3);

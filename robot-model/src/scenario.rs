@@ -378,7 +378,14 @@ impl Scenario {
                     check_range(file, &format!("scene.box[{i}].center[{k}]"), b.center[k], -50.0, 50.0, "m")?;
                     check_range(file, &format!("scene.box[{i}].size[{k}]"), b.size[k], 0.001, 20.0, "m")?;
                 }
-                check_range(file, &format!("scene.box[{i}].yaw"), b.yaw, -std::f64::consts::PI, std::f64::consts::PI, "rad")?;
+                check_range(
+                    file,
+                    &format!("scene.box[{i}].yaw"),
+                    b.yaw,
+                    -std::f64::consts::PI,
+                    std::f64::consts::PI,
+                    "rad",
+                )?;
             }
         }
         for (i, p) in self.push.iter().enumerate() {

@@ -101,6 +101,7 @@ fn build() -> Result<(), String> {
 }
 
 fn demo(scenario: Option<&str>) -> Result<(), String> {
+    // `build` runs `setup` first.
     build()?;
     let scenario = scenario.unwrap_or("scenarios/stand.toml");
     let stack = root().join("target/release/stack");

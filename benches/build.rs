@@ -1,0 +1,9 @@
+//! Puts MuJoCo's library directory in the rpath of the HAL's binaries and tests, so they run
+//! without LD_LIBRARY_PATH.
+
+fn main() {
+    println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    if let Ok(dir) = std::env::var("MUJOCO_DYNAMIC_LINK_DIR") {
+        println!("cargo::rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+}
