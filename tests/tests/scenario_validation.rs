@@ -111,9 +111,26 @@ fn a_nan_is_refused() {
 
 #[test]
 fn a_feature_not_built_yet_is_refused_rather_than_ignored() {
-    refused("unsupported", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[[push]]\nt = 0.5\nforce = [0.0, 50.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n", &[
-        "key `push`",
-        "not supported",
+    refused(
+        "unsupported",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nstabilizer = \"dcm\"\n",
+        &["key `stabilizer`", "not supported"],
+    );
+}
+
+#[test]
+fn an_out_of_range_push_is_refused() {
+    refused("push_range", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[[push]]\nt = 0.5\nforce = [0.0, 5000.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n", &[
+        "key `push[0].force[1]`",
+        "allowed [-2000, 2000] N",
+    ]);
+}
+
+#[test]
+fn a_push_on_an_unknown_link_is_refused() {
+    refused("push_link", "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[[push]]\nt = 0.5\nforce = [0.0, 50.0, 0.0]\nduration = 0.1\nlink = \"TAIL\"\n", &[
+        "key `push[0].link`",
+        "no link \"TAIL\"",
     ]);
 }
 

@@ -94,7 +94,16 @@ pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     let scenario = Scenario::from_file(path)?;
     scenario.check_supported()?;
     let robot = scenario.robot_config()?;
-    robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
+    let model = robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
+    for (i, push) in scenario.push.iter().enumerate() {
+        if model.link(&push.link).is_none() {
+            return Err(ConfigError::new(
+                path.display().to_string(),
+                format!("push[{i}].link"),
+                format!("no link {:?} in the robot model", push.link),
+            ));
+        }
+    }
     Ok(scenario)
 }
 
