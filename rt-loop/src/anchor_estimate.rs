@@ -1,22 +1,45 @@
 //! Floating-base estimate for a robot standing on flat ground: base roll and pitch from the IMU,
 //! yaw zero, and the base placed so that the midpoint of the sole centres is at the world origin
-//! on the ground (the initial-stance frame of DESIGN §9). It gives the CoM the plan requests and
-//! telemetry carry; the full observer (support-foot anchor while walking, filtered CoM velocity,
-//! DCM, measured ZMP) supersedes it with the stabilizer.
+//! on the ground (the initial-stance frame of DESIGN §9). From it: the CoM by forward kinematics,
+//! its velocity by filtered differentiation, the DCM, the sole poses, and the measured ZMP from the
+//! two ankle force/torque sensors (a foot counts when it carries more than
+//! [`CONTACT_FORCE_THRESHOLD`]). The stabilizer's observer extends it with the support-foot anchor
+//! of walking (DESIGN §5 step 2).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use robot_model::pendulum::GRAVITY;
+use robot_model::scenario::CONTROL_PERIOD_S;
 use robot_model::{kinematics, Data, Model, RobotConfig};
-use shm_types::SensorFrame;
+use shm_types::{SensorFrame, LEFT, RIGHT};
+
+/// Vertical force above which a foot counts as in contact [N] (DESIGN §5).
+pub const CONTACT_FORCE_THRESHOLD: f64 = 15.0;
+/// Cut-off frequency of the CoM velocity filter [Hz].
+pub const COM_VELOCITY_CUTOFF_HZ: f64 = 15.0;
 
 /// Workspace and frames of the estimate, allocated once.
 #[derive(Debug, Clone)]
 pub struct AnchorEstimate {
     data: Data,
     soles: [usize; 2],
+    sensors: [usize; 2],
+    initialised: bool,
     /// Estimated base pose.
     pub base: Isometry3<f64>,
     /// Estimated CoM [m].
     pub com: Vector3<f64>,
+    /// Estimated CoM velocity (first-order low-pass of the finite difference) [m/s].
+    pub com_velocity: Vector3<f64>,
+    /// DCM `c + cdot / omega` with `omega = sqrt(g / (c_z - z_support))` [m].
+    pub dcm: Vector3<f64>,
+    /// Poses of the sole frames, `[LEFT, RIGHT]`.
+    pub soles_pose: [Isometry3<f64>; 2],
+    /// Vertical ground reaction force on each foot, world frame [N].
+    pub foot_force_z: [f64; 2],
+    /// Whether each foot carries more than [`CONTACT_FORCE_THRESHOLD`].
+    pub contact: [bool; 2],
+    /// Measured ZMP on the support plane [m]; the last one when no foot is in contact.
+    pub zmp: Vector3<f64>,
 }
 
 impl AnchorEstimate {
@@ -26,8 +49,16 @@ impl AnchorEstimate {
         Self {
             data: Data::new(model),
             soles: [sole(&config.feet.left_sole), sole(&config.feet.right_sole)],
+            sensors: [sole(&config.sensors.left_force_sensor), sole(&config.sensors.right_force_sensor)],
+            initialised: false,
             base: Isometry3::identity(),
             com: Vector3::zeros(),
+            com_velocity: Vector3::zeros(),
+            dcm: Vector3::zeros(),
+            soles_pose: [Isometry3::identity(); 2],
+            foot_force_z: [0.0; 2],
+            contact: [false; 2],
+            zmp: Vector3::zeros(),
         }
     }
 
@@ -45,7 +76,41 @@ impl AnchorEstimate {
         let mid = (l + r) / 2.0;
         let shift = Vector3::new(-mid.x, -mid.y, -l.z.min(r.z));
         self.base = Isometry3::from_parts(Translation3::from(shift), tilt);
-        self.com = self.data.com + shift;
+        let com = self.data.com + shift;
+        if self.initialised {
+            let raw = (com - self.com) / CONTROL_PERIOD_S;
+            let tau = 1.0 / (2.0 * std::f64::consts::PI * COM_VELOCITY_CUTOFF_HZ);
+            let alpha = CONTROL_PERIOD_S / (CONTROL_PERIOD_S + tau);
+            self.com_velocity += alpha * (raw - self.com_velocity);
+        }
+        self.com = com;
+        self.initialised = true;
+        let offset = Isometry3::from_parts(Translation3::from(shift), UnitQuaternion::identity());
+        for f in [LEFT, RIGHT] {
+            self.soles_pose[f] = offset * self.data.link_poses[self.soles[f]];
+        }
+        // Net ground reaction wrench about the world origin from the feet in contact.
+        let (mut force, mut moment, mut support_z, mut feet) = (Vector3::zeros(), Vector3::zeros(), 0.0, 0.0);
+        for f in [LEFT, RIGHT] {
+            let sensor = offset * self.data.link_poses[self.sensors[f]];
+            let w = &frame.foot_wrench[f];
+            let fw = sensor.rotation * Vector3::from(w.force);
+            let tw = sensor.rotation * Vector3::from(w.torque) + sensor.translation.vector.cross(&fw);
+            self.foot_force_z[f] = fw.z;
+            self.contact[f] = fw.z > CONTACT_FORCE_THRESHOLD;
+            if self.contact[f] {
+                force += fw;
+                moment += tw;
+                support_z += self.soles_pose[f].translation.vector.z;
+                feet += 1.0;
+            }
+        }
+        if feet > 0.0 && force.z > CONTACT_FORCE_THRESHOLD {
+            let h = support_z / feet;
+            self.zmp = Vector3::new((h * force.x - moment.y) / force.z, (moment.x + h * force.y) / force.z, h);
+        }
+        let height = (self.com.z - self.zmp.z).max(0.1);
+        self.dcm = self.com + self.com_velocity / (GRAVITY / height).sqrt();
     }
 }
 
@@ -65,5 +130,37 @@ mod tests {
         est.update(&model, &frame);
         assert!(est.com.x.abs() < 0.05 && est.com.y.abs() < 0.01, "com {:?}", est.com);
         assert!(est.com.z > 0.7 && est.com.z < 0.85, "com height {}", est.com.z);
+    }
+
+    #[test]
+    fn the_measured_zmp_is_the_centre_of_pressure_of_the_two_feet() {
+        // Known forces at known points under the soles: the ZMP is their weighted mean.
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let q = config.half_sitting_posture(&model);
+        let mut frame = SensorFrame::zeroed();
+        frame.joint_count = q.len() as u32;
+        frame.q[..q.len()].copy_from_slice(&q);
+        let mut est = AnchorEstimate::new(&model, &config);
+        est.update(&model, &frame);
+        let cops = [Vector3::new(0.03, 0.0, 0.0), Vector3::new(-0.02, 0.01, 0.0)];
+        let fz = [300.0, 120.0];
+        for f in [LEFT, RIGHT] {
+            // The CoP in the world, then the wrench it produces about the sensor, in its frame.
+            let point = est.soles_pose[f] * nalgebra::Point3::from(cops[f]);
+            let mut data = Data::new(&model);
+            kinematics::forward_kinematics(&model, &mut data, &est.base, &q);
+            let sensor = data.link_poses[est.sensors[f]];
+            let force = Vector3::new(0.0, 0.0, fz[f]);
+            let torque = (point.coords - sensor.translation.vector).cross(&force);
+            frame.foot_wrench[f].force = (sensor.rotation.inverse() * force).into();
+            frame.foot_wrench[f].torque = (sensor.rotation.inverse() * torque).into();
+        }
+        est.update(&model, &frame);
+        let expected = (est.soles_pose[LEFT] * nalgebra::Point3::from(cops[LEFT])).coords * fz[LEFT]
+            + (est.soles_pose[RIGHT] * nalgebra::Point3::from(cops[RIGHT])).coords * fz[RIGHT];
+        let expected = expected / (fz[LEFT] + fz[RIGHT]);
+        assert!((est.zmp.x - expected.x).abs() < 1e-9 && (est.zmp.y - expected.y).abs() < 1e-9, "{:?} vs {expected:?}", est.zmp);
+        assert!(est.contact[LEFT] && est.contact[RIGHT]);
     }
 }

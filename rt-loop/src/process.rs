@@ -134,7 +134,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     // The sensor subscriber exists before the command publisher: the HAL starts publishing once
     // it sees the command publisher.
     let sensors = services::sensors(&node)?;
-    let sensor_subscriber = sensors.subscriber_builder().create().map_err(port_err)?;
+    let sensor_subscriber = sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
     let sensor_event = services::sensors_event(&node)?;
     let sensor_listener = sensor_event.listener_builder().create().map_err(port_err)?;
     let previews = services::previews(&node)?;
@@ -427,6 +427,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         t.preview_age_cycles = reference.age_cycles;
         t.reference_held = u32::from(reference.held);
         t.com = estimate.com.into();
+        t.com_velocity = estimate.com_velocity.into();
+        t.dcm = estimate.dcm.into();
+        t.zmp = estimate.zmp.into();
+        for f in [shm_types::LEFT, shm_types::RIGHT] {
+            t.sole_position[f] = estimate.soles_pose[f].translation.vector.into();
+            t.sole_yaw[f] = estimate.soles_pose[f].rotation.euler_angles().2;
+            t.foot_force_z[f] = estimate.foot_force_z[f];
+            t.foot_contact[f] = u32::from(estimate.contact[f]);
+        }
         if let Some(s) = reference.sample {
             t.com_ref = s.com;
             t.dcm_ref = s.dcm;

@@ -411,6 +411,14 @@ pub struct Telemetry {
     pub zmp: [f64; 3],
     /// Measured foot wrenches in the sensor frames, `[LEFT, RIGHT]`.
     pub foot_wrench: [Wrench; 2],
+    /// Estimated sole-centre positions, `[LEFT, RIGHT]` [m].
+    pub sole_position: [[f64; 3]; 2],
+    /// Estimated sole yaw, `[LEFT, RIGHT]` [rad].
+    pub sole_yaw: [f64; 2],
+    /// Vertical ground reaction force of each foot, world frame [N].
+    pub foot_force_z: [f64; 2],
+    /// Whether each foot is in contact (0 or 1).
+    pub foot_contact: [u32; 2],
 }
 
 impl Telemetry {
@@ -445,6 +453,10 @@ impl Telemetry {
             zmp_ref: [0.0; 3],
             zmp: [0.0; 3],
             foot_wrench: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
+            sole_position: [[0.0; 3]; 2],
+            sole_yaw: [0.0; 2],
+            foot_force_z: [0.0; 2],
+            foot_contact: [0; 2],
         }
     }
 }

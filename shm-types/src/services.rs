@@ -53,9 +53,9 @@ pub const DEFAULT_DOMAIN: &str = "hrp4";
 /// Every stream, for tools that must visit them all (cleanup, listing).
 pub const ALL_STREAMS: [&str; 7] = [SENSORS, COMMANDS, PLAN_REQUESTS, PREVIEWS, TELEMETRY, HAL_STATUS, GROUND_TRUTH];
 
-/// Buffer of a telemetry subscriber [samples]: 10 s of telemetry at 200 Hz, so that a logger
+/// Buffer of a telemetry subscriber [samples]: 20 s of telemetry at 200 Hz, so that a logger
 /// reading in bursts does not lose samples even when lockstep runs far faster than real time.
-pub const TELEMETRY_BUFFER: usize = 2048;
+pub const TELEMETRY_BUFFER: usize = 4096;
 
 /// Errors when opening a domain or a service.
 #[derive(Debug)]
@@ -268,9 +268,15 @@ fn open_event(node: &Node<ipc::Service>, name: &'static str) -> Result<Event, Se
         .map_err(|e| ServiceError::Event(name, e))
 }
 
-/// Sensor frames: newest wins, 4 frames buffered per subscriber.
+/// Buffer a control subscriber asks for [samples]: it only wants the newest.
+pub const CONTROL_BUFFER: usize = 4;
+/// Largest buffer a subscriber (the logger) may ask for on the sensor and command streams.
+pub const LOG_BUFFER: usize = 2048;
+
+/// Sensor frames: newest wins. Control subscribers ask for [`CONTROL_BUFFER`], the logger for
+/// [`LOG_BUFFER`].
 pub fn sensors(node: &Node<ipc::Service>) -> Result<PubSub<SensorFrame>, ServiceError> {
-    open_pubsub(node, SENSORS, Qos { buffer: 4, history: 0, max_subscribers: 4, borrowed: 2 })
+    open_pubsub(node, SENSORS, Qos { buffer: LOG_BUFFER, history: 0, max_subscribers: 4, borrowed: 2 })
 }
 
 /// Wake-up event of a new sensor frame.
@@ -280,7 +286,7 @@ pub fn sensors_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
 
 /// Joint commands: one publisher only (a second one fails to attach), newest wins.
 pub fn commands(node: &Node<ipc::Service>) -> Result<PubSub<JointCommand>, ServiceError> {
-    open_pubsub(node, COMMANDS, Qos { buffer: 4, history: 0, max_subscribers: 4, borrowed: 2 })
+    open_pubsub(node, COMMANDS, Qos { buffer: LOG_BUFFER, history: 0, max_subscribers: 4, borrowed: 2 })
 }
 
 /// Wake-up event of a new joint command (used by the HAL in lockstep).
@@ -317,12 +323,12 @@ pub fn telemetry(node: &Node<ipc::Service>) -> Result<PubSub<Telemetry>, Service
 
 /// HAL status: every period.
 pub fn hal_status(node: &Node<ipc::Service>) -> Result<PubSub<HalStatus>, ServiceError> {
-    open_pubsub(node, HAL_STATUS, Qos { buffer: 64, history: 1, max_subscribers: 4, borrowed: 2 })
+    open_pubsub(node, HAL_STATUS, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
 /// Simulation ground truth: every period, for logs and tests only.
 pub fn ground_truth(node: &Node<ipc::Service>) -> Result<PubSub<GroundTruth>, ServiceError> {
-    open_pubsub(node, GROUND_TRUTH, Qos { buffer: 64, history: 1, max_subscribers: 4, borrowed: 2 })
+    open_pubsub(node, GROUND_TRUTH, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
 #[cfg(test)]

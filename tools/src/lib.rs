@@ -1,7 +1,10 @@
 //! The `stack` command of the HRP-4 stack: `stack run` launches and supervises the processes
-//! (DESIGN §9); `stack validate` checks a scenario without starting anything.
+//! (DESIGN §9); `stack validate` checks a scenario without starting anything; `stack log` is the
+//! MCAP logger process that `stack run --log` starts.
 
 #![warn(missing_docs)]
 
+pub mod log_schema;
+pub mod logger;
 pub mod summary;
 pub mod supervisor;

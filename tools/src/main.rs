@@ -25,7 +25,7 @@ enum Cmd {
         /// Write the summary JSON here.
         #[arg(long)]
         summary: Option<PathBuf>,
-        /// Log every stream to this MCAP file (not built yet: refused).
+        /// Log every stream to this MCAP file (Foxglove-readable, JSON channels).
         #[arg(long)]
         log: Option<PathBuf>,
         /// iceoryx2 domain (resource prefix) of this stack; default "hrp4".
@@ -36,6 +36,20 @@ enum Cmd {
     Validate {
         /// Scenario file (TOML).
         scenario: PathBuf,
+    },
+    /// The logger process (started by `stack run --log`): write the domain's streams to MCAP
+    /// until SIGINT/SIGTERM.
+    #[command(hide = true)]
+    Log {
+        /// MCAP file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// iceoryx2 domain.
+        #[arg(long, default_value = shm_types::services::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Where to write the logger's report.
+        #[arg(long)]
+        summary_out: Option<PathBuf>,
     },
 }
 
@@ -61,16 +75,22 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Run { scenario, summary, log, domain } => {
-            if let Some(log) = log {
-                eprintln!("error: --log {}: MCAP logging is not built yet; nothing was started", log.display());
-                return ExitCode::from(2);
+        Cmd::Log { out, domain, summary_out } => {
+            match tools::logger::run(&tools::logger::LoggerOptions { domain, out, summary_out }) {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: logger: {e}");
+                    ExitCode::FAILURE
+                }
             }
+        }
+        Cmd::Run { scenario, summary, log, domain } => {
             let options = RunOptions {
                 scenario,
                 summary,
                 domain,
                 bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from),
+                log,
             };
             match supervisor::run(&options) {
                 Ok(outcome) => {

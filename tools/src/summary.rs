@@ -34,6 +34,7 @@ pub fn build(
     hal: &Option<Value>,
     rt: &Option<Value>,
     worker: &Option<Value>,
+    logger: &Option<Value>,
 ) -> Value {
     let mut faults = report.faults.clone();
     for child in [hal, rt] {
@@ -55,7 +56,7 @@ pub fn build(
     };
     let compute = get(rt, "cycle_compute_us").map(|c| json!({"p50": c["p50"], "p99": c["p99"], "max": c["max"]}));
     let mut processes = Map::new();
-    for (name, v) in [("hal", hal), ("rt_loop", rt), ("pattern_worker", worker)] {
+    for (name, v) in [("hal", hal), ("rt_loop", rt), ("pattern_worker", worker), ("logger", logger)] {
         processes.insert(name.to_string(), v.clone().unwrap_or(Value::Null));
     }
     json!({
@@ -83,8 +84,8 @@ pub fn build(
         "preview_age_max_cycles": get(rt, "preview_age_max_cycles"),
         "heap_allocations_in_loop": get(rt, "heap_allocations_in_loop"),
         "wall_time_s": report.wall_time_s,
-        // No logger runs yet.
-        "logger_dropped": Value::Null,
+        // Null when the run was not logged.
+        "logger_dropped": get(logger, "logger_dropped"),
         "faults": faults,
         "domain": report.domain,
         "stale_nodes_removed": report.stale_nodes_removed,

@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 use robot_model::scenario::{Mode, Scenario};
 use robot_model::ConfigError;
 use rt_support::signals;
+use iceoryx2::prelude::PortFactory;
 use serde_json::Value;
 use shm_types::services::{self, Domain};
 
@@ -78,6 +79,8 @@ pub struct RunOptions {
     pub domain: Option<String>,
     /// Directory of the child binaries; `None`: beside the `stack` executable.
     pub bin_dir: Option<PathBuf>,
+    /// MCAP file to log every stream to.
+    pub log: Option<PathBuf>,
 }
 
 /// Outcome of a run.
@@ -112,6 +115,7 @@ enum Role {
     Hal,
     RtLoop,
     Worker,
+    Logger,
 }
 
 impl Role {
@@ -120,6 +124,7 @@ impl Role {
             Self::Hal => "hal-hrp4",
             Self::RtLoop => "rt-loop",
             Self::Worker => "pattern-worker",
+            Self::Logger => "logger",
         }
     }
 }
@@ -149,22 +154,32 @@ struct Launcher {
     scenario: PathBuf,
     domain: String,
     run_dir: PathBuf,
+    log: Option<PathBuf>,
 }
 
 impl Launcher {
     fn spawn(&self, role: Role, generation: u32) -> Result<Proc, RunError> {
-        let binary = self.bin_dir.join(role.binary());
         let summary_path = self.run_dir.join(format!("{}-{generation}.json", role.binary()));
-        let child = Command::new(&binary)
-            .arg("--scenario")
-            .arg(&self.scenario)
+        let mut command = if role == Role::Logger {
+            // The logger is this executable's `log` subcommand.
+            let exe = std::env::current_exe().map_err(|e| RunError::Io(e.to_string()))?;
+            let mut c = Command::new(exe);
+            c.arg("log").arg("--out").arg(self.log.as_ref().expect("a log file"));
+            c
+        } else {
+            let mut c = Command::new(self.bin_dir.join(role.binary()));
+            c.arg("--scenario").arg(&self.scenario);
+            c
+        };
+        let binary = role.binary();
+        let child = command
             .arg("--domain")
             .arg(&self.domain)
             .arg("--summary-out")
             .arg(&summary_path)
             .process_group(0)
             .spawn()
-            .map_err(|e| RunError::Io(format!("cannot start {}: {e}", binary.display())))?;
+            .map_err(|e| RunError::Io(format!("cannot start {binary}: {e}")))?;
         Ok(Proc { role, child: Some(child), status: None, summary_path })
     }
 }
@@ -205,7 +220,22 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
 
     let run_dir = std::env::temp_dir().join(format!("hrp4-stack-{}-{domain_name}", std::process::id()));
     std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
-    let launcher = Launcher { bin_dir, scenario: scenario_path, domain: domain_name.clone(), run_dir: run_dir.clone() };
+    let log = match &options.log {
+        Some(path) => {
+            let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            if !parent.is_dir() {
+                return Err(RunError::Invalid(ConfigError::new(
+                    path.display().to_string(),
+                    "--log",
+                    format!("directory {} does not exist", parent.display()),
+                )));
+            }
+            Some(std::env::current_dir().map_err(|e| RunError::Io(e.to_string()))?.join(path))
+        }
+        None => None,
+    };
+    let launcher =
+        Launcher { bin_dir, scenario: scenario_path, domain: domain_name.clone(), run_dir: run_dir.clone(), log };
     let mut report = SupervisorReport { domain: domain_name.clone(), stale_nodes_removed, ..Default::default() };
 
     // The supervisor's own ports exist before the children, so that the rt-loop connects to
@@ -216,6 +246,22 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let status = services::hal_status(&node).map_err(|e| RunError::Io(e.to_string()))?;
     let status_subscriber = status.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
 
+    // The logger first, and connected, before anything publishes: a subscriber that connects
+    // later would make the rt-loop set up a connection (and allocate) inside its loop.
+    let mut logger: Option<Proc> = None;
+    if launcher.log.is_some() {
+        let p = launcher.spawn(Role::Logger, 0)?;
+        let start = Instant::now();
+        while telemetry.dynamic_config().number_of_subscribers() < 2 {
+            if start.elapsed() > Duration::from_secs(10) {
+                let mut v = vec![p];
+                stop_all(&mut v);
+                return Err(RunError::Io("the logger did not connect within 10 s".into()));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        logger = Some(p);
+    }
     let mut procs = Vec::new();
     let mut worker_generation = 0;
     for role in [Role::Worker, Role::RtLoop, Role::Hal] {
@@ -223,6 +269,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             Ok(p) => procs.push(p),
             Err(e) => {
                 stop_all(&mut procs);
+                stop_all(logger.as_mut().map(std::slice::from_mut).unwrap_or_default());
                 return Err(e);
             }
         }
@@ -310,6 +357,12 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
                 }
             }
         }
+        if let Some(p) = logger.as_mut().filter(|p| p.status.is_none()) {
+            if let Some(Ok(Some(status))) = p.child.as_mut().map(|c| c.try_wait()) {
+                p.status = Some(status);
+                report.faults.push(format!("logger died ({}) at t={sim_time:.3} s; the run goes on unlogged", describe(&status)));
+            }
+        }
         if let Some(reason) = stop_reason {
             report.faults.push(reason);
             clean = false;
@@ -351,6 +404,17 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         }
     }
     stop_all(&mut procs);
+    // The logger last: it drains what the others published, then finalizes the file.
+    if let Some(p) = logger.as_mut() {
+        let was_running = p.status.is_none();
+        stop_all(std::slice::from_mut(p));
+        if was_running && !p.status.is_some_and(|s| s.success()) {
+            report.faults.push(format!(
+                "logger did not finish cleanly ({})",
+                p.status.as_ref().map(describe).unwrap_or_else(|| "unknown".into())
+            ));
+        }
+    }
     if progress {
         eprintln!();
     }
@@ -367,6 +431,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let hal = summary_of(Role::Hal);
     let rt = summary_of(Role::RtLoop);
     let worker = summary_of(Role::Worker).or_else(|| worker_summaries.iter().rev().find_map(|p| read_json(p)));
+    let logger_report = logger.as_ref().and_then(|p| read_json(&p.summary_path));
     for p in &procs {
         if p.role != Role::Worker {
             if let Some(status) = p.status {
@@ -377,7 +442,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         }
     }
     report.wall_time_s = wall_start.elapsed().as_secs_f64();
-    let summary = summary::build(&scenario, &report, &hal, &rt, &worker);
+    let summary = summary::build(&scenario, &report, &hal, &rt, &worker, &logger_report);
     let _ = std::fs::remove_dir_all(&run_dir);
     if let Some(path) = &options.summary {
         let bytes = serde_json::to_vec_pretty(&summary).expect("a JSON value serialises");

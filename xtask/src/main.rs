@@ -95,6 +95,22 @@ os.symlink(f"libmujoco.so.{version}", link)
     Ok(())
 }
 
+/// The Python reader of the MCAP project, which the logger's round-trip test reads the files
+/// with (the "standard mcap tools" check).
+fn setup_python_mcap() -> Result<(), String> {
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let present = Command::new(&python).args(["-c", "import mcap, zstandard"]).status().is_ok_and(|s| s.success());
+    if present {
+        return Ok(());
+    }
+    eprintln!("xtask: installing the Python mcap reader (mcap==1.6.0, zstandard)");
+    let status = Command::new(&python)
+        .args(["-m", "pip", "install", "--quiet", "mcap==1.6.0", "zstandard"])
+        .status()
+        .map_err(|e| format!("cannot run {python} -m pip: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("pip install mcap failed ({status})")) }
+}
+
 fn build() -> Result<(), String> {
     setup()?;
     cargo(&["build", "--release", "--workspace", "--bins"])
@@ -120,6 +136,7 @@ fn demo(scenario: Option<&str>) -> Result<(), String> {
 
 fn test() -> Result<(), String> {
     build()?;
+    setup_python_mcap()?;
     cargo(&["test", "--release", "--workspace"])
 }
 

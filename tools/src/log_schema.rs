@@ -1,0 +1,276 @@
+//! How the logged streams look in MCAP: one channel per stream, JSON messages with a JSON Schema,
+//! which Foxglove decodes and plots without any plug-in (message encoding `json`, schema encoding
+//! `jsonschema`). Field names follow the Rust messages of `shm-types`.
+
+use serde_json::{json, Map, Value};
+use shm_types::{GroundTruth, HalStatus, Header, JointCommand, SensorFrame, Telemetry, Wrench};
+
+/// Topic of the telemetry stream.
+pub const TELEMETRY_TOPIC: &str = "/telemetry";
+/// Topic of the sensor stream.
+pub const SENSORS_TOPIC: &str = "/sensors";
+/// Topic of the command stream.
+pub const COMMANDS_TOPIC: &str = "/commands";
+/// Topic of the ground-truth stream.
+pub const GROUND_TRUTH_TOPIC: &str = "/ground_truth";
+/// Topic of the HAL status stream.
+pub const HAL_STATUS_TOPIC: &str = "/hal_status";
+
+fn number() -> Value {
+    json!({"type": "number"})
+}
+
+fn integer() -> Value {
+    json!({"type": "integer"})
+}
+
+fn array_of(items: Value, n: usize) -> Value {
+    json!({"type": "array", "items": items, "minItems": n, "maxItems": n})
+}
+
+fn vec_n(n: usize) -> Value {
+    array_of(number(), n)
+}
+
+fn object(fields: &[(&str, Value)]) -> Value {
+    let mut props = Map::new();
+    for (k, v) in fields {
+        props.insert((*k).to_string(), v.clone());
+    }
+    json!({"type": "object", "properties": props})
+}
+
+fn header_schema() -> Value {
+    object(&[("seq", integer()), ("stamp_ns", integer()), ("publish_mono_ns", integer()), ("flags", integer())])
+}
+
+fn wrench_schema() -> Value {
+    object(&[("force", vec_n(3)), ("torque", vec_n(3))])
+}
+
+fn header_json(h: &Header) -> Value {
+    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "publish_mono_ns": h.publish_mono_ns, "flags": h.flags})
+}
+
+fn wrench_json(w: &Wrench) -> Value {
+    json!({"force": w.force, "torque": w.torque})
+}
+
+fn titled(title: &str, schema: Value) -> Vec<u8> {
+    let mut s = schema;
+    s["title"] = json!(title);
+    s["$schema"] = json!("https://json-schema.org/draft/2020-12/schema");
+    serde_json::to_vec(&s).expect("a JSON value serialises")
+}
+
+/// JSON Schema of the telemetry messages.
+pub fn telemetry_schema() -> Vec<u8> {
+    let stages = object(&[
+        ("read_ns", integer()),
+        ("observer_ns", integer()),
+        ("reference_ns", integer()),
+        ("control_ns", integer()),
+        ("publish_ns", integer()),
+    ]);
+    titled(
+        "hrp4.Telemetry",
+        object(&[
+            ("header", header_schema()),
+            ("time_s", number()),
+            ("cycle", integer()),
+            ("sensor_seq", integer()),
+            ("deadline_misses", integer()),
+            ("rejected_frames", integer()),
+            ("heap_allocations_in_loop", integer()),
+            ("pool_allocations_in_loop", integer()),
+            ("wake_latency_us", number()),
+            ("hal_to_rt_us", number()),
+            ("compute_us", number()),
+            ("stages", stages),
+            ("preview_age_cycles", integer()),
+            ("reference_held", integer()),
+            ("com_ref", vec_n(3)),
+            ("com", vec_n(3)),
+            ("com_velocity", vec_n(3)),
+            ("dcm_ref", vec_n(3)),
+            ("dcm", vec_n(3)),
+            ("zmp_ref", vec_n(3)),
+            ("zmp", vec_n(3)),
+            ("foot_wrench", array_of(wrench_schema(), 2)),
+            ("sole_position", array_of(vec_n(3), 2)),
+            ("sole_yaw", vec_n(2)),
+            ("foot_force_z", vec_n(2)),
+            ("foot_contact", array_of(integer(), 2)),
+        ]),
+    )
+}
+
+/// A telemetry message as JSON.
+pub fn telemetry_json(t: &Telemetry) -> Value {
+    json!({
+        "header": header_json(&t.header),
+        "time_s": t.header.stamp_ns as f64 * 1e-9,
+        "cycle": t.cycle,
+        "sensor_seq": t.sensor_seq,
+        "deadline_misses": t.deadline_misses,
+        "rejected_frames": t.rejected_frames,
+        "heap_allocations_in_loop": t.heap_allocations_in_loop,
+        "pool_allocations_in_loop": t.pool_allocations_in_loop,
+        "wake_latency_us": t.wake_latency_ns as f64 * 1e-3,
+        "hal_to_rt_us": t.hal_to_rt_ns as f64 * 1e-3,
+        "compute_us": t.compute_ns as f64 * 1e-3,
+        "stages": {
+            "read_ns": t.stages.read_ns,
+            "observer_ns": t.stages.observer_ns,
+            "reference_ns": t.stages.reference_ns,
+            "control_ns": t.stages.control_ns,
+            "publish_ns": t.stages.publish_ns,
+        },
+        "preview_age_cycles": t.preview_age_cycles,
+        "reference_held": t.reference_held,
+        "com_ref": t.com_ref,
+        "com": t.com,
+        "com_velocity": t.com_velocity,
+        "dcm_ref": t.dcm_ref,
+        "dcm": t.dcm,
+        "zmp_ref": t.zmp_ref,
+        "zmp": t.zmp,
+        "foot_wrench": [wrench_json(&t.foot_wrench[0]), wrench_json(&t.foot_wrench[1])],
+        "sole_position": t.sole_position,
+        "sole_yaw": t.sole_yaw,
+        "foot_force_z": t.foot_force_z,
+        "foot_contact": t.foot_contact,
+    })
+}
+
+/// JSON Schema of the sensor frames.
+pub fn sensors_schema() -> Vec<u8> {
+    titled(
+        "hrp4.SensorFrame",
+        object(&[
+            ("header", header_schema()),
+            ("time_s", number()),
+            ("q", json!({"type": "array", "items": number()})),
+            ("dq", json!({"type": "array", "items": number()})),
+            ("foot_wrench", array_of(wrench_schema(), 2)),
+            (
+                "imu",
+                object(&[("orientation", vec_n(4)), ("angular_velocity", vec_n(3)), ("linear_acceleration", vec_n(3))]),
+            ),
+        ]),
+    )
+}
+
+/// Non-finite numbers (injected NaN faults) cannot be JSON numbers: they are logged as null.
+fn finite_slice(v: &[f64]) -> Vec<Value> {
+    v.iter().map(|x| if x.is_finite() { json!(x) } else { Value::Null }).collect()
+}
+
+fn finite_wrench(w: &Wrench) -> Value {
+    json!({"force": finite_slice(&w.force), "torque": finite_slice(&w.torque)})
+}
+
+/// A sensor frame as JSON.
+pub fn sensors_json(f: &SensorFrame) -> Value {
+    let n = (f.joint_count as usize).min(shm_types::MAX_JOINTS);
+    json!({
+        "header": header_json(&f.header),
+        "time_s": f.header.stamp_ns as f64 * 1e-9,
+        "q": finite_slice(&f.q[..n]),
+        "dq": finite_slice(&f.dq[..n]),
+        "foot_wrench": [finite_wrench(&f.foot_wrench[0]), finite_wrench(&f.foot_wrench[1])],
+        "imu": {
+            "orientation": finite_slice(&f.imu.orientation),
+            "angular_velocity": finite_slice(&f.imu.angular_velocity),
+            "linear_acceleration": finite_slice(&f.imu.linear_acceleration),
+        },
+    })
+}
+
+/// JSON Schema of the joint commands.
+pub fn commands_schema() -> Vec<u8> {
+    titled(
+        "hrp4.JointCommand",
+        object(&[
+            ("header", header_schema()),
+            ("time_s", number()),
+            ("sensor_seq", integer()),
+            ("q", json!({"type": "array", "items": number()})),
+        ]),
+    )
+}
+
+/// A joint command as JSON.
+pub fn commands_json(c: &JointCommand) -> Value {
+    let n = (c.joint_count as usize).min(shm_types::MAX_JOINTS);
+    json!({
+        "header": header_json(&c.header),
+        "time_s": c.header.stamp_ns as f64 * 1e-9,
+        "sensor_seq": c.sensor_seq,
+        "q": finite_slice(&c.q[..n]),
+    })
+}
+
+/// JSON Schema of the ground truth.
+pub fn ground_truth_schema() -> Vec<u8> {
+    titled(
+        "hrp4.GroundTruth",
+        object(&[
+            ("header", header_schema()),
+            ("time_s", number()),
+            ("base_position", vec_n(3)),
+            ("base_orientation", vec_n(4)),
+            ("base_linear_velocity", vec_n(3)),
+            ("base_angular_velocity", vec_n(3)),
+            ("com", vec_n(3)),
+            ("com_velocity", vec_n(3)),
+            ("foot_contact", array_of(integer(), 2)),
+            ("fell", integer()),
+        ]),
+    )
+}
+
+/// A ground-truth sample as JSON.
+pub fn ground_truth_json(g: &GroundTruth) -> Value {
+    json!({
+        "header": header_json(&g.header),
+        "time_s": g.header.stamp_ns as f64 * 1e-9,
+        "base_position": g.base_position,
+        "base_orientation": g.base_orientation,
+        "base_linear_velocity": g.base_linear_velocity,
+        "base_angular_velocity": g.base_angular_velocity,
+        "com": g.com,
+        "com_velocity": g.com_velocity,
+        "foot_contact": g.foot_contact,
+        "fell": g.fell,
+    })
+}
+
+/// JSON Schema of the HAL status.
+pub fn hal_status_schema() -> Vec<u8> {
+    titled(
+        "hrp4.HalStatus",
+        object(&[
+            ("header", header_schema()),
+            ("time_s", number()),
+            ("frames_sent", integer()),
+            ("commands_received", integer()),
+            ("commands_out_of_order", integer()),
+            ("commands_missed", integer()),
+            ("holding", integer()),
+        ]),
+    )
+}
+
+/// A HAL status as JSON.
+pub fn hal_status_json(s: &HalStatus) -> Value {
+    json!({
+        "header": header_json(&s.header),
+        "time_s": s.header.stamp_ns as f64 * 1e-9,
+        "frames_sent": s.frames_sent,
+        "commands_received": s.commands_received,
+        "commands_out_of_order": s.commands_out_of_order,
+        "commands_missed": s.commands_missed,
+        "holding": s.holding,
+    })
+}
