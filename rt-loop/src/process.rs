@@ -473,6 +473,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     finish(options, &scenario, &report, stats, stop)
 }
 
+/// The non-empty bins of a histogram as `[lower edge, width, count]` [ns] (width 0: overflow),
+/// with the exact maximum last, so that another tool can merge runs.
+fn bins(h: &rt_support::LatencyHistogram) -> serde_json::Value {
+    json!({
+        "bins": h.nonempty_bins().map(|(lo, w, n)| [lo, w, n]).collect::<Vec<_>>(),
+        "max": h.max(),
+    })
+}
+
 fn finish(
     options: &RtLoopOptions,
     scenario: &Scenario,
@@ -501,6 +510,13 @@ fn finish(
             "hal_to_rt_us": percentiles_us(&stats.hal_to_rt),
             "sensor_to_command_us": percentiles_us(&stats.sensor_to_command),
             "baseline_wake_latency_us": percentiles_us(&stats.baseline_wake_latency),
+            "histograms_ns": {
+                "compute": bins(&stats.compute),
+                "wake_latency": bins(&stats.wake_latency),
+                "hal_to_rt": bins(&stats.hal_to_rt),
+                "sensor_to_command": bins(&stats.sensor_to_command),
+                "baseline_wake_latency": bins(&stats.baseline_wake_latency),
+            },
             "worker_timeouts": stats.worker_timeouts,
             "previews_received": stats.previews_received,
             "preview_age_max_cycles": stats.preview_age_max_cycles,

@@ -4,7 +4,9 @@
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod log_schema;
 pub mod logger;
+pub mod plot;
 pub mod summary;
 pub mod supervisor;

@@ -37,6 +37,34 @@ enum Cmd {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// The latency-jitter bench: a bare SCHED_FIFO clock_nanosleep loop and the rt-loop in real
+    /// time, alternately on the same pinned core (and cyclictest where installed).
+    Bench {
+        /// Cycles of each measurement, in all rounds.
+        #[arg(long, default_value_t = 2000)]
+        cycles: u32,
+        /// Rounds of alternation.
+        #[arg(long, default_value_t = 4)]
+        rounds: u32,
+        /// Write the report (JSON) here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the latency histogram figure (PNG and SVG) into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Render the figures of a log (PNG and SVG): ZMP and DCM, top view, foot forces, CoM height,
+    /// compute-time histogram, deadline misses.
+    Plot {
+        /// MCAP file written by `stack run --log`.
+        log: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Robot configuration of the run (for the sole rectangles); default the shipped HRP-4C.
+        #[arg(long)]
+        robot: Option<PathBuf>,
+    },
     /// The logger process (started by `stack run --log`): write the domain's streams to MCAP
     /// until SIGINT/SIGTERM.
     #[command(hide = true)]
@@ -75,6 +103,44 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Bench { cycles, rounds, json, out } => {
+            let options = tools::bench::BenchOptions {
+                cycles,
+                rounds,
+                json,
+                out,
+                bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from),
+            };
+            match tools::bench::run(&options) {
+                Ok(report) => {
+                    println!("{}", serde_json::to_string_pretty(&report).expect("a JSON value serialises"));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: bench: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Plot { log, out, robot } => {
+            let config = match robot {
+                Some(path) => robot_model::RobotConfig::from_file(&path),
+                None => robot_model::RobotConfig::hrp4c_defaults(),
+            };
+            let result = config.map_err(|e| e.to_string()).and_then(|c| tools::plot::plot(&log, &out, &c));
+            match result {
+                Ok(files) => {
+                    for f in files {
+                        println!("{}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: plot: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Cmd::Log { out, domain, summary_out } => {
             match tools::logger::run(&tools::logger::LoggerOptions { domain, out, summary_out }) {
                 Ok(_) => ExitCode::SUCCESS,

@@ -10,7 +10,6 @@
 //! * Faults of the scenario's `[faults]` section that kill a process are injected here, on the
 //!   simulated time the HAL reports.
 
-use std::io::IsTerminal;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -280,8 +279,13 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         Mode::Lockstep => 120.0 + scenario.duration * 2.0,
         Mode::Realtime => 30.0 + scenario.duration * 1.5,
     });
-    let progress = std::io::stderr().is_terminal();
-    let mut last_progress = Instant::now();
+    // A progress bar on a terminal, nothing otherwise (indicatif hides itself when stderr is
+    // not a terminal).
+    let progress = indicatif::ProgressBar::new(scenario.cycles());
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("[{prefix}] {bar:30} t = {msg}").expect("valid template").progress_chars("=> "),
+    );
+    progress.set_prefix(scenario.name.clone());
     let (mut sim_time, mut cycles, mut misses) = (0.0f64, 0u64, 0u64);
     let mut pending_kills: Vec<(f64, Role)> = [
         (scenario.faults.kill_worker_at, Role::Worker),
@@ -393,15 +397,12 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
                 }
             }
         }
-        if progress && last_progress.elapsed() > Duration::from_millis(200) {
-            eprint!(
-                "\r[{}] t = {sim_time:7.2} / {:.2} s | cycles {cycles:7} | deadline misses {misses} | faults {}   ",
-                scenario.name,
-                scenario.duration,
-                report.faults.len()
-            );
-            last_progress = Instant::now();
-        }
+        progress.set_position(cycles);
+        progress.set_message(format!(
+            "{sim_time:.2} / {:.2} s | cycles {cycles} | deadline misses {misses} | faults {}",
+            scenario.duration,
+            report.faults.len()
+        ));
     }
     stop_all(&mut procs);
     // The logger last: it drains what the others published, then finalizes the file.
@@ -415,9 +416,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             ));
         }
     }
-    if progress {
-        eprintln!();
-    }
+    progress.finish_and_clear();
     drop(telemetry_subscriber);
     drop(status_subscriber);
     drop(telemetry);
