@@ -251,7 +251,8 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     let sensor_event = services::sensors_event(&node)?;
     let sensor_notifier = sensor_event.notifier_builder().create().map_err(port_err)?;
     let commands = services::commands(&node)?;
-    let command_subscriber = commands.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
+    let command_subscriber =
+        commands.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
     let command_event = services::commands_event(&node)?;
     let command_listener = command_event.listener_builder().create().map_err(port_err)?;
     let status = services::hal_status(&node)?;

@@ -160,7 +160,11 @@ mod tests {
         let expected = (est.soles_pose[LEFT] * nalgebra::Point3::from(cops[LEFT])).coords * fz[LEFT]
             + (est.soles_pose[RIGHT] * nalgebra::Point3::from(cops[RIGHT])).coords * fz[RIGHT];
         let expected = expected / (fz[LEFT] + fz[RIGHT]);
-        assert!((est.zmp.x - expected.x).abs() < 1e-9 && (est.zmp.y - expected.y).abs() < 1e-9, "{:?} vs {expected:?}", est.zmp);
+        assert!(
+            (est.zmp.x - expected.x).abs() < 1e-9 && (est.zmp.y - expected.y).abs() < 1e-9,
+            "{:?} vs {expected:?}",
+            est.zmp
+        );
         assert!(est.contact[LEFT] && est.contact[RIGHT]);
     }
 }

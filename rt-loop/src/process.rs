@@ -134,7 +134,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     // The sensor subscriber exists before the command publisher: the HAL starts publishing once
     // it sees the command publisher.
     let sensors = services::sensors(&node)?;
-    let sensor_subscriber = sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
+    let sensor_subscriber =
+        sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
     let sensor_event = services::sensors_event(&node)?;
     let sensor_listener = sensor_event.listener_builder().create().map_err(port_err)?;
     let previews = services::previews(&node)?;

@@ -110,3 +110,50 @@ fn the_log_is_finalized_when_a_process_dies() {
     assert!(telemetry >= 390, "the log is complete up to the fault at 2 s: {telemetry} cycles");
     assert_no_resources_left(&domain);
 }
+
+#[test]
+fn the_figures_of_a_log_are_rendered_as_png_and_svg() {
+    let dir = temp_dir("plot");
+    let domain = domain("plot");
+    let scenario = write_scenario(
+        &dir,
+        "plot",
+        "name = \"plot\"\nduration = 3.0\nmode = \"lockstep\"\n[[push]]\nt = 1.0\nforce = [0.0, 50.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n",
+    );
+    let mcap = dir.join("run.mcap");
+    let output = stack_command(&scenario, &dir.join("summary.json"), &domain).arg("--log").arg(&mcap).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let figures = dir.join("figures");
+    let output =
+        Command::new(bin_dir().join("stack")).arg("plot").arg(&mcap).arg("--out").arg(&figures).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    for stem in [
+        "zmp_dcm_sagittal",
+        "zmp_dcm_lateral",
+        "top_view",
+        "foot_forces",
+        "com_height",
+        "compute_histogram",
+        "deadline_misses",
+    ] {
+        let png = std::fs::read(figures.join(format!("{stem}.png"))).unwrap_or_else(|_| panic!("{stem}.png"));
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png is a PNG");
+        // IHDR: width and height, big-endian, at bytes 16..24.
+        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 1100);
+        assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 600);
+        let svg = std::fs::read_to_string(figures.join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("polyline"), "{stem}.svg has lines");
+    }
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn a_missing_log_is_a_clear_error() {
+    let output = Command::new(bin_dir().join("stack"))
+        .args(["plot", "/nonexistent/run.mcap", "--out", "/tmp/x"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("/nonexistent/run.mcap") && !stderr.contains("panicked"), "{stderr}");
+}

@@ -60,7 +60,8 @@ fn merge_bins(h: &mut Histogram<u64>, summary: &Value, name: &str) {
     let entry = &summary["processes"]["rt_loop"]["histograms_ns"][name];
     let max = entry["max"].as_u64().unwrap_or(0);
     for bin in entry["bins"].as_array().into_iter().flatten() {
-        let (lo, width, count) = (bin[0].as_u64().unwrap_or(0), bin[1].as_u64().unwrap_or(0), bin[2].as_u64().unwrap_or(0));
+        let (lo, width, count) =
+            (bin[0].as_u64().unwrap_or(0), bin[1].as_u64().unwrap_or(0), bin[2].as_u64().unwrap_or(0));
         // The overflow bin (width 0) holds values up to the exact maximum: record them there.
         let value = if width == 0 { max } else { (lo + width / 2).min(max.max(1)) };
         let _ = h.record_n(value.max(1), count);
@@ -90,7 +91,13 @@ fn baseline_round(cycles: u32, config: &RobotConfig) -> LatencyHistogram {
     .expect("the baseline thread does not panic")
 }
 
-fn stack_round(dir: &Path, cycles: u32, clock_name: &str, round: u32, bin_dir: &Option<PathBuf>) -> Result<Value, String> {
+fn stack_round(
+    dir: &Path,
+    cycles: u32,
+    clock_name: &str,
+    round: u32,
+    bin_dir: &Option<PathBuf>,
+) -> Result<Value, String> {
     let scenario = dir.join(format!("bench_{clock_name}_{round}.toml"));
     let duration = f64::from(cycles) * 0.005;
     std::fs::write(
@@ -115,7 +122,20 @@ fn stack_round(dir: &Path, cycles: u32, clock_name: &str, round: u32, bin_dir: &
 /// Runs cyclictest when installed, for `cycles` loops on `core` at `priority`.
 fn cyclictest(cycles: u32, core: usize, priority: i32) -> Option<Value> {
     let out = Command::new("cyclictest")
-        .args(["-q", "-m", "-p", &priority.to_string(), "-a", &core.to_string(), "-i", "5000", "-l", &cycles.to_string(), "-h", "20000"])
+        .args([
+            "-q",
+            "-m",
+            "-p",
+            &priority.to_string(),
+            "-a",
+            &core.to_string(),
+            "-i",
+            "5000",
+            "-l",
+            &cycles.to_string(),
+            "-h",
+            "20000",
+        ])
         .output()
         .ok()?;
     if !out.status.success() {
@@ -133,7 +153,9 @@ fn cyclictest(cycles: u32, core: usize, priority: i32) -> Option<Value> {
     let mut h = new_histogram();
     for line in text.lines().filter(|l| !l.starts_with('#')) {
         let mut it = line.split_whitespace();
-        if let (Some(us), Some(count)) = (it.next().and_then(|v| v.parse::<u64>().ok()), it.next().and_then(|v| v.parse::<u64>().ok())) {
+        if let (Some(us), Some(count)) =
+            (it.next().and_then(|v| v.parse::<u64>().ok()), it.next().and_then(|v| v.parse::<u64>().ok()))
+        {
             if count > 0 {
                 let _ = h.record_n((us * 1000).max(1), count);
             }
@@ -157,7 +179,9 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let progress = indicatif::ProgressBar::new(u64::from(rounds) * 3);
     progress.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}").expect("valid template").progress_chars("=> "),
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
     );
     progress.set_prefix("stack bench");
     let (mut baseline, mut wake, mut compute, mut hal_to_rt, mut s2c) =
@@ -208,7 +232,10 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
     }
     if let Some(out) = &options.out {
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        crate::plot::latency_histogram(out, &[("bare clock_nanosleep", &baseline), ("rt-loop wake-up", &wake), ("HAL to rt-loop", &hal_to_rt)])?;
+        crate::plot::latency_histogram(
+            out,
+            &[("bare clock_nanosleep", &baseline), ("rt-loop wake-up", &wake), ("HAL to rt-loop", &hal_to_rt)],
+        )?;
     }
     if let Some(path) = &options.json {
         let bytes = serde_json::to_vec_pretty(&report).expect("a JSON value serialises");

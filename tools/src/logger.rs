@@ -57,7 +57,13 @@ struct Channel {
     stats: StreamStats,
 }
 
-fn write(writer: &mut Writer<BufWriter<File>>, ch: &mut Channel, seq: u64, stamp_ns: u64, value: &Value) -> Result<(), String> {
+fn write(
+    writer: &mut Writer<BufWriter<File>>,
+    ch: &mut Channel,
+    seq: u64,
+    stamp_ns: u64,
+    value: &Value,
+) -> Result<(), String> {
     ch.stats.see(seq);
     let data = serde_json::to_vec(value).map_err(|e| e.to_string())?;
     let header = MessageHeader { channel_id: ch.id, sequence: seq as u32, log_time: stamp_ns, publish_time: stamp_ns };
@@ -71,7 +77,8 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let node = domain.node("logger").map_err(|e| e.to_string())?;
     let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
     let telemetry = services::telemetry(&node).map_err(|x| x.to_string())?;
-    let telemetry_sub = telemetry.subscriber_builder().buffer_size(services::TELEMETRY_BUFFER).create().map_err(|x| e(&x))?;
+    let telemetry_sub =
+        telemetry.subscriber_builder().buffer_size(services::TELEMETRY_BUFFER).create().map_err(|x| e(&x))?;
     let sensors = services::sensors(&node).map_err(|x| x.to_string())?;
     let sensors_sub = sensors.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
     let commands = services::commands(&node).map_err(|x| x.to_string())?;

@@ -166,7 +166,7 @@ fn main() -> ExitCode {
                         "{}: {} cycles, {} s simulated in {:.2} s wall, deadline misses {}, heap allocations in loop {}, compute p99 {} us, fell {}, faults {}",
                         show(&s["scenario"]),
                         show(&s["cycles"]),
-                        show(&s["sim_time_s"]),
+                        s["sim_time_s"].as_f64().map_or("n/a".into(), |t| format!("{t:.2}")),
                         s["wall_time_s"].as_f64().unwrap_or(0.0),
                         show(&s["deadline_misses"]),
                         show(&s["heap_allocations_in_loop"]),

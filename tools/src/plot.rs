@@ -36,7 +36,10 @@ fn register_font() -> Result<(), String> {
         .map(PathBuf::from)
         .or_else(|| FONT_CANDIDATES.iter().map(PathBuf::from).find(|p| p.exists()))
         .ok_or_else(|| {
-            format!("no TrueType font found (looked for {}); install fonts-dejavu-core or set HRP4_PLOT_FONT", FONT_CANDIDATES.join(", "))
+            format!(
+                "no TrueType font found (looked for {}); install fonts-dejavu-core or set HRP4_PLOT_FONT",
+                FONT_CANDIDATES.join(", ")
+            )
         })?;
     let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
@@ -78,7 +81,14 @@ fn bounds(series: &[Series]) -> ((f64, f64), (f64, f64)) {
     (pad(x0, x1), pad(y0, y1))
 }
 
-fn draw_lines<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, x_label: &str, y_label: &str, lines: &[Series], equal_axes: bool) -> Result<(), String>
+fn draw_lines<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Series],
+    equal_axes: bool,
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
@@ -131,7 +141,15 @@ where
 }
 
 /// Writes `stem.png` and `stem.svg` of a line chart; returns the two paths.
-fn line_chart(dir: &Path, stem: &str, title: &str, x_label: &str, y_label: &str, lines: &[Series], equal_axes: bool) -> Result<Vec<PathBuf>, String> {
+fn line_chart(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Series],
+    equal_axes: bool,
+) -> Result<Vec<PathBuf>, String> {
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
     draw_lines(BitMapBackend::new(&png, (1100, 600)).into_drawing_area(), title, x_label, y_label, lines, equal_axes)?;
@@ -176,7 +194,10 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
     register_font()?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let messages: BTreeMap<String, Vec<Value>> = crate::logger::read_json_messages(mcap)?;
-    let telemetry = messages.get(TELEMETRY_TOPIC).filter(|t| !t.is_empty()).ok_or_else(|| format!("{}: no telemetry in the log", mcap.display()))?;
+    let telemetry = messages
+        .get(TELEMETRY_TOPIC)
+        .filter(|t| !t.is_empty())
+        .ok_or_else(|| format!("{}: no telemetry in the log", mcap.display()))?;
     let corners = sole_corners(config);
     let time = |t: &Value| num(&t["time_s"]);
     let mut files = Vec::new();
@@ -202,7 +223,15 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
             series("support min", RGBColor(90, 90, 90), lo, true),
             series("support max", RGBColor(90, 90, 90), hi, true),
         ];
-        files.extend(line_chart(out, stem, &format!("ZMP and DCM, {axis}"), "time [s]", &format!("{} [m]", &axis[..1]), &lines, false)?);
+        files.extend(line_chart(
+            out,
+            stem,
+            &format!("ZMP and DCM, {axis}"),
+            "time [s]",
+            &format!("{} [m]", &axis[..1]),
+            &lines,
+            false,
+        )?);
     }
 
     // Top view: the sole outlines of each distinct stance, the ZMP and CoM paths.
@@ -224,7 +253,12 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
                 corners[f].iter().map(|&(x, y)| (vec_at(p, 0) + c * x - s * y, vec_at(p, 1) + s * x + c * y)).collect();
             pts.push(pts[0]);
             let name = if f == 0 { "left sole" } else { "right sole" };
-            outlines.push(series(name, if f == 0 { RGBColor(44, 160, 44) } else { RGBColor(148, 103, 189) }, pts, false));
+            outlines.push(series(
+                name,
+                if f == 0 { RGBColor(44, 160, 44) } else { RGBColor(148, 103, 189) },
+                pts,
+                false,
+            ));
         }
     }
     let xy = |key: &str| telemetry.iter().map(|t| (vec_at(&t[key], 0), vec_at(&t[key], 1))).collect::<Vec<_>>();
@@ -233,14 +267,34 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
     files.extend(line_chart(out, "top_view", "Top view: soles, ZMP and CoM", "x [m]", "y [m]", &outlines, true)?);
 
     let forces = vec![
-        series("left", RGBColor(44, 160, 44), telemetry.iter().map(|t| (time(t), vec_at(&t["foot_force_z"], 0))).collect(), false),
-        series("right", RGBColor(148, 103, 189), telemetry.iter().map(|t| (time(t), vec_at(&t["foot_force_z"], 1))).collect(), false),
+        series(
+            "left",
+            RGBColor(44, 160, 44),
+            telemetry.iter().map(|t| (time(t), vec_at(&t["foot_force_z"], 0))).collect(),
+            false,
+        ),
+        series(
+            "right",
+            RGBColor(148, 103, 189),
+            telemetry.iter().map(|t| (time(t), vec_at(&t["foot_force_z"], 1))).collect(),
+            false,
+        ),
     ];
     files.extend(line_chart(out, "foot_forces", "Foot normal forces", "time [s]", "f_z [N]", &forces, false)?);
 
-    let mut height = vec![series("estimated", RGBColor(255, 127, 14), telemetry.iter().map(|t| (time(t), vec_at(&t["com"], 2))).collect(), false)];
+    let mut height = vec![series(
+        "estimated",
+        RGBColor(255, 127, 14),
+        telemetry.iter().map(|t| (time(t), vec_at(&t["com"], 2))).collect(),
+        false,
+    )];
     if let Some(truth) = messages.get(GROUND_TRUTH_TOPIC).filter(|g| !g.is_empty()) {
-        height.push(series("simulation (ground truth)", RGBColor(90, 90, 90), truth.iter().map(|g| (time(g), vec_at(&g["com"], 2))).collect(), true));
+        height.push(series(
+            "simulation (ground truth)",
+            RGBColor(90, 90, 90),
+            truth.iter().map(|g| (time(g), vec_at(&g["com"], 2))).collect(),
+            true,
+        ));
     }
     files.extend(line_chart(out, "com_height", "CoM height", "time [s]", "z [m]", &height, false)?);
 
@@ -256,10 +310,28 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
     for (name, key, color) in stages {
         hist.push(series(name, color, histogram(telemetry.iter().map(|t| num(&t["stages"][key]) * 1e-3)), false));
     }
-    hist.push(series("whole cycle", RGBColor(0, 0, 0), histogram(telemetry.iter().map(|t| num(&t["compute_us"]))), false));
-    files.extend(line_chart(out, "compute_histogram", "rt-loop compute time per stage", "time [us]", "cycles per 1 us bin", &hist, false)?);
+    hist.push(series(
+        "whole cycle",
+        RGBColor(0, 0, 0),
+        histogram(telemetry.iter().map(|t| num(&t["compute_us"]))),
+        false,
+    ));
+    files.extend(line_chart(
+        out,
+        "compute_histogram",
+        "rt-loop compute time per stage",
+        "time [us]",
+        "cycles per 1 us bin",
+        &hist,
+        false,
+    )?);
 
-    let misses = vec![series("deadline misses (cumulative)", RGBColor(214, 39, 40), telemetry.iter().map(|t| (time(t), num(&t["deadline_misses"]))).collect(), false)];
+    let misses = vec![series(
+        "deadline misses (cumulative)",
+        RGBColor(214, 39, 40),
+        telemetry.iter().map(|t| (time(t), num(&t["deadline_misses"]))).collect(),
+        false,
+    )];
     files.extend(line_chart(out, "deadline_misses", "Deadline misses", "time [s]", "count", &misses, false)?);
     Ok(files)
 }
@@ -282,9 +354,13 @@ fn histogram(values: impl Iterator<Item = f64>) -> Vec<(f64, f64)> {
 /// Writes `latency_histogram.png` and `.svg`: counts per 1 us bin of each latency histogram, up
 /// to the largest 99th percentile, at most 2 ms (the tails and maxima are in the bench's JSON
 /// report).
-pub fn latency_histogram(out: &Path, histograms: &[(&str, &hdrhistogram::Histogram<u64>)]) -> Result<Vec<PathBuf>, String> {
+pub fn latency_histogram(
+    out: &Path,
+    histograms: &[(&str, &hdrhistogram::Histogram<u64>)],
+) -> Result<Vec<PathBuf>, String> {
     register_font()?;
-    let cap_ns = histograms.iter().map(|(_, h)| h.value_at_quantile(0.99)).max().unwrap_or(1000).clamp(200_000, 2_000_000);
+    let cap_ns =
+        histograms.iter().map(|(_, h)| h.value_at_quantile(0.99)).max().unwrap_or(1000).clamp(200_000, 2_000_000);
     let mut lines = Vec::new();
     for (k, (name, h)) in histograms.iter().enumerate() {
         let mut points = Vec::new();

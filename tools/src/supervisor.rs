@@ -15,10 +15,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
+use iceoryx2::prelude::PortFactory;
 use robot_model::scenario::{Mode, Scenario};
 use robot_model::ConfigError;
 use rt_support::signals;
-use iceoryx2::prelude::PortFactory;
 use serde_json::Value;
 use shm_types::services::{self, Domain};
 
@@ -283,7 +283,9 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     // not a terminal).
     let progress = indicatif::ProgressBar::new(scenario.cycles());
     progress.set_style(
-        indicatif::ProgressStyle::with_template("[{prefix}] {bar:30} t = {msg}").expect("valid template").progress_chars("=> "),
+        indicatif::ProgressStyle::with_template("[{prefix}] {bar:30} t = {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
     );
     progress.set_prefix(scenario.name.clone());
     let (mut sim_time, mut cycles, mut misses) = (0.0f64, 0u64, 0u64);
@@ -364,7 +366,10 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         if let Some(p) = logger.as_mut().filter(|p| p.status.is_none()) {
             if let Some(Ok(Some(status))) = p.child.as_mut().map(|c| c.try_wait()) {
                 p.status = Some(status);
-                report.faults.push(format!("logger died ({}) at t={sim_time:.3} s; the run goes on unlogged", describe(&status)));
+                report.faults.push(format!(
+                    "logger died ({}) at t={sim_time:.3} s; the run goes on unlogged",
+                    describe(&status)
+                ));
             }
         }
         if let Some(reason) = stop_reason {

@@ -108,7 +108,11 @@ fn setup_python_mcap() -> Result<(), String> {
         .args(["-m", "pip", "install", "--quiet", "mcap==1.6.0", "zstandard"])
         .status()
         .map_err(|e| format!("cannot run {python} -m pip: {e}"))?;
-    if status.success() { Ok(()) } else { Err(format!("pip install mcap failed ({status})")) }
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("pip install mcap failed ({status})"))
+    }
 }
 
 fn build() -> Result<(), String> {
