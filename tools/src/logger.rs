@@ -85,6 +85,7 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let commands_sub = commands.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
     let truth = services::ground_truth(&node).map_err(|x| x.to_string())?;
     let truth_sub = truth.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
+    // Opened last: the supervisor waits for this subscriber to know the logger is connected.
     let status = services::hal_status(&node).map_err(|x| x.to_string())?;
     let status_sub = status.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
 

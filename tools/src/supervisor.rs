@@ -251,7 +251,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     if launcher.log.is_some() {
         let p = launcher.spawn(Role::Logger, 0)?;
         let start = Instant::now();
-        while telemetry.dynamic_config().number_of_subscribers() < 2 {
+        // The logger opens the HAL-status stream last: once its subscriber is there, all are.
+        while status.dynamic_config().number_of_subscribers() < 2 {
             if start.elapsed() > Duration::from_secs(10) {
                 let mut v = vec![p];
                 stop_all(&mut v);
