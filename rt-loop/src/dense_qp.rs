@@ -1,0 +1,334 @@
+//! An allocation-free primal active-set solver for small dense convex QPs:
+//!
+//! ```text
+//! minimise   1/2 x' H x + g' x      (H symmetric positive definite, N x N)
+//! subject to C x <= d               (M rows)
+//! ```
+//!
+//! started from a feasible point, as in Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
+//! algorithm 16.3. Each equality-constrained step is solved in the range space of H: with
+//! `p_u = -H^-1 (H x + g)` and the working-set rows `A`, the multipliers solve
+//! `(A H^-1 A') lambda = A p_u` and the step is `p = p_u - H^-1 A' lambda`. Everything is sized at
+//! compile time (`N`, `M`), so a solve never touches the heap; a warm start from the previous
+//! working set usually ends in one or two iterations in a control loop.
+//!
+//! Cross-checked against Clarabel on randomised problems (tests below).
+
+use nalgebra::{SMatrix, SVector};
+
+/// Why a solve stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    /// KKT conditions met.
+    Optimal,
+    /// The iteration limit was reached; the point returned is feasible but not optimal.
+    IterationLimit,
+    /// H is not positive definite.
+    NotPositiveDefinite,
+    /// The starting point violates a constraint by more than the tolerance.
+    InfeasibleStart,
+}
+
+/// Result of a solve.
+#[derive(Debug, Clone, Copy)]
+pub struct QpResult<const N: usize> {
+    /// The solution (or the last iterate).
+    pub x: SVector<f64, N>,
+    /// Status.
+    pub status: QpStatus,
+    /// Iterations made.
+    pub iterations: u32,
+}
+
+/// Tolerance on constraint feasibility and multipliers.
+const TOL: f64 = 1e-10;
+/// Largest number of active-set iterations.
+pub const MAX_ITERATIONS: u32 = 100;
+
+/// Solver state: the working set of the last solve (warm start) and scratch.
+#[derive(Debug, Clone)]
+pub struct DenseQp<const N: usize, const M: usize> {
+    active: [bool; M],
+}
+
+impl<const N: usize, const M: usize> Default for DenseQp<N, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// In-place Cholesky factor (lower) of a K x K block of `a`; false when not positive definite.
+fn cholesky_in_place<const K: usize>(a: &mut SMatrix<f64, K, K>, k: usize) -> bool {
+    for j in 0..k {
+        let mut s = a[(j, j)];
+        for p in 0..j {
+            s -= a[(j, p)] * a[(j, p)];
+        }
+        if s <= 1e-14 * (1.0 + a[(j, j)].abs()) {
+            return false;
+        }
+        let l = s.sqrt();
+        a[(j, j)] = l;
+        for i in (j + 1)..k {
+            let mut s = a[(i, j)];
+            for p in 0..j {
+                s -= a[(i, p)] * a[(j, p)];
+            }
+            a[(i, j)] = s / l;
+        }
+    }
+    true
+}
+
+/// Solves `L L' y = b` for the first `k` entries, in place.
+fn cholesky_solve<const K: usize>(l: &SMatrix<f64, K, K>, k: usize, b: &mut SVector<f64, K>) {
+    for i in 0..k {
+        let mut s = b[i];
+        for p in 0..i {
+            s -= l[(i, p)] * b[p];
+        }
+        b[i] = s / l[(i, i)];
+    }
+    for i in (0..k).rev() {
+        let mut s = b[i];
+        for p in (i + 1)..k {
+            s -= l[(p, i)] * b[p];
+        }
+        b[i] = s / l[(i, i)];
+    }
+}
+
+impl<const N: usize, const M: usize> DenseQp<N, M> {
+    /// A solver with an empty working set.
+    pub fn new() -> Self {
+        Self { active: [false; M] }
+    }
+
+    /// Forgets the working set (cold start).
+    pub fn reset(&mut self) {
+        self.active = [false; M];
+    }
+
+    /// Solves the QP from the feasible point `x0`. Allocation-free.
+    pub fn solve(
+        &mut self,
+        h: &SMatrix<f64, N, N>,
+        g: &SVector<f64, N>,
+        c: &SMatrix<f64, M, N>,
+        d: &SVector<f64, M>,
+        x0: &SVector<f64, N>,
+    ) -> QpResult<N> {
+        let mut x = *x0;
+        let viol = (c * x - d).max();
+        if viol > 1e-7 {
+            return QpResult { x, status: QpStatus::InfeasibleStart, iterations: 0 };
+        }
+        let mut l = *h;
+        if !cholesky_in_place(&mut l, N) {
+            return QpResult { x, status: QpStatus::NotPositiveDefinite, iterations: 0 };
+        }
+        // Keep only warm-start constraints that are active at x0.
+        for i in 0..M {
+            if self.active[i] && (c.row(i) * x)[0] < d[i] - 1e-9 {
+                self.active[i] = false;
+            }
+        }
+        // Working-set bookkeeping: indices and H^-1 a_i columns, at most N of them.
+        let mut w = [0usize; N];
+        let mut k = 0;
+        for i in 0..M {
+            if self.active[i] {
+                if k == N {
+                    self.active[i] = false;
+                    continue;
+                }
+                w[k] = i;
+                k += 1;
+            }
+        }
+        let mut iterations = 0;
+        while iterations < MAX_ITERATIONS {
+            iterations += 1;
+            // Unconstrained step.
+            let mut pu = -(h * x + g);
+            cholesky_solve(&l, N, &mut pu);
+            // Y = H^-1 A', S = A Y.
+            let mut y = SMatrix::<f64, N, N>::zeros();
+            for j in 0..k {
+                let mut col = c.row(w[j]).transpose();
+                cholesky_solve(&l, N, &mut col);
+                y.set_column(j, &col);
+            }
+            let mut s = SMatrix::<f64, N, N>::zeros();
+            let mut rhs = SVector::<f64, N>::zeros();
+            for a in 0..k {
+                for b in 0..k {
+                    s[(a, b)] = (c.row(w[a]) * y.column(b))[0];
+                }
+                rhs[a] = (c.row(w[a]) * pu)[0];
+            }
+            if k > 0 && !cholesky_in_place(&mut s, k) {
+                // Dependent working set: drop the newest constraint.
+                k -= 1;
+                self.active[w[k]] = false;
+                continue;
+            }
+            let mut lambda = rhs;
+            if k > 0 {
+                cholesky_solve(&s, k, &mut lambda);
+            }
+            let mut p = pu;
+            for j in 0..k {
+                p -= y.column(j) * lambda[j];
+            }
+            let scale = 1.0 + x.amax();
+            if p.amax() <= 1e-10 * scale {
+                // Stationary on the working set: optimal if every multiplier is non-negative.
+                let mut worst = None;
+                let mut most_negative = -TOL * (1.0 + g.amax());
+                for j in 0..k {
+                    if lambda[j] < most_negative {
+                        most_negative = lambda[j];
+                        worst = Some(j);
+                    }
+                }
+                match worst {
+                    None => return QpResult { x, status: QpStatus::Optimal, iterations },
+                    Some(j) => {
+                        self.active[w[j]] = false;
+                        w[j] = w[k - 1];
+                        k -= 1;
+                    }
+                }
+                continue;
+            }
+            // Longest feasible step along p.
+            let mut alpha = 1.0;
+            let mut blocking = None;
+            for i in 0..M {
+                if self.active[i] {
+                    continue;
+                }
+                let cp = (c.row(i) * p)[0];
+                if cp > 1e-14 {
+                    let slack = (d[i] - (c.row(i) * x)[0]).max(0.0);
+                    let t = slack / cp;
+                    if t < alpha {
+                        alpha = t;
+                        blocking = Some(i);
+                    }
+                }
+            }
+            x += p * alpha;
+            if let Some(i) = blocking {
+                if k < N {
+                    self.active[i] = true;
+                    w[k] = i;
+                    k += 1;
+                }
+            }
+        }
+        QpResult { x, status: QpStatus::IterationLimit, iterations }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+
+    /// A reproducible generator for test problems.
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    const N: usize = 12;
+    const M: usize = 22;
+
+    fn random_problem(rng: &mut Lcg) -> (SMatrix<f64, N, N>, SVector<f64, N>, SMatrix<f64, M, N>, SVector<f64, M>, SVector<f64, N>) {
+        let a = SMatrix::<f64, N, N>::from_fn(|_, _| rng.next());
+        let h = a * a.transpose() + SMatrix::<f64, N, N>::identity() * 0.1;
+        let g = SVector::<f64, N>::from_fn(|_, _| 5.0 * rng.next());
+        let c = SMatrix::<f64, M, N>::from_fn(|_, _| rng.next());
+        let x0 = SVector::<f64, N>::from_fn(|_, _| rng.next());
+        // Feasible at x0, some constraints tight, most with slack.
+        let d = c * x0 + SVector::<f64, M>::from_fn(|i, _| if i % 5 == 0 { 0.0 } else { rng.next().abs() });
+        (h, g, c, d, x0)
+    }
+
+    fn clarabel_solve(h: &SMatrix<f64, N, N>, g: &SVector<f64, N>, c: &SMatrix<f64, M, N>, d: &SVector<f64, M>) -> (Vec<f64>, f64) {
+        let p: Vec<Vec<f64>> = (0..N).map(|i| (0..N).map(|j| h[(i, j)]).collect()).collect();
+        let p = CscMatrix::from(&p).to_triu();
+        let a: Vec<Vec<f64>> = (0..M).map(|i| (0..N).map(|j| c[(i, j)]).collect()).collect();
+        let a = CscMatrix::from(&a);
+        let q: Vec<f64> = g.iter().copied().collect();
+        let b: Vec<f64> = d.iter().copied().collect();
+        let settings = DefaultSettings { verbose: false, tol_gap_abs: 1e-12, tol_gap_rel: 1e-12, tol_feas: 1e-12, ..Default::default() };
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &[NonnegativeConeT(M)], settings).unwrap();
+        solver.solve();
+        assert!(matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved), "{:?}", solver.solution.status);
+        (solver.solution.x.clone(), solver.solution.obj_val)
+    }
+
+    fn objective(h: &SMatrix<f64, N, N>, g: &SVector<f64, N>, x: &SVector<f64, N>) -> f64 {
+        0.5 * (x.transpose() * h * x)[0] + g.dot(x)
+    }
+
+    #[test]
+    fn the_active_set_solution_matches_clarabel_on_1000_random_problems() {
+        let mut rng = Lcg(2024);
+        let mut qp = DenseQp::<N, M>::new();
+        let mut max_iterations = 0;
+        for problem in 0..1000 {
+            let (h, g, c, d, x0) = random_problem(&mut rng);
+            qp.reset();
+            let r = qp.solve(&h, &g, &c, &d, &x0);
+            assert_eq!(r.status, QpStatus::Optimal, "problem {problem}");
+            max_iterations = max_iterations.max(r.iterations);
+            let violation = (c * r.x - d).max().max(0.0);
+            assert!(violation <= 1e-8, "problem {problem}: violation {violation}");
+            let (xc, _) = clarabel_solve(&h, &g, &c, &d);
+            let xc = SVector::<f64, N>::from_column_slice(&xc);
+            let (fa, fc) = (objective(&h, &g, &r.x), objective(&h, &g, &xc));
+            let rel = (fa - fc).abs() / fc.abs().max(1.0);
+            assert!(rel <= 1e-6, "problem {problem}: objective {fa} vs Clarabel {fc} (rel {rel:e})");
+        }
+        eprintln!("max active-set iterations over 1000 problems: {max_iterations}");
+    }
+
+    #[test]
+    fn an_unconstrained_minimum_inside_the_feasible_set_is_found_in_one_step() {
+        let h = SMatrix::<f64, 2, 2>::new(2.0, 0.0, 0.0, 4.0);
+        let g = SVector::<f64, 2>::new(-2.0, -4.0); // minimum at (1, 1)
+        let c = SMatrix::<f64, 1, 2>::new(1.0, 1.0);
+        let d = SVector::<f64, 1>::new(5.0);
+        let r = DenseQp::<2, 1>::new().solve(&h, &g, &c, &d, &SVector::zeros());
+        assert_eq!(r.status, QpStatus::Optimal);
+        assert!((r.x - SVector::<f64, 2>::new(1.0, 1.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_projection_onto_a_half_plane_is_analytic() {
+        // min |x - (2, 2)|^2 s.t. x1 + x2 <= 2: the answer is (1, 1), multiplier 2.
+        let h = SMatrix::<f64, 2, 2>::identity() * 2.0;
+        let g = SVector::<f64, 2>::new(-4.0, -4.0);
+        let c = SMatrix::<f64, 1, 2>::new(1.0, 1.0);
+        let d = SVector::<f64, 1>::new(2.0);
+        let r = DenseQp::<2, 1>::new().solve(&h, &g, &c, &d, &SVector::zeros());
+        assert_eq!(r.status, QpStatus::Optimal);
+        assert!((r.x - SVector::<f64, 2>::new(1.0, 1.0)).norm() < 1e-12, "{:?}", r.x);
+    }
+
+    #[test]
+    fn an_infeasible_start_is_reported() {
+        let h = SMatrix::<f64, 1, 1>::identity();
+        let c = SMatrix::<f64, 1, 1>::new(1.0);
+        let r = DenseQp::<1, 1>::new().solve(&h, &SVector::zeros(), &c, &SVector::<f64, 1>::new(-1.0), &SVector::zeros());
+        assert_eq!(r.status, QpStatus::InfeasibleStart);
+    }
+}
