@@ -40,6 +40,31 @@ pub struct QpResult<const N: usize> {
     pub iterations: u32,
 }
 
+/// A problem `min 1/2 x' h x + g' x  s.t.  c x <= d`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpProblem<const N: usize, const M: usize> {
+    /// Hessian, symmetric positive definite.
+    pub h: SMatrix<f64, N, N>,
+    /// Linear term.
+    pub g: SVector<f64, N>,
+    /// Constraint matrix.
+    pub c: SMatrix<f64, M, N>,
+    /// Constraint bounds.
+    pub d: SVector<f64, M>,
+}
+
+impl<const N: usize, const M: usize> QpProblem<N, M> {
+    /// The objective at `x`.
+    pub fn objective(&self, x: &SVector<f64, N>) -> f64 {
+        0.5 * (x.transpose() * self.h * x)[0] + self.g.dot(x)
+    }
+
+    /// The largest constraint violation at `x` (0 when feasible).
+    pub fn violation(&self, x: &SVector<f64, N>) -> f64 {
+        (self.c * x - self.d).max().max(0.0)
+    }
+}
+
 /// Tolerance on constraint feasibility and multipliers.
 const TOL: f64 = 1e-10;
 /// Largest number of active-set iterations.
@@ -109,15 +134,9 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
         self.active = [false; M];
     }
 
-    /// Solves the QP from the feasible point `x0`. Allocation-free.
-    pub fn solve(
-        &mut self,
-        h: &SMatrix<f64, N, N>,
-        g: &SVector<f64, N>,
-        c: &SMatrix<f64, M, N>,
-        d: &SVector<f64, M>,
-        x0: &SVector<f64, N>,
-    ) -> QpResult<N> {
+    /// Solves `problem` from the feasible point `x0`. Allocation-free.
+    pub fn solve(&mut self, problem: &QpProblem<N, M>, x0: &SVector<f64, N>) -> QpResult<N> {
+        let QpProblem { h, g, c, d } = problem;
         let mut x = *x0;
         let viol = (c * x - d).max();
         if viol > 1e-7 {
@@ -154,8 +173,8 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
             cholesky_solve(&l, N, &mut pu);
             // Y = H^-1 A', S = A Y.
             let mut y = SMatrix::<f64, N, N>::zeros();
-            for j in 0..k {
-                let mut col = c.row(w[j]).transpose();
+            for (j, &row) in w.iter().enumerate().take(k) {
+                let mut col = c.row(row).transpose();
                 cholesky_solve(&l, N, &mut col);
                 y.set_column(j, &col);
             }
@@ -250,7 +269,7 @@ mod tests {
     const N: usize = 12;
     const M: usize = 22;
 
-    fn random_problem(rng: &mut Lcg) -> (SMatrix<f64, N, N>, SVector<f64, N>, SMatrix<f64, M, N>, SVector<f64, M>, SVector<f64, N>) {
+    fn random_problem(rng: &mut Lcg) -> (QpProblem<N, M>, SVector<f64, N>) {
         let a = SMatrix::<f64, N, N>::from_fn(|_, _| rng.next());
         let h = a * a.transpose() + SMatrix::<f64, N, N>::identity() * 0.1;
         let g = SVector::<f64, N>::from_fn(|_, _| 5.0 * rng.next());
@@ -258,25 +277,32 @@ mod tests {
         let x0 = SVector::<f64, N>::from_fn(|_, _| rng.next());
         // Feasible at x0, some constraints tight, most with slack.
         let d = c * x0 + SVector::<f64, M>::from_fn(|i, _| if i % 5 == 0 { 0.0 } else { rng.next().abs() });
-        (h, g, c, d, x0)
+        (QpProblem { h, g, c, d }, x0)
     }
 
-    fn clarabel_solve(h: &SMatrix<f64, N, N>, g: &SVector<f64, N>, c: &SMatrix<f64, M, N>, d: &SVector<f64, M>) -> (Vec<f64>, f64) {
+    fn clarabel_solve(problem: &QpProblem<N, M>) -> (Vec<f64>, f64) {
+        let QpProblem { h, g, c, d } = problem;
         let p: Vec<Vec<f64>> = (0..N).map(|i| (0..N).map(|j| h[(i, j)]).collect()).collect();
         let p = CscMatrix::from(&p).to_triu();
         let a: Vec<Vec<f64>> = (0..M).map(|i| (0..N).map(|j| c[(i, j)]).collect()).collect();
         let a = CscMatrix::from(&a);
         let q: Vec<f64> = g.iter().copied().collect();
         let b: Vec<f64> = d.iter().copied().collect();
-        let settings = DefaultSettings { verbose: false, tol_gap_abs: 1e-12, tol_gap_rel: 1e-12, tol_feas: 1e-12, ..Default::default() };
+        let settings = DefaultSettings {
+            verbose: false,
+            tol_gap_abs: 1e-12,
+            tol_gap_rel: 1e-12,
+            tol_feas: 1e-12,
+            ..Default::default()
+        };
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &[NonnegativeConeT(M)], settings).unwrap();
         solver.solve();
-        assert!(matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved), "{:?}", solver.solution.status);
+        assert!(
+            matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved),
+            "{:?}",
+            solver.solution.status
+        );
         (solver.solution.x.clone(), solver.solution.obj_val)
-    }
-
-    fn objective(h: &SMatrix<f64, N, N>, g: &SVector<f64, N>, x: &SVector<f64, N>) -> f64 {
-        0.5 * (x.transpose() * h * x)[0] + g.dot(x)
     }
 
     #[test]
@@ -284,19 +310,19 @@ mod tests {
         let mut rng = Lcg(2024);
         let mut qp = DenseQp::<N, M>::new();
         let mut max_iterations = 0;
-        for problem in 0..1000 {
-            let (h, g, c, d, x0) = random_problem(&mut rng);
+        for index in 0..1000 {
+            let (problem, x0) = random_problem(&mut rng);
             qp.reset();
-            let r = qp.solve(&h, &g, &c, &d, &x0);
-            assert_eq!(r.status, QpStatus::Optimal, "problem {problem}");
+            let r = qp.solve(&problem, &x0);
+            assert_eq!(r.status, QpStatus::Optimal, "problem {index}");
             max_iterations = max_iterations.max(r.iterations);
-            let violation = (c * r.x - d).max().max(0.0);
-            assert!(violation <= 1e-8, "problem {problem}: violation {violation}");
-            let (xc, _) = clarabel_solve(&h, &g, &c, &d);
+            let violation = problem.violation(&r.x);
+            assert!(violation <= 1e-8, "problem {index}: violation {violation}");
+            let (xc, _) = clarabel_solve(&problem);
             let xc = SVector::<f64, N>::from_column_slice(&xc);
-            let (fa, fc) = (objective(&h, &g, &r.x), objective(&h, &g, &xc));
+            let (fa, fc) = (problem.objective(&r.x), problem.objective(&xc));
             let rel = (fa - fc).abs() / fc.abs().max(1.0);
-            assert!(rel <= 1e-6, "problem {problem}: objective {fa} vs Clarabel {fc} (rel {rel:e})");
+            assert!(rel <= 1e-6, "problem {index}: objective {fa} vs Clarabel {fc} (rel {rel:e})");
         }
         eprintln!("max active-set iterations over 1000 problems: {max_iterations}");
     }
@@ -307,7 +333,7 @@ mod tests {
         let g = SVector::<f64, 2>::new(-2.0, -4.0); // minimum at (1, 1)
         let c = SMatrix::<f64, 1, 2>::new(1.0, 1.0);
         let d = SVector::<f64, 1>::new(5.0);
-        let r = DenseQp::<2, 1>::new().solve(&h, &g, &c, &d, &SVector::zeros());
+        let r = DenseQp::<2, 1>::new().solve(&QpProblem { h, g, c, d }, &SVector::zeros());
         assert_eq!(r.status, QpStatus::Optimal);
         assert!((r.x - SVector::<f64, 2>::new(1.0, 1.0)).norm() < 1e-12);
     }
@@ -319,7 +345,7 @@ mod tests {
         let g = SVector::<f64, 2>::new(-4.0, -4.0);
         let c = SMatrix::<f64, 1, 2>::new(1.0, 1.0);
         let d = SVector::<f64, 1>::new(2.0);
-        let r = DenseQp::<2, 1>::new().solve(&h, &g, &c, &d, &SVector::zeros());
+        let r = DenseQp::<2, 1>::new().solve(&QpProblem { h, g, c, d }, &SVector::zeros());
         assert_eq!(r.status, QpStatus::Optimal);
         assert!((r.x - SVector::<f64, 2>::new(1.0, 1.0)).norm() < 1e-12, "{:?}", r.x);
     }
@@ -328,7 +354,8 @@ mod tests {
     fn an_infeasible_start_is_reported() {
         let h = SMatrix::<f64, 1, 1>::identity();
         let c = SMatrix::<f64, 1, 1>::new(1.0);
-        let r = DenseQp::<1, 1>::new().solve(&h, &SVector::zeros(), &c, &SVector::<f64, 1>::new(-1.0), &SVector::zeros());
+        let problem = QpProblem { h, g: SVector::zeros(), c, d: SVector::<f64, 1>::new(-1.0) };
+        let r = DenseQp::<1, 1>::new().solve(&problem, &SVector::zeros());
         assert_eq!(r.status, QpStatus::InfeasibleStart);
     }
 }

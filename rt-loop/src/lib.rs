@@ -15,3 +15,4 @@ pub mod hold_posture;
 pub mod process;
 pub mod reference;
 pub mod stats;
+pub mod wrench_distribution;
