@@ -10,6 +10,7 @@
 
 pub mod anchor_estimate;
 pub mod controller;
+pub mod dcm_feedback;
 pub mod dense_qp;
 pub mod hold_posture;
 pub mod process;
