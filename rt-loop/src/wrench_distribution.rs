@@ -78,6 +78,13 @@ pub struct WorldWrench {
     pub moment: Vector3<f64>,
 }
 
+impl WorldWrench {
+    /// `[force, moment]` as one 6-vector.
+    pub fn as_vector(&self) -> SVector<f64, 6> {
+        SVector::<f64, 6>::new(self.force.x, self.force.y, self.force.z, self.moment.x, self.moment.y, self.moment.z)
+    }
+}
+
 /// Result of a distribution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Distribution {
@@ -152,14 +159,7 @@ pub fn double_support_qp(
         a.fixed_view_mut::<3, 3>(3, col).copy_from(&skew(&p));
         a.fixed_view_mut::<3, 3>(3, col + 3).copy_from(&Matrix3::identity());
     }
-    let w = SVector::<f64, 6>::new(
-        desired.force.x,
-        desired.force.y,
-        desired.force.z,
-        desired.moment.x,
-        desired.moment.y,
-        desired.moment.z,
-    );
+    let w = desired.as_vector();
     let mut h = a.transpose() * a * params.w_net;
     let mut ratio = SVector::<f64, 12>::zeros();
     ratio[2] = 1.0 - left_foot_ratio;
@@ -238,14 +238,7 @@ impl WrenchDistribution {
         let p = foot.pose.translation.vector;
         let mut a = SMatrix::<f64, 6, 6>::identity();
         a.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&p));
-        let w = SVector::<f64, 6>::new(
-            desired.force.x,
-            desired.force.y,
-            desired.force.z,
-            desired.moment.x,
-            desired.moment.y,
-            desired.moment.z,
-        );
+        let w = desired.as_vector();
         // A is invertible (unit determinant), so the Hessian is positive definite as it is.
         let h = a.transpose() * a * (2.0 * params.w_net);
         let g = -(a.transpose() * w) * (2.0 * params.w_net);
@@ -431,15 +424,7 @@ mod tests {
             let xc = SVector::<f64, 12>::from_column_slice(&solver.solution.x);
             // Objectives with the constant term w_net |w_d|^2 restored, so that the relative
             // difference is about the cost itself.
-            let w = SVector::<f64, 6>::new(
-                desired.force.x,
-                desired.force.y,
-                desired.force.z,
-                desired.moment.x,
-                desired.moment.y,
-                desired.moment.z,
-            );
-            let constant = params.w_net * w.norm_squared();
+            let constant = params.w_net * desired.as_vector().norm_squared();
             let cost = |x: &SVector<f64, 12>| problem.objective(x) + constant;
             let (ours, theirs) = (cost(&x), cost(&xc));
             let rel = (ours - theirs).abs() / theirs.abs().max(1.0);
