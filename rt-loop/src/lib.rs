@@ -16,4 +16,5 @@ pub mod hold_posture;
 pub mod process;
 pub mod reference;
 pub mod stats;
+pub mod whole_body_ik;
 pub mod wrench_distribution;
