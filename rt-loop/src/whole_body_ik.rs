@@ -285,9 +285,9 @@ mod tests {
         }
         let (com, feet, pelvis, _) = ik.current(&model);
         assert!((com - targets.com).norm() < 1e-3, "CoM {com:?} vs {:?}", targets.com);
-        for f in 0..2 {
-            let dp = (feet[f].translation.vector - start.feet[f].translation.vector).norm();
-            let dr = (feet[f].rotation * start.feet[f].rotation.inverse()).angle();
+        for (f, (foot, initial)) in feet.iter().zip(&start.feet).enumerate() {
+            let dp = (foot.translation.vector - initial.translation.vector).norm();
+            let dr = (foot.rotation * initial.rotation.inverse()).angle();
             assert!(dp < 1e-4 && dr < 1e-3, "foot {f} moved {dp} m, {dr} rad");
         }
         assert!((pelvis * start.pelvis.inverse()).angle() < 0.05, "the pelvis stays nearly upright");
