@@ -402,6 +402,16 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         stats.cycles += 1;
         stats.compute.record(compute);
+        let stage_ns = [
+            t_read - t_wake,
+            t_observer - t_read,
+            t_reference - t_observer - lockstep_wait_ns,
+            t_control - t_reference,
+            t_command - t_control,
+        ];
+        for (h, ns) in stats.stages.iter_mut().zip(stage_ns) {
+            h.record(ns);
+        }
         stats.wake_latency.record(wake_latency);
         stats.hal_to_rt.record(hal_to_rt);
         stats
@@ -507,12 +517,24 @@ fn finish(
             "pool_high_water_blocks": stats.pool_high_water,
             "warmup_cycles": WARMUP_CYCLES,
             "cycle_compute_us": percentiles_us(&stats.compute),
+            "stage_compute_us": {
+                "read": percentiles_us(&stats.stages[0]),
+                "observer": percentiles_us(&stats.stages[1]),
+                "reference": percentiles_us(&stats.stages[2]),
+                "control": percentiles_us(&stats.stages[3]),
+                "publish": percentiles_us(&stats.stages[4]),
+            },
             "wake_latency_us": percentiles_us(&stats.wake_latency),
             "hal_to_rt_us": percentiles_us(&stats.hal_to_rt),
             "sensor_to_command_us": percentiles_us(&stats.sensor_to_command),
             "baseline_wake_latency_us": percentiles_us(&stats.baseline_wake_latency),
             "histograms_ns": {
                 "compute": bins(&stats.compute),
+                "stage_read": bins(&stats.stages[0]),
+                "stage_observer": bins(&stats.stages[1]),
+                "stage_reference": bins(&stats.stages[2]),
+                "stage_control": bins(&stats.stages[3]),
+                "stage_publish": bins(&stats.stages[4]),
                 "wake_latency": bins(&stats.wake_latency),
                 "hal_to_rt": bins(&stats.hal_to_rt),
                 "sensor_to_command": bins(&stats.sensor_to_command),

@@ -31,6 +31,8 @@ pub struct RunStats {
     pub pool_high_water: usize,
     /// Whole-cycle compute time, wake-up to command published [ns].
     pub compute: LatencyHistogram,
+    /// Compute time of each stage [ns]: read, observer, reference, control, publish.
+    pub stages: [LatencyHistogram; 5],
     /// Wake-up latency [ns] (clock `own`: lateness against the deadline; clock `hal`: HAL publish
     /// to wake-up).
     pub wake_latency: LatencyHistogram,

@@ -34,6 +34,13 @@ fn the_bench_reports_every_latency_with_its_percentiles() {
         assert!(p50 > 0.0 && p50 <= p99 && p99 <= p999 && p999 <= max * 1.001, "{key}: {h}");
         assert!(h["count"].as_u64().unwrap() >= 150, "{key}: about 200 samples: {h}");
     }
+    for stage in ["read", "observer", "reference", "control", "publish"] {
+        let h = &report["rt_loop"]["stage_compute_us"][stage];
+        assert!(
+            h["count"].as_u64().unwrap() >= 150 && h["p50"].as_f64().unwrap() <= h["max"].as_f64().unwrap(),
+            "{stage}: {h}"
+        );
+    }
     assert_eq!(report["baseline"]["wake_latency_us"]["count"], 200);
     assert!(report["ratio_p99"].as_f64().unwrap() > 0.0);
     assert!(dir.join("figures/latency_histogram.png").exists() && dir.join("figures/latency_histogram.svg").exists());

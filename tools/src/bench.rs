@@ -186,6 +186,8 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
     progress.set_prefix("stack bench");
     let (mut baseline, mut wake, mut compute, mut hal_to_rt, mut s2c) =
         (new_histogram(), new_histogram(), new_histogram(), new_histogram(), new_histogram());
+    const STAGES: [&str; 5] = ["read", "observer", "reference", "control", "publish"];
+    let mut stages: Vec<Histogram<u64>> = STAGES.iter().map(|_| new_histogram()).collect();
     let mut misses = json!({"own": 0, "hal": 0});
     for round in 0..rounds {
         progress.set_message(format!("round {}: bare clock_nanosleep loop", round + 1));
@@ -199,6 +201,9 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
         let own = stack_round(&dir, per_round, "own", round, &options.bin_dir)?;
         merge_bins(&mut wake, &own, "wake_latency");
         merge_bins(&mut compute, &own, "compute");
+        for (h, name) in stages.iter_mut().zip(STAGES) {
+            merge_bins(h, &own, &format!("stage_{name}"));
+        }
         misses["own"] = json!(misses["own"].as_u64().unwrap_or(0) + own["deadline_misses"].as_u64().unwrap_or(0));
         progress.inc(1);
         progress.set_message(format!("round {}: rt-loop, HAL clock", round + 1));
@@ -206,6 +211,9 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
         merge_bins(&mut hal_to_rt, &hal, "hal_to_rt");
         merge_bins(&mut s2c, &hal, "sensor_to_command");
         merge_bins(&mut compute, &hal, "compute");
+        for (h, name) in stages.iter_mut().zip(STAGES) {
+            merge_bins(h, &hal, &format!("stage_{name}"));
+        }
         misses["hal"] = json!(misses["hal"].as_u64().unwrap_or(0) + hal["deadline_misses"].as_u64().unwrap_or(0));
         progress.inc(1);
     }
@@ -221,6 +229,7 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
         "rt_loop": {
             "wake_latency_us": percentiles(&wake),
             "compute_us": percentiles(&compute),
+            "stage_compute_us": STAGES.iter().zip(&stages).map(|(n, h)| (n.to_string(), percentiles(h))).collect::<serde_json::Map<_, _>>(),
             "hal_to_rt_us": percentiles(&hal_to_rt),
             "sensor_to_command_us": percentiles(&s2c),
             "deadline_misses": misses,
