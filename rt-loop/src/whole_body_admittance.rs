@@ -1,0 +1,270 @@
+//! Whole-body admittance control (DESIGN §5 step 6): how a position-controlled robot realises the
+//! distributed foot wrenches. Three parts, each can be switched off:
+//!
+//! * **Foot CoP damping**: each foot in contact rotates (roll, pitch in its sole frame) at
+//!   `omega = -A_cop (tau_d - tau_m)`, capped at `max_ankle_velocity`; pitching the toes down
+//!   moves the centre of pressure forward, so the measured torque `tau_m` converges to `tau_d`.
+//! * **Foot force difference**: the foot that needs more normal force is lowered, the other
+//!   raised: `dz_L/dt = -A_dfz/2 (dfz_d - dfz_m) - vdc`, `dz_R/dt = +A_dfz/2 (...) - vdc`, with
+//!   `dfz = f_Lz - f_Rz` and the vertical drift compensation `vdc = omega_vdc (z_L + z_R)/2`
+//!   keeping the mean foot offset at zero.
+//! * **CoM admittance**: the CoM target is accelerated by `cdd = A_c (z_m - z_d)` (horizontal
+//!   ZMP error; the stair-climbing talk's A_c = 20 Hz^2 keeps the ZMP off its limits), its
+//!   velocity leaking with `com_velocity_time_constant` and its offset saturated.
+//!
+//! Conventions: torques are those the ground exerts on each foot, in its sole frame
+//! (`tau_y = -CoP_x f_z`, `tau_x = CoP_y f_z`); a positive pitch offset turns the toes down, a
+//! positive roll offset lifts the sole's +y edge. References: S. Kajita et al., "Biped walking
+//! stabilization based on linear inverted pendulum tracking", IROS 2010; S. Caron et al., "Stair
+//! climbing stabilization of the HRP-4 humanoid robot using whole-body admittance control",
+//! ICRA 2019.
+
+use nalgebra::{Vector2, Vector3};
+
+/// Gains and switches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Foot CoP damping on.
+    pub cop_damping: bool,
+    /// CoP admittance `[roll, pitch]` [rad/(s N m)].
+    pub cop_admittance: [f64; 2],
+    /// Cap of the ankle rotation velocity [rad/s].
+    pub max_ankle_velocity: f64,
+    /// Bound of the foot rotation offsets [rad].
+    pub max_foot_rotation: f64,
+    /// Foot force difference control on.
+    pub force_difference: bool,
+    /// Force-difference admittance `A_dfz` [m/(N s)].
+    pub dfz_admittance: f64,
+    /// Vertical drift compensation frequency [1/s].
+    pub vdc_frequency: f64,
+    /// Bound of the foot height offsets [m].
+    pub max_foot_height: f64,
+    /// CoM admittance on.
+    pub com_admittance: bool,
+    /// CoM admittance `A_c` `[x, y]` [1/s^2].
+    pub com_admittance_gain: [f64; 2],
+    /// Time constant of the leak of the CoM offset velocity [s].
+    pub com_velocity_time_constant: f64,
+    /// Bound of the CoM offset [m].
+    pub max_com_offset: f64,
+}
+
+impl Params {
+    /// Defaults after the HRP-4 stabilizer (CoM admittance 20 Hz^2 as in the stair-climbing talk).
+    pub fn hrp4_defaults() -> Self {
+        Self {
+            cop_damping: true,
+            cop_admittance: [0.01, 0.01],
+            max_ankle_velocity: 0.2,
+            max_foot_rotation: 0.2,
+            force_difference: true,
+            dfz_admittance: 1e-4,
+            vdc_frequency: 1.0,
+            max_foot_height: 0.04,
+            com_admittance: true,
+            com_admittance_gain: [20.0, 20.0],
+            com_velocity_time_constant: 0.5,
+            max_com_offset: 0.05,
+        }
+    }
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self::hrp4_defaults()
+    }
+}
+
+/// Foot wrench components the admittance uses, in the sole frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FootWrench {
+    /// Normal force [N].
+    pub fz: f64,
+    /// Torque about the sole's x axis [N m].
+    pub tau_x: f64,
+    /// Torque about the sole's y axis [N m].
+    pub tau_y: f64,
+}
+
+/// Inputs of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inputs {
+    /// Desired foot wrenches (from the distribution), `[LEFT, RIGHT]`.
+    pub desired: [FootWrench; 2],
+    /// Measured foot wrenches, `[LEFT, RIGHT]`.
+    pub measured: [FootWrench; 2],
+    /// Feet in contact.
+    pub contact: [bool; 2],
+    /// Desired ZMP [m].
+    pub zmp_desired: Vector3<f64>,
+    /// Measured ZMP [m].
+    pub zmp_measured: Vector3<f64>,
+}
+
+/// State and outputs: offsets to add to the IK targets.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WholeBodyAdmittance {
+    /// Foot rotation offsets `[roll, pitch]` in each sole frame, `[LEFT, RIGHT]` [rad].
+    pub foot_rotation: [Vector2<f64>; 2],
+    /// Foot height offsets, `[LEFT, RIGHT]` [m].
+    pub foot_height: [f64; 2],
+    /// CoM target offset, horizontal [m].
+    pub com_offset: Vector2<f64>,
+    /// Its velocity [m/s].
+    pub com_offset_velocity: Vector2<f64>,
+}
+
+impl WholeBodyAdmittance {
+    /// Zero offsets.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// One update of `dt` [s]. Allocation-free.
+    pub fn update(&mut self, params: &Params, inputs: &Inputs, dt: f64) {
+        // Foot CoP damping; a foot in the air returns to its nominal orientation.
+        for f in 0..2 {
+            let rotation = &mut self.foot_rotation[f];
+            if params.cop_damping && inputs.contact[f] {
+                let err = Vector2::new(
+                    inputs.desired[f].tau_x - inputs.measured[f].tau_x,
+                    inputs.desired[f].tau_y - inputs.measured[f].tau_y,
+                );
+                let cap = params.max_ankle_velocity;
+                let omega = Vector2::new(
+                    (-params.cop_admittance[0] * err.x).clamp(-cap, cap),
+                    (-params.cop_admittance[1] * err.y).clamp(-cap, cap),
+                );
+                *rotation += omega * dt;
+            } else {
+                *rotation *= 1.0 - (dt * 5.0).min(1.0);
+            }
+            let bound = params.max_foot_rotation;
+            *rotation = rotation.map(|v| v.clamp(-bound, bound));
+        }
+        // Foot force difference with vertical drift compensation.
+        if params.force_difference && inputs.contact[0] && inputs.contact[1] {
+            let dfz_d = inputs.desired[0].fz - inputs.desired[1].fz;
+            let dfz_m = inputs.measured[0].fz - inputs.measured[1].fz;
+            let dz = params.dfz_admittance * (dfz_d - dfz_m);
+            let vdc = params.vdc_frequency * (self.foot_height[0] + self.foot_height[1]) / 2.0;
+            self.foot_height[0] += (-0.5 * dz - vdc) * dt;
+            self.foot_height[1] += (0.5 * dz - vdc) * dt;
+        } else {
+            for h in &mut self.foot_height {
+                *h *= 1.0 - (params.vdc_frequency * dt).min(1.0);
+            }
+        }
+        let bound = params.max_foot_height;
+        self.foot_height = self.foot_height.map(|v| v.clamp(-bound, bound));
+        // CoM admittance.
+        if params.com_admittance {
+            let err = Vector2::new(
+                inputs.zmp_measured.x - inputs.zmp_desired.x,
+                inputs.zmp_measured.y - inputs.zmp_desired.y,
+            );
+            let acc = Vector2::new(params.com_admittance_gain[0] * err.x, params.com_admittance_gain[1] * err.y)
+                - self.com_offset_velocity / params.com_velocity_time_constant;
+            self.com_offset_velocity += acc * dt;
+            self.com_offset += self.com_offset_velocity * dt;
+            let bound = params.max_com_offset;
+            if self.com_offset.norm() > bound {
+                self.com_offset *= bound / self.com_offset.norm();
+                self.com_offset_velocity = Vector2::zeros();
+            }
+        } else {
+            self.com_offset = Vector2::zeros();
+            self.com_offset_velocity = Vector2::zeros();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 0.005;
+
+    fn inputs(desired: [FootWrench; 2], measured: [FootWrench; 2]) -> Inputs {
+        Inputs {
+            desired,
+            measured,
+            contact: [true, true],
+            zmp_desired: Vector3::zeros(),
+            zmp_measured: Vector3::zeros(),
+        }
+    }
+
+    #[test]
+    fn cop_damping_brings_the_measured_torque_to_the_desired_one_on_a_compliant_contact() {
+        // Contact model: pitching the toes down by theta moves the CoP forward, tau_y = tau0 - k theta.
+        let params = Params { force_difference: false, com_admittance: false, ..Params::hrp4_defaults() };
+        let (k, tau0, tau_d) = (2000.0, -2.0, -6.0);
+        let mut adm = WholeBodyAdmittance::new();
+        let mut tau = tau0;
+        for _ in 0..400 {
+            let desired = FootWrench { fz: 200.0, tau_x: 0.0, tau_y: tau_d };
+            let measured = FootWrench { fz: 200.0, tau_x: 0.0, tau_y: tau };
+            adm.update(&params, &inputs([desired, desired], [measured, measured]), DT);
+            tau = tau0 - k * adm.foot_rotation[0].y;
+        }
+        assert!((tau - tau_d).abs() < 1e-3, "tau {tau} vs {tau_d}");
+        assert!(adm.foot_rotation[0].y > 0.0, "the toes went down to move the CoP forward");
+    }
+
+    #[test]
+    fn the_ankle_velocity_is_capped() {
+        let params = Params::hrp4_defaults();
+        let mut adm = WholeBodyAdmittance::new();
+        let big = FootWrench { fz: 200.0, tau_x: 500.0, tau_y: -500.0 };
+        adm.update(&params, &inputs([big, big], [FootWrench::default(); 2]), DT);
+        assert!(
+            (adm.foot_rotation[0].x.abs() - 0.2 * DT).abs() < 1e-12
+                && (adm.foot_rotation[0].y.abs() - 0.2 * DT).abs() < 1e-12
+        );
+    }
+
+    #[test]
+    fn the_force_difference_converges_and_the_mean_height_returns_to_zero() {
+        // Contact model: lowering a foot by h adds k h of normal force.
+        let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
+        let k = 2e5;
+        let (f0, dfz_d) = ([260.0, 160.0], -40.0);
+        let mut adm = WholeBodyAdmittance::new();
+        let mut f = f0;
+        for _ in 0..4000 {
+            let desired =
+                [FootWrench { fz: 190.0, ..Default::default() }, FootWrench { fz: 230.0, ..Default::default() }];
+            let measured =
+                [FootWrench { fz: f[0], ..Default::default() }, FootWrench { fz: f[1], ..Default::default() }];
+            adm.update(&params, &inputs(desired, measured), DT);
+            f = [f0[0] - k * adm.foot_height[0], f0[1] - k * adm.foot_height[1]];
+        }
+        assert!(((f[0] - f[1]) - dfz_d).abs() < 0.5, "dfz {} vs {dfz_d}", f[0] - f[1]);
+        assert!((adm.foot_height[0] + adm.foot_height[1]).abs() < 1e-6, "mean height kept at zero");
+    }
+
+    #[test]
+    fn the_com_admittance_moves_the_com_with_a_zmp_error_and_only_then() {
+        let params = Params { cop_damping: false, force_difference: false, ..Params::hrp4_defaults() };
+        let mut adm = WholeBodyAdmittance::new();
+        let mut i = inputs([FootWrench::default(); 2], [FootWrench::default(); 2]);
+        for _ in 0..100 {
+            adm.update(&params, &i, DT);
+        }
+        assert_eq!(adm.com_offset, Vector2::zeros());
+        i.zmp_measured = Vector3::new(0.01, -0.005, 0.0);
+        for _ in 0..20 {
+            adm.update(&params, &i, DT);
+        }
+        assert!(adm.com_offset.x > 0.0 && adm.com_offset.y < 0.0, "{:?}", adm.com_offset);
+        for _ in 0..10_000 {
+            adm.update(&params, &i, DT);
+        }
+        assert!(adm.com_offset.norm() <= params.max_com_offset + 1e-12);
+        let off = Params { com_admittance: false, ..params };
+        adm.update(&off, &i, DT);
+        assert_eq!(adm.com_offset, Vector2::zeros(), "switched off, no offset");
+    }
+}
