@@ -461,8 +461,8 @@ impl Scenario {
         if self.plan.is_some() {
             return missing("plan", "walking from a footstep plan");
         }
-        if self.stabilizer != Stabilizer::None {
-            return missing("stabilizer", "a balance stabilizer other than \"none\"");
+        if self.stabilizer == Stabilizer::Vhip {
+            return missing("stabilizer", "the VHIP stabilizer (\"vhip\")");
         }
         if self.hal == HalBackend::Iob {
             return missing("hal", "the iob backend");
@@ -578,7 +578,7 @@ mod tests {
 
     #[test]
     fn features_not_built_yet_are_refused_not_ignored() {
-        let s = Scenario::from_str(&format!("{BASE}stabilizer = \"dcm\"\n"), "s.toml").unwrap();
+        let s = Scenario::from_str(&format!("{BASE}stabilizer = \"vhip\"\n"), "s.toml").unwrap();
         let e = s.check_supported().unwrap_err();
         assert_eq!(e.key, "stabilizer");
         assert!(e.message.contains("not supported"), "{e}");

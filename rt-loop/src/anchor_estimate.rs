@@ -36,6 +36,9 @@ pub struct AnchorEstimate {
     pub soles_pose: [Isometry3<f64>; 2],
     /// Vertical ground reaction force on each foot, world frame [N].
     pub foot_force_z: [f64; 2],
+    /// Measured ground reaction wrench of each foot about its sole centre, in the sole frame:
+    /// `(force [N], torque [N m])`.
+    pub sole_wrench: [(Vector3<f64>, Vector3<f64>); 2],
     /// Whether each foot carries more than [`CONTACT_FORCE_THRESHOLD`].
     pub contact: [bool; 2],
     /// Measured ZMP on the support plane [m]; the last one when no foot is in contact.
@@ -57,6 +60,7 @@ impl AnchorEstimate {
             dcm: Vector3::zeros(),
             soles_pose: [Isometry3::identity(); 2],
             foot_force_z: [0.0; 2],
+            sole_wrench: [(Vector3::zeros(), Vector3::zeros()); 2],
             contact: [false; 2],
             zmp: Vector3::zeros(),
         }
@@ -97,6 +101,10 @@ impl AnchorEstimate {
             let fw = sensor.rotation * Vector3::from(w.force);
             let tw = sensor.rotation * Vector3::from(w.torque) + sensor.translation.vector.cross(&fw);
             self.foot_force_z[f] = fw.z;
+            // The same wrench about the sole centre, in the sole frame.
+            let sole = &self.soles_pose[f];
+            let inv = sole.rotation.inverse();
+            self.sole_wrench[f] = (inv * fw, inv * (tw - sole.translation.vector.cross(&fw)));
             self.contact[f] = fw.z > CONTACT_FORCE_THRESHOLD;
             if self.contact[f] {
                 force += fw;

@@ -11,6 +11,7 @@
 pub mod anchor_estimate;
 pub mod controller;
 pub mod dcm_feedback;
+pub mod dcm_stabilizer;
 pub mod dense_qp;
 pub mod hold_posture;
 pub mod process;

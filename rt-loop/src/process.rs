@@ -191,6 +191,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     controller.start(&frame);
     let mut estimate = AnchorEstimate::new(&model, &robot);
     estimate.update(&model, &frame);
+    let stabilizer_params = crate::dcm_stabilizer::Params::default();
+    let mut stabilizer = match scenario.stabilizer {
+        robot_model::scenario::Stabilizer::Dcm => {
+            Some(crate::dcm_stabilizer::DcmStabilizer::new(&model, &robot, &estimate, &frame.q[..n]).ok_or_else(
+                || RtLoopError::Port("the robot configuration's frames are missing from the model".into()),
+            )?)
+        }
+        _ => None,
+    };
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -326,8 +335,20 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
 
         // 4-7. Control (rejected frames: hold the last command).
         if valid {
-            let input = CycleInput { frame: &frame, reference: reference.sample.as_ref() };
-            controller.process(&input, &mut command.q[..n]);
+            match stabilizer.as_mut() {
+                Some(stab) => stab.process(
+                    &model,
+                    &stabilizer_params,
+                    &estimate,
+                    reference.sample.as_ref(),
+                    robot_model::scenario::CONTROL_PERIOD_S,
+                    &mut command.q[..n],
+                ),
+                None => {
+                    let input = CycleInput { frame: &frame, reference: reference.sample.as_ref() };
+                    controller.process(&input, &mut command.q[..n]);
+                }
+            }
         }
         let t_control = clock::monotonic_ns();
 

@@ -113,7 +113,7 @@ fn a_nan_is_refused() {
 fn a_feature_not_built_yet_is_refused_rather_than_ignored() {
     refused(
         "unsupported",
-        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nstabilizer = \"dcm\"\n",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nstabilizer = \"vhip\"\n",
         &["key `stabilizer`", "not supported"],
     );
 }

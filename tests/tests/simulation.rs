@@ -87,3 +87,31 @@ fn two_lockstep_runs_of_one_scenario_give_identical_sensor_streams() {
     let c = hash_of("det_c", 12);
     assert_ne!(a, c, "another seed draws other noise: the hash sees the stream");
 }
+
+fn survives_sagittal_push(test: &str, stabilizer: &str, impulse_ns: f64) -> bool {
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let scenario = write_scenario(
+        &dir,
+        "push",
+        &format!(
+            "name = \"push\"\nduration = 5.0\nmode = \"lockstep\"\nstabilizer = \"{stabilizer}\"\n\
+             [[push]]\nt = 1.0\nforce = [{}, 0.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n",
+            impulse_ns / 0.1
+        ),
+    );
+    let (output, summary) = run_stack(&scenario, &dir, &domain);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let s = summary.unwrap();
+    assert_eq!(s["heap_allocations_in_loop"], 0);
+    assert_no_resources_left(&domain);
+    s["fell"] == false
+}
+
+#[test]
+fn the_dcm_stabilizer_recovers_from_a_sagittal_push_that_topples_the_robot_without_it() {
+    // 15 N s forward at the waist, 0.1 s (measured thresholds: without a stabilizer the robot
+    // falls at 15 N s, with the DCM stabilizer it falls at 25 N s).
+    assert!(!survives_sagittal_push("push_none", "none", 15.0), "without a stabilizer the push topples the robot");
+    assert!(survives_sagittal_push("push_dcm", "dcm", 15.0), "the DCM stabilizer recovers");
+}
