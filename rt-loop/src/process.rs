@@ -473,6 +473,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             t.dcm_ref = s.dcm;
             t.zmp_ref = s.zmp;
         }
+        match stabilizer.as_ref() {
+            Some(stab) => {
+                t.zmp_desired = stab.last.zmp_desired.into();
+                t.force_desired = stab.last.force_desired.into();
+                t.qp_iterations = stab.last.qp_iterations;
+                t.qp_optimal = u32::from(stab.last.qp_optimal);
+            }
+            None => t.zmp_desired = t.zmp_ref,
+        }
         t.foot_wrench = frame.foot_wrench;
         t.header.publish_mono_ns = clock::monotonic_ns();
         if let Ok(sample) = telemetry_publisher.loan_uninit() {

@@ -51,7 +51,10 @@ pub struct Params {
 }
 
 impl Params {
-    /// Defaults after the HRP-4 stabilizer (CoM admittance 20 Hz^2 as in the stair-climbing talk).
+    /// Defaults after the HRP-4 stabilizer. The CoM admittance is off by default (as in
+    /// lipm_walking_controller's defaults): switched on with the stair-climbing talk's 20 Hz^2,
+    /// this implementation rocks the robot in a sagittal limit cycle after a 15 N s push (DCM
+    /// swinging +-4.5 cm) instead of settling; to be investigated with the Figure 1 case.
     pub fn hrp4_defaults() -> Self {
         Self {
             cop_damping: true,
@@ -62,7 +65,7 @@ impl Params {
             dfz_admittance: 1e-4,
             vdc_frequency: 1.0,
             max_foot_height: 0.04,
-            com_admittance: true,
+            com_admittance: false,
             com_admittance_gain: [20.0, 20.0],
             com_velocity_time_constant: 0.5,
             max_com_offset: 0.05,
@@ -247,7 +250,8 @@ mod tests {
 
     #[test]
     fn the_com_admittance_moves_the_com_with_a_zmp_error_and_only_then() {
-        let params = Params { cop_damping: false, force_difference: false, ..Params::hrp4_defaults() };
+        let params =
+            Params { cop_damping: false, force_difference: false, com_admittance: true, ..Params::hrp4_defaults() };
         let mut adm = WholeBodyAdmittance::new();
         let mut i = inputs([FootWrench::default(); 2], [FootWrench::default(); 2]);
         for _ in 0..100 {

@@ -407,6 +407,14 @@ pub struct Telemetry {
     pub dcm: [f64; 3],
     /// Reference ZMP [m].
     pub zmp_ref: [f64; 3],
+    /// ZMP asked for by the stabilizer's DCM feedback [m] (the reference ZMP without stabilizer).
+    pub zmp_desired: [f64; 3],
+    /// Desired net contact force of the stabilizer [N] (zero without stabilizer).
+    pub force_desired: [f64; 3],
+    /// Iterations of the wrench-distribution QP (0 without stabilizer).
+    pub qp_iterations: u32,
+    /// Whether the wrench-distribution QP ended optimal (1), or not (0; also without stabilizer).
+    pub qp_optimal: u32,
     /// Measured ZMP [m].
     pub zmp: [f64; 3],
     /// Measured foot wrenches in the sensor frames, `[LEFT, RIGHT]`.
@@ -451,6 +459,10 @@ impl Telemetry {
             dcm_ref: [0.0; 3],
             dcm: [0.0; 3],
             zmp_ref: [0.0; 3],
+            zmp_desired: [0.0; 3],
+            force_desired: [0.0; 3],
+            qp_iterations: 0,
+            qp_optimal: 0,
             zmp: [0.0; 3],
             foot_wrench: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
             sole_position: [[0.0; 3]; 2],

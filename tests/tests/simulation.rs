@@ -111,7 +111,7 @@ fn survives_sagittal_push(test: &str, stabilizer: &str, impulse_ns: f64) -> bool
 #[test]
 fn the_dcm_stabilizer_recovers_from_a_sagittal_push_that_topples_the_robot_without_it() {
     // 15 N s forward at the waist, 0.1 s (measured thresholds: without a stabilizer the robot
-    // falls at 15 N s, with the DCM stabilizer it falls at 25 N s).
+    // falls from 13 N s on, with the DCM stabilizer it survives up to 16 N s).
     assert!(!survives_sagittal_push("push_none", "none", 15.0), "without a stabilizer the push topples the robot");
     assert!(survives_sagittal_push("push_dcm", "dcm", 15.0), "the DCM stabilizer recovers");
 }

@@ -1,8 +1,9 @@
 //! `stack plot FILE.mcap --out DIR`: the figures a walking-control engineer looks at, as PNG and
 //! SVG, from a log of `stack run --log`.
 //!
-//! * `zmp_dcm_sagittal`, `zmp_dcm_lateral`: desired and measured ZMP and DCM against time, with the
-//!   support limits along the axis (as Figure 1 of the stair-climbing talk);
+//! * `zmp_dcm_sagittal`, `zmp_dcm_lateral`: desired (the stabilizer's, or the reference without
+//!   one) and measured ZMP, reference and measured DCM, against time, with the support limits
+//!   along the axis (as Figure 1 of the stair-climbing talk);
 //! * `top_view`: the soles in contact, the ZMP and CoM paths, seen from above;
 //! * `foot_forces`: vertical force of each foot;
 //! * `com_height`: estimated (and, in simulation, true) CoM height;
@@ -216,7 +217,7 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
             hi.push((time(t), max));
         }
         let lines = vec![
-            series("ZMP desired", RGBColor(31, 119, 180), pick("zmp_ref"), true),
+            series("ZMP desired", RGBColor(31, 119, 180), pick("zmp_desired"), true),
             series("ZMP measured", RGBColor(31, 119, 180), pick("zmp"), false),
             series("DCM desired", RGBColor(214, 39, 40), pick("dcm_ref"), true),
             series("DCM measured", RGBColor(214, 39, 40), pick("dcm"), false),
