@@ -514,6 +514,20 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     finish(options, &scenario, &report, stats, stop)
 }
 
+/// One entry per cycle stage, keyed `prefix + STAGE_NAMES[k]`.
+fn stage_map(
+    stats: &RunStats,
+    f: impl Fn(&rt_support::LatencyHistogram) -> serde_json::Value,
+    prefix: &str,
+) -> serde_json::Value {
+    shm_types::STAGE_NAMES
+        .iter()
+        .zip(&stats.stages)
+        .map(|(name, h)| (format!("{prefix}{name}"), f(h)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
 /// The non-empty bins of a histogram as `[lower edge, width, count]` [ns] (width 0: overflow),
 /// with the exact maximum last, so that another tool can merge runs.
 fn bins(h: &rt_support::LatencyHistogram) -> serde_json::Value {
@@ -531,6 +545,16 @@ fn finish(
     stop: StopReason,
 ) -> Result<RunStats, RtLoopError> {
     if let Some(path) = &options.summary_out {
+        let mut histograms = stage_map(&stats, bins, "stage_");
+        for (name, h) in [
+            ("compute", &stats.compute),
+            ("wake_latency", &stats.wake_latency),
+            ("hal_to_rt", &stats.hal_to_rt),
+            ("sensor_to_command", &stats.sensor_to_command),
+            ("baseline_wake_latency", &stats.baseline_wake_latency),
+        ] {
+            histograms[name] = bins(h);
+        }
         let value = json!({
             "stop": format!("{stop:?}"),
             "mode": scenario.mode_name(),
@@ -547,29 +571,12 @@ fn finish(
             "pool_high_water_blocks": stats.pool_high_water,
             "warmup_cycles": WARMUP_CYCLES,
             "cycle_compute_us": percentiles_us(&stats.compute),
-            "stage_compute_us": {
-                "read": percentiles_us(&stats.stages[0]),
-                "observer": percentiles_us(&stats.stages[1]),
-                "reference": percentiles_us(&stats.stages[2]),
-                "control": percentiles_us(&stats.stages[3]),
-                "publish": percentiles_us(&stats.stages[4]),
-            },
+            "stage_compute_us": stage_map(&stats, percentiles_us, ""),
             "wake_latency_us": percentiles_us(&stats.wake_latency),
             "hal_to_rt_us": percentiles_us(&stats.hal_to_rt),
             "sensor_to_command_us": percentiles_us(&stats.sensor_to_command),
             "baseline_wake_latency_us": percentiles_us(&stats.baseline_wake_latency),
-            "histograms_ns": {
-                "compute": bins(&stats.compute),
-                "stage_read": bins(&stats.stages[0]),
-                "stage_observer": bins(&stats.stages[1]),
-                "stage_reference": bins(&stats.stages[2]),
-                "stage_control": bins(&stats.stages[3]),
-                "stage_publish": bins(&stats.stages[4]),
-                "wake_latency": bins(&stats.wake_latency),
-                "hal_to_rt": bins(&stats.hal_to_rt),
-                "sensor_to_command": bins(&stats.sensor_to_command),
-                "baseline_wake_latency": bins(&stats.baseline_wake_latency),
-            },
+            "histograms_ns": histograms,
             "worker_timeouts": stats.worker_timeouts,
             "previews_received": stats.previews_received,
             "preview_age_max_cycles": stats.preview_age_max_cycles,

@@ -344,6 +344,10 @@ impl Preview {
     }
 }
 
+/// Names of the stages of the control cycle, in the order of [`StageTimes`]'s fields; the key of
+/// each stage in summaries and benches.
+pub const STAGE_NAMES: [&str; 5] = ["read", "observer", "reference", "control", "publish"];
+
 /// Per-stage compute times of one control cycle [ns].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

@@ -186,7 +186,7 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
     progress.set_prefix("stack bench");
     let (mut baseline, mut wake, mut compute, mut hal_to_rt, mut s2c) =
         (new_histogram(), new_histogram(), new_histogram(), new_histogram(), new_histogram());
-    const STAGES: [&str; 5] = ["read", "observer", "reference", "control", "publish"];
+    use shm_types::STAGE_NAMES as STAGES;
     let mut stages: Vec<Histogram<u64>> = STAGES.iter().map(|_| new_histogram()).collect();
     let mut misses = json!({"own": 0, "hal": 0});
     for round in 0..rounds {
