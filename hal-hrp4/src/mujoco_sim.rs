@@ -66,8 +66,6 @@ pub struct SimOptions {
     pub gravity: bool,
     /// Floor present (absent only for free-body tests).
     pub floor: bool,
-    /// Initial joint positions; `None`: the configuration's half-sitting posture.
-    pub initial_posture: Option<Vec<f64>>,
 }
 
 impl Default for SimOptions {
@@ -79,7 +77,6 @@ impl Default for SimOptions {
             pushes: Vec::new(),
             gravity: true,
             floor: true,
-            initial_posture: None,
         }
     }
 }
@@ -136,7 +133,7 @@ pub fn standing_root_pose(model: &Model, config: &RobotConfig, q: &[f64], stance
 impl MujocoSim {
     /// Builds the simulation of `model` with `config` and `options`.
     pub fn new(model: &Model, config: &RobotConfig, options: &SimOptions) -> Result<Self, SimError> {
-        let q0 = options.initial_posture.clone().unwrap_or_else(|| config.half_sitting_posture(model));
+        let q0 = config.half_sitting_posture(model);
         let root_pose = standing_root_pose(model, config, &q0, &options.stance);
         let spec = SimSpec {
             model,

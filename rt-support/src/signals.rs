@@ -35,8 +35,3 @@ pub fn termination_requested() -> bool {
 pub fn received_signal() -> i32 {
     SIGNAL.load(Ordering::Relaxed)
 }
-
-/// Requests termination from inside the process (as a signal would).
-pub fn request_termination() {
-    REQUESTED.store(true, Ordering::SeqCst);
-}

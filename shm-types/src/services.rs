@@ -50,9 +50,6 @@ pub const GROUND_TRUTH: &str = "hrp4/ground_truth";
 /// Default domain of a stack started by hand.
 pub const DEFAULT_DOMAIN: &str = "hrp4";
 
-/// Every stream, for tools that must visit them all (cleanup, listing).
-pub const ALL_STREAMS: [&str; 7] = [SENSORS, COMMANDS, PLAN_REQUESTS, PREVIEWS, TELEMETRY, HAL_STATUS, GROUND_TRUTH];
-
 /// Buffer of a telemetry subscriber [samples]: 20 s of telemetry at 200 Hz, so that a logger
 /// reading in bursts does not lose samples even when lockstep runs far faster than real time.
 pub const TELEMETRY_BUFFER: usize = 4096;
