@@ -213,6 +213,9 @@ pub struct RobotConfig {
     pub rt: RtConfig,
     /// Physics simulation of the robot.
     pub simulation: SimulationConfig,
+    /// Gains and limits of the rt-loop's stabilizer (every key optional, HRP-4 defaults).
+    #[serde(default)]
+    pub stabilizer: crate::stabilizer::StabilizerConfig,
     /// The file the configuration was read from (set by the loader).
     #[serde(skip)]
     pub source: PathBuf,
@@ -251,6 +254,7 @@ impl RobotConfig {
         check_range(file, "rt.priority", f64::from(cfg.rt.priority), 1.0, 99.0, "")?;
         check_range(file, "rt.hal_priority", f64::from(cfg.rt.hal_priority), 1.0, 99.0, "")?;
         check_range(file, "rt.worker_nice", f64::from(cfg.rt.worker_nice), 0.0, 19.0, "")?;
+        cfg.stabilizer.validate(file, "stabilizer")?;
         for (key, [lo, hi]) in [
             ("feet.sole_x", cfg.feet.sole_x),
             ("feet.left_sole_y", cfg.feet.left_sole_y),
@@ -325,6 +329,20 @@ impl RobotConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_shipped_stabilizer_section_states_the_defaults() {
+        let cfg = RobotConfig::hrp4c_defaults().unwrap();
+        assert_eq!(cfg.stabilizer, crate::stabilizer::StabilizerConfig::default());
+    }
+
+    #[test]
+    fn a_stabilizer_gain_out_of_range_is_refused_with_its_key() {
+        let text = HRP4C_CONFIG.replace("kp = 5.0  ", "kp = -1.0 ");
+        let e = RobotConfig::from_str(&text, "robot.toml").unwrap_err();
+        assert_eq!(e.key, "stabilizer.dcm.kp", "{e}");
+        assert!(e.message.contains("allowed [0, 50]"), "{e}");
+    }
 
     #[test]
     fn the_shipped_configuration_loads_its_model() {

@@ -12,6 +12,7 @@ pub mod kinematics;
 pub mod model;
 pub mod pendulum;
 pub mod scenario;
+pub mod stabilizer;
 #[cfg(test)]
 mod test_models;
 

@@ -321,6 +321,11 @@ pub struct Scenario {
     /// Real-time settings.
     #[serde(default)]
     pub rt: Rt,
+    /// `[tuning]`: overrides of the robot configuration's `[stabilizer]` keys for this run
+    /// (same layout: `[tuning.dcm]`, `[tuning.distribution]`, `[tuning.admittance]`,
+    /// `[tuning.ik]`).
+    #[serde(default)]
+    pub tuning: Option<toml::Table>,
     /// The file the scenario was read from (set by the loader).
     #[serde(skip)]
     pub source: PathBuf,
@@ -439,6 +444,9 @@ impl Scenario {
             "cycles",
         )?;
         check_range(file, "rt.replan_every_cycles", f64::from(self.rt.replan_every_cycles), 1.0, 200.0, "cycles")?;
+        if let Some(t) = &self.tuning {
+            crate::stabilizer::StabilizerConfig::default().with_overrides(t, file, "tuning")?;
+        }
         match (self.hal, &self.iob) {
             (HalBackend::Iob, None) => {
                 return Err(ConfigError::new(file, "iob", "hal = \"iob\" needs an [iob] section (library, joint_map)"))
@@ -486,6 +494,18 @@ impl Scenario {
             Some(path) => crate::RobotConfig::from_file(&path)
                 .map_err(|e| ConfigError::new(self.source.display().to_string(), "robot", e.to_string())),
             None => crate::RobotConfig::hrp4c_defaults(),
+        }
+    }
+
+    /// The stabilizer's parameters for this run: the robot configuration's `[stabilizer]`
+    /// section with this scenario's `[tuning]` applied.
+    pub fn stabilizer_config(
+        &self,
+        robot: &crate::RobotConfig,
+    ) -> Result<crate::stabilizer::StabilizerConfig, ConfigError> {
+        match &self.tuning {
+            Some(t) => robot.stabilizer.with_overrides(t, &self.source.display().to_string(), "tuning"),
+            None => Ok(robot.stabilizer),
         }
     }
 

@@ -21,42 +21,7 @@
 use nalgebra::{Vector2, Vector3};
 use robot_model::pendulum::GRAVITY;
 
-/// Gains and limits.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Params {
-    /// Proportional gain `kp` (dimensionless; the DCM error decays at rate `kp` [1/s]).
-    pub kp: f64,
-    /// Integral gain `ki` [1/s].
-    pub ki: f64,
-    /// Derivative gain `kd` [s].
-    pub kd: f64,
-    /// Time constant of the error's moving average [s].
-    pub integrator_time_constant: f64,
-    /// Bound on each component of the moving average [m].
-    pub integrator_saturation: f64,
-    /// Cut-off of the derivative's low-pass filter [Hz].
-    pub derivative_cutoff_hz: f64,
-}
-
-impl Params {
-    /// The HRP-4 stair-climbing stabilizer's gains (DESIGN §5).
-    pub fn hrp4_defaults() -> Self {
-        Self {
-            kp: 5.0,
-            ki: 10.0,
-            kd: 0.0,
-            integrator_time_constant: 10.0,
-            integrator_saturation: 0.05,
-            derivative_cutoff_hz: 10.0,
-        }
-    }
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self::hrp4_defaults()
-    }
-}
+pub use robot_model::stabilizer::DcmFeedbackParams as Params;
 
 /// The reference at this cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,45 +8,50 @@
 //! offsets; the IK moves the control model to the feet and CoM targets so offset, and its joint
 //! angles are the command. Everything is allocated in [`DcmStabilizer::new`].
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 use robot_model::pendulum::GRAVITY;
 use robot_model::{Model, RobotConfig};
+use rt_support::clock;
 use shm_types::{PreviewSample, LEFT, RIGHT};
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
-use crate::whole_body_ik::{self, Targets, WholeBodyIk};
-use crate::wrench_distribution::{self, Foot, WorldWrench, WrenchDistribution};
+use crate::whole_body_ik::{Targets, WholeBodyIk};
+use crate::wrench_distribution::{Foot, WorldWrench, WrenchDistribution};
 
 /// Name of the chest link of the HRP-4 family, whose orientation the IK holds.
 pub const CHEST_LINK: &str = "CHEST_Y_LINK";
 
-/// All the parameters of the stabilizer.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Params {
-    /// DCM feedback.
-    pub dcm: dcm_feedback::Params,
-    /// Wrench distribution.
-    pub distribution: wrench_distribution::Params,
-    /// Whole-body admittance.
-    pub admittance: whole_body_admittance::Params,
-    /// Whole-body IK.
-    pub ik: whole_body_ik::Params,
-}
+/// All the parameters of the stabilizer (the robot configuration's `[stabilizer]` section).
+pub use robot_model::stabilizer::StabilizerConfig as Params;
 
 /// Intermediates of the last cycle (for telemetry).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Intermediates {
     /// Desired ZMP [m].
     pub zmp_desired: Vector3<f64>,
+    /// ZMP of the distributed wrench [m] (inside the support area).
+    pub zmp_distributed: Vector3<f64>,
     /// Desired net force [N].
     pub force_desired: Vector3<f64>,
     /// Status of the distribution QP.
     pub qp_optimal: bool,
     /// Iterations of the distribution QP.
     pub qp_iterations: u32,
+    /// DCM error `xi - xi_ref`, horizontal [m].
+    pub dcm_error: Vector2<f64>,
+    /// Distributed foot wrenches in the sole frames, `[LEFT, RIGHT]`: (force, torque).
+    pub foot_wrench: [(Vector3<f64>, Vector3<f64>); 2],
+    /// Admittance offsets: foot rotations `[roll, pitch]`, foot heights, CoM (horizontal).
+    pub foot_rotation: [Vector2<f64>; 2],
+    /// Admittance foot height offsets [m].
+    pub foot_height: [f64; 2],
+    /// Admittance CoM offset [m].
+    pub com_offset: Vector2<f64>,
+    /// Compute time of the parts [ns]: feedback, distribution, admittance, IK.
+    pub stage_ns: [u32; 4],
 }
 
 /// The stabilizer and its control model.
@@ -112,6 +117,7 @@ impl DcmStabilizer {
                 (c, c, Vector3::new(c.x, c.y, 0.0), Vector3::zeros(), (GRAVITY / c.z.max(0.1)).sqrt())
             }
         };
+        let t0 = clock::monotonic_ns();
         let fb = self.feedback.update(
             &params.dcm,
             &dcm_feedback::Reference { dcm: dcm_ref, zmp: zmp_ref, com_acceleration: com_acc, omega },
@@ -120,6 +126,7 @@ impl DcmStabilizer {
             self.mass,
             dt,
         );
+        let t1 = clock::monotonic_ns();
         let desired = WorldWrench { force: fb.force, moment: estimate.com.cross(&fb.force) };
         let feet = [
             Foot { pose: estimate.soles_pose[LEFT], x: self.sole_x, y: self.sole_y[LEFT] },
@@ -130,18 +137,32 @@ impl DcmStabilizer {
             (false, true) => self.distribution.single_support(&params.distribution, &desired, &feet[RIGHT], RIGHT),
             _ => self.distribution.double_support(&params.distribution, &desired, &feet, 0.5),
         };
-        self.last = Intermediates {
-            zmp_desired: fb.zmp,
-            force_desired: fb.force,
-            qp_optimal: dist.status == QpStatus::Optimal,
-            qp_iterations: dist.iterations,
+        // ZMP of the distributed wrench, on the plane of the soles in contact.
+        let (mut force, mut moment, mut height, mut count) = (Vector3::zeros(), Vector3::zeros(), 0.0, 0.0f64);
+        for f in [LEFT, RIGHT] {
+            let w = &dist.feet[f];
+            let p = feet[f].pose.translation.vector;
+            force += w.force;
+            moment += w.moment + p.cross(&w.force);
+            if estimate.contact[f] || !(estimate.contact[LEFT] || estimate.contact[RIGHT]) {
+                height += p.z;
+                count += 1.0;
+            }
+        }
+        let h = height / count.max(1.0);
+        let zmp_distributed = if force.z > 1.0 {
+            Vector3::new((h * force.x - moment.y) / force.z, (moment.x + h * force.y) / force.z, h)
+        } else {
+            fb.zmp
         };
+        let t2 = clock::monotonic_ns();
         let mut desired_feet = [FootWrench::default(); 2];
         let mut measured_feet = [FootWrench::default(); 2];
         for f in [LEFT, RIGHT] {
             let inv = feet[f].pose.rotation.inverse();
             let (force, torque) = (inv * dist.feet[f].force, inv * dist.feet[f].moment);
             desired_feet[f] = FootWrench { fz: force.z, tau_x: torque.x, tau_y: torque.y };
+            self.last.foot_wrench[f] = (force, torque);
             let (mf, mt) = estimate.sole_wrench[f];
             measured_feet[f] = FootWrench { fz: mf.z, tau_x: mt.x, tau_y: mt.y };
         }
@@ -151,11 +172,12 @@ impl DcmStabilizer {
                 desired: desired_feet,
                 measured: measured_feet,
                 contact: estimate.contact,
-                zmp_desired: fb.zmp,
+                zmp_desired: zmp_distributed,
                 zmp_measured: estimate.zmp,
             },
             dt,
         );
+        let t3 = clock::monotonic_ns();
         let mut targets = Targets {
             com: com_ref + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
             feet: self.nominal_feet,
@@ -172,5 +194,17 @@ impl DcmStabilizer {
         }
         let command = self.ik.step(model, &params.ik, &targets, dt);
         q.copy_from_slice(command);
+        let t4 = clock::monotonic_ns();
+        let last = &mut self.last;
+        last.zmp_desired = fb.zmp;
+        last.zmp_distributed = zmp_distributed;
+        last.force_desired = fb.force;
+        last.qp_optimal = dist.status == QpStatus::Optimal;
+        last.qp_iterations = dist.iterations;
+        last.dcm_error = fb.dcm_error;
+        last.foot_rotation = self.admittance.foot_rotation;
+        last.foot_height = self.admittance.foot_height;
+        last.com_offset = self.admittance.com_offset;
+        last.stage_ns = [t1 - t0, t2 - t1, t3 - t2, t4 - t3].map(|ns| ns.min(u64::from(u32::MAX)) as u32);
     }
 }

@@ -17,6 +17,7 @@ pub mod hold_posture;
 pub mod process;
 pub mod reference;
 pub mod stats;
+pub mod support_area;
 pub mod whole_body_admittance;
 pub mod whole_body_ik;
 pub mod wrench_distribution;

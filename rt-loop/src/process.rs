@@ -22,6 +22,7 @@ use crate::controller::{Controller, CycleInput};
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::stats::{percentiles_us, RunStats};
+use crate::support_area::{self, Sole, SupportArea};
 
 /// Cycles before allocation counting starts (first connections, first samples).
 pub const WARMUP_CYCLES: u64 = 50;
@@ -191,7 +192,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     controller.start(&frame);
     let mut estimate = AnchorEstimate::new(&model, &robot);
     estimate.update(&model, &frame);
-    let stabilizer_params = crate::dcm_stabilizer::Params::default();
+    let stabilizer_params = scenario.stabilizer_config(&robot)?;
     let mut stabilizer = match scenario.stabilizer {
         robot_model::scenario::Stabilizer::Dcm => {
             Some(crate::dcm_stabilizer::DcmStabilizer::new(&model, &robot, &estimate, &frame.q[..n]).ok_or_else(
@@ -476,13 +477,52 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         match stabilizer.as_ref() {
             Some(stab) => {
                 t.zmp_desired = stab.last.zmp_desired.into();
+                t.zmp_distributed = stab.last.zmp_distributed.into();
                 t.force_desired = stab.last.force_desired.into();
                 t.qp_iterations = stab.last.qp_iterations;
                 t.qp_optimal = u32::from(stab.last.qp_optimal);
             }
-            None => t.zmp_desired = t.zmp_ref,
+            None => {
+                t.zmp_desired = t.zmp_ref;
+                t.zmp_distributed = t.zmp_ref;
+            }
         }
         t.foot_wrench = frame.foot_wrench;
+        // DCM error against the reference, and ZMP saturation at the support edge.
+        let dcm_error = match (stabilizer.as_ref(), reference.sample) {
+            (Some(stab), _) => Some(stab.last.dcm_error),
+            (None, Some(s)) => Some(nalgebra::Vector2::new(estimate.dcm.x - s.dcm[0], estimate.dcm.y - s.dcm[1])),
+            (None, None) => None,
+        };
+        t.dcm_error_valid = u32::from(dcm_error.is_some() && valid);
+        t.dcm_error = dcm_error.map_or([0.0; 2], Into::into);
+        if let (Some(e), true) = (dcm_error, valid) {
+            stats.record_dcm_error(e.norm());
+        }
+        let soles = [
+            Sole { pose: estimate.soles_pose[shm_types::LEFT], x: robot.feet.sole_x, y: robot.feet.left_sole_y },
+            Sole { pose: estimate.soles_pose[shm_types::RIGHT], x: robot.feet.sole_x, y: robot.feet.right_sole_y },
+        ];
+        t.zmp_support_margin = 0.0;
+        t.zmp_saturated = 0;
+        if let (Some(area), true) = (SupportArea::from_soles(&soles, estimate.contact), valid) {
+            let margin = area.signed_distance(&nalgebra::Vector2::new(estimate.zmp.x, estimate.zmp.y));
+            t.zmp_support_margin = margin;
+            t.zmp_saturated = u32::from(margin < support_area::SATURATION_MARGIN_M);
+            stats.contact_cycles += 1;
+            stats.zmp_saturated_cycles += u64::from(t.zmp_saturated);
+        }
+        if let Some(stab) = stabilizer.as_ref() {
+            let l = &stab.last;
+            for f in [shm_types::LEFT, shm_types::RIGHT] {
+                t.foot_wrench_desired[f] =
+                    shm_types::Wrench { force: l.foot_wrench[f].0.into(), torque: l.foot_wrench[f].1.into() };
+                t.foot_rotation_offset[f] = l.foot_rotation[f].into();
+            }
+            t.foot_height_offset = l.foot_height;
+            t.com_offset = l.com_offset.into();
+            t.stabilizer_ns = l.stage_ns;
+        }
         t.header.publish_mono_ns = clock::monotonic_ns();
         if let Ok(sample) = telemetry_publisher.loan_uninit() {
             let _ = sample.write_payload(*t).send();
@@ -578,6 +618,11 @@ fn finish(
             "baseline_wake_latency_us": percentiles_us(&stats.baseline_wake_latency),
             "histograms_ns": histograms,
             "worker_timeouts": stats.worker_timeouts,
+            "dcm_error_rms_m": stats.dcm_error_rms(),
+            "dcm_error_max_m": (stats.dcm_error_cycles > 0).then_some(stats.dcm_error_max),
+            "dcm_error_cycles": stats.dcm_error_cycles,
+            "zmp_saturation_ratio": stats.zmp_saturation_ratio(),
+            "zmp_saturation_margin_m": support_area::SATURATION_MARGIN_M,
             "previews_received": stats.previews_received,
             "preview_age_max_cycles": stats.preview_age_max_cycles,
             "rt_setup": {

@@ -48,6 +48,16 @@ pub struct RunStats {
     pub previews_received: u64,
     /// Largest age of the preview in use [cycles], `None` when no preview arrived.
     pub preview_age_max_cycles: Option<u32>,
+    /// Sum of the squared horizontal DCM errors [m^2] over the cycles with a reference.
+    pub dcm_error_sq_sum: f64,
+    /// Cycles with a reference DCM.
+    pub dcm_error_cycles: u64,
+    /// Largest horizontal DCM error [m].
+    pub dcm_error_max: f64,
+    /// Cycles with a foot in contact (valid frames).
+    pub contact_cycles: u64,
+    /// Of those, cycles whose measured ZMP was saturated (see `support_area`).
+    pub zmp_saturated_cycles: u64,
     /// Faults observed, one line each (written outside the loop's hot path, once per fault).
     pub faults: Vec<String>,
 }
@@ -74,5 +84,22 @@ impl RunStats {
     /// A fresh set of statistics (histograms preallocated).
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Counts one cycle's horizontal DCM error [m].
+    pub fn record_dcm_error(&mut self, error: f64) {
+        self.dcm_error_sq_sum += error * error;
+        self.dcm_error_cycles += 1;
+        self.dcm_error_max = self.dcm_error_max.max(error);
+    }
+
+    /// RMS of the DCM error [m], `None` without a reference.
+    pub fn dcm_error_rms(&self) -> Option<f64> {
+        (self.dcm_error_cycles > 0).then(|| (self.dcm_error_sq_sum / self.dcm_error_cycles as f64).sqrt())
+    }
+
+    /// Fraction of the contact cycles with the measured ZMP saturated, `None` without contact.
+    pub fn zmp_saturation_ratio(&self) -> Option<f64> {
+        (self.contact_cycles > 0).then(|| self.zmp_saturated_cycles as f64 / self.contact_cycles as f64)
     }
 }

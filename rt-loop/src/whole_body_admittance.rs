@@ -8,9 +8,12 @@
 //!   raised: `dz_L/dt = -A_dfz/2 (dfz_d - dfz_m) - vdc`, `dz_R/dt = +A_dfz/2 (...) - vdc`, with
 //!   `dfz = f_Lz - f_Rz` and the vertical drift compensation `vdc = omega_vdc (z_L + z_R)/2`
 //!   keeping the mean foot offset at zero.
-//! * **CoM admittance**: the CoM target is accelerated by `cdd = A_c (z_m - z_d)` (horizontal
-//!   ZMP error; the stair-climbing talk's A_c = 20 Hz^2 keeps the ZMP off its limits), its
-//!   velocity leaking with `com_velocity_time_constant` and its offset saturated.
+//! * **CoM admittance**: the CoM target is accelerated by `cdd = A_c (z_m - z_d)`, where `z_d`
+//!   is the ZMP of the *distributed* wrench (inside the support area, unlike the DCM feedback's
+//!   ZMP, which may lie outside it), as the HRP-4 stair-climbing controller does; the offset is
+//!   pulled back to zero by a critically damped spring (`com_offset_frequency`, the CoM task's
+//!   stiffness), so that it is a transient acceleration, not an integrator, and saturated. The
+//!   stair-climbing talk's A_c = 20 Hz^2 keeps the measured ZMP off the support edge.
 //!
 //! Conventions: torques are those the ground exerts on each foot, in its sole frame
 //! (`tau_y = -CoP_x f_z`, `tau_x = CoP_y f_z`); a positive pitch offset turns the toes down, a
@@ -21,63 +24,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-/// Gains and switches.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Params {
-    /// Foot CoP damping on.
-    pub cop_damping: bool,
-    /// CoP admittance `[roll, pitch]` [rad/(s N m)].
-    pub cop_admittance: [f64; 2],
-    /// Cap of the ankle rotation velocity [rad/s].
-    pub max_ankle_velocity: f64,
-    /// Bound of the foot rotation offsets [rad].
-    pub max_foot_rotation: f64,
-    /// Foot force difference control on.
-    pub force_difference: bool,
-    /// Force-difference admittance `A_dfz` [m/(N s)].
-    pub dfz_admittance: f64,
-    /// Vertical drift compensation frequency [1/s].
-    pub vdc_frequency: f64,
-    /// Bound of the foot height offsets [m].
-    pub max_foot_height: f64,
-    /// CoM admittance on.
-    pub com_admittance: bool,
-    /// CoM admittance `A_c` `[x, y]` [1/s^2].
-    pub com_admittance_gain: [f64; 2],
-    /// Time constant of the leak of the CoM offset velocity [s].
-    pub com_velocity_time_constant: f64,
-    /// Bound of the CoM offset [m].
-    pub max_com_offset: f64,
-}
-
-impl Params {
-    /// Defaults after the HRP-4 stabilizer. The CoM admittance is off by default (as in
-    /// lipm_walking_controller's defaults): switched on with the stair-climbing talk's 20 Hz^2,
-    /// this implementation rocks the robot in a sagittal limit cycle after a 15 N s push (DCM
-    /// swinging +-4.5 cm) instead of settling; to be investigated with the Figure 1 case.
-    pub fn hrp4_defaults() -> Self {
-        Self {
-            cop_damping: true,
-            cop_admittance: [0.01, 0.01],
-            max_ankle_velocity: 0.2,
-            max_foot_rotation: 0.2,
-            force_difference: true,
-            dfz_admittance: 1e-4,
-            vdc_frequency: 1.0,
-            max_foot_height: 0.04,
-            com_admittance: false,
-            com_admittance_gain: [20.0, 20.0],
-            com_velocity_time_constant: 0.5,
-            max_com_offset: 0.05,
-        }
-    }
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self::hrp4_defaults()
-    }
-}
+pub use robot_model::stabilizer::AdmittanceParams as Params;
 
 /// Foot wrench components the admittance uses, in the sole frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -99,7 +46,7 @@ pub struct Inputs {
     pub measured: [FootWrench; 2],
     /// Feet in contact.
     pub contact: [bool; 2],
-    /// Desired ZMP [m].
+    /// ZMP of the distributed wrench [m].
     pub zmp_desired: Vector3<f64>,
     /// Measured ZMP [m].
     pub zmp_measured: Vector3<f64>,
@@ -167,8 +114,10 @@ impl WholeBodyAdmittance {
                 inputs.zmp_measured.x - inputs.zmp_desired.x,
                 inputs.zmp_measured.y - inputs.zmp_desired.y,
             );
+            let w = 2.0 * std::f64::consts::PI * params.com_offset_frequency;
             let acc = Vector2::new(params.com_admittance_gain[0] * err.x, params.com_admittance_gain[1] * err.y)
-                - self.com_offset_velocity / params.com_velocity_time_constant;
+                - self.com_offset * (w * w)
+                - self.com_offset_velocity * (2.0 * w);
             self.com_offset_velocity += acc * dt;
             self.com_offset += self.com_offset_velocity * dt;
             let bound = params.max_com_offset;

@@ -15,48 +15,7 @@
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 use robot_model::{kinematics, Data, Model, RobotConfig};
 
-/// Weights and gains.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Params {
-    /// Weight of the CoM task.
-    pub w_com: f64,
-    /// Weight of each foot-pose task.
-    pub w_foot: f64,
-    /// Weight of the pelvis orientation task.
-    pub w_pelvis: f64,
-    /// Weight of the chest orientation task.
-    pub w_chest: f64,
-    /// Weight of the posture task.
-    pub w_posture: f64,
-    /// Task-error gain [1/s]: the velocity asked for is `gain * error`.
-    pub gain: f64,
-    /// Posture gain [1/s].
-    pub posture_gain: f64,
-    /// Damping of the least squares.
-    pub damping: f64,
-}
-
-impl Params {
-    /// Defaults for HRP-4-size robots: feet first, then CoM, then orientations, posture last.
-    pub fn hrp4_defaults() -> Self {
-        Self {
-            w_com: 1e3,
-            w_foot: 1e4,
-            w_pelvis: 10.0,
-            w_chest: 10.0,
-            w_posture: 1e-2,
-            gain: 40.0,
-            posture_gain: 2.0,
-            damping: 1e-6,
-        }
-    }
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self::hrp4_defaults()
-    }
-}
+pub use robot_model::stabilizer::IkParams as Params;
 
 /// Targets of one step, in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]

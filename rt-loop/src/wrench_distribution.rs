@@ -27,35 +27,7 @@ use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, Vector3};
 
 use crate::dense_qp::{DenseQp, QpProblem, QpStatus};
 
-/// Weights and limits of the distribution.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Params {
-    /// Friction coefficient of the cone.
-    pub friction: f64,
-    /// Smallest normal force of a foot in contact [N].
-    pub min_normal_force: f64,
-    /// Weight of the net-wrench match.
-    pub w_net: f64,
-    /// Weight of the ankle-torque regularisation.
-    pub w_ankle: f64,
-    /// Weight of the pressure ratio.
-    pub w_ratio: f64,
-    /// Weight of the force regularisation (keeps the Hessian positive definite).
-    pub w_force: f64,
-}
-
-impl Params {
-    /// The HRP-4 stabilizer's values (DESIGN §5).
-    pub fn hrp4_defaults() -> Self {
-        Self { friction: 0.7, min_normal_force: 15.0, w_net: 1e4, w_ankle: 100.0, w_ratio: 1.0, w_force: 1e-3 }
-    }
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self::hrp4_defaults()
-    }
-}
+pub use robot_model::stabilizer::DistributionParams as Params;
 
 /// A foot in contact: its sole frame and its sole rectangle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 1;
+pub const ABI_VERSION: u32 = 2;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -413,6 +413,9 @@ pub struct Telemetry {
     pub zmp_ref: [f64; 3],
     /// ZMP asked for by the stabilizer's DCM feedback [m] (the reference ZMP without stabilizer).
     pub zmp_desired: [f64; 3],
+    /// ZMP of the wrench the distribution gave the feet [m] (inside the support area; the
+    /// reference ZMP without stabilizer).
+    pub zmp_distributed: [f64; 3],
     /// Desired net contact force of the stabilizer [N] (zero without stabilizer).
     pub force_desired: [f64; 3],
     /// Iterations of the wrench-distribution QP (0 without stabilizer).
@@ -431,6 +434,28 @@ pub struct Telemetry {
     pub foot_force_z: [f64; 2],
     /// Whether each foot is in contact (0 or 1).
     pub foot_contact: [u32; 2],
+    /// Foot wrenches given by the distribution, in the sole frames at the sole centres,
+    /// `[LEFT, RIGHT]` (zero without stabilizer).
+    pub foot_wrench_desired: [Wrench; 2],
+    /// Admittance foot rotation offsets `[roll, pitch]` in the sole frames [rad].
+    pub foot_rotation_offset: [[f64; 2]; 2],
+    /// Admittance foot height offsets [m].
+    pub foot_height_offset: [f64; 2],
+    /// Admittance CoM offset, horizontal [m].
+    pub com_offset: [f64; 2],
+    /// DCM error `xi - xi_ref`, horizontal [m] (zero when there is no reference).
+    pub dcm_error: [f64; 2],
+    /// Signed distance of the measured ZMP to the edge of the support area [m], positive
+    /// inside (zero when no foot is in contact).
+    pub zmp_support_margin: f64,
+    /// Whether the measured ZMP counts as saturated this cycle (within the saturation margin of
+    /// the support edge, or outside), 0 or 1.
+    pub zmp_saturated: u32,
+    /// Whether a reference DCM existed this cycle (the DCM error counts), 0 or 1.
+    pub dcm_error_valid: u32,
+    /// Compute time of the stabilizer's parts [ns]: DCM feedback, wrench distribution,
+    /// admittance, IK (zero without stabilizer).
+    pub stabilizer_ns: [u32; 4],
 }
 
 impl Telemetry {
@@ -464,6 +489,7 @@ impl Telemetry {
             dcm: [0.0; 3],
             zmp_ref: [0.0; 3],
             zmp_desired: [0.0; 3],
+            zmp_distributed: [0.0; 3],
             force_desired: [0.0; 3],
             qp_iterations: 0,
             qp_optimal: 0,
@@ -473,6 +499,15 @@ impl Telemetry {
             sole_yaw: [0.0; 2],
             foot_force_z: [0.0; 2],
             foot_contact: [0; 2],
+            foot_wrench_desired: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
+            foot_rotation_offset: [[0.0; 2]; 2],
+            foot_height_offset: [0.0; 2],
+            com_offset: [0.0; 2],
+            dcm_error: [0.0; 2],
+            zmp_support_margin: 0.0,
+            zmp_saturated: 0,
+            dcm_error_valid: 0,
+            stabilizer_ns: [0; 4],
         }
     }
 }

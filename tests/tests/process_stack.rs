@@ -39,9 +39,11 @@ fn a_lockstep_stand_answers_every_sensor_frame_with_exactly_one_command() {
     assert_eq!(s["fell"], false);
     assert_eq!(s["goal_reached"], true);
     assert!(faults(&s).is_empty(), "faults: {:?}", faults(&s));
-    for key in ["dcm_error_rms_m", "dcm_error_max_m", "zmp_saturation_ratio", "logger_dropped"] {
-        assert!(s[key].is_null(), "{key} does not apply yet and must be null");
-    }
+    assert!(s["logger_dropped"].is_null(), "not logged: null");
+    // Standing still: the DCM stays near the standing reference, the ZMP off the support edge.
+    assert!(s["dcm_error_rms_m"].as_f64().unwrap() < 0.01, "{}", s["dcm_error_rms_m"]);
+    assert!(s["dcm_error_max_m"].as_f64().unwrap() < 0.03, "{}", s["dcm_error_max_m"]);
+    assert_eq!(s["zmp_saturation_ratio"].as_f64(), Some(0.0));
     assert_no_resources_left(&domain);
 }
 

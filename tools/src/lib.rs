@@ -8,5 +8,6 @@ pub mod bench;
 pub mod log_schema;
 pub mod logger;
 pub mod plot;
+pub mod push_search;
 pub mod summary;
 pub mod supervisor;

@@ -96,6 +96,7 @@ pub fn telemetry_schema() -> Vec<u8> {
             ("dcm", vec_n(3)),
             ("zmp_ref", vec_n(3)),
             ("zmp_desired", vec_n(3)),
+            ("zmp_distributed", vec_n(3)),
             ("force_desired", vec_n(3)),
             ("qp_iterations", integer()),
             ("qp_optimal", integer()),
@@ -105,13 +106,30 @@ pub fn telemetry_schema() -> Vec<u8> {
             ("sole_yaw", vec_n(2)),
             ("foot_force_z", vec_n(2)),
             ("foot_contact", array_of(integer(), 2)),
+            ("foot_wrench_desired", array_of(wrench_schema(), 2)),
+            ("foot_rotation_offset", array_of(vec_n(2), 2)),
+            ("foot_height_offset", vec_n(2)),
+            ("com_offset", vec_n(2)),
+            ("dcm_error", vec_n(2)),
+            ("zmp_support_margin", number()),
+            ("zmp_saturated", integer()),
+            ("dcm_error_valid", integer()),
+            (
+                "stabilizer_ns",
+                object(&[
+                    ("dcm_feedback", integer()),
+                    ("distribution", integer()),
+                    ("admittance", integer()),
+                    ("ik", integer()),
+                ]),
+            ),
         ]),
     )
 }
 
 /// A telemetry message as JSON.
 pub fn telemetry_json(t: &Telemetry) -> Value {
-    json!({
+    let mut value = json!({
         "header": header_json(&t.header),
         "time_s": t.header.stamp_ns as f64 * 1e-9,
         "cycle": t.cycle,
@@ -139,6 +157,7 @@ pub fn telemetry_json(t: &Telemetry) -> Value {
         "dcm": t.dcm,
         "zmp_ref": t.zmp_ref,
         "zmp_desired": t.zmp_desired,
+        "zmp_distributed": t.zmp_distributed,
         "force_desired": t.force_desired,
         "qp_iterations": t.qp_iterations,
         "qp_optimal": t.qp_optimal,
@@ -148,7 +167,28 @@ pub fn telemetry_json(t: &Telemetry) -> Value {
         "sole_yaw": t.sole_yaw,
         "foot_force_z": t.foot_force_z,
         "foot_contact": t.foot_contact,
-    })
+    });
+    // The stabilizer's intermediates (one json! for all fields exceeds the macro's recursion).
+    let extra = json!({
+        "foot_wrench_desired": [wrench_json(&t.foot_wrench_desired[0]), wrench_json(&t.foot_wrench_desired[1])],
+        "foot_rotation_offset": t.foot_rotation_offset,
+        "foot_height_offset": t.foot_height_offset,
+        "com_offset": t.com_offset,
+        "dcm_error": t.dcm_error,
+        "zmp_support_margin": t.zmp_support_margin,
+        "zmp_saturated": t.zmp_saturated,
+        "dcm_error_valid": t.dcm_error_valid,
+        "stabilizer_ns": {
+            "dcm_feedback": t.stabilizer_ns[0],
+            "distribution": t.stabilizer_ns[1],
+            "admittance": t.stabilizer_ns[2],
+            "ik": t.stabilizer_ns[3],
+        },
+    });
+    if let (Value::Object(v), Value::Object(extra)) = (&mut value, extra) {
+        v.extend(extra);
+    }
+    value
 }
 
 /// JSON Schema of the sensor frames.

@@ -53,6 +53,36 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The largest push a scenario survives, by bisection on the impulse (each trial a full
+    /// stack run of the scenario with one more push).
+    PushLimit {
+        /// Base scenario (TOML).
+        scenario: PathBuf,
+        /// Direction of the push (world frame).
+        #[arg(long, value_enum, default_value = "forward")]
+        direction: tools::push_search::Direction,
+        /// Impulse assumed survived [N s].
+        #[arg(long, default_value_t = 0.0)]
+        low: f64,
+        /// Impulse assumed to topple the robot [N s].
+        #[arg(long, default_value_t = 40.0)]
+        high: f64,
+        /// Width of the final bracket [N s].
+        #[arg(long, default_value_t = 0.5)]
+        resolution: f64,
+        /// Time of the push [s].
+        #[arg(long, default_value_t = 1.0)]
+        at: f64,
+        /// Duration of the push [s].
+        #[arg(long, default_value_t = 0.1)]
+        push_duration: f64,
+        /// Link pushed.
+        #[arg(long, default_value = "BODY")]
+        link: String,
+        /// Write the report (JSON) here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Render the figures of a log (PNG and SVG): ZMP and DCM, top view, foot forces, CoM height,
     /// compute-time histogram, deadline misses.
     Plot {
@@ -118,6 +148,40 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("error: bench: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::PushLimit { scenario, direction, low, high, resolution, at, push_duration, link, json } => {
+            let options = tools::push_search::PushSearchOptions {
+                scenario,
+                direction,
+                low,
+                high,
+                resolution,
+                at,
+                duration: push_duration,
+                link,
+                bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from),
+            };
+            match tools::push_search::run(&options) {
+                Ok(report) => {
+                    let text = serde_json::to_string_pretty(&report).expect("a JSON value serialises");
+                    if let Some(path) = json {
+                        if let Err(e) = rt_support::fs::write_atomically(&path, text.as_bytes()) {
+                            eprintln!("error: push-limit: {}: {e}", path.display());
+                            return ExitCode::FAILURE;
+                        }
+                    }
+                    println!("{text}");
+                    ExitCode::SUCCESS
+                }
+                Err(e @ tools::push_search::PushSearchError::Invalid(_)) => {
+                    eprintln!("error: push-limit: {e}");
+                    ExitCode::from(2)
+                }
+                Err(e) => {
+                    eprintln!("error: push-limit: {e}");
                     ExitCode::FAILURE
                 }
             }

@@ -76,10 +76,10 @@ pub fn build(
         "steps_completed": steps_completed,
         "goal_reached": goal_reached,
         "final_base_position": final_base,
-        // The DCM and ZMP figures come with the observer and the stabilizer.
-        "dcm_error_rms_m": Value::Null,
-        "dcm_error_max_m": Value::Null,
-        "zmp_saturation_ratio": Value::Null,
+        // Estimated DCM against the reference; measured ZMP against the support edge.
+        "dcm_error_rms_m": get(rt, "dcm_error_rms_m"),
+        "dcm_error_max_m": get(rt, "dcm_error_max_m"),
+        "zmp_saturation_ratio": get(rt, "zmp_saturation_ratio"),
         "cycle_compute_us": compute,
         "preview_age_max_cycles": get(rt, "preview_age_max_cycles"),
         "heap_allocations_in_loop": get(rt, "heap_allocations_in_loop"),

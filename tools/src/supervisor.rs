@@ -97,6 +97,7 @@ pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     scenario.check_supported()?;
     let robot = scenario.robot_config()?;
     let model = robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
+    scenario.stabilizer_config(&robot)?;
     for (i, push) in scenario.push.iter().enumerate() {
         if model.link(&push.link).is_none() {
             return Err(ConfigError::new(

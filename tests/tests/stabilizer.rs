@@ -1,0 +1,109 @@
+//! End to end with the DCM stabilizer on the MuJoCo plant, lockstep, sensor noise on: the
+//! scenarios of `scenarios/` that the README's figures come from.
+//!
+//! The lockstep deadline-miss count is not asserted here: it is the cycle's thread CPU time, and
+//! on a virtual machine a vCPU stall inside a cycle is accounted to it; the budgets are checked by
+//! the benchmarks instead. Heap allocations in the loop are asserted (zero).
+
+use serde_json::Value;
+use stack_tests::*;
+
+fn run_shipped(scenario: &str, test: &str) -> Value {
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let path = repo_root().join("scenarios").join(scenario);
+    let (output, summary) = run_stack(&path, &dir, &domain);
+    assert!(output.status.success(), "{scenario}: {}", String::from_utf8_lossy(&output.stderr));
+    let s = summary.expect("summary written");
+    assert_eq!(s["heap_allocations_in_loop"], 0, "{scenario}");
+    assert_no_resources_left(&domain);
+    s
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+#[test]
+fn standing_twenty_seconds_with_noise_keeps_the_dcm_within_five_millimetres() {
+    let s = run_shipped("stand_dcm_noise.toml", "stand_noise");
+    assert_eq!(s["fell"], false);
+    assert_eq!(s["cycles"], 4000);
+    let rms = f(&s["dcm_error_rms_m"]);
+    assert!(rms < 0.005, "DCM error RMS {rms} m");
+    assert_eq!(f(&s["zmp_saturation_ratio"]), 0.0, "standing never needs the support edge");
+    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+}
+
+#[test]
+fn a_heavier_robot_with_its_com_off_the_model_still_stands_with_a_bounded_dcm_error() {
+    let s = run_shipped("model_mismatch_dcm.toml", "mismatch");
+    assert_eq!(s["fell"], false);
+    // Measured 8.5 mm RMS, 15 mm max: the model's CoM is 2 cm off, the error stays bounded.
+    assert!(f(&s["dcm_error_max_m"]) < 0.03, "DCM error max {}", s["dcm_error_max_m"]);
+    assert!(f(&s["dcm_error_rms_m"]) < 0.015, "DCM error RMS {}", s["dcm_error_rms_m"]);
+}
+
+#[test]
+fn com_admittance_takes_the_measured_zmp_off_the_support_edge_after_a_push() {
+    // Figure 1 of the stair-climbing talk, standing version: same push, same seed.
+    let without = run_shipped("figure1_no_com_admittance.toml", "fig1_without");
+    let with = run_shipped("figure1_com_admittance.toml", "fig1_with");
+    assert_eq!(without["fell"], false);
+    assert_eq!(with["fell"], false);
+    let (a, b) = (f(&without["zmp_saturation_ratio"]), f(&with["zmp_saturation_ratio"]));
+    // Measured 0.19 without, 0.15 with.
+    assert!(a > 0.1, "without CoM admittance the ZMP saturates ({a})");
+    assert!(b < 0.9 * a, "with A_c = 20 Hz^2 the saturation ratio drops by more than 10%: {a} -> {b}");
+}
+
+/// `stack push-limit` from `low`: fails (not bracketed) if `low` is not survived.
+fn push_limit(scenario: &str, direction: &str, low: f64, high: f64) -> Value {
+    let dir = temp_dir(&format!("push_limit_{direction}_{}", scenario.replace('.', "_")));
+    let json = dir.join("limit.json");
+    let output = std::process::Command::new(bin_dir().join("stack"))
+        .arg("push-limit")
+        .arg(repo_root().join("scenarios").join(scenario))
+        .args(["--direction", direction, "--resolution", "1.0"])
+        .args(["--low", &low.to_string(), "--high", &high.to_string()])
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .expect("run stack push-limit");
+    assert!(output.status.success(), "{scenario} {direction}: {}", String::from_utf8_lossy(&output.stderr));
+    serde_json::from_slice(&std::fs::read(&json).expect("report written")).expect("report is JSON")
+}
+
+#[test]
+fn the_dcm_stabilizer_survives_pushes_just_below_its_measured_limits() {
+    // Limits measured with `stack push-limit` (0.1 s at the waist, t = 1 s; README): forward
+    // 15.9 N s, left 18.4 N s. Floors just below them.
+    for (direction, floor) in [("forward", 15.0), ("left", 17.5)] {
+        let r = push_limit("push_recovery_dcm.toml", direction, floor, 30.0);
+        let survived = f(&r["largest_survived_ns"]);
+        assert!(survived >= floor, "{direction}: {survived}");
+        let fallen = f(&r["smallest_fallen_ns"]);
+        assert!(fallen > survived && fallen <= survived + 1.0 + 1e-9);
+        for t in r["trials"].as_array().unwrap() {
+            if f(&t["impulse_ns"]) <= survived {
+                assert_eq!(t["survived"], true, "{t}");
+            }
+        }
+    }
+}
+
+#[test]
+fn without_a_stabilizer_the_sagittal_push_limit_is_lower() {
+    // Measured 12.5 N s without, 15.9 with: the search from 15 N s must find 15 already fatal.
+    let dir = temp_dir("push_limit_none");
+    let output = std::process::Command::new(bin_dir().join("stack"))
+        .arg("push-limit")
+        .arg(repo_root().join("scenarios/push_recovery_none.toml"))
+        .args(["--direction", "forward", "--low", "15", "--high", "30"])
+        .current_dir(&dir)
+        .output()
+        .expect("run stack push-limit");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("already falls at --low 15"), "{stderr}");
+}

@@ -1,0 +1,208 @@
+//! `stack push-limit`: the largest push a scenario survives, by bisection on the impulse.
+//!
+//! Each trial is the base scenario plus one more `[[push]]`: a constant force of
+//! `impulse / duration` in the chosen horizontal direction, at `at` seconds, on `link`. A trial
+//! survives when the run's summary says `fell = false`. Every trial is a full stack run (separate
+//! processes, lockstep if the scenario is), so the figure is the closed loop's, not a model's.
+//! The base scenario is copied into a temporary directory with its relative paths (`robot`,
+//! `plan`) made absolute, so that the user's directory is left alone.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde_json::{json, Value};
+
+use crate::supervisor::{self, RunError, RunOptions};
+
+/// Direction of the push, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Direction {
+    /// +x.
+    Forward,
+    /// -x.
+    Backward,
+    /// +y.
+    Left,
+    /// -y.
+    Right,
+}
+
+impl Direction {
+    fn unit(self) -> [f64; 3] {
+        match self {
+            Self::Forward => [1.0, 0.0, 0.0],
+            Self::Backward => [-1.0, 0.0, 0.0],
+            Self::Left => [0.0, 1.0, 0.0],
+            Self::Right => [0.0, -1.0, 0.0],
+        }
+    }
+}
+
+/// Options of the search.
+#[derive(Debug, Clone)]
+pub struct PushSearchOptions {
+    /// Base scenario.
+    pub scenario: PathBuf,
+    /// Push direction.
+    pub direction: Direction,
+    /// Impulse known (or assumed) to be survived [N s].
+    pub low: f64,
+    /// Impulse known (or assumed) to topple the robot [N s].
+    pub high: f64,
+    /// Stop when the bracket is this narrow [N s].
+    pub resolution: f64,
+    /// Time of the push [s].
+    pub at: f64,
+    /// Duration of the push [s].
+    pub duration: f64,
+    /// Link pushed.
+    pub link: String,
+    /// Directory of the child binaries (`None`: beside this executable).
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// Why the search could not give an answer.
+#[derive(Debug)]
+pub enum PushSearchError {
+    /// Bad options or scenario.
+    Invalid(String),
+    /// A trial run failed (not a fall: the stack itself).
+    Run(RunError),
+    /// The bracket does not bracket: `low` falls, or `high` is survived.
+    NotBracketed(String),
+}
+
+impl fmt::Display for PushSearchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::Run(e) => write!(f, "a trial run failed: {e}"),
+            Self::NotBracketed(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for PushSearchError {}
+
+/// The base scenario as a table, with relative paths made absolute.
+fn base_table(path: &Path) -> Result<toml::Table, PushSearchError> {
+    supervisor::validate(path).map_err(|e| PushSearchError::Invalid(e.to_string()))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?;
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?;
+    let dir = std::fs::canonicalize(path)
+        .map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    for key in ["robot", "plan"] {
+        if let Some(toml::Value::String(p)) = table.get(key) {
+            let absolute = dir.join(p).display().to_string();
+            table.insert(key.into(), toml::Value::String(absolute));
+        }
+    }
+    Ok(table)
+}
+
+/// One trial: whether the robot survives `impulse` [N s].
+fn trial(
+    options: &PushSearchOptions,
+    base: &toml::Table,
+    dir: &Path,
+    index: usize,
+    impulse: f64,
+) -> Result<(bool, Value), PushSearchError> {
+    let mut table = base.clone();
+    let magnitude = impulse / options.duration;
+    let force: Vec<toml::Value> = options.direction.unit().iter().map(|u| toml::Value::Float(u * magnitude)).collect();
+    let mut push = toml::Table::new();
+    push.insert("t".into(), toml::Value::Float(options.at));
+    push.insert("force".into(), toml::Value::Array(force));
+    push.insert("duration".into(), toml::Value::Float(options.duration));
+    push.insert("link".into(), toml::Value::String(options.link.clone()));
+    let pushes = table.entry("push").or_insert_with(|| toml::Value::Array(Vec::new()));
+    match pushes {
+        toml::Value::Array(list) => list.push(toml::Value::Table(push)),
+        _ => return Err(PushSearchError::Invalid("the scenario's `push` is not an array of tables".into())),
+    }
+    let path = dir.join(format!("trial-{index}.toml"));
+    std::fs::write(&path, toml::to_string(&table).expect("a TOML table serialises"))
+        .map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?;
+    let outcome = supervisor::run(&RunOptions {
+        scenario: path,
+        summary: None,
+        domain: Some(format!("pushlimit{}", std::process::id())),
+        bin_dir: options.bin_dir.clone(),
+        log: None,
+    })
+    .map_err(PushSearchError::Run)?;
+    let s = &outcome.summary;
+    let survived = s["fell"] == Value::Bool(false);
+    eprintln!("push-limit: {impulse:.2} N s -> {}", if survived { "survived" } else { "fell" });
+    Ok((
+        survived,
+        json!({
+            "impulse_ns": impulse,
+            "survived": survived,
+            "fall_time_s": s["fall_time_s"],
+            "dcm_error_max_m": s["dcm_error_max_m"],
+            "zmp_saturation_ratio": s["zmp_saturation_ratio"],
+        }),
+    ))
+}
+
+/// Runs the search; the report has `largest_survived_ns`, `smallest_fallen_ns` and every trial.
+pub fn run(options: &PushSearchOptions) -> Result<Value, PushSearchError> {
+    if !(options.low >= 0.0 && options.high > options.low && options.high <= 500.0) {
+        return Err(PushSearchError::Invalid(format!(
+            "--low {} and --high {}: need 0 <= low < high <= 500 N s",
+            options.low, options.high
+        )));
+    }
+    if !(options.resolution > 0.0 && options.duration > 0.0 && options.duration <= 1.0) {
+        return Err(PushSearchError::Invalid("--resolution must be > 0 and --push-duration in (0, 1] s".into()));
+    }
+    let base = base_table(&options.scenario)?;
+    let dir = std::env::temp_dir().join(format!("hrp4-push-limit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| PushSearchError::Invalid(format!("{}: {e}", dir.display())))?;
+    let result = search(options, &base, &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+fn search(options: &PushSearchOptions, base: &toml::Table, dir: &Path) -> Result<Value, PushSearchError> {
+    let mut trials = Vec::new();
+    let (mut low, mut high) = (options.low, options.high);
+    let mut index = 0;
+    let mut run = |impulse: f64, trials: &mut Vec<Value>| -> Result<bool, PushSearchError> {
+        let (survived, record) = trial(options, base, dir, index, impulse)?;
+        index += 1;
+        trials.push(record);
+        Ok(survived)
+    };
+    if low > 0.0 && !run(low, &mut trials)? {
+        return Err(PushSearchError::NotBracketed(format!("the robot already falls at --low {low} N s")));
+    }
+    if run(high, &mut trials)? {
+        return Err(PushSearchError::NotBracketed(format!("the robot survives --high {high} N s: raise it")));
+    }
+    while high - low > options.resolution {
+        let mid = 0.5 * (low + high);
+        if run(mid, &mut trials)? {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    Ok(json!({
+        "scenario": options.scenario.display().to_string(),
+        "direction": format!("{:?}", options.direction).to_lowercase(),
+        "link": options.link,
+        "at_s": options.at,
+        "push_duration_s": options.duration,
+        "largest_survived_ns": low,
+        "smallest_fallen_ns": high,
+        "trials": trials,
+    }))
+}
