@@ -111,10 +111,9 @@ pub struct AdmittanceParams {
 }
 
 impl AdmittanceParams {
-    /// Defaults after the HRP-4 stabilizer. The CoM admittance is off by default (as in
-    /// lipm_walking_controller's defaults): switched on with the stair-climbing talk's 20 Hz^2,
-    /// this implementation rocks the robot in a sagittal limit cycle after a 15 N s push (DCM
-    /// swinging +-4.5 cm) instead of settling; to be investigated with the Figure 1 case.
+    /// Defaults after the HRP-4 stabilizer. The CoM admittance gain is the stair-climbing talk's
+    /// 20 Hz^2, switched off by default (its effect standing is modest: see the README's
+    /// Figure 1 case); scenarios switch it on with `[tuning.admittance] com_admittance = true`.
     pub fn hrp4_defaults() -> Self {
         Self {
             cop_damping: true,

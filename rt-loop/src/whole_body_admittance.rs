@@ -220,4 +220,29 @@ mod tests {
         adm.update(&off, &i, DT);
         assert_eq!(adm.com_offset, Vector2::zeros(), "switched off, no offset");
     }
+
+    #[test]
+    fn the_com_offset_settles_at_the_spring_balance_and_returns_to_zero_without_overshoot() {
+        let params =
+            Params { cop_damping: false, force_difference: false, com_admittance: true, ..Params::hrp4_defaults() };
+        let mut adm = WholeBodyAdmittance::new();
+        let mut i = inputs([FootWrench::default(); 2], [FootWrench::default(); 2]);
+        i.zmp_measured = Vector3::new(0.01, 0.0, 0.0);
+        for _ in 0..2000 {
+            adm.update(&params, &i, DT);
+        }
+        // Balance of A_c e = w^2 x.
+        let w = 2.0 * std::f64::consts::PI * params.com_offset_frequency;
+        let expected = params.com_admittance_gain[0] * 0.01 / (w * w);
+        assert!((adm.com_offset.x - expected).abs() < 1e-6, "{} vs {expected}", adm.com_offset.x);
+        i.zmp_measured = Vector3::zeros();
+        let mut previous = adm.com_offset.x;
+        for _ in 0..2000 {
+            adm.update(&params, &i, DT);
+            assert!(adm.com_offset.x >= -1e-12, "critically damped: no overshoot ({})", adm.com_offset.x);
+            assert!(adm.com_offset.x <= previous + 1e-15, "monotonic return");
+            previous = adm.com_offset.x;
+        }
+        assert!(adm.com_offset.x.abs() < 1e-6);
+    }
 }
