@@ -469,9 +469,6 @@ impl Scenario {
         if self.plan.is_some() {
             return missing("plan", "walking from a footstep plan");
         }
-        if self.stabilizer == Stabilizer::Vhip {
-            return missing("stabilizer", "the VHIP stabilizer (\"vhip\")");
-        }
         if self.hal == HalBackend::Iob {
             return missing("hal", "the iob backend");
         }
@@ -598,9 +595,9 @@ mod tests {
 
     #[test]
     fn features_not_built_yet_are_refused_not_ignored() {
-        let s = Scenario::from_str(&format!("{BASE}stabilizer = \"vhip\"\n"), "s.toml").unwrap();
+        let s = Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\n"), "s.toml").unwrap();
         let e = s.check_supported().unwrap_err();
-        assert_eq!(e.key, "stabilizer");
+        assert_eq!(e.key, "plan");
         assert!(e.message.contains("not supported"), "{e}");
     }
 }

@@ -182,6 +182,48 @@ impl Default for IkParams {
     }
 }
 
+/// `[stabilizer.vhip]`: the 4D DCM stabilizer of the variable-height inverted pendulum (DESIGN §5,
+/// alternative): least-squares pole placement of the linearized error dynamics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VhipParams {
+    /// Pole-placement gain `k` (> 1): the closed-loop poles are `(1 - k)` times the open-loop
+    /// divergent ones (`lambda/omega` for the DCM, `2 omega` for omega). `k = 1 + kp / omega`
+    /// matches the 3D DCM feedback's `kp`.
+    pub k: f64,
+    /// Smallest `lambda`, as a fraction of the reference `omega^2` (the normal force's floor).
+    pub lambda_min_ratio: f64,
+    /// Largest `lambda`, as a multiple of the reference `omega^2`.
+    pub lambda_max_ratio: f64,
+    /// DCM height bounds about the reference DCM height [m] (the legs' reach).
+    pub dcm_height_margin: f64,
+    /// Weight of the slack on the DCM height bounds.
+    pub w_slack: f64,
+    /// Regularization of the inputs.
+    pub w_input: f64,
+}
+
+impl VhipParams {
+    /// Defaults: `k` matching kp = 5 at omega = 3.5, lambda within [0.1, 2] omega^2, DCM height
+    /// within 10 cm of the reference.
+    pub fn hrp4_defaults() -> Self {
+        Self {
+            k: 2.4,
+            lambda_min_ratio: 0.1,
+            lambda_max_ratio: 2.0,
+            dcm_height_margin: 0.1,
+            w_slack: 1e3,
+            w_input: 1e-6,
+        }
+    }
+}
+
+impl Default for VhipParams {
+    fn default() -> Self {
+        Self::hrp4_defaults()
+    }
+}
+
 /// The `[stabilizer]` section of the robot configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -194,6 +236,8 @@ pub struct StabilizerConfig {
     pub admittance: AdmittanceParams,
     /// Whole-body IK.
     pub ik: IkParams,
+    /// 4D DCM (VHIP) stabilizer.
+    pub vhip: VhipParams,
 }
 
 impl StabilizerConfig {
@@ -261,6 +305,13 @@ impl StabilizerConfig {
         check_range(file, &key("ik.gain"), i.gain, 0.0, 200.0, "1/s (at most one period's worth)")?;
         check_range(file, &key("ik.posture_gain"), i.posture_gain, 0.0, 200.0, "1/s")?;
         check_range(file, &key("ik.damping"), i.damping, 1e-12, 1e3, "")?;
+        let v = &self.vhip;
+        check_range(file, &key("vhip.k"), v.k, 1.0001, 20.0, "(> 1: convergent poles)")?;
+        check_range(file, &key("vhip.lambda_min_ratio"), v.lambda_min_ratio, 0.0, 1.0, "of omega^2")?;
+        check_range(file, &key("vhip.lambda_max_ratio"), v.lambda_max_ratio, 1.0, 10.0, "of omega^2")?;
+        check_range(file, &key("vhip.dcm_height_margin"), v.dcm_height_margin, 0.0, 0.5, "m")?;
+        check_range(file, &key("vhip.w_slack"), v.w_slack, 1e-3, 1e9, "")?;
+        check_range(file, &key("vhip.w_input"), v.w_input, 1e-12, 1.0, "")?;
         Ok(())
     }
 
@@ -274,7 +325,7 @@ impl StabilizerConfig {
                 return Err(ConfigError::new(
                     file,
                     format!("{prefix}.{section}"),
-                    "unknown table: allowed dcm, distribution, admittance, ik",
+                    "unknown table: allowed dcm, distribution, admittance, ik, vhip",
                 ));
             };
             for (k, v) in table {

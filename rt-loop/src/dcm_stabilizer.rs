@@ -17,6 +17,8 @@ use shm_types::{PreviewSample, LEFT, RIGHT};
 use crate::anchor_estimate::AnchorEstimate;
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
+use crate::support_area::{Sole, SupportArea};
+use crate::vhip_stabilizer::{self, PolePlacement, Support};
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
 use crate::whole_body_ik::{Targets, WholeBodyIk};
 use crate::wrench_distribution::{Foot, WorldWrench, WrenchDistribution};
@@ -54,10 +56,22 @@ pub struct Intermediates {
     pub stage_ns: [u32; 4],
 }
 
+/// The balance law that turns the DCM error into a desired ZMP and contact force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Law {
+    /// 3D DCM feedback (DESIGN §5 step 4).
+    Dcm,
+    /// 4D DCM of the VHIP, least-squares pole placement ([`crate::vhip_stabilizer`]).
+    Vhip,
+}
+
 /// The stabilizer and its control model.
 #[derive(Debug, Clone)]
 pub struct DcmStabilizer {
+    law: Law,
     feedback: DcmFeedback,
+    pole_placement: PolePlacement,
+    soles: [Sole; 2],
     distribution: WrenchDistribution,
     admittance: WholeBodyAdmittance,
     ik: WholeBodyIk,
@@ -75,10 +89,25 @@ pub struct DcmStabilizer {
 impl DcmStabilizer {
     /// A stabilizer whose control model starts at the estimate of the first frame.
     pub fn new(model: &Model, config: &RobotConfig, estimate: &AnchorEstimate, q: &[f64]) -> Option<Self> {
+        Self::with_law(Law::Dcm, model, config, estimate, q)
+    }
+
+    /// A stabilizer with the balance law `law`.
+    pub fn with_law(
+        law: Law,
+        model: &Model,
+        config: &RobotConfig,
+        estimate: &AnchorEstimate,
+        q: &[f64],
+    ) -> Option<Self> {
         let mut ik = WholeBodyIk::new(model, config, CHEST_LINK, estimate.base, q)?;
         let (com, feet, pelvis, chest) = ik.current(model);
+        let sole = |y: [f64; 2]| Sole { pose: Isometry3::identity(), x: config.feet.sole_x, y };
         Some(Self {
+            law,
             feedback: DcmFeedback::new(),
+            pole_placement: PolePlacement::new(),
+            soles: [sole(config.feet.left_sole_y), sole(config.feet.right_sole_y)],
             distribution: WrenchDistribution::new(),
             admittance: WholeBodyAdmittance::new(),
             ik,
@@ -118,14 +147,41 @@ impl DcmStabilizer {
             }
         };
         let t0 = clock::monotonic_ns();
-        let fb = self.feedback.update(
-            &params.dcm,
-            &dcm_feedback::Reference { dcm: dcm_ref, zmp: zmp_ref, com_acceleration: com_acc, omega },
-            &estimate.com,
-            &estimate.dcm,
-            self.mass,
-            dt,
-        );
+        let fb = match self.law {
+            Law::Dcm => self.feedback.update(
+                &params.dcm,
+                &dcm_feedback::Reference { dcm: dcm_ref, zmp: zmp_ref, com_acceleration: com_acc, omega },
+                &estimate.com,
+                &estimate.dcm,
+                self.mass,
+                dt,
+            ),
+            Law::Vhip => {
+                for f in [LEFT, RIGHT] {
+                    self.soles[f].pose = estimate.soles_pose[f];
+                }
+                let contact =
+                    if estimate.contact[LEFT] || estimate.contact[RIGHT] { estimate.contact } else { [true; 2] };
+                let hull = SupportArea::from_soles(&self.soles, contact).expect("at least one sole");
+                let support = Support::from_vertices(hull.vertices());
+                let reference = vhip_stabilizer::Reference { dcm: dcm_ref, omega, zmp: zmp_ref, lambda: omega * omega };
+                let out = self.pole_placement.solve(
+                    &params.vhip,
+                    &reference,
+                    &estimate.com,
+                    &estimate.com_velocity,
+                    &support,
+                );
+                let force = (estimate.com - out.zmp) * (self.mass * out.lambda);
+                let error = out.dcm - dcm_ref;
+                dcm_feedback::Output {
+                    zmp: out.zmp,
+                    force,
+                    dcm_error: Vector2::new(error.x, error.y),
+                    dcm_average_error: Vector2::zeros(),
+                }
+            }
+        };
         let t1 = clock::monotonic_ns();
         let desired = WorldWrench { force: fb.force, moment: estimate.com.cross(&fb.force) };
         let feet = [

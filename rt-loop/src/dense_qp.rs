@@ -251,11 +251,52 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
     }
 }
 
+/// Clarabel on the same problem (the oracle of the tests), the objective divided by `scale`
+/// (same minimiser, better scaled for an interior-point method). Panics unless Clarabel solves it.
+#[cfg(test)]
+pub(crate) fn clarabel_oracle<const N: usize, const M: usize>(
+    problem: &QpProblem<N, M>,
+    scale: f64,
+) -> SVector<f64, N> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+    let QpProblem { h, g, c, d } = problem;
+    let p: Vec<Vec<f64>> = (0..N).map(|i| (0..N).map(|j| h[(i, j)] / scale).collect()).collect();
+    let a: Vec<Vec<f64>> = (0..M).map(|i| (0..N).map(|j| c[(i, j)]).collect()).collect();
+    let q: Vec<f64> = g.iter().map(|v| v / scale).collect();
+    let settings = DefaultSettings {
+        verbose: false,
+        tol_gap_abs: 1e-12,
+        tol_gap_rel: 1e-14,
+        tol_feas: 1e-12,
+        tol_ktratio: 1e-10,
+        max_iter: 500,
+        static_regularization_constant: 1e-12,
+        iterative_refinement_reltol: 1e-15,
+        iterative_refinement_abstol: 1e-15,
+        ..Default::default()
+    };
+    let mut solver = DefaultSolver::new(
+        &CscMatrix::from(&p).to_triu(),
+        &q,
+        &CscMatrix::from(&a),
+        d.as_slice(),
+        &[NonnegativeConeT(M)],
+        settings,
+    )
+    .expect("a well-formed problem");
+    solver.solve();
+    assert!(
+        matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved),
+        "{:?}",
+        solver.solution.status
+    );
+    SVector::<f64, N>::from_column_slice(&solver.solution.x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 
     /// A reproducible generator for test problems.
     struct Lcg(u64);
@@ -280,31 +321,6 @@ mod tests {
         (QpProblem { h, g, c, d }, x0)
     }
 
-    fn clarabel_solve(problem: &QpProblem<N, M>) -> (Vec<f64>, f64) {
-        let QpProblem { h, g, c, d } = problem;
-        let p: Vec<Vec<f64>> = (0..N).map(|i| (0..N).map(|j| h[(i, j)]).collect()).collect();
-        let p = CscMatrix::from(&p).to_triu();
-        let a: Vec<Vec<f64>> = (0..M).map(|i| (0..N).map(|j| c[(i, j)]).collect()).collect();
-        let a = CscMatrix::from(&a);
-        let q: Vec<f64> = g.iter().copied().collect();
-        let b: Vec<f64> = d.iter().copied().collect();
-        let settings = DefaultSettings {
-            verbose: false,
-            tol_gap_abs: 1e-12,
-            tol_gap_rel: 1e-12,
-            tol_feas: 1e-12,
-            ..Default::default()
-        };
-        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &[NonnegativeConeT(M)], settings).unwrap();
-        solver.solve();
-        assert!(
-            matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved),
-            "{:?}",
-            solver.solution.status
-        );
-        (solver.solution.x.clone(), solver.solution.obj_val)
-    }
-
     #[test]
     fn the_active_set_solution_matches_clarabel_on_1000_random_problems() {
         let mut rng = Lcg(2024);
@@ -318,8 +334,7 @@ mod tests {
             max_iterations = max_iterations.max(r.iterations);
             let violation = problem.violation(&r.x);
             assert!(violation <= 1e-8, "problem {index}: violation {violation}");
-            let (xc, _) = clarabel_solve(&problem);
-            let xc = SVector::<f64, N>::from_column_slice(&xc);
+            let xc = clarabel_oracle(&problem, 1.0);
             let (fa, fc) = (problem.objective(&r.x), problem.objective(&xc));
             let rel = (fa - fc).abs() / fc.abs().max(1.0);
             assert!(rel <= 1e-6, "problem {index}: objective {fa} vs Clarabel {fc} (rel {rel:e})");

@@ -18,6 +18,7 @@ pub mod process;
 pub mod reference;
 pub mod stats;
 pub mod support_area;
+pub mod vhip_stabilizer;
 pub mod whole_body_admittance;
 pub mod whole_body_ik;
 pub mod wrench_distribution;

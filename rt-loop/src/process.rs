@@ -194,12 +194,20 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     estimate.update(&model, &frame);
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
     let mut stabilizer = match scenario.stabilizer {
-        robot_model::scenario::Stabilizer::Dcm => {
-            Some(crate::dcm_stabilizer::DcmStabilizer::new(&model, &robot, &estimate, &frame.q[..n]).ok_or_else(
-                || RtLoopError::Port("the robot configuration's frames are missing from the model".into()),
-            )?)
+        robot_model::scenario::Stabilizer::None => None,
+        law => {
+            let law = if law == robot_model::scenario::Stabilizer::Vhip {
+                crate::dcm_stabilizer::Law::Vhip
+            } else {
+                crate::dcm_stabilizer::Law::Dcm
+            };
+            Some(
+                crate::dcm_stabilizer::DcmStabilizer::with_law(law, &model, &robot, &estimate, &frame.q[..n])
+                    .ok_or_else(|| {
+                        RtLoopError::Port("the robot configuration's frames are missing from the model".into())
+                    })?,
+            )
         }
-        _ => None,
     };
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });

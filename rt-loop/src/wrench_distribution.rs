@@ -246,8 +246,7 @@ pub fn zmp_of(net: &WorldWrench, height: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+    use crate::dense_qp::clarabel_oracle;
     use nalgebra::{Translation3, UnitQuaternion};
 
     fn foot(x: f64, y: f64, yaw: f64, left: bool) -> Foot {
@@ -358,42 +357,13 @@ mod tests {
             desired.moment.z += 10.0 * (next() - 0.5);
             let lfr = next();
             let problem = double_support_qp(&params, &desired, &feet, lfr);
-            let QpProblem { h, g, c, d } = problem;
             let dist = wd.double_support(&params, &desired, &feet, lfr);
             assert_eq!(dist.status, QpStatus::Optimal, "case {case}");
             let x = as_vector(&dist);
             let violation = problem.violation(&x);
             assert!(violation <= 1e-8, "case {case}: violation {violation}");
-            // Clarabel on the same QP.
-            // Clarabel gets the objective divided by w_net (same minimiser, better scaled for an
-            // interior-point method).
-            let p: Vec<Vec<f64>> = (0..12).map(|i| (0..12).map(|j| h[(i, j)] / params.w_net).collect()).collect();
-            let a: Vec<Vec<f64>> = (0..22).map(|i| (0..12).map(|j| c[(i, j)]).collect()).collect();
-            let q: Vec<f64> = g.iter().map(|v| v / params.w_net).collect();
-            let settings = DefaultSettings {
-                verbose: false,
-                tol_gap_abs: 1e-12,
-                tol_gap_rel: 1e-14,
-                tol_feas: 1e-12,
-                tol_ktratio: 1e-10,
-                max_iter: 500,
-                static_regularization_constant: 1e-12,
-                iterative_refinement_reltol: 1e-15,
-                iterative_refinement_abstol: 1e-15,
-                ..Default::default()
-            };
-            let mut solver = DefaultSolver::new(
-                &CscMatrix::from(&p).to_triu(),
-                &q,
-                &CscMatrix::from(&a),
-                d.as_slice(),
-                &[NonnegativeConeT(22)],
-                settings,
-            )
-            .unwrap();
-            solver.solve();
-            assert!(matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved), "case {case}");
-            let xc = SVector::<f64, 12>::from_column_slice(&solver.solution.x);
+            // Clarabel on the same QP, its objective divided by w_net.
+            let xc = clarabel_oracle(&problem, params.w_net);
             // Objectives with the constant term w_net |w_d|^2 restored, so that the relative
             // difference is about the cost itself.
             let constant = params.w_net * desired.as_vector().norm_squared();

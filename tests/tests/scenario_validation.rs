@@ -113,8 +113,8 @@ fn a_nan_is_refused() {
 fn a_feature_not_built_yet_is_refused_rather_than_ignored() {
     refused(
         "unsupported",
-        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nstabilizer = \"vhip\"\n",
-        &["key `stabilizer`", "not supported"],
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nhal = \"iob\"\n[iob]\nlibrary = \"libiob.so\"\njoint_map = []\n",
+        &["key `hal`", "not supported"],
     );
 }
 

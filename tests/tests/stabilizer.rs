@@ -107,3 +107,17 @@ fn without_a_stabilizer_the_sagittal_push_limit_is_lower() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("already falls at --low 15"), "{stderr}");
 }
+
+#[test]
+fn the_vhip_stabilizer_stands_with_noise_and_survives_pushes_below_its_limits() {
+    let s = run_shipped("stand_vhip_noise.toml", "stand_vhip");
+    assert_eq!(s["fell"], false);
+    assert_eq!(s["stabilizer"], "vhip");
+    let rms = f(&s["dcm_error_rms_m"]);
+    assert!(rms < 0.005, "DCM error RMS {rms} m");
+    // Measured with `stack push-limit`: forward 16.2 N s, left 18.4 N s.
+    for (direction, floor) in [("forward", 15.5), ("left", 17.5)] {
+        let r = push_limit("push_recovery_vhip.toml", direction, floor, 30.0);
+        assert!(f(&r["largest_survived_ns"]) >= floor, "{direction}: {}", r["largest_survived_ns"]);
+    }
+}

@@ -8,6 +8,8 @@ pub mod bench;
 pub mod log_schema;
 pub mod logger;
 pub mod plot;
+pub mod poles;
 pub mod push_search;
 pub mod summary;
 pub mod supervisor;
+pub mod vhip_push;

@@ -83,6 +83,22 @@ enum Cmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Closed-loop poles of the balance laws: LIP tracking with gains (kp, kv), or the VHIP
+    /// pole-placement law for a given k.
+    Poles {
+        #[command(subcommand)]
+        system: PolesCmd,
+    },
+    /// The pendulum-level VHIP push test: 3D DCM (VRP) against 4D DCM pole placement on a 38 kg
+    /// pendulum pushed sideways by 0.08, 0.12 and 0.18 m/s; figures with --out.
+    VhipPush {
+        /// Pole-placement gain k (both laws); default the robot configuration's.
+        #[arg(long)]
+        k: Option<f64>,
+        /// Write the figures (PNG and SVG) into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Render the figures of a log (PNG and SVG): ZMP and DCM, top view, foot forces, CoM height,
     /// compute-time histogram, deadline misses.
     Plot {
@@ -108,6 +124,31 @@ enum Cmd {
         /// Where to write the logger's report.
         #[arg(long)]
         summary_out: Option<PathBuf>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum PolesCmd {
+    /// LIP tracking x = [c, cdot], u = z = kp c + kv cdot.
+    Lip {
+        /// Position gain (dimensionless).
+        #[arg(long, default_value_t = 3.0)]
+        kp: f64,
+        /// Velocity gain [s]; default kp / omega (the best linear feedback).
+        #[arg(long)]
+        kv: Option<f64>,
+        /// CoM height [m].
+        #[arg(long, default_value_t = 0.8)]
+        height: f64,
+    },
+    /// VHIP pole placement linearized at a standing reference.
+    Vhip {
+        /// Pole-placement gain k (> 1).
+        #[arg(long, default_value_t = 2.4)]
+        k: f64,
+        /// CoM height [m].
+        #[arg(long, default_value_t = 0.8)]
+        height: f64,
     },
 }
 
@@ -182,6 +223,50 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("error: push-limit: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Poles { system } => {
+            let report = match system {
+                PolesCmd::Lip { kp, kv, height } => {
+                    if !(height > 0.05 && height < 5.0 && kp.is_finite() && kv.is_none_or(f64::is_finite)) {
+                        eprintln!("error: poles lip: --height must be in (0.05, 5) m and the gains finite");
+                        return ExitCode::from(2);
+                    }
+                    tools::poles::lip(kp, kv, height)
+                }
+                PolesCmd::Vhip { k, height } => {
+                    if !(k > 1.0 && k < 20.0 && height > 0.05 && height < 5.0) {
+                        eprintln!("error: poles vhip: --k must be in (1, 20) and --height in (0.05, 5) m");
+                        return ExitCode::from(2);
+                    }
+                    let params = rt_loop::vhip_stabilizer::Params { k, ..Default::default() };
+                    tools::poles::vhip(&params, height)
+                }
+            };
+            println!("{}", serde_json::to_string_pretty(&report).expect("a JSON value serialises"));
+            ExitCode::SUCCESS
+        }
+        Cmd::VhipPush { k, out } => {
+            let mut params = robot_model::RobotConfig::hrp4c_defaults().map(|c| c.stabilizer.vhip).unwrap_or_default();
+            if let Some(k) = k {
+                if !(k > 1.0 && k < 20.0) {
+                    eprintln!("error: vhip-push: --k must be in (1, 20)");
+                    return ExitCode::from(2);
+                }
+                params.k = k;
+            }
+            match tools::vhip_push::run(&params, out.as_deref()) {
+                Ok((report, files)) => {
+                    println!("{}", serde_json::to_string_pretty(&report).expect("a JSON value serialises"));
+                    for f in files {
+                        eprintln!("{}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: vhip-push: {e}");
                     ExitCode::FAILURE
                 }
             }

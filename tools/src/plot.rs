@@ -31,7 +31,7 @@ const FONT_CANDIDATES: [&str; 4] = [
 ];
 
 /// Registers a system font for the PNG and SVG backends.
-fn register_font() -> Result<(), String> {
+pub(crate) fn register_font() -> Result<(), String> {
     let path = std::env::var("HRP4_PLOT_FONT")
         .ok()
         .map(PathBuf::from)
@@ -49,14 +49,14 @@ fn register_font() -> Result<(), String> {
 }
 
 /// One line of a chart.
-struct Series {
+pub(crate) struct Series {
     name: String,
     color: RGBColor,
     points: Vec<(f64, f64)>,
     dashed: bool,
 }
 
-fn series(name: &str, color: RGBColor, points: Vec<(f64, f64)>, dashed: bool) -> Series {
+pub(crate) fn series(name: &str, color: RGBColor, points: Vec<(f64, f64)>, dashed: bool) -> Series {
     Series { name: name.to_string(), color, points, dashed }
 }
 
@@ -142,7 +142,7 @@ where
 }
 
 /// Writes `stem.png` and `stem.svg` of a line chart; returns the two paths.
-fn line_chart(
+pub(crate) fn line_chart(
     dir: &Path,
     stem: &str,
     title: &str,
