@@ -12,6 +12,9 @@ use robot_model::scenario::CONTROL_PERIOD_S;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, LEFT, RIGHT};
 
+use crate::support_area::SupportArea;
+use crate::wrench_distribution::{zmp_of, Foot, WorldWrench};
+
 /// Vertical force above which a foot counts as in contact [N] (DESIGN §5).
 pub const CONTACT_FORCE_THRESHOLD: f64 = 15.0;
 /// Cut-off frequency of the CoM velocity filter [Hz].
@@ -32,8 +35,12 @@ pub struct AnchorEstimate {
     pub com_velocity: Vector3<f64>,
     /// DCM `c + cdot / omega` with `omega = sqrt(g / (c_z - z_support))` [m].
     pub dcm: Vector3<f64>,
-    /// Poses of the sole frames, `[LEFT, RIGHT]`.
-    pub soles_pose: [Isometry3<f64>; 2],
+    /// The soles, `[LEFT, RIGHT]`: pose of each sole frame and its rectangle.
+    pub feet: [Foot; 2],
+    /// Mean height of the soles in contact (of both when none is) [m].
+    pub support_height: f64,
+    /// The support area: hull of the soles in contact, `None` when no foot is.
+    pub support: Option<SupportArea>,
     /// Vertical ground reaction force on each foot, world frame [N].
     pub foot_force_z: [f64; 2],
     /// Measured ground reaction wrench of each foot about its sole centre, in the sole frame:
@@ -58,7 +65,12 @@ impl AnchorEstimate {
             com: Vector3::zeros(),
             com_velocity: Vector3::zeros(),
             dcm: Vector3::zeros(),
-            soles_pose: [Isometry3::identity(); 2],
+            feet: [
+                Foot { pose: Isometry3::identity(), x: config.feet.sole_x, y: config.feet.left_sole_y },
+                Foot { pose: Isometry3::identity(), x: config.feet.sole_x, y: config.feet.right_sole_y },
+            ],
+            support_height: 0.0,
+            support: None,
             foot_force_z: [0.0; 2],
             sole_wrench: [(Vector3::zeros(), Vector3::zeros()); 2],
             contact: [false; 2],
@@ -91,10 +103,10 @@ impl AnchorEstimate {
         self.initialised = true;
         let offset = Isometry3::from_parts(Translation3::from(shift), UnitQuaternion::identity());
         for f in [LEFT, RIGHT] {
-            self.soles_pose[f] = offset * self.data.link_poses[self.soles[f]];
+            self.feet[f].pose = offset * self.data.link_poses[self.soles[f]];
         }
         // Net ground reaction wrench about the world origin from the feet in contact.
-        let (mut force, mut moment, mut support_z, mut feet) = (Vector3::zeros(), Vector3::zeros(), 0.0, 0.0);
+        let mut net = WorldWrench::default();
         for f in [LEFT, RIGHT] {
             let sensor = offset * self.data.link_poses[self.sensors[f]];
             let w = &frame.foot_wrench[f];
@@ -102,20 +114,24 @@ impl AnchorEstimate {
             let tw = sensor.rotation * Vector3::from(w.torque) + sensor.translation.vector.cross(&fw);
             self.foot_force_z[f] = fw.z;
             // The same wrench about the sole centre, in the sole frame.
-            let sole = &self.soles_pose[f];
+            let sole = &self.feet[f].pose;
             let inv = sole.rotation.inverse();
             self.sole_wrench[f] = (inv * fw, inv * (tw - sole.translation.vector.cross(&fw)));
             self.contact[f] = fw.z > CONTACT_FORCE_THRESHOLD;
             if self.contact[f] {
-                force += fw;
-                moment += tw;
-                support_z += self.soles_pose[f].translation.vector.z;
-                feet += 1.0;
+                net.force += fw;
+                net.moment += tw;
             }
         }
-        if feet > 0.0 && force.z > CONTACT_FORCE_THRESHOLD {
-            let h = support_z / feet;
-            self.zmp = Vector3::new((h * force.x - moment.y) / force.z, (moment.x + h * force.y) / force.z, h);
+        let any_contact = self.contact[LEFT] || self.contact[RIGHT];
+        let on_plane = if any_contact { self.contact } else { [true; 2] };
+        let (sum, count) = (0..2)
+            .filter(|&f| on_plane[f])
+            .fold((0.0, 0.0), |(s, n), f| (s + self.feet[f].pose.translation.vector.z, n + 1.0));
+        self.support_height = sum / count;
+        self.support = SupportArea::from_soles(&self.feet, self.contact);
+        if any_contact && net.force.z > CONTACT_FORCE_THRESHOLD {
+            self.zmp = zmp_of(&net, self.support_height);
         }
         let height = (self.com.z - self.zmp.z).max(0.1);
         self.dcm = self.com + self.com_velocity / (GRAVITY / height).sqrt();
@@ -155,7 +171,7 @@ mod tests {
         let fz = [300.0, 120.0];
         for f in [LEFT, RIGHT] {
             // The CoP in the world, then the wrench it produces about the sensor, in its frame.
-            let point = est.soles_pose[f] * nalgebra::Point3::from(cops[f]);
+            let point = est.feet[f].pose * nalgebra::Point3::from(cops[f]);
             let mut data = Data::new(&model);
             kinematics::forward_kinematics(&model, &mut data, &est.base, &q);
             let sensor = data.link_poses[est.sensors[f]];
@@ -165,8 +181,8 @@ mod tests {
             frame.foot_wrench[f].torque = (sensor.rotation.inverse() * torque).into();
         }
         est.update(&model, &frame);
-        let expected = (est.soles_pose[LEFT] * nalgebra::Point3::from(cops[LEFT])).coords * fz[LEFT]
-            + (est.soles_pose[RIGHT] * nalgebra::Point3::from(cops[RIGHT])).coords * fz[RIGHT];
+        let expected = (est.feet[LEFT].pose * nalgebra::Point3::from(cops[LEFT])).coords * fz[LEFT]
+            + (est.feet[RIGHT].pose * nalgebra::Point3::from(cops[RIGHT])).coords * fz[RIGHT];
         let expected = expected / (fz[LEFT] + fz[RIGHT]);
         assert!(
             (est.zmp.x - expected.x).abs() < 1e-9 && (est.zmp.y - expected.y).abs() < 1e-9,

@@ -17,11 +17,11 @@ use shm_types::{PreviewSample, LEFT, RIGHT};
 use crate::anchor_estimate::AnchorEstimate;
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
-use crate::support_area::{Sole, SupportArea};
+use crate::support_area::SupportArea;
 use crate::vhip_stabilizer::{self, PolePlacement, Support};
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
 use crate::whole_body_ik::{Targets, WholeBodyIk};
-use crate::wrench_distribution::{Foot, WorldWrench, WrenchDistribution};
+use crate::wrench_distribution::{net_wrench, zmp_of, WorldWrench, WrenchDistribution};
 
 /// Name of the chest link of the HRP-4 family, whose orientation the IK holds.
 pub const CHEST_LINK: &str = "CHEST_Y_LINK";
@@ -71,7 +71,6 @@ pub struct DcmStabilizer {
     law: Law,
     feedback: DcmFeedback,
     pole_placement: PolePlacement,
-    soles: [Sole; 2],
     distribution: WrenchDistribution,
     admittance: WholeBodyAdmittance,
     ik: WholeBodyIk,
@@ -79,8 +78,6 @@ pub struct DcmStabilizer {
     nominal_pelvis: UnitQuaternion<f64>,
     nominal_chest: UnitQuaternion<f64>,
     initial_com: Vector3<f64>,
-    sole_x: [f64; 2],
-    sole_y: [[f64; 2]; 2],
     mass: f64,
     /// Intermediates of the last cycle.
     pub last: Intermediates,
@@ -102,12 +99,10 @@ impl DcmStabilizer {
     ) -> Option<Self> {
         let mut ik = WholeBodyIk::new(model, config, CHEST_LINK, estimate.base, q)?;
         let (com, feet, pelvis, chest) = ik.current(model);
-        let sole = |y: [f64; 2]| Sole { pose: Isometry3::identity(), x: config.feet.sole_x, y };
         Some(Self {
             law,
             feedback: DcmFeedback::new(),
             pole_placement: PolePlacement::new(),
-            soles: [sole(config.feet.left_sole_y), sole(config.feet.right_sole_y)],
             distribution: WrenchDistribution::new(),
             admittance: WholeBodyAdmittance::new(),
             ik,
@@ -115,8 +110,6 @@ impl DcmStabilizer {
             nominal_pelvis: pelvis,
             nominal_chest: chest,
             initial_com: com,
-            sole_x: config.feet.sole_x,
-            sole_y: [config.feet.left_sole_y, config.feet.right_sole_y],
             mass: model.total_mass,
             last: Intermediates::default(),
         })
@@ -157,12 +150,10 @@ impl DcmStabilizer {
                 dt,
             ),
             Law::Vhip => {
-                for f in [LEFT, RIGHT] {
-                    self.soles[f].pose = estimate.soles_pose[f];
-                }
-                let contact =
-                    if estimate.contact[LEFT] || estimate.contact[RIGHT] { estimate.contact } else { [true; 2] };
-                let hull = SupportArea::from_soles(&self.soles, contact).expect("at least one sole");
+                // In the air, the hull of both soles (where they will land).
+                let hull = estimate
+                    .support
+                    .unwrap_or_else(|| SupportArea::from_soles(&estimate.feet, [true; 2]).expect("two soles"));
                 let support = Support::from_vertices(hull.vertices());
                 let reference = vhip_stabilizer::Reference { dcm: dcm_ref, omega, zmp: zmp_ref, lambda: omega * omega };
                 let out = self.pole_placement.solve(
@@ -184,33 +175,15 @@ impl DcmStabilizer {
         };
         let t1 = clock::monotonic_ns();
         let desired = WorldWrench { force: fb.force, moment: estimate.com.cross(&fb.force) };
-        let feet = [
-            Foot { pose: estimate.soles_pose[LEFT], x: self.sole_x, y: self.sole_y[LEFT] },
-            Foot { pose: estimate.soles_pose[RIGHT], x: self.sole_x, y: self.sole_y[RIGHT] },
-        ];
+        let feet = &estimate.feet;
         let dist = match (estimate.contact[LEFT], estimate.contact[RIGHT]) {
             (true, false) => self.distribution.single_support(&params.distribution, &desired, &feet[LEFT], LEFT),
             (false, true) => self.distribution.single_support(&params.distribution, &desired, &feet[RIGHT], RIGHT),
-            _ => self.distribution.double_support(&params.distribution, &desired, &feet, 0.5),
+            _ => self.distribution.double_support(&params.distribution, &desired, feet, 0.5),
         };
         // ZMP of the distributed wrench, on the plane of the soles in contact.
-        let (mut force, mut moment, mut height, mut count) = (Vector3::zeros(), Vector3::zeros(), 0.0, 0.0f64);
-        for f in [LEFT, RIGHT] {
-            let w = &dist.feet[f];
-            let p = feet[f].pose.translation.vector;
-            force += w.force;
-            moment += w.moment + p.cross(&w.force);
-            if estimate.contact[f] || !(estimate.contact[LEFT] || estimate.contact[RIGHT]) {
-                height += p.z;
-                count += 1.0;
-            }
-        }
-        let h = height / count.max(1.0);
-        let zmp_distributed = if force.z > 1.0 {
-            Vector3::new((h * force.x - moment.y) / force.z, (moment.x + h * force.y) / force.z, h)
-        } else {
-            fb.zmp
-        };
+        let net = net_wrench(&dist, feet);
+        let zmp_distributed = if net.force.z > 1.0 { zmp_of(&net, estimate.support_height) } else { fb.zmp };
         let t2 = clock::monotonic_ns();
         let mut desired_feet = [FootWrench::default(); 2];
         let mut measured_feet = [FootWrench::default(); 2];

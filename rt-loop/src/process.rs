@@ -22,7 +22,7 @@ use crate::controller::{Controller, CycleInput};
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::stats::{percentiles_us, RunStats};
-use crate::support_area::{self, Sole, SupportArea};
+use crate::support_area;
 
 /// Cycles before allocation counting starts (first connections, first samples).
 pub const WARMUP_CYCLES: u64 = 50;
@@ -472,8 +472,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         t.dcm = estimate.dcm.into();
         t.zmp = estimate.zmp.into();
         for f in [shm_types::LEFT, shm_types::RIGHT] {
-            t.sole_position[f] = estimate.soles_pose[f].translation.vector.into();
-            t.sole_yaw[f] = estimate.soles_pose[f].rotation.euler_angles().2;
+            t.sole_position[f] = estimate.feet[f].pose.translation.vector.into();
+            t.sole_yaw[f] = estimate.feet[f].pose.rotation.euler_angles().2;
             t.foot_force_z[f] = estimate.foot_force_z[f];
             t.foot_contact[f] = u32::from(estimate.contact[f]);
         }
@@ -507,13 +507,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         if let (Some(e), true) = (dcm_error, valid) {
             stats.record_dcm_error(e.norm());
         }
-        let soles = [
-            Sole { pose: estimate.soles_pose[shm_types::LEFT], x: robot.feet.sole_x, y: robot.feet.left_sole_y },
-            Sole { pose: estimate.soles_pose[shm_types::RIGHT], x: robot.feet.sole_x, y: robot.feet.right_sole_y },
-        ];
         t.zmp_support_margin = 0.0;
         t.zmp_saturated = 0;
-        if let (Some(area), true) = (SupportArea::from_soles(&soles, estimate.contact), valid) {
+        if let (Some(area), true) = (estimate.support.as_ref(), valid) {
             let margin = area.signed_distance(&nalgebra::Vector2::new(estimate.zmp.x, estimate.zmp.y));
             t.zmp_support_margin = margin;
             t.zmp_saturated = u32::from(margin < support_area::SATURATION_MARGIN_M);

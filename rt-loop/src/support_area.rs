@@ -5,24 +5,15 @@
 //! measured ZMP lies within [`SATURATION_MARGIN_M`] of the edge (or outside): the ZMP "sticking"
 //! to the support boundary that Figure 1 of the stair-climbing talk shows without CoM admittance.
 
-use nalgebra::{Isometry3, Point3, Vector2};
+use nalgebra::{Point3, Vector2};
+
+use crate::wrench_distribution::Foot;
 
 /// Distance to the support edge under which the measured ZMP counts as saturated [m].
 pub const SATURATION_MARGIN_M: f64 = 0.005;
 
 /// Corners of two soles.
 const MAX_POINTS: usize = 8;
-
-/// A sole rectangle in its frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sole {
-    /// Pose of the sole frame in the world.
-    pub pose: Isometry3<f64>,
-    /// Extent along the sole's x axis `[min, max]` [m].
-    pub x: [f64; 2],
-    /// Extent along the sole's y axis `[min, max]` [m].
-    pub y: [f64; 2],
-}
 
 /// A convex polygon, counter-clockwise.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,7 +28,7 @@ fn cross(o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
 
 impl SupportArea {
     /// The hull of the soles whose `contact` flag is set; `None` when none is.
-    pub fn from_soles(soles: &[Sole; 2], contact: [bool; 2]) -> Option<Self> {
+    pub fn from_soles(soles: &[Foot; 2], contact: [bool; 2]) -> Option<Self> {
         let mut points = [Vector2::zeros(); MAX_POINTS];
         let mut n = 0;
         for (sole, _) in soles.iter().zip(contact).filter(|(_, c)| *c) {
@@ -120,10 +111,10 @@ impl SupportArea {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Translation3, UnitQuaternion};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
-    fn sole(x: f64, y: f64, yaw: f64) -> Sole {
-        Sole {
+    fn sole(x: f64, y: f64, yaw: f64) -> Foot {
+        Foot {
             pose: Isometry3::from_parts(Translation3::new(x, y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)),
             x: [-0.08, 0.08],
             y: [-0.04, 0.04],
