@@ -251,6 +251,18 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
     }
 }
 
+/// A reproducible generator of test problems, uniform in [-1, 1].
+#[cfg(test)]
+pub(crate) struct Lcg(pub(crate) u64);
+
+#[cfg(test)]
+impl Lcg {
+    pub(crate) fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
+    }
+}
+
 /// Clarabel on the same problem (the oracle of the tests), the objective divided by `scale`
 /// (same minimiser, better scaled for an interior-point method). Panics unless Clarabel solves it.
 #[cfg(test)]
@@ -297,15 +309,6 @@ pub(crate) fn clarabel_oracle<const N: usize, const M: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A reproducible generator for test problems.
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
 
     const N: usize = 12;
     const M: usize = 22;

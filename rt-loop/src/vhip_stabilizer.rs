@@ -306,16 +306,7 @@ pub fn vrp_dcm_law(k: f64, r: &Reference, com: &Vector3<f64>, com_velocity: &Vec
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dense_qp::clarabel_oracle;
-
-    struct Lcg(u64);
-    impl Lcg {
-        /// Uniform in [-1, 1].
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
+    use crate::dense_qp::{clarabel_oracle, Lcg};
 
     fn standing() -> Reference {
         Reference::standing(&Vector3::new(0.0, 0.0, 0.8), &Vector3::zeros())
