@@ -58,6 +58,27 @@ impl Law {
     }
 }
 
+/// One control step of a run.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    /// Time [s].
+    pub t: f64,
+    /// The law's DCM (4D: for its chosen omega; 3D: for the reference omega) [m].
+    pub dcm: Vector3<f64>,
+    /// CoM [m].
+    pub com: Vector3<f64>,
+    /// ZMP the law asked for [m].
+    pub zmp_asked: Vector3<f64>,
+    /// ZMP the contact gave (clamped to it) [m].
+    pub zmp: Vector3<f64>,
+    /// The law's omega^2 [1/s^2].
+    pub omega_squared: f64,
+    /// lambda the law asked for [1/s^2].
+    pub lambda_asked: f64,
+    /// lambda the contact gave (clamped to its bounds) [1/s^2].
+    pub lambda: f64,
+}
+
 /// One run's outcome and trace.
 #[derive(Debug, Clone)]
 pub struct Run {
@@ -65,8 +86,8 @@ pub struct Run {
     pub recovered: bool,
     /// Time of the fall [s], if it fell.
     pub fall_time: Option<f64>,
-    /// Samples: t, DCM (the law's), ZMP applied, CoM height, omega^2 (the law's), lambda applied.
-    pub trace: Vec<[f64; 8]>,
+    /// One sample per control step.
+    pub trace: Vec<Sample>,
 }
 
 /// Simulates one push under one law.
@@ -87,7 +108,7 @@ pub fn simulate(law: Law, push: f64, params: &Params) -> Run {
             cd.y += push;
             pushed = true;
         }
-        let (z, lambda, xi, omega) = match law {
+        let (zmp_asked, lambda_asked, xi, omega) = match law {
             Law::Dcm3d => {
                 let (z, l) = vrp_dcm_law(params.k, &reference, &c, &cd);
                 (z, l, c + cd / reference.omega, reference.omega)
@@ -98,10 +119,19 @@ pub fn simulate(law: Law, push: f64, params: &Params) -> Run {
             }
         };
         // What the contact can give.
-        let zc = support.clamp(&z.xy());
+        let zc = support.clamp(&zmp_asked.xy());
         let z = Vector3::new(zc.x, zc.y, 0.0);
-        let lambda = lambda.clamp(lmin, lmax);
-        trace.push([t, xi.y, xi.z, z.y, c.z, omega * omega, lambda, c.y]);
+        let lambda = lambda_asked.clamp(lmin, lmax);
+        trace.push(Sample {
+            t,
+            dcm: xi,
+            com: c,
+            zmp_asked,
+            zmp: z,
+            omega_squared: omega * omega,
+            lambda_asked,
+            lambda,
+        });
         let h = CONTROL_DT / SUBSTEPS as f64;
         for _ in 0..SUBSTEPS {
             let cdd = (c - z) * lambda + g;
@@ -141,13 +171,13 @@ pub fn run(params: &Params, out: Option<&Path>) -> Result<(Value, Vec<PathBuf>),
             let mut height = Vec::new();
             let mut stiffness = Vec::new();
             for ((law, r), (dark, light)) in runs.iter().zip(colors) {
-                let pick = |k: usize| r.trace.iter().map(|s| (s[0], s[k])).collect::<Vec<_>>();
-                lateral.push(series(&format!("{} DCM", law.name()), dark, pick(1), false));
-                lateral.push(series(&format!("{} ZMP", law.name()), light, pick(3), true));
-                height.push(series(&format!("{} DCM height", law.name()), dark, pick(2), false));
-                height.push(series(&format!("{} CoM height", law.name()), light, pick(4), true));
-                stiffness.push(series(&format!("{} omega^2", law.name()), dark, pick(5), false));
-                stiffness.push(series(&format!("{} lambda", law.name()), light, pick(6), true));
+                let pick = |f: fn(&Sample) -> f64| r.trace.iter().map(|s| (s.t, f(s))).collect::<Vec<_>>();
+                lateral.push(series(&format!("{} DCM", law.name()), dark, pick(|s| s.dcm.y), false));
+                lateral.push(series(&format!("{} ZMP", law.name()), light, pick(|s| s.zmp.y), true));
+                height.push(series(&format!("{} DCM height", law.name()), dark, pick(|s| s.dcm.z), false));
+                height.push(series(&format!("{} CoM height", law.name()), light, pick(|s| s.com.z), true));
+                stiffness.push(series(&format!("{} omega^2", law.name()), dark, pick(|s| s.omega_squared), false));
+                stiffness.push(series(&format!("{} lambda", law.name()), light, pick(|s| s.lambda), true));
             }
             let edge = vec![(0.0, HALF_SIZE[1]), (DURATION, HALF_SIZE[1])];
             lateral.push(series("contact edge", RGBColor(100, 100, 100), edge, true));
@@ -204,10 +234,13 @@ mod tests {
             for law in [Law::Dcm3d, Law::Vhip4d] {
                 let r = simulate(law, push, &params);
                 assert!(r.recovered, "{law:?} {push}: fell at {:?}", r.fall_time);
-                // The 4D law never asks for more than the contact gives.
+                // The 4D law never asks for more than the contact gives (its own outputs, before
+                // the plant clamps them).
                 if law == Law::Vhip4d {
                     let lmax = params.lambda_max_ratio * GRAVITY / HEIGHT;
-                    assert!(r.trace.iter().all(|s| s[3].abs() <= HALF_SIZE[1] + 1e-9 && s[6] <= lmax + 1e-9));
+                    assert!(r.trace.iter().all(|s| s.zmp_asked.y.abs() <= HALF_SIZE[1] + 1e-9
+                        && s.zmp_asked.x.abs() <= HALF_SIZE[0] + 1e-9
+                        && s.lambda_asked <= lmax + 1e-9));
                 }
             }
         }
