@@ -57,19 +57,30 @@ fn com_admittance_takes_the_measured_zmp_off_the_support_edge_after_a_push() {
     assert!(b < 0.9 * a, "with A_c = 20 Hz^2 the saturation ratio drops by more than 10%: {a} -> {b}");
 }
 
-/// `stack push-limit` from `low`: fails (not bracketed) if `low` is not survived.
-fn push_limit(scenario: &str, direction: &str, low: f64, high: f64) -> Value {
-    let dir = temp_dir(&format!("push_limit_{direction}_{}", scenario.replace('.', "_")));
-    let json = dir.join("limit.json");
-    let output = std::process::Command::new(bin_dir().join("stack"))
+/// Runs `stack push-limit` on a shipped scenario (1 N s resolution), the report into `json`.
+fn run_push_limit(
+    scenario: &str,
+    direction: &str,
+    low: f64,
+    high: f64,
+    json: &std::path::Path,
+) -> std::process::Output {
+    std::process::Command::new(bin_dir().join("stack"))
         .arg("push-limit")
         .arg(repo_root().join("scenarios").join(scenario))
         .args(["--direction", direction, "--resolution", "1.0"])
         .args(["--low", &low.to_string(), "--high", &high.to_string()])
         .arg("--json")
-        .arg(&json)
+        .arg(json)
         .output()
-        .expect("run stack push-limit");
+        .expect("run stack push-limit")
+}
+
+/// `stack push-limit` from `low`: fails (not bracketed) if `low` is not survived.
+fn push_limit(scenario: &str, direction: &str, low: f64, high: f64) -> Value {
+    let dir = temp_dir(&format!("push_limit_{direction}_{}", scenario.replace('.', "_")));
+    let json = dir.join("limit.json");
+    let output = run_push_limit(scenario, direction, low, high, &json);
     assert!(output.status.success(), "{scenario} {direction}: {}", String::from_utf8_lossy(&output.stderr));
     serde_json::from_slice(&std::fs::read(&json).expect("report written")).expect("report is JSON")
 }
@@ -96,13 +107,7 @@ fn the_dcm_stabilizer_survives_pushes_just_below_its_measured_limits() {
 fn without_a_stabilizer_the_sagittal_push_limit_is_lower() {
     // Measured 12.5 N s without, 15.9 with: the search from 15 N s must find 15 already fatal.
     let dir = temp_dir("push_limit_none");
-    let output = std::process::Command::new(bin_dir().join("stack"))
-        .arg("push-limit")
-        .arg(repo_root().join("scenarios/push_recovery_none.toml"))
-        .args(["--direction", "forward", "--low", "15", "--high", "30"])
-        .current_dir(&dir)
-        .output()
-        .expect("run stack push-limit");
+    let output = run_push_limit("push_recovery_none.toml", "forward", 15.0, 30.0, &dir.join("limit.json"));
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("already falls at --low 15"), "{stderr}");
