@@ -14,8 +14,15 @@ pub trait Backend {
     /// Sets the joint position targets [rad] (already checked by the safety filter).
     fn write_command(&mut self, q: &[f64]);
 
-    /// Advances by one control period.
+    /// Advances by one control period. A backend that [`Self::clocks_itself`] blocks here until
+    /// its next period starts.
     fn step(&mut self);
+
+    /// Whether [`Self::step`] waits for the hardware's own clock (the robot's I/O signal), so
+    /// that the real-time HAL must not sleep on the wall clock as well.
+    fn clocks_itself(&self) -> bool {
+        false
+    }
 
     /// Time of the backend [ns] since start.
     fn time_ns(&self) -> u64;

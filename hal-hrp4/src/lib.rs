@@ -6,11 +6,13 @@
 //!
 //! * `loopback`: the MuJoCo simulation of [`mujoco_sim`], built from the robot model by [`mjcf`],
 //!   with the sensor imperfections of [`sensor_model`];
-//! * `iob`: the real robot through hrpsys' iob library (not built yet).
+//! * `iob`: the real robot through the vendor's library with hrpsys' iob C ABI, [`iob`], loaded
+//!   at run time.
 
 #![warn(missing_docs)]
 
 pub mod backend;
+pub mod iob;
 pub mod mjcf;
 pub mod mujoco_sim;
 pub mod process;

@@ -22,9 +22,10 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{HalStatus, JointCommand, SensorFrame};
 
 use crate::backend::Backend;
+use crate::iob::{IobBackend, IobError, IobOptions};
 use crate::mjcf::ModelError;
 use crate::mujoco_sim::{MujocoSim, SimError, SimOptions};
-use crate::safety_filter::{SafetyFilter, Verdict};
+use crate::safety_filter::{SafetyFilter, Staleness, Verdict};
 use crate::sensor_model::SensorModel;
 
 /// How long the HAL waits for the rt-loop to attach at start [s].
@@ -38,6 +39,10 @@ const LAST_COMMAND_WAIT: Duration = Duration::from_millis(200);
 const NAN_FRAMES: u64 = 10;
 /// Duration of a `freeze_sensors_at` fault [s] (DESIGN §9).
 const FREEZE_S: f64 = 0.5;
+/// Number of frames a `spike_sensors_at` fault corrupts.
+const SPIKE_FRAMES: u64 = 3;
+/// Number of old frames an `out_of_order_sensors_at` fault publishes again.
+const REPLAYED_FRAMES: usize = 10;
 
 /// Errors that stop the HAL.
 #[derive(Debug)]
@@ -50,6 +55,8 @@ pub enum HalError {
     Port(String),
     /// The simulation could not be built.
     Sim(SimError),
+    /// The robot's I/O library could not be opened or refused the servo-on sequence.
+    Iob(IobError),
     /// The rt-loop did not attach in time.
     RtLoopAbsent,
     /// The summary could not be written.
@@ -63,6 +70,7 @@ impl fmt::Display for HalError {
             Self::Service(e) => write!(f, "{e}"),
             Self::Port(e) => write!(f, "cannot create port: {e}"),
             Self::Sim(e) => write!(f, "{e}"),
+            Self::Iob(e) => write!(f, "{e}"),
             Self::RtLoopAbsent => write!(f, "the rt-loop did not attach within {} s", ATTACH_TIMEOUT.as_secs()),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
         }
@@ -80,6 +88,12 @@ impl From<ConfigError> for HalError {
 impl From<SimError> for HalError {
     fn from(e: SimError) -> Self {
         Self::Sim(e)
+    }
+}
+
+impl From<IobError> for HalError {
+    fn from(e: IobError) -> Self {
+        Self::Iob(e)
     }
 }
 
@@ -115,6 +129,10 @@ pub struct HalSummary {
     pub commands_rejected: u64,
     /// Commands clamped or rate-limited by the safety filter.
     pub commands_limited: u64,
+    /// Periods in which the safety filter held the last safe posture for stale commands.
+    pub holding_periods: u64,
+    /// Backend: `loopback` or `iob`.
+    pub backend: &'static str,
     /// Simulated or robot time at the end [s].
     pub sim_time_s: f64,
     /// Ground-truth base position at the end [m].
@@ -145,6 +163,8 @@ impl HalSummary {
             "commands_missed": self.commands_missed,
             "commands_rejected": self.commands_rejected,
             "commands_limited": self.commands_limited,
+            "holding_periods": self.holding_periods,
+            "backend": self.backend,
             "sim_time_s": self.sim_time_s,
             "final_base_position": self.final_base_position,
             "fell": self.fell,
@@ -157,22 +177,33 @@ impl HalSummary {
 }
 
 /// Injects the scenario's sensor faults into outgoing frames.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct FaultInjector {
     nan_from: Option<u64>,
     freeze_from: Option<u64>,
     freeze_cycles: u64,
     frozen: Option<SensorFrame>,
+    spike_from: Option<u64>,
+    spike_force: f64,
+    spike_joint: usize,
+    replay_at: Option<u64>,
+    history: Vec<SensorFrame>,
 }
 
 impl FaultInjector {
-    fn new(scenario: &Scenario) -> Self {
+    fn new(scenario: &Scenario, model: &robot_model::Model) -> Self {
         let cycle = |t: f64| (t / CONTROL_PERIOD_S).round() as u64;
+        let replay_at = scenario.faults.out_of_order_sensors_at.map(cycle);
         Self {
             nan_from: scenario.faults.nan_sensors_at.map(cycle),
             freeze_from: scenario.faults.freeze_sensors_at.map(cycle),
             freeze_cycles: cycle(FREEZE_S),
             frozen: None,
+            spike_from: scenario.faults.spike_sensors_at.map(cycle),
+            spike_force: 20.0 * model.total_mass * robot_model::pendulum::GRAVITY,
+            spike_joint: model.joint("L_KNEE_P").unwrap_or(0),
+            replay_at,
+            history: Vec::with_capacity(if replay_at.is_some() { REPLAYED_FRAMES } else { 0 }),
         }
     }
 
@@ -180,16 +211,14 @@ impl FaultInjector {
     /// Returns a description the first time a fault starts.
     fn apply(&mut self, k: u64, frame: &mut SensorFrame) -> Option<String> {
         let mut started = None;
+        let t = k as f64 * CONTROL_PERIOD_S;
         if let Some(from) = self.freeze_from {
             if k >= from && k < from + self.freeze_cycles {
                 let header = frame.header;
                 match self.frozen {
                     None => {
                         self.frozen = Some(*frame);
-                        started = Some(format!(
-                            "sensor stream frozen at t={:.3} s for {FREEZE_S} s (injected)",
-                            k as f64 * CONTROL_PERIOD_S
-                        ));
+                        started = Some(format!("sensor stream frozen at t={t:.3} s for {FREEZE_S} s (injected)"));
                     }
                     Some(frozen) => *frame = frozen,
                 }
@@ -202,14 +231,42 @@ impl FaultInjector {
                 frame.q[..n].fill(f64::NAN);
                 frame.foot_wrench[0].force[2] = f64::NAN;
                 if k == from {
+                    started = Some(format!("NaN in {NAN_FRAMES} sensor frames from t={t:.3} s (injected)"));
+                }
+            }
+        }
+        if let Some(from) = self.spike_from {
+            if k >= from && k < from + SPIKE_FRAMES {
+                frame.foot_wrench[shm_types::LEFT].force[2] = self.spike_force;
+                frame.q[self.spike_joint] += 0.5;
+                if k == from {
                     started = Some(format!(
-                        "NaN in {NAN_FRAMES} sensor frames from t={:.3} s (injected)",
-                        k as f64 * CONTROL_PERIOD_S
+                        "spikes in {SPIKE_FRAMES} sensor frames from t={t:.3} s (left F/T {:.0} N, knee +0.5 rad; injected)",
+                        self.spike_force
                     ));
                 }
             }
         }
         started
+    }
+
+    /// Keeps `frame` (as published) for a later replay.
+    fn remember(&mut self, frame: &SensorFrame) {
+        if self.replay_at.is_some() {
+            if self.history.len() == REPLAYED_FRAMES {
+                self.history.remove(0);
+            }
+            self.history.push(*frame);
+        }
+    }
+
+    /// The old frames to publish again before frame `k`, out of sequence.
+    fn replay(&self, k: u64) -> &[SensorFrame] {
+        if self.replay_at == Some(k) {
+            &self.history
+        } else {
+            &[]
+        }
     }
 }
 
@@ -241,7 +298,34 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
         pushes: scenario.push.clone(),
         ..Default::default()
     };
-    let mut plant = MujocoSim::new(&model, &robot, &sim_options)?;
+    match scenario.iob_setup(&robot, &model)? {
+        Some((library, joint_of_iob)) => {
+            let plant = IobBackend::open(&IobOptions {
+                library,
+                joint_of_iob,
+                model_joints: model.joint_count(),
+                force_sensors: robot.iob.force_sensors,
+                imu: robot.iob.imu,
+                period_ns: CONTROL_PERIOD_NS,
+            })?;
+            serve(options, &scenario, &robot, &model, plant, "iob")
+        }
+        None => {
+            let plant = MujocoSim::new(&model, &robot, &sim_options)?;
+            serve(options, &scenario, &robot, &model, plant, "loopback")
+        }
+    }
+}
+
+/// The HAL's loop over one backend.
+fn serve<B: Backend>(
+    options: &HalOptions,
+    scenario: &Scenario,
+    robot: &robot_model::RobotConfig,
+    model: &robot_model::Model,
+    mut plant: B,
+    backend: &'static str,
+) -> Result<HalSummary, HalError> {
     let mut sensor_model = scenario.sensors.as_ref().map(|s| SensorModel::new(s, scenario.seed));
 
     let domain = Domain::new(&options.domain)?;
@@ -287,9 +371,9 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     let n = plant.joint_count();
     let mut frame = SensorFrame::zeroed();
     plant.read_sensors(&mut frame);
-    let mut filter = SafetyFilter::new(&model, &frame.q[..n], CONTROL_PERIOD_S);
-    let mut faults = FaultInjector::new(&scenario);
-    let mut summary = HalSummary::default();
+    let mut filter = SafetyFilter::new(model, &frame.q[..n], CONTROL_PERIOD_S, robot.safety.stale_command_cycles);
+    let mut faults = FaultInjector::new(scenario, model);
+    let mut summary = HalSummary { backend, ..Default::default() };
     let mut hal_status = HalStatus::zeroed();
     let cycles = scenario.cycles();
     let wall_start = Instant::now();
@@ -297,12 +381,16 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     let mut last_command_seen = Instant::now();
     let mut watchdog_reported = false;
 
-    let apply_command = |cmd: &JointCommand, filter: &mut SafetyFilter, summary: &mut HalSummary| {
+    let apply_command = |cmd: &JointCommand, filter: &mut SafetyFilter, summary: &mut HalSummary, t: f64| {
         let count = (cmd.joint_count as usize).min(shm_types::MAX_JOINTS);
-        match filter.apply(&cmd.q[..count]) {
+        let (verdict, staleness) = filter.command(&cmd.q[..count]);
+        match verdict {
             Verdict::Passed => {}
             Verdict::Limited => summary.commands_limited += 1,
             Verdict::Rejected => summary.commands_rejected += 1,
+        }
+        if staleness == Staleness::Resumed {
+            summary.faults.push(format!("hal: commands resumed at t={t:.3} s"));
         }
     };
 
@@ -312,9 +400,16 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
             break;
         }
         let seq = k + 1;
+        let t = k as f64 * CONTROL_PERIOD_S;
         if scenario.mode == Mode::Realtime {
-            next_deadline += CONTROL_PERIOD_NS;
-            clock::sleep_until_ns(next_deadline);
+            // The period starts: on the robot's I/O signal, or on the wall clock for a
+            // simulation (which then computes the period once the command is written).
+            if plant.clocks_itself() {
+                plant.step();
+            } else {
+                next_deadline += CONTROL_PERIOD_NS;
+                clock::sleep_until_ns(next_deadline);
+            }
             // Newest command first; anything that is not the answer to the previous frame is
             // counted as out of order.
             let mut newest: Option<JointCommand> = None;
@@ -329,13 +424,28 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
                     } else {
                         summary.commands_out_of_order += 1;
                     }
-                    apply_command(&cmd, &mut filter, &mut summary);
+                    apply_command(&cmd, &mut filter, &mut summary, t);
                 }
-                None if k > 0 => summary.commands_missed += 1,
+                // Commands are stale once they have started: the rt-loop's start-up (first
+                // frame, set-up) is not a fault.
+                None if summary.commands_received > 0 => {
+                    summary.commands_missed += 1;
+                    if filter.no_command() == Staleness::StartedHolding {
+                        summary.faults.push(format!(
+                            "hal: no command for {} periods at t={t:.3} s; holding the last safe posture",
+                            robot.safety.stale_command_cycles
+                        ));
+                    }
+                }
                 None => {}
             }
+            if filter.holding() {
+                summary.holding_periods += 1;
+            }
             plant.write_command(filter.output());
-            plant.step();
+            if !plant.clocks_itself() {
+                plant.step();
+            }
         }
 
         let last_frame = k + 1 == cycles;
@@ -348,7 +458,20 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
         if let Some(fault) = faults.apply(k, &mut frame) {
             summary.faults.push(fault);
         }
+        for old in faults.replay(k) {
+            let mut old = *old;
+            old.header.publish_mono_ns = clock::monotonic_ns();
+            if let Ok(sample) = sensor_publisher.loan_uninit() {
+                let _ = sample.write_payload(old).send();
+            }
+        }
+        if !faults.replay(k).is_empty() {
+            summary.faults.push(format!(
+                "{REPLAYED_FRAMES} old sensor frames published again, out of sequence, at t={t:.3} s (injected)"
+            ));
+        }
         if delivered {
+            faults.remember(&frame);
             frame.header.publish_mono_ns = 0;
             summary.sensor_stream_hash = fnv1a(summary.sensor_stream_hash, &frame);
             frame.header.publish_mono_ns = clock::monotonic_ns();
@@ -379,7 +502,7 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
                 }
                 if let Some(cmd) = answer {
                     summary.commands_matched += 1;
-                    apply_command(&cmd, &mut filter, &mut summary);
+                    apply_command(&cmd, &mut filter, &mut summary, t);
                     last_command_seen = Instant::now();
                     watchdog_reported = false;
                     break;
@@ -390,6 +513,12 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
                 }
                 if !watchdog_reported && last_command_seen.elapsed() > LOCKSTEP_WATCHDOG {
                     summary.commands_missed += 1;
+                    // Simulated time stands still in lockstep: the posture is held as it is.
+                    for _ in 0..robot.safety.stale_command_cycles {
+                        filter.no_command();
+                    }
+                    hal_status.holding = 1;
+                    publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns());
                     summary.faults.push(format!(
                         "hal: no command for frame {seq} (t={:.3} s) within {} s; holding the last safe posture",
                         k as f64 * CONTROL_PERIOD_S,
@@ -411,16 +540,8 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
                 let _ = sample.write_payload(truth_sample).send();
             }
         }
-        hal_status.header.seq = seq;
-        hal_status.header.stamp_ns = plant.time_ns();
-        hal_status.header.publish_mono_ns = clock::monotonic_ns();
-        hal_status.frames_sent = summary.frames_sent;
-        hal_status.commands_received = summary.commands_received;
-        hal_status.commands_out_of_order = summary.commands_out_of_order;
-        hal_status.commands_missed = summary.commands_missed;
-        if let Ok(sample) = status_publisher.loan_uninit() {
-            let _ = sample.write_payload(hal_status).send();
-        }
+        hal_status.holding = u32::from(filter.holding());
+        publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns());
     }
 
     if scenario.mode == Mode::Realtime && !summary.interrupted {
@@ -445,6 +566,26 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     summary.fall_time_s = plant.fall_time_ns().map(|t| t as f64 * 1e-9);
     summary.fell = summary.fall_time_s.is_some();
     finish(options, summary)
+}
+
+/// Publishes the HAL's status of frame `seq`.
+fn publish_status(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, HalStatus, ()>,
+    status: &mut HalStatus,
+    summary: &HalSummary,
+    seq: u64,
+    time_ns: u64,
+) {
+    status.header.seq = seq;
+    status.header.stamp_ns = time_ns;
+    status.header.publish_mono_ns = clock::monotonic_ns();
+    status.frames_sent = summary.frames_sent;
+    status.commands_received = summary.commands_received;
+    status.commands_out_of_order = summary.commands_out_of_order;
+    status.commands_missed = summary.commands_missed;
+    if let Ok(sample) = publisher.loan_uninit() {
+        let _ = sample.write_payload(*status).send();
+    }
 }
 
 /// FNV-1a over the bytes of a frame, continuing from `hash` (0 starts a new stream).

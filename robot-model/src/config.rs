@@ -136,6 +136,80 @@ pub struct RtConfig {
     pub hal_priority: i32,
 }
 
+/// Safety limits of the HAL's command filter and the rt-loop's sensor watchdog (DESIGN §7, §4).
+/// Every key is optional; the defaults are the values below.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// HAL: control periods without a new command after which the HAL reports that it holds the
+    /// last safe posture (1..=200). It holds that posture from the first missing command anyway.
+    pub stale_command_cycles: u32,
+    /// rt-loop: consecutive faulty sensor cycles (frame missing for more than 1.5 periods,
+    /// rejected, or frozen) after which it enters safe mode: stops following the preview and
+    /// balances over the current support (1..=1000).
+    pub sensor_fault_limit: u32,
+    /// rt-loop: consecutive bit-identical measurement frames that count as a frozen stream, from
+    /// the second one on (2..=100). Analog F/T and gyro readings carry noise, so two identical
+    /// frames in a row are a stuck driver.
+    pub frozen_frames: u32,
+    /// rt-loop: a frame whose force sensor reads more than this multiple of the robot's weight
+    /// is a spike and rejected (1.5..=20).
+    pub max_foot_force_ratio: f64,
+    /// rt-loop: largest plausible gyro rate [rad/s] (0.5..=50).
+    pub max_gyro_rate: f64,
+    /// rt-loop: largest plausible accelerometer reading [m/s^2] (10..=1000).
+    pub max_acceleration: f64,
+    /// rt-loop: an encoder that moved faster than this multiple of the joint's velocity limit
+    /// since the last accepted frame is a spike (1..=20).
+    pub max_encoder_speed_ratio: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            stale_command_cycles: 4,
+            sensor_fault_limit: 5,
+            frozen_frames: 3,
+            max_foot_force_ratio: 5.0,
+            max_gyro_rate: 10.0,
+            max_acceleration: 200.0,
+            max_encoder_speed_ratio: 3.0,
+        }
+    }
+}
+
+impl SafetyConfig {
+    fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        check_range(file, "safety.stale_command_cycles", f64::from(self.stale_command_cycles), 1.0, 200.0, "cycles")?;
+        check_range(file, "safety.sensor_fault_limit", f64::from(self.sensor_fault_limit), 1.0, 1000.0, "cycles")?;
+        check_range(file, "safety.frozen_frames", f64::from(self.frozen_frames), 2.0, 100.0, "frames")?;
+        check_range(file, "safety.max_foot_force_ratio", self.max_foot_force_ratio, 1.5, 20.0, "")?;
+        check_range(file, "safety.max_gyro_rate", self.max_gyro_rate, 0.5, 50.0, "rad/s")?;
+        check_range(file, "safety.max_acceleration", self.max_acceleration, 10.0, 1000.0, "m/s^2")?;
+        check_range(file, "safety.max_encoder_speed_ratio", self.max_encoder_speed_ratio, 1.0, 20.0, "")
+    }
+}
+
+/// `[iob]` of the robot configuration: how the vendor's I/O library numbers joints and sensors.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IobConfig {
+    /// Model joint name of each iob joint id, in id order (`""` for an iob joint the model does
+    /// not have: the HAL holds it where it was at servo-on). A scenario's `[iob] joint_map`
+    /// replaces it.
+    pub joint_map: Vec<String>,
+    /// iob force sensor ids of the `[left, right]` ankle sensors.
+    pub force_sensors: [i32; 2],
+    /// iob id of the waist gyro, accelerometer and attitude sensor.
+    pub imu: i32,
+}
+
+impl Default for IobConfig {
+    fn default() -> Self {
+        Self { joint_map: Vec::new(), force_sensors: [0, 1], imu: 0 }
+    }
+}
+
 /// Servo parameters of a group of joints (matched by name prefix).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -216,6 +290,12 @@ pub struct RobotConfig {
     /// Gains and limits of the rt-loop's stabilizer (every key optional, HRP-4 defaults).
     #[serde(default)]
     pub stabilizer: crate::stabilizer::StabilizerConfig,
+    /// Safety filter and sensor watchdog limits (every key optional).
+    #[serde(default)]
+    pub safety: SafetyConfig,
+    /// How the real robot's I/O library numbers joints and sensors.
+    #[serde(default)]
+    pub iob: IobConfig,
     /// The file the configuration was read from (set by the loader).
     #[serde(skip)]
     pub source: PathBuf,
@@ -255,6 +335,7 @@ impl RobotConfig {
         check_range(file, "rt.hal_priority", f64::from(cfg.rt.hal_priority), 1.0, 99.0, "")?;
         check_range(file, "rt.worker_nice", f64::from(cfg.rt.worker_nice), 0.0, 19.0, "")?;
         cfg.stabilizer.validate(file, "stabilizer")?;
+        cfg.safety.validate(file)?;
         for (key, [lo, hi]) in [
             ("feet.sole_x", cfg.feet.sole_x),
             ("feet.left_sole_y", cfg.feet.left_sole_y),
@@ -312,6 +393,45 @@ impl RobotConfig {
             check_range(&file, &key, *value, joint.lower, joint.upper, "rad (the joint's limits)")?;
         }
         Ok(model)
+    }
+
+    /// Checks an iob joint map (model joint name per iob joint id, `""` for none) against
+    /// `model`: every name exists, none twice, every model joint mapped. Returns the model joint
+    /// index of each iob id. `file` and `key` name where the map came from.
+    pub fn iob_joint_indices(
+        model: &Model,
+        map: &[String],
+        file: &str,
+        key: &str,
+    ) -> Result<Vec<Option<usize>>, ConfigError> {
+        let mut seen = vec![None; model.joint_count()];
+        let mut indices = Vec::with_capacity(map.len());
+        for (id, name) in map.iter().enumerate() {
+            if name.is_empty() {
+                indices.push(None);
+                continue;
+            }
+            let j = model.joint(name).ok_or_else(|| {
+                ConfigError::new(file, format!("{key}[{id}]"), format!("no actuated joint {name:?} in the model"))
+            })?;
+            if let Some(other) = seen[j] {
+                return Err(ConfigError::new(
+                    file,
+                    format!("{key}[{id}]"),
+                    format!("{name:?} is already iob joint {other}"),
+                ));
+            }
+            seen[j] = Some(id);
+            indices.push(Some(j));
+        }
+        if let Some(j) = seen.iter().position(Option::is_none) {
+            return Err(ConfigError::new(
+                file,
+                key,
+                format!("model joint {:?} has no iob joint id (every model joint must be mapped)", model.joints[j].name),
+            ));
+        }
+        Ok(indices)
     }
 
     /// The half-sitting posture as a joint vector of `model`.

@@ -223,16 +223,34 @@ pub struct Faults {
     pub nan_sensors_at: Option<f64>,
     /// One sensor frame repeated for 0.5 s.
     pub freeze_sensors_at: Option<f64>,
+    /// Spikes (a force sensor at 20 times the robot's weight, a knee encoder 0.5 rad off) in 3
+    /// consecutive sensor frames (this project's addition).
+    pub spike_sensors_at: Option<f64>,
+    /// The 10 previous sensor frames published again, out of sequence (this project's addition).
+    pub out_of_order_sensors_at: Option<f64>,
+    /// A second publisher tries to attach to the command service (this project's addition).
+    pub rogue_publisher_at: Option<f64>,
+}
+
+impl Faults {
+    /// Whether a sensor-stream fault (injected by the simulating HAL) is set.
+    pub fn injects_sensor_faults(&self) -> bool {
+        self.nan_sensors_at.is_some()
+            || self.freeze_sensors_at.is_some()
+            || self.spike_sensors_at.is_some()
+            || self.out_of_order_sensors_at.is_some()
+    }
 }
 
 /// `[iob]`: the real robot's I/O library.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Iob {
-    /// Path of the vendor's iob shared library.
+    /// Path of the vendor's iob shared library (relative to the scenario file, or absolute).
     pub library: PathBuf,
-    /// Model joint name of each iob joint id, in id order.
-    pub joint_map: Vec<String>,
+    /// Model joint name of each iob joint id, in id order (`""`: not in the model); default the
+    /// robot configuration's `[iob] joint_map`.
+    pub joint_map: Option<Vec<String>>,
 }
 
 /// `[rt]`: real-time settings of this run (the defaults come from the robot configuration).
@@ -429,6 +447,9 @@ impl Scenario {
             ("faults.kill_rt_loop_at", f.kill_rt_loop_at),
             ("faults.nan_sensors_at", f.nan_sensors_at),
             ("faults.freeze_sensors_at", f.freeze_sensors_at),
+            ("faults.spike_sensors_at", f.spike_sensors_at),
+            ("faults.out_of_order_sensors_at", f.out_of_order_sensors_at),
+            ("faults.rogue_publisher_at", f.rogue_publisher_at),
         ] {
             if let Some(t) = t {
                 check_range(file, key, t, 0.0, self.duration, "s (within the duration)")?;
@@ -456,6 +477,29 @@ impl Scenario {
             }
             _ => {}
         }
+        if self.hal == HalBackend::Iob {
+            if self.mode != Mode::Realtime {
+                return Err(ConfigError::new(
+                    file,
+                    "mode",
+                    "hal = \"iob\" runs on the robot's clock: mode must be \"realtime\"",
+                ));
+            }
+            let sim_only = [
+                ("scene", self.scene.is_some()),
+                ("push", !self.push.is_empty()),
+                ("model_error", self.model_error.is_some()),
+                ("sensors", self.sensors.is_some()),
+                ("faults", self.faults.injects_sensor_faults() || self.faults.kill_hal_at.is_some()),
+            ];
+            if let Some((key, _)) = sim_only.iter().find(|(_, set)| *set) {
+                return Err(ConfigError::new(
+                    file,
+                    *key,
+                    "only the simulation has this; a run on the robot (hal = \"iob\") cannot",
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -469,10 +513,38 @@ impl Scenario {
         if self.plan.is_some() {
             return missing("plan", "walking from a footstep plan");
         }
-        if self.hal == HalBackend::Iob {
-            return missing("hal", "the iob backend");
-        }
         Ok(())
+    }
+
+    /// For `hal = "iob"`: the library's path and the iob joint index of each model joint,
+    /// checked against `model` (library present, every model joint mapped once). `None` for
+    /// other backends.
+    pub fn iob_setup(
+        &self,
+        robot: &crate::RobotConfig,
+        model: &crate::Model,
+    ) -> Result<Option<(PathBuf, Vec<Option<usize>>)>, ConfigError> {
+        let Some(iob) = self.iob.as_ref().filter(|_| self.hal == HalBackend::Iob) else { return Ok(None) };
+        let file = self.source.display().to_string();
+        let library = self.source.parent().unwrap_or(Path::new(".")).join(&iob.library);
+        if !library.is_file() {
+            return Err(ConfigError::new(&file, "iob.library", format!("{} is not a file", library.display())));
+        }
+        let indices = match &iob.joint_map {
+            Some(map) => crate::RobotConfig::iob_joint_indices(model, map, &file, "iob.joint_map")?,
+            None => {
+                let robot_file = robot.source.display().to_string();
+                if robot.iob.joint_map.is_empty() {
+                    return Err(ConfigError::new(
+                        &file,
+                        "iob.joint_map",
+                        format!("missing, and the robot configuration {robot_file} has no [iob] joint_map"),
+                    ));
+                }
+                crate::RobotConfig::iob_joint_indices(model, &robot.iob.joint_map, &robot_file, "iob.joint_map")?
+            }
+        };
+        Ok(Some((library, indices)))
     }
 
     /// Number of control cycles of the run.

@@ -16,6 +16,7 @@ pub mod dense_qp;
 pub mod hold_posture;
 pub mod process;
 pub mod reference;
+pub mod sensor_watchdog;
 pub mod stats;
 pub mod support_area;
 pub mod vhip_stabilizer;

@@ -15,12 +15,13 @@ use robot_model::{ConfigError, Model};
 use rt_support::{alloc_counter, clock, rt_setup, signals};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
-use shm_types::{ContactPhase, JointCommand, PlanRequest, SensorFrame, Telemetry, MAX_JOINTS};
+use shm_types::{ContactPhase, JointCommand, PlanRequest, PreviewSample, SensorFrame, Telemetry, MAX_JOINTS};
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Controller, CycleInput};
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
+use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
 use crate::stats::{percentiles_us, RunStats};
 use crate::support_area;
 
@@ -226,6 +227,11 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut last_frame_wall = clock::monotonic_ns();
     let mut miss_window_start = last_frame_wall;
     let mut cycle = 0u64;
+    let mut watchdog = SensorWatchdog::new(&model, &robot.safety);
+    let mut safe_mode_started: Option<FrameCheck> = None;
+    let mut safe_mode_event: Option<(f64, u32, &'static str)> = None;
+    let mut safe_reference = PreviewSample::zeroed();
+    let mut reference_sample_before: Option<PreviewSample> = None;
 
     let stop = loop {
         // 1. Wait for and read the newest sensor frame.
@@ -251,10 +257,14 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     if now - last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
                         break;
                     }
-                    // Real time: a frame missing for 1.5 periods is a deadline miss.
+                    // Real time: a frame missing for 1.5 periods is a deadline miss and a sensor
+                    // fault.
                     if !lockstep && now - miss_window_start > period_ns * 3 / 2 {
                         stats.deadline_misses += 1;
                         miss_window_start = now;
+                        if watchdog.missing_frames(1) {
+                            safe_mode_started = Some(FrameCheck::Valid);
+                        }
                     }
                     let _ = sensor_listener.timed_wait(|_| {}, Duration::from_micros(period_ns / 2000));
                 }
@@ -275,6 +285,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 }
                 if !have_frame && clock::monotonic_ns() - last_frame_wall > period_ns * 3 / 2 {
                     stats.deadline_misses += 1;
+                    if watchdog.missing_frames(1) {
+                        safe_mode_started = Some(FrameCheck::Valid);
+                    }
                 }
             }
         }
@@ -297,10 +310,33 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             wake_latency = hal_to_rt;
         }
         if last_seq != 0 && frame.header.seq > last_seq + 1 {
-            stats.frames_skipped += frame.header.seq - last_seq - 1;
+            let skipped = frame.header.seq - last_seq - 1;
+            stats.frames_skipped += skipped;
+            // In lockstep a sequence gap is a frame that never came; in real time missing
+            // frames are counted by the clock above (a gap there is a frame the loop was too
+            // late for).
+            if lockstep && watchdog.missing_frames(skipped) {
+                safe_mode_started = Some(FrameCheck::Valid);
+            }
         }
         last_seq = frame.header.seq;
-        let valid = frame.header.is_compatible() && frame.is_finite() && frame.joint_count as usize == n;
+        let (check, starts) = watchdog.check(&frame);
+        let valid = check == FrameCheck::Valid;
+        if starts {
+            safe_mode_started = Some(check);
+        }
+        if let Some(cause) = safe_mode_started.take() {
+            let cause = match cause {
+                FrameCheck::Valid => "missing frames",
+                FrameCheck::Incompatible => "incompatible frames",
+                FrameCheck::NonFinite => "non-finite readings",
+                FrameCheck::Implausible => "implausible readings (spikes)",
+                FrameCheck::Frozen => "a frozen sensor stream",
+            };
+            // Formatted after the loop: nothing is allocated here.
+            safe_mode_event = Some((frame.header.stamp_ns as f64 * 1e-9, watchdog.safe_mode_streak, cause));
+            safe_reference = standing_reference(&estimate, reference_sample_before);
+        }
         let t_read = clock::monotonic_ns();
 
         // 2. Estimate.
@@ -339,7 +375,12 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         if worker_unresponsive && previews_in_use.has_answer_to(request.cycle) {
             worker_unresponsive = false;
         }
-        let reference = previews_in_use.reference(cycle);
+        let mut reference = previews_in_use.reference(cycle);
+        if watchdog.safe_mode {
+            reference.sample = Some(safe_reference);
+            reference.held = true;
+        }
+        reference_sample_before = reference.sample;
         let t_reference = clock::monotonic_ns();
 
         // 4-7. Control (rejected frames: hold the last command).
@@ -455,6 +496,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         t.sensor_seq = frame.header.seq;
         t.deadline_misses = stats.deadline_misses;
         t.rejected_frames = stats.rejected_frames;
+        t.sensor_faults = watchdog.faults;
+        t.safe_mode = u32::from(watchdog.safe_mode);
+        t.sensor_fault_streak = watchdog.streak;
         t.heap_allocations_in_loop = stats.heap_allocations_in_loop;
         t.pool_allocations_in_loop = stats.pool_allocations_in_loop;
         t.wake_latency_ns = wake_latency;
@@ -547,15 +591,74 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     if stop == StopReason::SensorTimeout {
         stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
     }
-    if stats.rejected_frames > 0 {
+    if let Some((t, streak, cause)) = safe_mode_event {
+        stats.safe_mode_at_s = Some(t);
         stats.faults.push(format!(
-            "rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held",
-            stats.rejected_frames
+            "rt-loop: safe mode at t={t:.3} s after {streak} consecutive faulty sensor cycles (last: {cause}); \
+             preview no longer followed, balancing over the current support"
         ));
     }
+    if watchdog.non_finite > 0 {
+        stats.faults.push(format!(
+            "rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held",
+            watchdog.non_finite
+        ));
+    }
+    if watchdog.implausible > 0 {
+        stats.faults.push(format!(
+            "rt-loop: {} sensor frames rejected as implausible (spikes); last command held",
+            watchdog.implausible
+        ));
+    }
+    if watchdog.frozen > 0 {
+        stats.faults.push(format!(
+            "rt-loop: sensor stream frozen: {} frames bit-identical to their predecessors, not used",
+            watchdog.frozen
+        ));
+    }
+    if stats.out_of_order_frames > 0 {
+        stats.faults.push(format!(
+            "rt-loop: {} sensor frames out of sequence (not newer than the last) ignored",
+            stats.out_of_order_frames
+        ));
+    }
+    stats.sensor_faults = watchdog.faults;
+    stats.sensor_frames_missing = watchdog.missing;
+    stats.sensor_frames_frozen = watchdog.frozen;
+    stats.sensor_frames_implausible = watchdog.implausible;
     stats.previews_received = previews_in_use.received;
     stats.preview_age_max_cycles = (previews_in_use.received > 0).then_some(previews_in_use.age_max_cycles);
     finish(options, &scenario, &report, stats, stop)
+}
+
+/// The reference of safe mode: standing over the centre of the current support (the feet in
+/// contact, or both), at the CoM height of the last reference (or the estimate), at rest.
+fn standing_reference(estimate: &AnchorEstimate, last: Option<PreviewSample>) -> PreviewSample {
+    let contact = if estimate.contact.iter().any(|&c| c) { estimate.contact } else { [true; 2] };
+    let (mut x, mut y, mut count) = (0.0, 0.0, 0.0);
+    for (foot, _) in estimate.feet.iter().zip(contact).filter(|(_, c)| *c) {
+        x += foot.pose.translation.x;
+        y += foot.pose.translation.y;
+        count += 1.0;
+    }
+    let (x, y) = (x / count, y / count);
+    let ground = estimate.support_height;
+    let height = last.map_or(estimate.com.z, |s| s.com[2]) - ground;
+    let height = height.max(0.1);
+    let omega = (robot_model::pendulum::GRAVITY / height).sqrt();
+    let mut s = PreviewSample::zeroed();
+    s.com = [x, y, ground + height];
+    s.dcm = s.com;
+    s.zmp = [x, y, ground];
+    s.omega = omega;
+    s.lambda = omega * omega;
+    s.left_foot_ratio = match contact {
+        [true, false] => 1.0,
+        [false, true] => 0.0,
+        _ => 0.5,
+    };
+    s.phase = ContactPhase::DoubleSupport.raw();
+    s
 }
 
 /// One entry per cycle stage, keyed `prefix + STAGE_NAMES[k]`.
@@ -606,11 +709,17 @@ fn finish(
             "cycles": stats.cycles,
             "deadline_misses": stats.deadline_misses,
             "rejected_frames": stats.rejected_frames,
+            "sensor_faults": stats.sensor_faults,
+            "sensor_frames_missing": stats.sensor_frames_missing,
+            "sensor_frames_frozen": stats.sensor_frames_frozen,
+            "sensor_frames_implausible": stats.sensor_frames_implausible,
+            "safe_mode_at_s": stats.safe_mode_at_s,
             "frames_skipped": stats.frames_skipped,
             "compute_overruns": stats.compute_overruns,
             "out_of_order_frames": stats.out_of_order_frames,
             "heap_allocations_in_loop": stats.heap_allocations_in_loop,
             "first_heap_allocation_cycle": stats.first_heap_allocation_cycle,
+            "largest_heap_request_in_loop_bytes": rt_support::alloc_counter::largest_heap_request_while_active(),
             "pool_allocations_in_loop": stats.pool_allocations_in_loop,
             "pool_high_water_blocks": stats.pool_high_water,
             "warmup_cycles": WARMUP_CYCLES,

@@ -19,6 +19,16 @@ pub struct RunStats {
     pub compute_overruns: u64,
     /// Sensor frames refused (non-finite, wrong ABI version).
     pub rejected_frames: u64,
+    /// Faulty sensor cycles (missing, rejected or frozen frames).
+    pub sensor_faults: u64,
+    /// Missing sensor frames.
+    pub sensor_frames_missing: u64,
+    /// Frozen sensor frames.
+    pub sensor_frames_frozen: u64,
+    /// Implausible sensor frames (spikes).
+    pub sensor_frames_implausible: u64,
+    /// Time safe mode started [s].
+    pub safe_mode_at_s: Option<f64>,
     /// Sensor frames dropped as duplicates or out of order.
     pub out_of_order_frames: u64,
     /// Calls into the system heap after warm-up.

@@ -4,7 +4,8 @@
 //!
 //! Why a pool: iceoryx2 0.10 creates one reference-counted bookkeeping object (an `Rc`, ~40 bytes)
 //! per loaned sample on the publisher side (upstream issue eclipse-iceoryx/iceoryx2#101, "Introduce
-//! `Rc` with custom allocator"), so every publish would call `malloc`. While the pool is active
+//! `Rc` with custom allocator"), so every publish would call `malloc`; a subscriber that connects to a
+//! new publisher (a restarted worker) allocates its connection state too. While the pool is active
 //! ([`activate_pool`]), requests of at most [`POOL_BLOCK`] bytes are served in O(1) from a static,
 //! prefaulted array without any lock or syscall, and returned to it on free. Anything else still
 //! goes to the system heap and is counted in [`heap_allocations`], so a test can prove that the
@@ -37,15 +38,18 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::UnsafeCell;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
-/// Size of a pool block [bytes]; larger requests go to the system heap.
-pub const POOL_BLOCK: usize = 256;
-/// Number of pool blocks (256 KiB in all).
+/// Size of a pool block [bytes]; larger requests go to the system heap. 1 KiB: the largest
+/// request seen in the loop is the ~480-byte connection state iceoryx2 builds when a restarted
+/// pattern worker's publisher appears.
+pub const POOL_BLOCK: usize = 1024;
+/// Number of pool blocks (1 MiB in all).
 pub const POOL_BLOCKS: usize = 1024;
 /// Largest alignment a pool block satisfies [bytes].
 const POOL_ALIGN: usize = 64;
 const NONE: u32 = u32::MAX;
 
 static HEAP_ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+static LARGEST_HEAP_REQUEST_ACTIVE: AtomicUsize = AtomicUsize::new(0);
 static POOL_ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 static POOL_ACTIVE: AtomicBool = AtomicBool::new(false);
 static POOL_IN_USE: AtomicUsize = AtomicUsize::new(0);
@@ -131,6 +135,13 @@ impl CountingAllocator {
         Some(ptr)
     }
 
+    fn count_heap(size: usize) {
+        HEAP_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if POOL_ACTIVE.load(Ordering::Relaxed) {
+            LARGEST_HEAP_REQUEST_ACTIVE.fetch_max(size, Ordering::Relaxed);
+        }
+    }
+
     fn is_pool(ptr: *mut u8) -> bool {
         let (start, end) = pool_range();
         (start..end).contains(&(ptr as usize))
@@ -144,7 +155,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         if let Some(ptr) = Self::try_pool(layout) {
             return ptr;
         }
-        HEAP_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        Self::count_heap(layout.size());
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.alloc(layout) }
     }
@@ -155,7 +166,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
             unsafe { ptr.write_bytes(0, layout.size()) };
             return ptr;
         }
-        HEAP_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        Self::count_heap(layout.size());
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.alloc_zeroed(layout) }
     }
@@ -175,7 +186,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
             }
             return new;
         }
-        HEAP_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        Self::count_heap(new_size);
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -195,6 +206,12 @@ unsafe impl GlobalAlloc for CountingAllocator {
 /// [`CountingAllocator`] is its global allocator; 0 otherwise.
 pub fn heap_allocations() -> u64 {
     HEAP_ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// Largest request [bytes] that went to the system heap while the pool was active (0: none):
+/// what to look at when the loop is caught allocating.
+pub fn largest_heap_request_while_active() -> usize {
+    LARGEST_HEAP_REQUEST_ACTIVE.load(Ordering::Relaxed)
 }
 
 /// Allocations served by the pool so far.

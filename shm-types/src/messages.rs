@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 2;
+pub const ABI_VERSION: u32 = 3;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -379,8 +379,11 @@ pub struct Telemetry {
     pub sensor_seq: u64,
     /// Deadline misses since start.
     pub deadline_misses: u64,
-    /// Rejected sensor frames since start (non-finite, out of order, wrong ABI).
+    /// Rejected sensor frames since start (non-finite, implausible, wrong ABI).
     pub rejected_frames: u64,
+    /// Faulty sensor cycles since start: frame missing for more than 1.5 periods, rejected, or
+    /// frozen (the sensor watchdog's count).
+    pub sensor_faults: u64,
     /// Calls into the system heap by the rt-loop process since the end of warm-up.
     pub heap_allocations_in_loop: u64,
     /// Allocations served by the rt-loop's preallocated block pool since the end of warm-up
@@ -399,6 +402,11 @@ pub struct Telemetry {
     pub preview_age_cycles: u32,
     /// Whether the reference is held because the preview ran out or is stale (graceful stop).
     pub reference_held: u32,
+    /// Whether the rt-loop is in safe mode (too many consecutive sensor faults): it has stopped
+    /// following the preview and balances over the current support.
+    pub safe_mode: u32,
+    /// Consecutive faulty sensor cycles up to this one.
+    pub sensor_fault_streak: u32,
     /// Reference CoM [m].
     pub com_ref: [f64; 3],
     /// Estimated CoM [m].
@@ -467,6 +475,7 @@ impl Telemetry {
             sensor_seq: 0,
             deadline_misses: 0,
             rejected_frames: 0,
+            sensor_faults: 0,
             heap_allocations_in_loop: 0,
             pool_allocations_in_loop: 0,
             wake_latency_ns: 0,
@@ -482,6 +491,8 @@ impl Telemetry {
             },
             preview_age_cycles: u32::MAX,
             reference_held: 0,
+            safe_mode: 0,
+            sensor_fault_streak: 0,
             com_ref: [0.0; 3],
             com: [0.0; 3],
             com_velocity: [0.0; 3],

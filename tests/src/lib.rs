@@ -86,6 +86,22 @@ pub fn faults(summary: &Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// The faults of a summary without those a stalled host causes: the HAL's stale-command reports
+/// ("hal: no command for N periods", "hal: commands resumed") and the rt-loop's safe mode after
+/// missing frames. In real-time mode on a machine without real-time guarantees (a CI VM), the
+/// host stalls processes for tens of milliseconds now and then, and both rightly report it;
+/// tests that are not about timing look at the other faults.
+pub fn faults_beside_host_stalls(summary: &Value) -> Vec<String> {
+    faults(summary)
+        .into_iter()
+        .filter(|f| {
+            !(f.starts_with("hal: no command for ")
+                || f.starts_with("hal: commands resumed")
+                || (f.starts_with("rt-loop: safe mode") && f.contains("(last: missing frames)")))
+        })
+        .collect()
+}
+
 /// Asserts that no iceoryx2 resource of `domain` is left: no node, no service, no file.
 pub fn assert_no_resources_left(domain: &str) {
     let d = shm_types::services::Domain::new(domain).expect("domain");

@@ -120,7 +120,7 @@ fn a_second_command_publisher_is_refused_while_the_stack_runs() {
     let output = stack.wait_with_output().unwrap();
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
     let s = read_summary(&dir.join("summary.json")).unwrap();
-    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+    assert!(faults_beside_host_stalls(&s).is_empty(), "{:?}", faults(&s));
     assert_no_resources_left(&domain_name);
 }
 

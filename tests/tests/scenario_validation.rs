@@ -110,11 +110,45 @@ fn a_nan_is_refused() {
 }
 
 #[test]
-fn a_feature_not_built_yet_is_refused_rather_than_ignored() {
+fn an_iob_run_in_lockstep_is_refused() {
     refused(
-        "unsupported",
-        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nhal = \"iob\"\n[iob]\nlibrary = \"libiob.so\"\njoint_map = []\n",
-        &["key `hal`", "not supported"],
+        "iob_lockstep",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\nhal = \"iob\"\n[iob]\nlibrary = \"libiob.so\"\n",
+        &["key `mode`", "must be \"realtime\""],
+    );
+}
+
+#[test]
+fn an_iob_library_that_does_not_exist_is_refused() {
+    refused(
+        "iob_library",
+        "name = \"x\"\nduration = 1.0\nmode = \"realtime\"\nhal = \"iob\"\n[iob]\nlibrary = \"no_such_libiob.so\"\n",
+        &["key `iob.library`", "no_such_libiob.so is not a file"],
+    );
+}
+
+#[test]
+fn an_iob_joint_map_with_an_unknown_or_missing_joint_is_refused() {
+    let lib = std::env::current_exe().unwrap(); // an existing file: the map is checked next
+    let lib = lib.display();
+    refused(
+        "iob_map_unknown",
+        &format!("name = \"x\"\nduration = 1.0\nmode = \"realtime\"\nhal = \"iob\"\n[iob]\nlibrary = \"{lib}\"\njoint_map = [\"CHEST_P\", \"TAIL\"]\n"),
+        &["key `iob.joint_map[1]`", "no actuated joint \"TAIL\""],
+    );
+    refused(
+        "iob_map_missing",
+        &format!("name = \"x\"\nduration = 1.0\nmode = \"realtime\"\nhal = \"iob\"\n[iob]\nlibrary = \"{lib}\"\njoint_map = [\"CHEST_P\", \"\"]\n"),
+        &["key `iob.joint_map`", "has no iob joint id"],
+    );
+}
+
+#[test]
+fn a_push_in_a_run_on_the_robot_is_refused() {
+    refused(
+        "iob_push",
+        "name = \"x\"\nduration = 1.0\nmode = \"realtime\"\nhal = \"iob\"\n[iob]\nlibrary = \"l.so\"\n[[push]]\nt = 0.5\nforce = [0.0, 50.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n",
+        &["key `push`", "only the simulation"],
     );
 }
 

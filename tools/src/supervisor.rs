@@ -5,8 +5,15 @@
 //! * Each child runs in its own process group, so a Ctrl-C at the terminal reaches the supervisor
 //!   only, which then stops every child through SIGTERM (each writes its summary and releases its
 //!   shared memory), and SIGKILL after a grace period.
-//! * A dead worker is restarted (the rt-loop keeps standing meanwhile) and named in `faults`; the
-//!   death of the HAL or the rt-loop stops the run and is named in `faults`.
+//! * A dead worker is restarted (the rt-loop keeps standing meanwhile) and named in `faults`.
+//! * A dead rt-loop is named in `faults`; the HAL holds the last safe posture (its safety
+//!   filter's stale-command rule) until the end of the run (real time) or for
+//!   [`RT_LOOP_DEATH_HOLD`] (lockstep, where simulated time waits for commands), then the run
+//!   stops. The rt-loop is not restarted: resuming control of a robot mid-motion is the
+//!   operator's decision.
+//! * A dead HAL stops the run (there is no robot to control), named in `faults`.
+//! * `rogue_publisher_at`: the supervisor tries to attach a second command publisher, and
+//!   reports whether it was refused (it must be: `max_publishers = 1`).
 //! * Faults of the scenario's `[faults]` section that kill a process are injected here, on the
 //!   simulated time the HAL reports.
 
@@ -30,6 +37,8 @@ const STOP_GRACE: Duration = Duration::from_secs(5);
 const MAX_WORKER_RESTARTS: u32 = 5;
 /// Supervision period.
 const POLL: Duration = Duration::from_millis(5);
+/// Wall time a lockstep run goes on after the rt-loop died (the HAL holding), before it stops.
+pub const RT_LOOP_DEATH_HOLD: Duration = Duration::from_secs(3);
 
 /// Errors that stop `stack run` before or while starting the robot.
 #[derive(Debug)]
@@ -98,6 +107,7 @@ pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     let robot = scenario.robot_config()?;
     let model = robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
     scenario.stabilizer_config(&robot)?;
+    scenario.iob_setup(&robot, &model)?;
     for (i, push) in scenario.push.iter().enumerate() {
         if model.link(&push.link).is_none() {
             return Err(ConfigError::new(
@@ -300,6 +310,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     .filter_map(|(t, r)| t.map(|t| (t, r)))
     .collect();
     let mut clean = true;
+    let mut rogue_at = scenario.faults.rogue_publisher_at;
+    let mut rt_loop_died: Option<Instant> = None;
 
     loop {
         std::thread::sleep(POLL);
@@ -341,6 +353,10 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             }
             false
         });
+        if rogue_at.is_some_and(|t| sim_time >= t) {
+            rogue_at = None;
+            report.faults.push(try_rogue_publisher(&node, sim_time));
+        }
         // Child exits.
         let mut stop_reason: Option<String> = None;
         let mut restart_worker = false;
@@ -354,7 +370,15 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
                         report.faults.push(format!("pattern-worker died ({}) at t={sim_time:.3} s", describe(&status)));
                         restart_worker = true;
                     }
-                    Role::Hal | Role::RtLoop if !ok => {
+                    Role::RtLoop if !ok => {
+                        report.faults.push(format!(
+                            "rt-loop died ({}) at t={sim_time:.3} s; the HAL holds the last safe posture",
+                            describe(&status)
+                        ));
+                        rt_loop_died = Some(Instant::now());
+                        clean = false;
+                    }
+                    Role::Hal if !ok => {
                         stop_reason = Some(format!(
                             "{} died ({}) at t={sim_time:.3} s; run stopped",
                             p.role.binary(),
@@ -380,7 +404,15 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             break;
         }
         let finished = |role: Role| procs.iter().any(|p| p.role == role && p.status.is_some_and(|s| s.success()));
-        if finished(Role::Hal) && finished(Role::RtLoop) {
+        let rt_loop_gone = rt_loop_died.is_some() || finished(Role::RtLoop);
+        if finished(Role::Hal) && rt_loop_gone {
+            break;
+        }
+        if scenario.mode == Mode::Lockstep && rt_loop_died.is_some_and(|t| t.elapsed() > RT_LOOP_DEATH_HOLD) {
+            report.faults.push(format!(
+                "stack: run stopped {} s after the rt-loop's death (lockstep: time waits for commands)",
+                RT_LOOP_DEATH_HOLD.as_secs()
+            ));
             break;
         }
         if restart_worker {
@@ -455,6 +487,19 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         rt_support::fs::write_atomically(path, &bytes).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
     }
     Ok(RunOutcome { summary, clean })
+}
+
+/// The `rogue_publisher_at` fault: tries to attach a second publisher to the command service.
+fn try_rogue_publisher(node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>, sim_time: f64) -> String {
+    match services::commands(node) {
+        Ok(commands) => match commands.publisher_builder().create() {
+            Err(e) => format!(
+                "rogue command publisher refused at t={sim_time:.3} s ({e:?}; the command service allows one publisher)"
+            ),
+            Ok(_) => format!("rogue command publisher ATTACHED at t={sim_time:.3} s: max_publishers not enforced"),
+        },
+        Err(e) => format!("rogue command publisher: the command service could not be opened at t={sim_time:.3} s: {e}"),
+    }
 }
 
 /// Stops every running child: SIGTERM, then SIGKILL after [`STOP_GRACE`].

@@ -1,0 +1,396 @@
+//! A mock of the robot vendor's I/O library: the hrpsys `iob` C ABI over a simple plant, so that
+//! the HAL's `iob` backend is tested through exactly the code path the robot uses (the library
+//! is loaded at run time from a path, its symbols looked up by name, its clock drives the loop).
+//!
+//! The plant: ideal position servos (a joint moves to its command within one period once its
+//! servo is on, and stays where it is otherwise), both feet loaded with half of a 39 kg robot's
+//! weight, the waist upright and still. Every reading carries a small deterministic noise, as
+//! real F/T sensors and gyros do (a frozen stream is a fault the rt-loop detects).
+//!
+//! Set-up through the environment (read at `open_iob`):
+//! * `HRP4_IOB_MOCK_JOINTS`: number of joints (default 30);
+//! * `HRP4_IOB_MOCK_INITIAL`: comma-separated initial angles [rad] by iob id (default 0);
+//! * `HRP4_IOB_MOCK_TRACE`: a JSON file written at `close_iob` with the calls in order
+//!   (repeats collapsed), the power/servo state, the last command and the largest command step.
+//!
+//! Return values follow iob.h: `TRUE` (1), `FALSE` (0), `E_ID` (-1) for a bad id.
+
+#![allow(clippy::missing_safety_doc)]
+
+use std::ffi::{c_int, c_long, c_ulonglong};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+const TRUE: c_int = 1;
+const FALSE: c_int = 0;
+const E_ID: c_int = -1;
+const JID_ALL: c_int = -1;
+const FORCE_SENSORS: c_int = 2;
+/// Mass of the mocked robot [kg].
+const MASS: f64 = 39.0;
+
+#[derive(Debug, Default)]
+struct Plant {
+    open: bool,
+    locked: bool,
+    power: bool,
+    servo: Vec<bool>,
+    actual: Vec<f64>,
+    command: Vec<f64>,
+    commands_written: u64,
+    max_command_step: f64,
+    period_ns: i64,
+    frame: u64,
+    next_signal: Option<Instant>,
+    noise_state: u64,
+    calls: Vec<(String, u64)>,
+    trace: Option<String>,
+}
+
+impl Plant {
+    fn call(&mut self, name: &str) {
+        match self.calls.last_mut() {
+            Some((last, n)) if last == name => *n += 1,
+            _ => self.calls.push((name.to_string(), 1)),
+        }
+    }
+
+    /// Deterministic noise in [-1, 1).
+    fn noise(&mut self) -> f64 {
+        self.noise_state = self.noise_state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((self.noise_state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    fn joints(&self) -> usize {
+        self.actual.len()
+    }
+}
+
+static PLANT: Mutex<Option<Plant>> = Mutex::new(None);
+
+fn with_plant<R>(name: &str, f: impl FnOnce(&mut Plant) -> R, closed: R) -> R {
+    let mut guard = PLANT.lock().unwrap_or_else(|e| e.into_inner());
+    match guard.as_mut() {
+        Some(p) if p.open => {
+            if !name.is_empty() {
+                p.call(name);
+            }
+            f(p)
+        }
+        _ => closed,
+    }
+}
+
+fn env_joints() -> usize {
+    std::env::var("HRP4_IOB_MOCK_JOINTS").ok().and_then(|v| v.parse().ok()).unwrap_or(30)
+}
+
+fn env_initial(n: usize) -> Vec<f64> {
+    let mut q = vec![0.0; n];
+    if let Ok(v) = std::env::var("HRP4_IOB_MOCK_INITIAL") {
+        for (slot, text) in q.iter_mut().zip(v.split(',')) {
+            *slot = text.trim().parse().unwrap_or(0.0);
+        }
+    }
+    q
+}
+
+#[no_mangle]
+pub extern "C" fn open_iob() -> c_int {
+    let mut guard = PLANT.lock().unwrap_or_else(|e| e.into_inner());
+    let n = env_joints();
+    let actual = env_initial(n);
+    let mut plant = Plant {
+        open: true,
+        servo: vec![false; n],
+        command: actual.clone(),
+        actual,
+        period_ns: 5_000_000,
+        noise_state: 0x2545_f491_4f6c_dd1d,
+        trace: std::env::var("HRP4_IOB_MOCK_TRACE").ok(),
+        max_command_step: 0.0,
+        ..Default::default()
+    };
+    plant.call("open_iob");
+    *guard = Some(plant);
+    TRUE
+}
+
+#[no_mangle]
+pub extern "C" fn close_iob() -> c_int {
+    let mut guard = PLANT.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(p) = guard.as_mut().filter(|p| p.open) else { return FALSE };
+    p.call("close_iob");
+    p.open = false;
+    if let Some(path) = &p.trace {
+        let trace = serde_json::json!({
+            "calls": p.calls.iter().map(|(name, n)| serde_json::json!([name, n])).collect::<Vec<_>>(),
+            "power": p.power,
+            "servo": p.servo,
+            "locked": p.locked,
+            "frames": p.frame,
+            "commands_written": p.commands_written,
+            "max_command_step": p.max_command_step,
+            "command": p.command,
+            "actual": p.actual,
+        });
+        let _ = std::fs::write(path, serde_json::to_vec_pretty(&trace).unwrap_or_default());
+    }
+    TRUE
+}
+
+#[no_mangle]
+pub extern "C" fn lock_iob() -> c_int {
+    with_plant(
+        "lock_iob",
+        |p| {
+            if p.locked {
+                return FALSE;
+            }
+            p.locked = true;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn unlock_iob() -> c_int {
+    with_plant(
+        "unlock_iob",
+        |p| {
+            p.locked = false;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn number_of_joints() -> c_int {
+    with_plant("number_of_joints", |p| p.joints() as c_int, 0)
+}
+
+#[no_mangle]
+pub extern "C" fn number_of_force_sensors() -> c_int {
+    with_plant("number_of_force_sensors", |_| FORCE_SENSORS, 0)
+}
+
+#[no_mangle]
+pub extern "C" fn number_of_gyro_sensors() -> c_int {
+    with_plant("number_of_gyro_sensors", |_| 1, 0)
+}
+
+#[no_mangle]
+pub extern "C" fn number_of_accelerometers() -> c_int {
+    with_plant("number_of_accelerometers", |_| 1, 0)
+}
+
+#[no_mangle]
+pub extern "C" fn number_of_attitude_sensors() -> c_int {
+    with_plant("number_of_attitude_sensors", |_| 1, 0)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_actual_angles(angles: *mut f64) -> c_int {
+    if angles.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        "read_actual_angles",
+        |p| {
+            for (j, &q) in p.actual.iter().enumerate() {
+                // SAFETY: iob.h: the array holds number_of_joints() doubles.
+                unsafe { *angles.add(j) = q };
+            }
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn write_command_angles(angles: *const f64) -> c_int {
+    if angles.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        "write_command_angles",
+        |p| {
+            for j in 0..p.joints() {
+                // SAFETY: iob.h: the array holds number_of_joints() doubles.
+                let q = unsafe { *angles.add(j) };
+                if p.commands_written > 0 {
+                    p.max_command_step = p.max_command_step.max((q - p.command[j]).abs());
+                }
+                p.command[j] = q;
+            }
+            p.commands_written += 1;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_force_sensor(id: c_int, forces: *mut f64) -> c_int {
+    if forces.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        "read_force_sensor",
+        |p| {
+            if !(0..FORCE_SENSORS).contains(&id) {
+                return E_ID;
+            }
+            let mut w = [0.0, 0.0, 0.5 * MASS * 9.81, 0.0, 0.0, 0.0];
+            for v in &mut w {
+                *v += 0.5 * p.noise();
+            }
+            for (k, v) in w.iter().enumerate() {
+                // SAFETY: iob.h: 6 doubles.
+                unsafe { *forces.add(k) = *v };
+            }
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+unsafe fn read_vector(name: &str, id: c_int, out: *mut f64, value: [f64; 3], noise: f64) -> c_int {
+    if out.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        name,
+        |p| {
+            if id != 0 {
+                return E_ID;
+            }
+            for (k, v) in value.iter().enumerate() {
+                let n = noise * p.noise();
+                // SAFETY: iob.h: 3 doubles.
+                unsafe { *out.add(k) = v + n };
+            }
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_gyro_sensor(id: c_int, rates: *mut f64) -> c_int {
+    // SAFETY: forwarded caller contract.
+    unsafe { read_vector("read_gyro_sensor", id, rates, [0.0; 3], 1e-4) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_accelerometer(id: c_int, accels: *mut f64) -> c_int {
+    // SAFETY: forwarded caller contract.
+    unsafe { read_vector("read_accelerometer", id, accels, [0.0, 0.0, 9.81], 1e-3) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_attitude_sensor(id: c_int, att: *mut f64) -> c_int {
+    // SAFETY: forwarded caller contract.
+    unsafe { read_vector("read_attitude_sensor", id, att, [0.0; 3], 1e-5) }
+}
+
+#[no_mangle]
+pub extern "C" fn write_power_command(id: c_int, com: c_int) -> c_int {
+    with_plant(
+        "write_power_command",
+        |p| {
+            if id != JID_ALL && !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            p.power = com != 0;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn write_servo(id: c_int, com: c_int) -> c_int {
+    with_plant(
+        "write_servo",
+        |p| {
+            if !p.power && com != 0 {
+                return FALSE;
+            }
+            match id {
+                JID_ALL => p.servo.fill(com != 0),
+                i if (0..p.joints() as c_int).contains(&i) => p.servo[i as usize] = com != 0,
+                _ => return E_ID,
+            }
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn set_signal_period(period_ns: c_long) -> c_int {
+    with_plant(
+        "set_signal_period",
+        |p| {
+            if period_ns <= 0 {
+                return FALSE;
+            }
+            p.period_ns = i64::from(period_ns);
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn get_signal_period() -> c_long {
+    with_plant("get_signal_period", |p| p.period_ns as c_long, 0)
+}
+
+#[no_mangle]
+pub extern "C" fn wait_for_iob_signal() -> c_int {
+    // Sleep outside the lock, until the next period of the mock's clock.
+    let deadline = with_plant(
+        "wait_for_iob_signal",
+        |p| {
+            let period = Duration::from_nanos(p.period_ns as u64);
+            let next = p.next_signal.map_or_else(|| Instant::now() + period, |t| t + period);
+            p.next_signal = Some(next);
+            Some(next)
+        },
+        None,
+    );
+    let Some(deadline) = deadline else { return FALSE };
+    let now = Instant::now();
+    if deadline > now {
+        std::thread::sleep(deadline - now);
+    }
+    with_plant(
+        "",
+        |p| {
+            // One period of the plant: servos that are on reach their command.
+            if p.power {
+                for j in 0..p.joints() {
+                    if p.servo[j] {
+                        p.actual[j] = p.command[j];
+                    }
+                }
+            }
+            for j in 0..p.joints() {
+                let n = 1e-6 * p.noise();
+                p.actual[j] += n;
+            }
+            p.frame += 1;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn read_iob_frame() -> c_ulonglong {
+    with_plant("read_iob_frame", |p| p.frame, 0)
+}

@@ -1,0 +1,203 @@
+//! End to end: the HAL's `iob` backend, through the code path the robot uses (the library loaded
+//! at run time from the scenario's path, its clock driving the HAL), on the workspace's mock iob
+//! library (`iob-mock`, a cdylib with the hrpsys iob C ABI over ideal position servos).
+//!
+//! The joint map is deliberately not the identity: the model's joints in reverse order, with an
+//! extra iob joint (id 5) the model does not have. The mock starts at a distinct angle per id,
+//! so a wrong mapping in either direction shows in the commands the mock receives.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use stack_tests::*;
+
+/// Model joints in the model's order (the HRP-4C description's).
+const MODEL_JOINTS: [&str; 30] = [
+    "CHEST_P", "CHEST_R", "CHEST_Y", "L_SHOULDER_P", "L_SHOULDER_R", "L_SHOULDER_Y", "L_ELBOW_P", "L_WRIST_Y",
+    "L_WRIST_R", "NECK_Y", "NECK_R", "NECK_P", "R_SHOULDER_P", "R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P",
+    "R_WRIST_Y", "R_WRIST_R", "L_HIP_Y", "L_HIP_R", "L_HIP_P", "L_KNEE_P", "L_ANKLE_P", "L_ANKLE_R", "R_HIP_Y",
+    "R_HIP_R", "R_HIP_P", "R_KNEE_P", "R_ANKLE_P", "R_ANKLE_R",
+];
+/// The iob id the model does not have.
+const EXTRA_ID: usize = 5;
+
+fn mock_library() -> PathBuf {
+    let lib = bin_dir().join("libiob_mock.so");
+    assert!(lib.exists(), "{} missing: cargo build --release --workspace builds it", lib.display());
+    lib
+}
+
+/// iob id -> model joint name ("" for the extra joint).
+fn joint_map() -> Vec<&'static str> {
+    let mut map: Vec<&str> = MODEL_JOINTS.iter().rev().copied().collect();
+    map.insert(EXTRA_ID, "");
+    map
+}
+
+/// A distinct initial angle per iob id: the middle of the joint's range plus 2 mrad per id (0.3
+/// for the extra joint), except `L_WRIST_Y`, which starts at `beyond_limit` when set.
+fn initial_angles(beyond_limit: Option<f64>) -> Vec<f64> {
+    let model = model();
+    joint_map()
+        .iter()
+        .enumerate()
+        .map(|(id, name)| match (*name, beyond_limit) {
+            ("L_WRIST_Y", Some(v)) => v,
+            ("", _) => 0.3,
+            (name, _) => {
+                let j = &model.joints[model.joint(name).unwrap()];
+                0.5 * (j.lower + j.upper) + 0.002 * id as f64
+            }
+        })
+        .collect()
+}
+
+fn model() -> robot_model::Model {
+    robot_model::RobotConfig::hrp4c_defaults().unwrap().load_model().unwrap()
+}
+
+struct IobRun {
+    output: std::process::Output,
+    summary: Value,
+    trace: Value,
+}
+
+/// Real-time runs share 2 cores here: one at a time, so that they do not stall each other.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let map = joint_map().iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
+    let scenario = write_scenario(
+        &dir,
+        test,
+        &format!(
+            "name = \"{test}\"\nduration = 2.0\nmode = \"realtime\"\nstabilizer = \"none\"\nhal = \"iob\"\n{extra}\n\
+             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n",
+            mock_library().display().to_string()
+        ),
+    );
+    let trace_path = dir.join("iob_trace.json");
+    let initial = initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+    let output = stack_command(&scenario, &dir.join("summary.json"), &domain)
+        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
+        .env("HRP4_IOB_MOCK_INITIAL", initial)
+        .env("HRP4_IOB_MOCK_TRACE", &trace_path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr).to_string();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let summary = read_summary(&dir.join("summary.json")).unwrap_or_else(|| panic!("no summary: {stderr}"));
+    let trace = read_trace(&trace_path).unwrap_or_else(|| panic!("the mock wrote no trace (close_iob not called?): {stderr}"));
+    assert_no_resources_left(&domain);
+    IobRun { output, summary, trace }
+}
+
+fn read_trace(path: &Path) -> Option<Value> {
+    std::fs::read(path).ok().map(|b| serde_json::from_slice(&b).expect("trace is JSON"))
+}
+
+fn calls(trace: &Value) -> Vec<(String, u64)> {
+    trace["calls"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (c[0].as_str().unwrap().to_string(), c[1].as_u64().unwrap()))
+        .collect()
+}
+
+fn commands(trace: &Value) -> Vec<f64> {
+    trace["command"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+}
+
+#[test]
+fn the_iob_backend_runs_the_servo_on_sequence_maps_the_joints_and_holds_the_posture() {
+    let initial = initial_angles(None);
+    let run = run_on_mock("iob_hold", "", &initial);
+    let stderr = String::from_utf8_lossy(&run.output.stderr);
+    assert!(run.output.status.success(), "{stderr}");
+    let s = &run.summary;
+    assert!(faults_beside_host_stalls(s).is_empty(), "{:?}", faults(s));
+    let hal = &s["processes"]["hal"];
+    assert_eq!(hal["backend"], "iob");
+    assert_eq!(hal["frames_sent"].as_u64(), Some(400), "2 s of the mock's 5 ms signal");
+    // Most periods applied the answer to the previous frame. Not all: at start-up and around a
+    // stall of this VM (the mock's clock keeps running) the HAL holds or applies a late answer,
+    // and says so; timing is the bench's business, not this test's.
+    assert!(hal["commands_matched"].as_u64().unwrap() >= 200, "{hal}");
+    assert_eq!(hal["commands_rejected"].as_u64(), Some(0));
+    let rt = &s["processes"]["rt_loop"];
+    assert_eq!(rt["rejected_frames"].as_u64(), Some(0), "the mock's noisy readings pass the watchdog: {rt}");
+
+    // The servo-on sequence, in order, each once; then the loop on the library's clock.
+    let calls = calls(&run.trace);
+    let names: Vec<&str> = calls.iter().map(|(n, _)| n.as_str()).collect();
+    let position = |name: &str| names.iter().position(|n| *n == name).unwrap_or_else(|| panic!("{name} not called: {names:?}"));
+    let sequence = [
+        "open_iob",
+        "lock_iob",
+        "number_of_joints",
+        "number_of_force_sensors",
+        "set_signal_period",
+        "read_actual_angles",
+        "write_command_angles",
+        "write_power_command",
+        "wait_for_iob_signal",
+        "write_servo",
+    ];
+    for pair in sequence.windows(2) {
+        assert!(position(pair[0]) < position(pair[1]), "{} before {}: {names:?}", pair[0], pair[1]);
+    }
+    assert_eq!(names.last(), Some(&"close_iob"), "{names:?}");
+    assert!(position("unlock_iob") > position("write_servo"));
+    assert_eq!(run.trace["power"], true);
+    assert!(run.trace["servo"].as_array().unwrap().iter().all(|s| s == true), "servos left on, holding");
+    assert!(run.trace["frames"].as_u64().unwrap() >= 400 + 20, "power-on wait plus the run");
+
+    // Holding the initial posture through both directions of the map: every iob joint's last
+    // command is its initial angle, the extra joint included.
+    let command = commands(&run.trace);
+    assert_eq!(command.len(), initial.len());
+    for (id, (c, q0)) in command.iter().zip(&initial).enumerate() {
+        assert!((c - q0).abs() < 1e-4, "iob joint {id} ({}) commanded {c}, started at {q0}", joint_map()[id]);
+    }
+    assert!(run.trace["max_command_step"].as_f64().unwrap() < 1e-3, "no jump at servo-on or after");
+}
+
+#[test]
+fn on_the_iob_backend_a_joint_beyond_its_limit_is_brought_back_at_the_velocity_limit() {
+    // L_WRIST_Y starts 0.1 rad beyond its upper limit: the held posture is clamped to the
+    // limit, reached at the joint's velocity limit (no jump).
+    let model = model();
+    let wrist = &model.joints[model.joint("L_WRIST_Y").unwrap()];
+    let (upper, velocity) = (wrist.upper, wrist.velocity);
+    let initial = initial_angles(Some(upper + 0.1));
+    let run = run_on_mock("iob_limit", "", &initial);
+    assert!(run.output.status.success(), "{}", String::from_utf8_lossy(&run.output.stderr));
+    let id = joint_map().iter().position(|n| *n == "L_WRIST_Y").unwrap();
+    let command = commands(&run.trace);
+    assert!((command[id] - upper).abs() < 1e-9, "clamped to the limit {upper}: {}", command[id]);
+    let step = run.trace["max_command_step"].as_f64().unwrap();
+    assert!(step <= velocity * 0.005 + 1e-9, "steps of at most v_max * T = {}: {step}", velocity * 0.005);
+    assert!(run.summary["processes"]["hal"]["commands_limited"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn when_the_rt_loop_dies_the_iob_hal_holds_the_last_safe_posture_and_the_stack_reports_it() {
+    let initial = initial_angles(None);
+    let run = run_on_mock("iob_rt_death", "[faults]\nkill_rt_loop_at = 1.0\n", &initial);
+    assert_eq!(run.output.status.code(), Some(1), "a controller death is a failed run");
+    let f = faults(&run.summary);
+    assert!(f.iter().any(|l| l.starts_with("rt-loop died (signal 9")), "{f:?}");
+    assert!(f.iter().any(|l| l.starts_with("hal: no command for 4 periods") && l.contains("holding")), "{f:?}");
+    let hal = &run.summary["processes"]["hal"];
+    assert_eq!(hal["frames_sent"].as_u64(), Some(400), "the HAL ran on to the end");
+    assert!(hal["holding_periods"].as_u64().unwrap() >= 180, "about 1 s held: {hal}");
+    // The robot kept the posture: the last commands are the initial angles.
+    for (c, q0) in commands(&run.trace).iter().zip(&initial) {
+        assert!((c - q0).abs() < 1e-4);
+    }
+    assert_eq!(calls(&run.trace).last().map(|c| c.0.as_str()), Some("close_iob"));
+}
