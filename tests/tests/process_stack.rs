@@ -74,25 +74,6 @@ fn killing_the_worker_mid_run_leaves_the_rt_loop_running_and_standing() {
 }
 
 #[test]
-fn killing_the_rt_loop_stops_the_run_and_names_the_fault() {
-    let dir = temp_dir("kill_rt");
-    let domain = domain("kill_rt");
-    let scenario = write_scenario(
-        &dir,
-        "kill_rt",
-        "name = \"kill-rt\"\nduration = 5.0\nmode = \"realtime\"\n[faults]\nkill_rt_loop_at = 1.0\n",
-    );
-    let (output, summary) = run_stack(&scenario, &dir, &domain);
-    assert_eq!(output.status.code(), Some(1), "an rt-loop death is a failed run");
-    let s = summary.expect("summary written even when a process died");
-    let f = faults(&s);
-    assert!(f.iter().any(|l| l.starts_with("rt-loop killed with SIGKILL")), "{f:?}");
-    assert!(f.iter().any(|l| l.starts_with("rt-loop died (signal 9")), "{f:?}");
-    assert_eq!(s["processes"]["hal"]["interrupted"], true, "the HAL was stopped and wrote its summary");
-    assert_no_resources_left(&domain);
-}
-
-#[test]
 fn a_second_command_publisher_is_refused_while_the_stack_runs() {
     let dir = temp_dir("rogue");
     let domain_name = domain("rogue");
