@@ -170,7 +170,8 @@ impl IobBackend {
         let path = options.library.clone();
         // SAFETY: loading a shared library runs its initialisers; the library is the robot
         // vendor's, named by the operator's configuration.
-        let library = unsafe { libloading::Library::new(&path) }.map_err(|e| IobError::Load(path.clone(), e.to_string()))?;
+        let library =
+            unsafe { libloading::Library::new(&path) }.map_err(|e| IobError::Load(path.clone(), e.to_string()))?;
         let api = Api {
             open_iob: symbol(&library, &path, "open_iob")?,
             close_iob: symbol(&library, &path, "close_iob")?,
@@ -230,7 +231,8 @@ impl IobBackend {
             return Err(IobError::JointCount(path, joints, options.joint_of_iob.len()));
         }
         let force_count = unsafe { (api.number_of_force_sensors)() }.max(0) as usize;
-        for (what, id) in [("left force sensor", options.force_sensors[LEFT]), ("right force sensor", options.force_sensors[RIGHT])]
+        for (what, id) in
+            [("left force sensor", options.force_sensors[LEFT]), ("right force sensor", options.force_sensors[RIGHT])]
         {
             if id < 0 || id as usize >= force_count {
                 return Err(IobError::SensorId(path, what, id, force_count));
@@ -294,12 +296,7 @@ fn quaternion_of_rpy(rpy: [f64; 3]) -> [f64; 4] {
     let (sr, cr) = (0.5 * rpy[0]).sin_cos();
     let (sp, cp) = (0.5 * rpy[1]).sin_cos();
     let (sy, cy) = (0.5 * rpy[2]).sin_cos();
-    [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
+    [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 }
 
 impl Backend for IobBackend {
@@ -323,9 +320,9 @@ impl Backend for IobBackend {
         let dt = self.period_ns as f64 * 1e-9;
         match self.previous_q.as_mut() {
             Some(prev) => {
-                for j in 0..n {
-                    frame.dq[j] = (frame.q[j] - prev[j]) / dt;
-                    prev[j] = frame.q[j];
+                for ((dq, q), p) in frame.dq[..n].iter_mut().zip(&frame.q[..n]).zip(prev.iter_mut()) {
+                    *dq = (q - *p) / dt;
+                    *p = *q;
                 }
             }
             None => {

@@ -299,10 +299,10 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
         ..Default::default()
     };
     match scenario.iob_setup(&robot, &model)? {
-        Some((library, joint_of_iob)) => {
+        Some(setup) => {
             let plant = IobBackend::open(&IobOptions {
-                library,
-                joint_of_iob,
+                library: setup.library,
+                joint_of_iob: setup.joint_of_iob,
                 model_joints: model.joint_count(),
                 force_sensors: robot.iob.force_sensors,
                 imu: robot.iob.imu,

@@ -18,6 +18,7 @@
 #![allow(clippy::missing_safety_doc)]
 
 use std::ffi::{c_int, c_long, c_ulonglong};
+#[allow(clippy::disallowed_types)]
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -39,7 +40,7 @@ struct Plant {
     command: Vec<f64>,
     commands_written: u64,
     max_command_step: f64,
-    period_ns: i64,
+    period_ns: c_long,
     frame: u64,
     next_signal: Option<Instant>,
     noise_state: u64,
@@ -57,7 +58,8 @@ impl Plant {
 
     /// Deterministic noise in [-1, 1).
     fn noise(&mut self) -> f64 {
-        self.noise_state = self.noise_state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        self.noise_state =
+            self.noise_state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
         ((self.noise_state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
@@ -66,6 +68,9 @@ impl Plant {
     }
 }
 
+// The mock stands in for the vendor's library, called from the HAL's thread only: an uncontended
+// lock keeps the C entry points sound without `static mut`.
+#[allow(clippy::disallowed_types)]
 static PLANT: Mutex<Option<Plant>> = Mutex::new(None);
 
 fn with_plant<R>(name: &str, f: impl FnOnce(&mut Plant) -> R, closed: R) -> R {
@@ -338,7 +343,7 @@ pub extern "C" fn set_signal_period(period_ns: c_long) -> c_int {
             if period_ns <= 0 {
                 return FALSE;
             }
-            p.period_ns = i64::from(period_ns);
+            p.period_ns = period_ns;
             TRUE
         },
         FALSE,
@@ -347,7 +352,7 @@ pub extern "C" fn set_signal_period(period_ns: c_long) -> c_int {
 
 #[no_mangle]
 pub extern "C" fn get_signal_period() -> c_long {
-    with_plant("get_signal_period", |p| p.period_ns as c_long, 0)
+    with_plant("get_signal_period", |p| p.period_ns, 0)
 }
 
 #[no_mangle]

@@ -428,7 +428,10 @@ impl RobotConfig {
             return Err(ConfigError::new(
                 file,
                 key,
-                format!("model joint {:?} has no iob joint id (every model joint must be mapped)", model.joints[j].name),
+                format!(
+                    "model joint {:?} has no iob joint id (every model joint must be mapped)",
+                    model.joints[j].name
+                ),
             ));
         }
         Ok(indices)
@@ -493,5 +496,32 @@ mod tests {
         let text = HRP4C_CONFIG.replace("core = 1", "core = \"one\"");
         let err = RobotConfig::from_str(&text, "robot.toml").unwrap_err();
         assert_eq!(err.key, "rt.core", "{err}");
+    }
+
+    #[test]
+    fn the_shipped_iob_joint_map_maps_every_model_joint_once() {
+        let cfg = RobotConfig::hrp4c_defaults().unwrap();
+        let model = cfg.load_model().unwrap();
+        let ids = RobotConfig::iob_joint_indices(&model, &cfg.iob.joint_map, "robot.toml", "iob.joint_map").unwrap();
+        assert_eq!(ids.len(), model.joint_count());
+        assert!(ids.iter().enumerate().all(|(id, j)| *j == Some(id)), "the HRP-4C order is the model's");
+    }
+
+    #[test]
+    fn an_iob_joint_map_naming_a_joint_twice_is_refused() {
+        let cfg = RobotConfig::hrp4c_defaults().unwrap();
+        let model = cfg.load_model().unwrap();
+        let mut map = cfg.iob.joint_map.clone();
+        map[3] = map[2].clone();
+        let e = RobotConfig::iob_joint_indices(&model, &map, "r.toml", "iob.joint_map").unwrap_err();
+        assert_eq!(e.key, "iob.joint_map[3]", "{e}");
+        assert!(e.message.contains("already iob joint 2"), "{e}");
+    }
+
+    #[test]
+    fn an_out_of_range_safety_limit_is_refused() {
+        let text = HRP4C_CONFIG.replace("sensor_fault_limit = 5", "sensor_fault_limit = 0");
+        let err = RobotConfig::from_str(&text, "robot.toml").unwrap_err();
+        assert_eq!(err.key, "safety.sensor_fault_limit", "{err}");
     }
 }

@@ -232,6 +232,15 @@ pub struct Faults {
     pub rogue_publisher_at: Option<f64>,
 }
 
+/// A checked `[iob]` set-up ([`Scenario::iob_setup`]).
+#[derive(Debug, Clone)]
+pub struct IobSetup {
+    /// The library's path.
+    pub library: PathBuf,
+    /// Model joint index of each iob joint id (`None`: not in the model).
+    pub joint_of_iob: Vec<Option<usize>>,
+}
+
 impl Faults {
     /// Whether a sensor-stream fault (injected by the simulating HAL) is set.
     pub fn injects_sensor_faults(&self) -> bool {
@@ -523,7 +532,7 @@ impl Scenario {
         &self,
         robot: &crate::RobotConfig,
         model: &crate::Model,
-    ) -> Result<Option<(PathBuf, Vec<Option<usize>>)>, ConfigError> {
+    ) -> Result<Option<IobSetup>, ConfigError> {
         let Some(iob) = self.iob.as_ref().filter(|_| self.hal == HalBackend::Iob) else { return Ok(None) };
         let file = self.source.display().to_string();
         let library = self.source.parent().unwrap_or(Path::new(".")).join(&iob.library);
@@ -544,7 +553,7 @@ impl Scenario {
                 crate::RobotConfig::iob_joint_indices(model, &robot.iob.joint_map, &robot_file, "iob.joint_map")?
             }
         };
-        Ok(Some((library, indices)))
+        Ok(Some(IobSetup { library, joint_of_iob: indices }))
     }
 
     /// Number of control cycles of the run.

@@ -182,7 +182,8 @@ fn out_of_sequence_sensor_frames_are_ignored() {
     assert!(r.status.success(), "{:#?}", r.faults);
     r.assert_has("10 old sensor frames published again, out of sequence, at t=1.500 s (injected)");
     assert!(
-        r.faults.iter().any(|f| f.starts_with("rt-loop: ") && f.ends_with("sensor frames out of sequence (not newer than the last) ignored")),
+        r.faults.iter().any(|f| f.starts_with("rt-loop: ")
+            && f.ends_with("sensor frames out of sequence (not newer than the last) ignored")),
         "{:#?}",
         r.faults
     );

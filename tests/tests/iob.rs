@@ -13,10 +13,36 @@ use stack_tests::*;
 
 /// Model joints in the model's order (the HRP-4C description's).
 const MODEL_JOINTS: [&str; 30] = [
-    "CHEST_P", "CHEST_R", "CHEST_Y", "L_SHOULDER_P", "L_SHOULDER_R", "L_SHOULDER_Y", "L_ELBOW_P", "L_WRIST_Y",
-    "L_WRIST_R", "NECK_Y", "NECK_R", "NECK_P", "R_SHOULDER_P", "R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P",
-    "R_WRIST_Y", "R_WRIST_R", "L_HIP_Y", "L_HIP_R", "L_HIP_P", "L_KNEE_P", "L_ANKLE_P", "L_ANKLE_R", "R_HIP_Y",
-    "R_HIP_R", "R_HIP_P", "R_KNEE_P", "R_ANKLE_P", "R_ANKLE_R",
+    "CHEST_P",
+    "CHEST_R",
+    "CHEST_Y",
+    "L_SHOULDER_P",
+    "L_SHOULDER_R",
+    "L_SHOULDER_Y",
+    "L_ELBOW_P",
+    "L_WRIST_Y",
+    "L_WRIST_R",
+    "NECK_Y",
+    "NECK_R",
+    "NECK_P",
+    "R_SHOULDER_P",
+    "R_SHOULDER_R",
+    "R_SHOULDER_Y",
+    "R_ELBOW_P",
+    "R_WRIST_Y",
+    "R_WRIST_R",
+    "L_HIP_Y",
+    "L_HIP_R",
+    "L_HIP_P",
+    "L_KNEE_P",
+    "L_ANKLE_P",
+    "L_ANKLE_R",
+    "R_HIP_Y",
+    "R_HIP_R",
+    "R_HIP_P",
+    "R_KNEE_P",
+    "R_ANKLE_P",
+    "R_ANKLE_R",
 ];
 /// The iob id the model does not have.
 const EXTRA_ID: usize = 5;
@@ -63,6 +89,7 @@ struct IobRun {
 }
 
 /// Real-time runs share 2 cores here: one at a time, so that they do not stall each other.
+#[allow(clippy::disallowed_types)] // test code, not the rt-loop
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
@@ -90,7 +117,8 @@ fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
     let stderr = String::from_utf8_lossy(&output.stderr).to_string();
     assert!(!stderr.contains("panicked"), "{stderr}");
     let summary = read_summary(&dir.join("summary.json")).unwrap_or_else(|| panic!("no summary: {stderr}"));
-    let trace = read_trace(&trace_path).unwrap_or_else(|| panic!("the mock wrote no trace (close_iob not called?): {stderr}"));
+    let trace =
+        read_trace(&trace_path).unwrap_or_else(|| panic!("the mock wrote no trace (close_iob not called?): {stderr}"));
     assert_no_resources_left(&domain);
     IobRun { output, summary, trace }
 }
@@ -134,7 +162,8 @@ fn the_iob_backend_runs_the_servo_on_sequence_maps_the_joints_and_holds_the_post
     // The servo-on sequence, in order, each once; then the loop on the library's clock.
     let calls = calls(&run.trace);
     let names: Vec<&str> = calls.iter().map(|(n, _)| n.as_str()).collect();
-    let position = |name: &str| names.iter().position(|n| *n == name).unwrap_or_else(|| panic!("{name} not called: {names:?}"));
+    let position =
+        |name: &str| names.iter().position(|n| *n == name).unwrap_or_else(|| panic!("{name} not called: {names:?}"));
     let sequence = [
         "open_iob",
         "lock_iob",

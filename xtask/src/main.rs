@@ -117,7 +117,8 @@ fn setup_python_mcap() -> Result<(), String> {
 
 fn build() -> Result<(), String> {
     setup()?;
-    cargo(&["build", "--release", "--workspace", "--bins"])
+    // `--lib` too: the mock iob library (a cdylib) is loaded by the iob tests at run time.
+    cargo(&["build", "--release", "--workspace", "--bins", "--lib"])
 }
 
 fn demo(scenario: Option<&str>) -> Result<(), String> {
