@@ -528,11 +528,7 @@ impl Scenario {
     /// For `hal = "iob"`: the library's path and the iob joint index of each model joint,
     /// checked against `model` (library present, every model joint mapped once). `None` for
     /// other backends.
-    pub fn iob_setup(
-        &self,
-        robot: &crate::RobotConfig,
-        model: &crate::Model,
-    ) -> Result<Option<IobSetup>, ConfigError> {
+    pub fn iob_setup(&self, robot: &crate::RobotConfig, model: &crate::Model) -> Result<Option<IobSetup>, ConfigError> {
         let Some(iob) = self.iob.as_ref().filter(|_| self.hal == HalBackend::Iob) else { return Ok(None) };
         let file = self.source.display().to_string();
         let library = self.source.parent().unwrap_or(Path::new(".")).join(&iob.library);
