@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use rt_support::alloc_counter::{activate_pool, heap_allocations, pool_allocations, pool_in_use};
+use rt_support::alloc_counter::{activate_pool, pool_allocations, pool_in_use, thread_heap_allocations};
 use shm_types::services::{self, Domain};
 use shm_types::{JointCommand, SensorFrame, Telemetry};
 
@@ -49,17 +49,17 @@ fn steady_state_shared_memory_traffic_makes_no_system_heap_call_with_the_pool() 
     }
     // Without the pool every loan is a heap allocation (this documents the upstream behaviour;
     // if a future iceoryx2 stops allocating, this assertion tells us the pool can go).
-    let before = heap_allocations();
+    let before = thread_heap_allocations();
     cycle(11);
-    assert_eq!(heap_allocations() - before, 3, "one allocation per loaned sample (3 publishes)");
+    assert_eq!(thread_heap_allocations() - before, 3, "one allocation per loaned sample (3 publishes)");
 
     activate_pool();
-    let heap_before = heap_allocations();
+    let heap_before = thread_heap_allocations();
     let pool_before = pool_allocations();
     for k in 12..1012 {
         cycle(k);
     }
-    assert_eq!(heap_allocations(), heap_before, "no system heap call in 1000 cycles");
+    assert_eq!(thread_heap_allocations(), heap_before, "no system heap call in 1000 cycles");
     assert_eq!(pool_allocations() - pool_before, 3000, "the loans were served by the pool");
     assert_eq!(pool_in_use(), 0, "every block was returned");
 }

@@ -3,7 +3,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use robot_model::RobotConfig;
 use rt_loop::whole_body_ik::{Params, Targets, WholeBodyIk};
-use rt_support::alloc_counter::heap_allocations;
+use rt_support::alloc_counter::thread_heap_allocations;
 
 #[global_allocator]
 static ALLOCATOR: rt_support::CountingAllocator = rt_support::CountingAllocator;
@@ -17,11 +17,11 @@ fn a_thousand_ik_steps_make_no_heap_allocation() {
     let mut ik = WholeBodyIk::new(&model, &config, "CHEST_Y_LINK", base, &q).unwrap();
     let (com, feet, pelvis, chest) = ik.current(&model);
     let params = Params::hrp4_defaults();
-    let before = heap_allocations();
+    let before = thread_heap_allocations();
     for k in 0..1000 {
         let t = k as f64 * 0.005;
         let targets = Targets { com: com + Vector3::new(0.0, 0.03 * t.sin(), 0.0), feet, pelvis, chest };
         ik.step(&model, &params, &targets, 0.005);
     }
-    assert_eq!(heap_allocations(), before, "no heap allocation in 1000 IK steps");
+    assert_eq!(thread_heap_allocations(), before, "no heap allocation in 1000 IK steps");
 }

@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rt_loop::wrench_distribution::{Foot, Params, WorldWrench, WrenchDistribution};
-use rt_support::alloc_counter::heap_allocations;
+use rt_support::alloc_counter::thread_heap_allocations;
 
 #[global_allocator]
 static ALLOCATOR: rt_support::CountingAllocator = rt_support::CountingAllocator;
@@ -17,7 +17,7 @@ fn a_thousand_distributions_make_no_heap_allocation() {
     let feet = [foot(0.09, true), foot(-0.09, false)];
     let params = Params::hrp4_defaults();
     let mut wd = WrenchDistribution::new();
-    let before = heap_allocations();
+    let before = thread_heap_allocations();
     let mut total = 0.0;
     for k in 0..1000 {
         let zmp = Vector3::new(0.15 * ((k as f64) * 0.01).sin(), 0.2 * ((k as f64) * 0.013).cos(), 0.0);
@@ -30,6 +30,6 @@ fn a_thousand_distributions_make_no_heap_allocation() {
         };
         total += d.feet[0].force.z;
     }
-    assert_eq!(heap_allocations(), before, "no heap allocation in 1000 solves");
+    assert_eq!(thread_heap_allocations(), before, "no heap allocation in 1000 solves");
     assert!(total > 0.0);
 }

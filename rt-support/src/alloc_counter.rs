@@ -50,6 +50,12 @@ const NONE: u32 = u32::MAX;
 
 static HEAP_ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 static LARGEST_HEAP_REQUEST_ACTIVE: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Const-initialised, no destructor: reading or bumping it never allocates, so the allocator
+    // itself may use it.
+    static THREAD_HEAP_ALLOCATIONS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
 static POOL_ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 static POOL_ACTIVE: AtomicBool = AtomicBool::new(false);
 static POOL_IN_USE: AtomicUsize = AtomicUsize::new(0);
@@ -137,6 +143,7 @@ impl CountingAllocator {
 
     fn count_heap(size: usize) {
         HEAP_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        let _ = THREAD_HEAP_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         if POOL_ACTIVE.load(Ordering::Relaxed) {
             LARGEST_HEAP_REQUEST_ACTIVE.fetch_max(size, Ordering::Relaxed);
         }
@@ -206,6 +213,12 @@ unsafe impl GlobalAlloc for CountingAllocator {
 /// [`CountingAllocator`] is its global allocator; 0 otherwise.
 pub fn heap_allocations() -> u64 {
     HEAP_ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// Calls into the system heap made by the calling thread so far: what a test that shares its
+/// process with a test harness (whose threads allocate when they like) should look at.
+pub fn thread_heap_allocations() -> u64 {
+    THREAD_HEAP_ALLOCATIONS.try_with(std::cell::Cell::get).unwrap_or(0)
 }
 
 /// Largest request [bytes] that went to the system heap while the pool was active (0: none):

@@ -1,0 +1,150 @@
+//! Swing-foot trajectories (DESIGN §6): quintic pieces with takeoff and landing phases.
+//!
+//! Over a single-support duration `T`:
+//! * vertical: one quintic from the takeoff height up to the apex at `T/2`, one from the apex
+//!   down to the landing height, each with zero velocity and acceleration at its ends; the apex
+//!   is `min(z_takeoff, z_landing) + swing_height`;
+//! * horizontal position and yaw: a quintic (zero velocity and acceleration at both ends) over
+//!   `[takeoff, T - landing]` only, with `takeoff = landing = TAKEOFF_FRACTION * T`: the foot
+//!   first lifts straight up (clear of a stair's nosing) and lands straight down (no scuffing).
+
+use nalgebra::Vector3;
+
+/// Share of the swing spent lifting (and landing) vertically.
+pub const TAKEOFF_FRACTION: f64 = 0.2;
+
+/// Quintic with zero velocity and acceleration at both ends, from 0 to 1 over s in [0, 1]:
+/// value, first and second derivative with respect to s.
+fn min_jerk(s: f64) -> (f64, f64, f64) {
+    let s = s.clamp(0.0, 1.0);
+    let (s2, s3) = (s * s, s * s * s);
+    (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+}
+
+/// One swing of a foot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Swing {
+    /// Takeoff sole position [m].
+    pub start: Vector3<f64>,
+    /// Landing sole position [m].
+    pub end: Vector3<f64>,
+    /// Takeoff and landing yaw [rad].
+    pub yaw: [f64; 2],
+    /// Duration [s].
+    pub duration: f64,
+    /// Apex height [m] (world).
+    pub apex: f64,
+}
+
+/// Position, velocity and acceleration of the sole, and its yaw, at a time of the swing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwingState {
+    /// Sole position [m].
+    pub position: Vector3<f64>,
+    /// Sole velocity [m/s].
+    pub velocity: Vector3<f64>,
+    /// Sole acceleration [m/s^2].
+    pub acceleration: Vector3<f64>,
+    /// Yaw [rad].
+    pub yaw: f64,
+}
+
+impl Swing {
+    /// A swing from `start` to `end` lasting `duration`, with the apex `swing_height` above the
+    /// lower of the two.
+    pub fn new(start: Vector3<f64>, end: Vector3<f64>, yaw: [f64; 2], duration: f64, swing_height: f64) -> Self {
+        Self { start, end, yaw, duration, apex: start.z.min(end.z) + swing_height }
+    }
+
+    /// The sole at time `t` [s] from takeoff (clamped to the swing).
+    pub fn at(&self, t: f64) -> SwingState {
+        let big_t = self.duration.max(1e-6);
+        let t = t.clamp(0.0, big_t);
+        // Horizontal: between the takeoff and landing phases.
+        let t0 = TAKEOFF_FRACTION * big_t;
+        let span = big_t - 2.0 * t0;
+        let (h, hd, hdd) = min_jerk((t - t0) / span);
+        let dxy = self.end - self.start;
+        // Vertical: two pieces meeting at the apex.
+        let half = 0.5 * big_t;
+        let (z, zd, zdd) = if t <= half {
+            let (v, d, dd) = min_jerk(t / half);
+            let rise = self.apex - self.start.z;
+            (self.start.z + rise * v, rise * d / half, rise * dd / (half * half))
+        } else {
+            let (v, d, dd) = min_jerk((t - half) / half);
+            let fall = self.end.z - self.apex;
+            (self.apex + fall * v, fall * d / half, fall * dd / (half * half))
+        };
+        SwingState {
+            position: Vector3::new(self.start.x + dxy.x * h, self.start.y + dxy.y * h, z),
+            velocity: Vector3::new(dxy.x * hd / span, dxy.y * hd / span, zd),
+            acceleration: Vector3::new(dxy.x * hdd / (span * span), dxy.y * hdd / (span * span), zdd),
+            yaw: self.yaw[0] + (self.yaw[1] - self.yaw[0]) * h,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stair_step() -> Swing {
+        // The HRP-4 staircase: 0.24 m tread, 0.185 m rise, swing height 0.24 m, SSP 1.4 s.
+        Swing::new(Vector3::new(0.0, 0.1, 0.0), Vector3::new(0.24, 0.1, 0.185), [0.0, 0.2], 1.4, 0.24)
+    }
+
+    #[test]
+    fn the_swing_starts_and_ends_at_rest_on_its_contacts() {
+        let s = stair_step();
+        for (t, p) in [(0.0, s.start), (s.duration, s.end)] {
+            let st = s.at(t);
+            assert!((st.position - p).norm() < 1e-12, "{t}: {:?}", st.position);
+            assert!(st.velocity.norm() < 1e-12 && st.acceleration.norm() < 1e-9, "{t}: {st:?}");
+        }
+        assert_eq!(s.at(0.0).yaw, 0.0);
+        assert!((s.at(s.duration).yaw - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_apex_is_the_swing_height_above_the_lower_contact_at_mid_swing() {
+        let s = stair_step();
+        assert!((s.apex - 0.24).abs() < 1e-12);
+        let mid = s.at(0.5 * s.duration);
+        assert!((mid.position.z - 0.24).abs() < 1e-12);
+        assert!(mid.velocity.z.abs() < 1e-12);
+        let highest = (0..=1400).map(|k| s.at(k as f64 * 1e-3).position.z).fold(f64::MIN, f64::max);
+        assert!((highest - 0.24).abs() < 1e-9, "{highest}");
+    }
+
+    #[test]
+    fn the_foot_lifts_and_lands_vertically() {
+        let s = stair_step();
+        let t0 = TAKEOFF_FRACTION * s.duration;
+        for k in 0..=100 {
+            let t = t0 * k as f64 / 100.0;
+            let (up, down) = (s.at(t), s.at(s.duration - t));
+            let flat = |p: Vector3<f64>| Vector3::new(p.x, p.y, 0.0);
+            assert!((flat(up.position) - flat(s.start)).norm() < 1e-12, "no horizontal motion while lifting");
+            assert!((flat(down.position) - flat(s.end)).norm() < 1e-12, "nor while landing");
+        }
+        // Clear of the stair's nosing: when the foot reaches the edge (x = tread) it is above
+        // the tread.
+        let over_edge = (0..=1400).map(|k| s.at(k as f64 * 1e-3)).find(|st| st.position.x >= 0.24 - 1e-9).unwrap();
+        assert!(over_edge.position.z > 0.185, "{over_edge:?}");
+    }
+
+    #[test]
+    fn velocities_and_accelerations_are_the_derivatives_of_the_positions() {
+        let s = stair_step();
+        let h = 1e-6;
+        for k in 1..140 {
+            let t = k as f64 * 0.01;
+            let (a, b, c) = (s.at(t - h), s.at(t), s.at(t + h));
+            let v = (c.position - a.position) / (2.0 * h);
+            let acc = (c.velocity - a.velocity) / (2.0 * h);
+            assert!((v - b.velocity).norm() < 1e-5, "t = {t}: {v:?} vs {:?}", b.velocity);
+            assert!((acc - b.acceleration).norm() < 1e-3, "t = {t}: {acc:?} vs {:?}", b.acceleration);
+        }
+    }
+}
