@@ -135,7 +135,8 @@ pub struct ReachLimits {
     pub max_height: f64,
     /// Largest yaw change of a step [rad].
     pub max_yaw: f64,
-    /// CoM heights the legs can hold [m] (0.6 to 0.98 leg lengths).
+    /// CoM heights above the soles the legs can hold [m] (0.7 to 0.99 of the straight-leg CoM
+    /// height).
     pub com_height: [f64; 2],
 }
 
@@ -148,6 +149,7 @@ impl ReachLimits {
         let (left, right) = (sole(&config.feet.left_sole), sole(&config.feet.right_sole));
         let (left, right) = (left.unwrap_or_default(), right.unwrap_or_default());
         let leg_length = -0.5 * (left.z + right.z);
+        let straight_com = data.com.z + leg_length;
         let stance = (left.y - right.y).abs();
         let sole_width = (config.feet.left_sole_y[1] - config.feet.left_sole_y[0])
             .max(config.feet.right_sole_y[1] - config.feet.right_sole_y[0]);
@@ -159,7 +161,7 @@ impl ReachLimits {
             max_width: stance + 0.4 * leg_length,
             max_height: 0.35 * leg_length,
             max_yaw: 0.6,
-            com_height: [0.6 * leg_length, 0.98 * leg_length],
+            com_height: [0.7 * straight_com, 0.99 * straight_com],
         }
     }
 }
@@ -356,6 +358,7 @@ mod tests {
         assert!((0.6..0.8).contains(&l.leg_length), "{l:?}");
         assert!(l.max_forward >= 0.3 && l.max_height >= 0.2, "the staircase is within reach: {l:?}");
         assert!(l.min_width < 0.137 && 0.137 < l.max_width, "the initial stance is: {l:?}");
+        assert!(l.com_height[0] < 0.78 && 0.78 < l.com_height[1], "HRP-4's walking CoM height is: {l:?}");
     }
 
     #[test]
