@@ -30,6 +30,22 @@ pub fn optimal_zmp(
     z_s + 2.0 * ((xi - z_s) - (z_e - z_s) * e1) / (1.0 - e2)
 }
 
+/// The same optimum around a reference that moves: with the reference ZMP `z_ref(t)` and the DCM
+/// it implies, `xi_ref(t)` (the stable solution of `xi' = omega (xi - z_ref)`), the ZMP that
+/// minimises the integral of `|z - z_ref|^2` over the remaining time `T` and brings the DCM back
+/// onto `xi_ref` at `T` is `z_ref + 2 (xi - xi_ref) / (1 - exp(-2 omega T))`. With a constant
+/// `z_ref = z_s` and `xi_ref = z_s + (z_e - z_s) exp(-omega T)` it is [`optimal_zmp`].
+pub fn tracking_zmp(
+    xi: &Vector2<f64>,
+    xi_ref: &Vector2<f64>,
+    z_ref: &Vector2<f64>,
+    omega: f64,
+    remaining: f64,
+) -> Vector2<f64> {
+    let t = remaining.max(1e-4);
+    z_ref + 2.0 * (xi - xi_ref) / (1.0 - (-2.0 * omega * t).exp())
+}
+
 /// An axis-aligned support rectangle (the support foot's ZMP limits).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rect {
@@ -205,6 +221,15 @@ mod tests {
         // And that ZMP is the optimal one for the adapted time.
         let z = optimal_zmp(&xi, &z_s, &z_e, OMEGA, cmd.remaining);
         assert!((z - cmd.zmp).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_tracking_form_is_the_closed_form_for_a_constant_reference() {
+        let (z_s, z_e, xi, t) = (Vector2::new(0.2, 0.1), Vector2::new(0.4, -0.1), Vector2::new(0.27, 0.03), 0.6);
+        let xi_ref = z_s + (z_e - z_s) * (-OMEGA * t).exp();
+        let a = optimal_zmp(&xi, &z_s, &z_e, OMEGA, t);
+        let b = tracking_zmp(&xi, &xi_ref, &z_s, OMEGA, t);
+        assert!((a - b).norm() < 1e-12);
     }
 
     #[test]

@@ -12,6 +12,7 @@
 pub mod dual_qp;
 pub mod foot_guided;
 pub mod lmpc;
+pub mod pendulum_harness;
 pub mod process;
 pub mod standing;
 pub mod swing;

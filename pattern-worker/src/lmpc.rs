@@ -1,8 +1,11 @@
 //! Linear MPC of the CoM (DESIGN §6), one horizontal axis at a time: the LIPM as a triple
 //! integrator with CoM jerk as input, `N` steps of `T`; cost on jerk, ZMP tracking and CoM
 //! velocity tracking; constraints: the ZMP within its bounds at every step, and at the end of the
-//! horizon the DCM and the ZMP equal to the last ZMP reference (the pattern can always stop
-//! there). Solved by the dual active-set method ([`crate::dual_qp`]); the prediction matrices
+//! horizon the ZMP on its reference and the DCM on a given terminal DCM. With the terminal DCM
+//! equal to the last ZMP reference (DESIGN §6) the pattern can stop there; mid-walk the caller
+//! gives the reference DCM of the whole ZMP reference at the horizon's end instead (the DCM a
+//! walk through those footsteps has then), since demanding a stop on a foot the DCM cannot reach
+//! within the horizon is infeasible with narrow feet. Solved by the dual active-set method ([`crate::dual_qp`]); the prediction matrices
 //! are built once.
 //!
 //! State `s = (c, c', c'')`, `s+ = A s + B j` with `A = [[1, T, T^2/2], [0, 1, T], [0, 0, 1]]`,
@@ -27,6 +30,10 @@ pub struct Params {
     pub weight_zmp: f64,
     /// Weight of the squared CoM velocity tracking error.
     pub weight_velocity: f64,
+    /// Weight of the squared terminal DCM and ZMP errors when the terminal constraints cannot
+    /// hold (the ZMP bounds leave no way to stop within the horizon, e.g. right after a push):
+    /// the solve is repeated with them as costs instead, and counted.
+    pub weight_terminal_fallback: f64,
 }
 
 impl Params {
@@ -39,6 +46,7 @@ impl Params {
             weight_jerk: 1e-4,
             weight_zmp: 1.0,
             weight_velocity: 1e-3,
+            weight_terminal_fallback: 100.0,
         }
     }
 }
@@ -56,6 +64,8 @@ pub struct AxisInput<'a> {
     pub zmp_max: &'a [f64],
     /// CoM velocity reference.
     pub velocity_ref: &'a [f64],
+    /// DCM at the end of the horizon.
+    pub terminal_dcm: f64,
 }
 
 /// The LMPC with its prediction matrices and solver workspace.
@@ -74,8 +84,12 @@ pub struct Lmpc {
     forced_vel: DMatrix<f64>,
     problem: Problem,
     qp: DualQp,
+    soft: Problem,
+    soft_qp: DualQp,
     /// Solver iterations of the last solve.
     pub iterations: u32,
+    /// Solves whose terminal constraints could not hold and became costs.
+    pub fallbacks: u64,
 }
 
 impl Lmpc {
@@ -120,6 +134,15 @@ impl Lmpc {
         let mut eq = DMatrix::zeros(2, n);
         eq.row_mut(0).copy_from(&forced_dcm.transpose());
         eq.row_mut(1).copy_from(&forced_zmp.row(n - 1));
+        let w = params.weight_terminal_fallback;
+        let soft = Problem {
+            p: &hessian + eq.transpose() * &eq * (2.0 * w),
+            q: DVector::zeros(n),
+            a: DMatrix::zeros(0, n),
+            b: DVector::zeros(0),
+            g: g.clone(),
+            h: DVector::zeros(2 * n),
+        };
         let problem =
             Problem { p: hessian, q: DVector::zeros(n), a: eq, b: DVector::zeros(2), g, h: DVector::zeros(2 * n) };
         Self {
@@ -133,7 +156,10 @@ impl Lmpc {
             forced_vel,
             problem,
             qp: DualQp::new(n, 2 * n + 2),
+            soft,
+            soft_qp: DualQp::new(n, 2 * n),
             iterations: 0,
+            fallbacks: 0,
         }
     }
 
@@ -157,13 +183,27 @@ impl Lmpc {
             self.problem.h[k] = input.zmp_max[k] - z0[k];
             self.problem.h[n + k] = z0[k] - input.zmp_min[k];
         }
-        let terminal = input.zmp_ref[n - 1];
-        self.problem.b[0] = terminal - (self.free_dcm * input.state)[0];
-        self.problem.b[1] = terminal - z0[n - 1];
+        self.problem.b[0] = input.terminal_dcm - (self.free_dcm * input.state)[0];
+        self.problem.b[1] = input.zmp_ref[n - 1] - z0[n - 1];
         let status = self.qp.solve(&self.problem);
         self.iterations = self.qp.iterations;
         match status {
             Status::Optimal => Ok(&self.qp.x),
+            Status::Infeasible => {
+                // Terminal constraints as costs: w |a x - b|^2 adds 2 w a'a (in P, built once)
+                // and -2 w a'b to q.
+                self.fallbacks += 1;
+                let w = self.params.weight_terminal_fallback;
+                self.soft.q.copy_from(&self.problem.q);
+                self.soft.q -= self.problem.a.transpose() * &self.problem.b * (2.0 * w);
+                self.soft.h.copy_from(&self.problem.h);
+                let status = self.soft_qp.solve(&self.soft);
+                self.iterations += self.soft_qp.iterations;
+                match status {
+                    Status::Optimal => Ok(&self.soft_qp.x),
+                    other => Err(other),
+                }
+            }
             other => Err(other),
         }
     }
@@ -189,7 +229,7 @@ impl Lmpc {
             .collect()
     }
 
-    /// The problem of the last solve (for benchmarks and tests).
+    /// The problem of the last solve with its terminal constraints (for benchmarks and tests).
     pub fn last_problem(&self) -> &Problem {
         &self.problem
     }
@@ -241,6 +281,7 @@ mod tests {
             zmp_min: &[-0.05; 16],
             zmp_max: &[0.15; 16],
             velocity_ref: &[0.0; 16],
+            terminal_dcm: 0.05,
         };
         let jerks = lmpc.solve(&input).unwrap();
         assert!(jerks.amax() < 1e-9, "{jerks}");
@@ -255,7 +296,14 @@ mod tests {
         let zmin: Vec<f64> = (0..16).map(|k| if k < 5 { -0.05 } else { 0.15 }).collect();
         let zmax: Vec<f64> = (0..16).map(|k| if k < 5 { 0.05 } else { 0.25 }).collect();
         let state = Vector3::zeros();
-        let input = AxisInput { state, zmp_ref: &zr, zmp_min: &zmin, zmp_max: &zmax, velocity_ref: &[0.0; 16] };
+        let input = AxisInput {
+            state,
+            zmp_ref: &zr,
+            zmp_min: &zmin,
+            zmp_max: &zmax,
+            velocity_ref: &[0.0; 16],
+            terminal_dcm: 0.2,
+        };
         let jerks = lmpc.solve(&input).unwrap().clone();
         let states = lmpc.predict(&state, &jerks);
         let w2 = params().omega * params().omega;
@@ -282,6 +330,7 @@ mod tests {
             zmp_min: &zmin,
             zmp_max: &zmax,
             velocity_ref: &[0.2; 16],
+            terminal_dcm: 0.3,
         };
         let ours = lmpc.solve(&input).unwrap().clone();
         let problem = lmpc.last_problem().clone();

@@ -406,4 +406,32 @@ mod tests {
         let e = check(&walk("[[contact]]\nfoot = \"left\"\nposition = [0.2, 0.0685, 0.0]\nspeed = 3\n")).unwrap_err();
         assert!(e.to_string().contains("speed"), "{e}");
     }
+
+    #[test]
+    fn the_shipped_plans_are_valid_and_within_reach() {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans");
+        let mut names = vec![];
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let plan = Plan::from_file(&path, &model, &config).unwrap_or_else(|e| panic!("{e}"));
+                names.push((path.file_stem().unwrap().to_string_lossy().to_string(), plan));
+            }
+        }
+        names.sort_by(|a, b| a.0.cmp(&b.0));
+        let find = |n: &str| &names.iter().find(|(m, _)| m == n).unwrap_or_else(|| panic!("plans/{n}.toml")).1;
+        assert!((find("walk_forward_2m").goal() - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-9);
+        let stairs = find("hrp4_staircase");
+        assert_eq!(stairs.steps().len(), 10, "both feet on each of five steps");
+        assert!((stairs.goal().z - 5.0 * 0.185).abs() < 1e-9);
+        assert!(stairs
+            .steps()
+            .iter()
+            .all(|s| s.single_support == 1.4 && s.double_support == 0.2 && s.swing_height == 0.24));
+        let turn = find("lateral_turn");
+        let last = turn.contacts.last().unwrap();
+        assert!((last.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-3, "a quarter turn: {}", last.yaw);
+    }
 }

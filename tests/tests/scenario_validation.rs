@@ -176,3 +176,30 @@ fn a_missing_robot_configuration_is_refused() {
         &["cannot read"],
     );
 }
+
+#[test]
+fn an_unreachable_footstep_in_the_plan_is_refused_with_the_plan_file_and_key() {
+    let dir = temp_dir("plan_reach_files");
+    let plan = dir.join("far.toml");
+    let text = std::fs::read_to_string(repo_root().join("plans/walk_forward_2m.toml")).unwrap().replacen(
+        "position = [0.2000, 0.0685, 0.0000]",
+        "position = [0.9000, 0.0685, 0.0000]",
+        1,
+    );
+    std::fs::write(&plan, text).unwrap();
+    refused(
+        "plan_reach",
+        &format!("name = \"x\"\nduration = 5.0\nmode = \"lockstep\"\nplan = {:?}\n", plan.display().to_string()),
+        &["key `plan`", "far.toml: key `contact[2].position`", "out of the robot's reach"],
+    );
+}
+
+#[test]
+fn a_valid_plan_is_checked_then_refused_until_walking_is_built() {
+    let plan = repo_root().join("plans/hrp4_staircase.toml");
+    refused(
+        "plan_unsupported",
+        &format!("name = \"x\"\nduration = 5.0\nmode = \"lockstep\"\nplan = {:?}\n", plan.display().to_string()),
+        &["key `plan`", "not supported"],
+    );
+}

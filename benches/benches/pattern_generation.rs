@@ -1,0 +1,35 @@
+//! Solve times of the pattern generators against DESIGN §10: the LMPC re-solve (N = 16, both
+//! horizontal axes) on the pendulum benchmark's walk, and one foot-guided evaluation (nominal, and
+//! with step-timing adaptation).
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::Vector2;
+use pattern_worker::foot_guided::{self, Rect, TimingBounds};
+use pattern_worker::pendulum_harness::{Controller, LmpcController};
+
+fn lmpc(c: &mut Criterion) {
+    let mut controller = LmpcController::new();
+    // Mid-walk: single support on the first footstep, CoM on its way.
+    let (com, cd, z) = (Vector2::new(0.21, 0.087), Vector2::new(0.26, 0.04), Vector2::new(0.246, 0.126));
+    c.bench_function("lmpc_resolve_n16_both_axes", |b| {
+        b.iter(|| std::hint::black_box(controller.zmp(2.5, &com, &cd, &z)));
+    });
+}
+
+fn foot_guided_control(c: &mut Criterion) {
+    let omega = (9.81f64 / 1.0).sqrt();
+    let (z_s, z_e) = (Vector2::new(0.2, 0.0), Vector2::new(0.4, 0.0));
+    let support = Rect::around(&z_s, &Vector2::new(0.1, 0.05));
+    let bounds = TimingBounds { min_remaining: 0.1, max_remaining: 1.2 };
+    let nominal = z_s + (z_e - z_s) * (-omega * 0.8f64).exp();
+    c.bench_function("foot_guided_nominal", |b| {
+        b.iter(|| std::hint::black_box(foot_guided::control(&nominal, &z_s, &z_e, omega, 0.8, &support, &bounds)));
+    });
+    let pushed = Vector2::new(0.36, 0.0);
+    c.bench_function("foot_guided_with_timing_adaptation", |b| {
+        b.iter(|| std::hint::black_box(foot_guided::control(&pushed, &z_s, &z_e, omega, 0.8, &support, &bounds)));
+    });
+}
+
+criterion_group!(benches, lmpc, foot_guided_control);
+criterion_main!(benches);
