@@ -13,6 +13,7 @@
 //! Workspaces are allocated once per problem size ([`DualQp::new`]); a solve allocates nothing.
 
 use nalgebra::{DMatrix, DVector};
+use robot_model::linalg::{cholesky_in_place, cholesky_solve};
 
 /// Outcome of a solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -341,52 +342,6 @@ impl DualQp {
                 self.j[(k, jj + 1)] = xny * (self.j[(k, jj)] + t1) - t2;
             }
         }
-    }
-}
-
-/// Lower Cholesky factor in place (upper part zeroed); false if not positive definite.
-fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
-    let n = a.nrows();
-    for j in 0..n {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
-        }
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[(j, j)] = d;
-        for i in j + 1..n {
-            let mut v = a[(i, j)];
-            for k in 0..j {
-                v -= a[(i, k)] * a[(j, k)];
-            }
-            a[(i, j)] = v / d;
-        }
-        for i in 0..j {
-            a[(i, j)] = 0.0;
-        }
-    }
-    true
-}
-
-/// Solves `L L' x = b` in place.
-fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
-    let n = l.nrows();
-    for i in 0..n {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= l[(i, k)] * b[k];
-        }
-        b[i] = v / l[(i, i)];
-    }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for k in i + 1..n {
-            v -= l[(k, i)] * b[k];
-        }
-        b[i] = v / l[(i, i)];
     }
 }
 

@@ -10,6 +10,7 @@
 pub mod config;
 pub mod footstep_plan;
 pub mod kinematics;
+pub mod linalg;
 pub mod model;
 pub mod pendulum;
 pub mod scenario;

@@ -13,6 +13,7 @@
 //! touches the heap.
 
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Translation3, UnitQuaternion, Vector3};
+use robot_model::linalg::{cholesky_in_place, cholesky_solve};
 use robot_model::{kinematics, Data, Model, RobotConfig};
 
 pub use robot_model::stabilizer::IkParams as Params;
@@ -49,48 +50,6 @@ pub struct WholeBodyIk {
     pub q: Vec<f64>,
     /// Base pose of the control model.
     pub base: Isometry3<f64>,
-}
-
-/// In-place Cholesky (lower) of the leading `n x n` block; false if not positive definite.
-fn cholesky(a: &mut DMatrix<f64>) -> bool {
-    let n = a.nrows();
-    for j in 0..n {
-        let mut s = a[(j, j)];
-        for p in 0..j {
-            s -= a[(j, p)] * a[(j, p)];
-        }
-        if s <= 0.0 {
-            return false;
-        }
-        let l = s.sqrt();
-        a[(j, j)] = l;
-        for i in (j + 1)..n {
-            let mut s = a[(i, j)];
-            for p in 0..j {
-                s -= a[(i, p)] * a[(j, p)];
-            }
-            a[(i, j)] = s / l;
-        }
-    }
-    true
-}
-
-fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
-    let n = l.nrows();
-    for i in 0..n {
-        let mut s = b[i];
-        for p in 0..i {
-            s -= l[(i, p)] * b[p];
-        }
-        b[i] = s / l[(i, i)];
-    }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for p in (i + 1)..n {
-            s -= l[(p, i)] * b[p];
-        }
-        b[i] = s / l[(i, i)];
-    }
 }
 
 impl WholeBodyIk {
@@ -177,7 +136,7 @@ impl WholeBodyIk {
         for k in 0..model.dof() {
             self.normal[(k, k)] += params.damping;
         }
-        if !cholesky(&mut self.normal) {
+        if !cholesky_in_place(&mut self.normal) {
             return &self.q;
         }
         cholesky_solve(&self.normal, &mut self.rhs);
