@@ -1,11 +1,10 @@
 //! Linear MPC of the CoM (DESIGN §6), one horizontal axis at a time: the LIPM as a triple
 //! integrator with CoM jerk as input, `N` steps of `T`; cost on jerk, ZMP tracking and CoM
 //! velocity tracking; constraints: the ZMP within its bounds at every step, and at the end of the
-//! horizon the ZMP on its reference and the DCM on a given terminal DCM. With the terminal DCM
-//! equal to the last ZMP reference (DESIGN §6) the pattern can stop there; mid-walk the caller
-//! gives the reference DCM of the whole ZMP reference at the horizon's end instead (the DCM a
-//! walk through those footsteps has then), since demanding a stop on a foot the DCM cannot reach
-//! within the horizon is infeasible with narrow feet. Solved by the dual active-set method ([`crate::dual_qp`]); the prediction matrices
+//! horizon the ZMP on its reference and the DCM on a given value: the last ZMP reference, as
+//! DESIGN §6 has it (the pattern can always stop there), unless the caller knows better. This
+//! project adds an optional DCM tracking term (`weight_dcm`, off by default). Solved by the dual
+//! active-set method ([`crate::dual_qp`]); the prediction matrices
 //! are built once.
 //!
 //! State `s = (c, c', c'')`, `s+ = A s + B j` with `A = [[1, T, T^2/2], [0, 1, T], [0, 0, 1]]`,
@@ -30,6 +29,8 @@ pub struct Params {
     pub weight_zmp: f64,
     /// Weight of the squared CoM velocity tracking error.
     pub weight_velocity: f64,
+    /// Weight of the squared DCM tracking error (0 without a DCM reference).
+    pub weight_dcm: f64,
     /// Weight of the squared terminal DCM and ZMP errors when the terminal constraints cannot
     /// hold (the ZMP bounds leave no way to stop within the horizon, e.g. right after a push):
     /// the solve is repeated with them as costs instead, and counted.
@@ -46,6 +47,7 @@ impl Params {
             weight_jerk: 1e-4,
             weight_zmp: 1.0,
             weight_velocity: 1e-3,
+            weight_dcm: 0.0,
             weight_terminal_fallback: 100.0,
         }
     }
@@ -64,6 +66,8 @@ pub struct AxisInput<'a> {
     pub zmp_max: &'a [f64],
     /// CoM velocity reference.
     pub velocity_ref: &'a [f64],
+    /// DCM reference (used with a non-zero `weight_dcm`; may be empty otherwise).
+    pub dcm_ref: &'a [f64],
     /// DCM at the end of the horizon.
     pub terminal_dcm: f64,
 }
@@ -78,6 +82,8 @@ pub struct Lmpc {
     free_zmp: DMatrix<f64>,
     free_vel: DMatrix<f64>,
     free_dcm: RowVector3<f64>,
+    free_dcm_all: DMatrix<f64>,
+    forced_dcm_all: DMatrix<f64>,
     /// Row k: maps the jerks to the ZMP / velocity after k + 1 steps (the final DCM's row is the
     /// first equality of `problem`).
     forced_zmp: DMatrix<f64>,
@@ -106,6 +112,8 @@ impl Lmpc {
         let mut forced_zmp = DMatrix::zeros(n, n);
         let mut forced_vel = DMatrix::zeros(n, n);
         let mut forced_dcm = DVector::zeros(n);
+        let mut free_dcm_all = DMatrix::zeros(n, 3);
+        let mut forced_dcm_all = DMatrix::zeros(n, n);
         // powers[k] = A^k.
         let mut powers = vec![Matrix3::identity()];
         for k in 1..=n {
@@ -114,10 +122,12 @@ impl Lmpc {
         for k in 0..n {
             free_zmp.row_mut(k).copy_from(&(c_zmp * powers[k + 1]));
             free_vel.row_mut(k).copy_from(&(c_vel * powers[k + 1]));
+            free_dcm_all.row_mut(k).copy_from(&(c_dcm * powers[k + 1]));
             for i in 0..=k {
                 let effect = powers[k - i] * b;
                 forced_zmp[(k, i)] = (c_zmp * effect)[0];
                 forced_vel[(k, i)] = (c_vel * effect)[0];
+                forced_dcm_all[(k, i)] = (c_dcm * effect)[0];
                 if k == n - 1 {
                     forced_dcm[i] = (c_dcm * effect)[0];
                 }
@@ -127,7 +137,8 @@ impl Lmpc {
         let hessian = 2.0
             * (DMatrix::identity(n, n) * params.weight_jerk
                 + forced_zmp.transpose() * &forced_zmp * params.weight_zmp
-                + forced_vel.transpose() * &forced_vel * params.weight_velocity);
+                + forced_vel.transpose() * &forced_vel * params.weight_velocity
+                + forced_dcm_all.transpose() * &forced_dcm_all * params.weight_dcm);
         let mut g = DMatrix::zeros(2 * n, n);
         g.rows_mut(0, n).copy_from(&forced_zmp);
         g.rows_mut(n, n).copy_from(&(-&forced_zmp));
@@ -152,6 +163,8 @@ impl Lmpc {
             free_zmp,
             free_vel,
             free_dcm,
+            free_dcm_all,
+            forced_dcm_all,
             forced_zmp,
             forced_vel,
             problem,
@@ -179,6 +192,11 @@ impl Lmpc {
         self.problem.q = 2.0
             * (self.forced_zmp.transpose() * (&z0 - &zr) * p.weight_zmp
                 + self.forced_vel.transpose() * (&v0 - &vr) * p.weight_velocity);
+        if p.weight_dcm > 0.0 {
+            let x0 = &self.free_dcm_all * input.state;
+            let xr = DVector::from_column_slice(&input.dcm_ref[..n]);
+            self.problem.q += 2.0 * self.forced_dcm_all.transpose() * (x0 - xr) * p.weight_dcm;
+        }
         for k in 0..n {
             self.problem.h[k] = input.zmp_max[k] - z0[k];
             self.problem.h[n + k] = z0[k] - input.zmp_min[k];
@@ -281,6 +299,7 @@ mod tests {
             zmp_min: &[-0.05; 16],
             zmp_max: &[0.15; 16],
             velocity_ref: &[0.0; 16],
+            dcm_ref: &[],
             terminal_dcm: 0.05,
         };
         let jerks = lmpc.solve(&input).unwrap();
@@ -302,6 +321,7 @@ mod tests {
             zmp_min: &zmin,
             zmp_max: &zmax,
             velocity_ref: &[0.0; 16],
+            dcm_ref: &[],
             terminal_dcm: 0.2,
         };
         let jerks = lmpc.solve(&input).unwrap().clone();
@@ -330,6 +350,7 @@ mod tests {
             zmp_min: &zmin,
             zmp_max: &zmax,
             velocity_ref: &[0.2; 16],
+            dcm_ref: &[],
             terminal_dcm: 0.3,
         };
         let ours = lmpc.solve(&input).unwrap().clone();

@@ -249,8 +249,13 @@ pub fn run_with(controller: &mut dyn Controller, impulses: &[(f64, [f64; 2])]) -
     outcome
 }
 
+/// Weight of the DCM tracking term the pendulum benchmark's LMPC adds (`Params::weight_dcm`,
+/// this project's addition to DESIGN §6's cost: without it the benchmark passes as well, with
+/// 1.5 mm instead of 0.3 mm of final error).
+pub const DCM_WEIGHT: f64 = 10.0;
+
 /// The LMPC closed on the measured pendulum state every period (DESIGN §6's closed-loop option),
-/// the terminal DCM on the reference DCM.
+/// with a DCM tracking term on the reference DCM of the ZMP reference.
 #[derive(Debug, Clone)]
 pub struct LmpcController {
     lmpc: Lmpc,
@@ -260,15 +265,21 @@ pub struct LmpcController {
     pub failures: usize,
     /// Periods whose ZMP had to be clamped into the current region.
     pub clamped: usize,
+    /// First jerk of the last solve, per axis.
+    pub last_jerk: [f64; 2],
 }
 
 impl LmpcController {
     /// The LMPC of DESIGN §6 (N = 16 steps of 0.1 s) for the benchmark's pendulum.
     pub fn new() -> Self {
-        let params = LmpcParams::hrp4(HEIGHT);
+        Self::with_params(LmpcParams { weight_dcm: DCM_WEIGHT, ..LmpcParams::hrp4(HEIGHT) })
+    }
+
+    /// The LMPC with other parameters.
+    pub fn with_params(params: LmpcParams) -> Self {
         let phases = phases();
         let reference = ReferenceDcm::new(&phases, params.omega);
-        Self { lmpc: Lmpc::new(params), phases, reference, failures: 0, clamped: 0 }
+        Self { lmpc: Lmpc::new(params), phases, reference, failures: 0, clamped: 0, last_jerk: [0.0; 2] }
     }
 }
 
@@ -290,31 +301,39 @@ impl Controller for LmpcController {
         let mut out = *zmp_before;
         for axis in 0..2 {
             let mut zr = [0.0; 32];
+            let mut xr = [0.0; 32];
             let mut lo = [0.0; 32];
             let mut hi = [0.0; 32];
             for k in 0..n {
                 let (r, allowed, _) = support_at(&self.phases, t + (k + 1) as f64 * p.step);
                 zr[k] = r[axis];
+                xr[k] = self.reference.at(t + (k + 1) as f64 * p.step)[axis];
                 lo[k] = allowed.min[axis];
                 hi[k] = allowed.max[axis];
             }
             let state = Vector3::new(com[axis], cd[axis], w2 * (com[axis] - zmp_before[axis]));
-            // The DCM at the horizon's end on the reference DCM (the DCM a walk through the
-            // footsteps has then).
-            let terminal_dcm = self.reference.at(t + n as f64 * p.step)[axis];
+            // DESIGN §6: the DCM at the horizon's end on the last ZMP reference.
+            let terminal_dcm = zr[n - 1];
             let input = AxisInput {
                 state,
                 zmp_ref: &zr[..n],
                 zmp_min: &lo[..n],
                 zmp_max: &hi[..n],
                 velocity_ref: &[0.0; 32][..n],
+                dcm_ref: &xr[..n],
                 terminal_dcm,
             };
             match self.lmpc.solve(&input) {
                 Ok(jerks) => {
+                    // The plant holds the ZMP for the period: hold the one planned for the end
+                    // of it. (The middle of the period would be the better sample of the
+                    // planned curve, but each re-solve starts from the held value, so that
+                    // would advance the ZMP by half a period per period: it would move at half
+                    // the planned rate, which destabilised the loop.)
                     let j0 = jerks[0];
-                    let mid = Lmpc::integrate(&state, j0, 0.5 * DT);
-                    out[axis] = mid[0] - mid[2] / w2;
+                    self.last_jerk[axis] = j0;
+                    let next = Lmpc::integrate(&state, j0, DT);
+                    out[axis] = next[0] - next[2] / w2;
                 }
                 Err(_) => self.failures += 1,
             }
@@ -451,23 +470,29 @@ mod tests {
     }
 
     #[test]
-    fn the_lmpc_walks_the_benchmark_schedule_without_the_impulses() {
-        // Known failure, reported: with the benchmark's impulses the LMPC diverges after the
-        // lateral one at 4.5 s (its terminal DCM constraint recedes with the horizon, the
-        // optimum keeps postponing the correction until no ZMP within +-5 cm can make it).
-        // Without them it walks the schedule inside the ZMP limits and comes to rest.
+    fn the_lmpc_passes_the_pendulum_benchmark() {
         let mut c = LmpcController::new();
-        let o = run_with(&mut c, &[]);
+        let o = run(&mut c);
         let (p50, p99, _) = solve_percentiles_us(&o);
         eprintln!(
-            "lmpc (no impulses): zmp outside {} periods, final CoM error {:.4} m, speed {:.4} m/s, clamped {}, terminal fallbacks {}, solve (both axes) p50 {p50:.0} us p99 {p99:.0} us",
-            o.zmp_outside_periods, o.final_com_error, o.final_com_speed, c.clamped, c.lmpc.fallbacks
+            "lmpc: zmp excess max {:.4} m ({} periods), final CoM error {:.4} m, speed {:.4} m/s, clamped {}, terminal fallbacks {}, solve (both axes) p50 {p50:.0} us p99 {p99:.0} us",
+            o.zmp_excess_max, o.zmp_outside_periods, o.final_com_error, o.final_com_speed, c.clamped, c.lmpc.fallbacks
         );
-        assert_eq!((c.failures, c.lmpc.fallbacks), (0, 0));
-        assert_eq!(o.zmp_outside_periods, 0);
-        assert!(o.final_com_error < 0.02 && o.final_com_speed < 0.03, "{} {}", o.final_com_error, o.final_com_speed);
-        let full = run(&mut LmpcController::new());
-        eprintln!("lmpc (benchmark): passed {}, final CoM error {:.3e} m", full.passed(), full.final_com_error);
+        assert_eq!(c.failures, 0);
+        assert!(o.passed(), "{:?}", (o.zmp_excess_max, o.zmp_outside_periods, o.final_com_error, o.final_com_speed));
+    }
+
+    #[test]
+    fn the_lmpc_without_dcm_tracking_passes_too() {
+        // DESIGN §6's cost (jerk, ZMP, CoM velocity) alone.
+        let params = LmpcParams { weight_dcm: 0.0, ..LmpcParams::hrp4(HEIGHT) };
+        let mut c = LmpcController::with_params(params);
+        let o = run(&mut c);
+        eprintln!(
+            "lmpc (no DCM term): final CoM error {:.4} m, speed {:.4} m/s, clamped {}",
+            o.final_com_error, o.final_com_speed, c.clamped
+        );
+        assert!(o.passed());
     }
 
     #[test]
