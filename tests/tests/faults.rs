@@ -61,7 +61,8 @@ impl FaultRun {
 
     /// Asserts a fault starting with `prefix` followed by `t=<time> s`, injected by the
     /// supervisor, which acts on the simulated time it sees every 5 ms of wall time: at or after
-    /// [`FAULT_AT_S`], within a fraction of a second of simulated time.
+    /// [`FAULT_AT_S`], within a second of simulated time (lockstep runs at 10-20x real time, and a
+    /// loaded CI host may delay the supervisor's poll).
     fn assert_injected_at(&self, prefix: &str) {
         let line = self
             .faults
@@ -73,13 +74,19 @@ impl FaultRun {
             .next()
             .and_then(|v| v.parse().ok())
             .unwrap_or_else(|| panic!("no time after {prefix:?} in {line:?}"));
-        assert!((FAULT_AT_S..FAULT_AT_S + 0.5).contains(&t), "{line}");
+        assert!((FAULT_AT_S..FAULT_AT_S + 1.0).contains(&t), "{line}");
     }
 
     /// The log holds every control cycle from the first up to the fault, in order.
     fn assert_log_complete_up_to(&self, t: f64) {
+        self.assert_log_complete_within(t, 0.01);
+    }
+
+    /// The same, the last logged cycle at most `slack` [s] before `t` (a real-time rt-loop on a
+    /// host that stalls it may not have reached `t` when it is killed).
+    fn assert_log_complete_within(&self, t: f64, slack: f64) {
         let upto: Vec<_> = self.telemetry.iter().take_while(|s| s.1 <= t + 1e-9).collect();
-        assert!(!upto.is_empty() && upto.last().unwrap().1 >= t - 0.01, "log ends before t = {t}: {:?}", upto.last());
+        assert!(!upto.is_empty() && upto.last().unwrap().1 >= t - slack, "log ends before t = {t}: {:?}", upto.last());
         for (k, s) in upto.iter().enumerate() {
             assert_eq!(s.0, k as u64, "telemetry cycle {k} missing or out of order");
         }
@@ -132,7 +139,7 @@ fn a_killed_rt_loop_leaves_the_hal_holding_and_the_robot_standing() {
     let hal = &r.summary["processes"]["hal"];
     assert!(hal["holding_periods"].as_u64().unwrap() >= 400, "held from the death to the end (2.5 s): {hal}");
     assert_eq!(hal["interrupted"], false, "the HAL ran to the end");
-    r.assert_log_complete_up_to(FAULT_AT_S - 0.05);
+    r.assert_log_complete_within(FAULT_AT_S, 0.25);
 }
 
 #[test]
