@@ -9,7 +9,7 @@ fn the_bench_reports_every_latency_with_its_percentiles() {
     let dir = temp_dir("bench");
     let json = dir.join("bench.json");
     let output = Command::new(bin_dir().join("stack"))
-        .args(["bench", "--cycles", "200", "--rounds", "2", "--json"])
+        .args(["bench", "--cycles", "400", "--rounds", "2", "--json"])
         .arg(&json)
         .arg("--out")
         .arg(dir.join("figures"))
@@ -32,16 +32,18 @@ fn the_bench_reports_every_latency_with_its_percentiles() {
             h["max"].as_f64().unwrap(),
         );
         assert!(p50 > 0.0 && p50 <= p99 && p99 <= p999 && p999 <= max * 1.001, "{key}: {h}");
-        assert!(h["count"].as_u64().unwrap() >= 150, "{key}: about 200 samples: {h}");
+        // About 400 samples per stream; a stall of this VM's host (100-200 ms, now and then)
+        // loses the frames it spans, the newest frame winning.
+        assert!(h["count"].as_u64().unwrap() >= 300, "{key}: about 400 samples: {h}");
     }
     for stage in ["read", "observer", "reference", "control", "publish"] {
         let h = &report["rt_loop"]["stage_compute_us"][stage];
         assert!(
-            h["count"].as_u64().unwrap() >= 150 && h["p50"].as_f64().unwrap() <= h["max"].as_f64().unwrap(),
+            h["count"].as_u64().unwrap() >= 300 && h["p50"].as_f64().unwrap() <= h["max"].as_f64().unwrap(),
             "{stage}: {h}"
         );
     }
-    assert_eq!(report["baseline"]["wake_latency_us"]["count"], 200);
+    assert_eq!(report["baseline"]["wake_latency_us"]["count"], 400);
     assert!(report["ratio_p99"].as_f64().unwrap() > 0.0);
     assert!(dir.join("figures/latency_histogram.png").exists() && dir.join("figures/latency_histogram.svg").exists());
 }
