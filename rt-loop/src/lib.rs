@@ -9,6 +9,7 @@
 #![deny(clippy::disallowed_types)]
 
 pub mod anchor_estimate;
+pub mod contact_switching;
 pub mod controller;
 pub mod dcm_feedback;
 pub mod dcm_stabilizer;
