@@ -228,8 +228,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut miss_window_start = last_frame_wall;
     let mut cycle = 0u64;
     let mut watchdog = SensorWatchdog::new(&model, &robot.safety);
-    let mut safe_mode_started: Option<FrameCheck> = None;
-    let mut safe_mode_event: Option<(f64, u32, &'static str)> = None;
+    let mut safe_mode_at: Option<f64> = None;
     let mut safe_reference = PreviewSample::zeroed();
     let mut reference_sample_before: Option<PreviewSample> = None;
 
@@ -262,9 +261,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     if !lockstep && now - miss_window_start > period_ns * 3 / 2 {
                         stats.deadline_misses += 1;
                         miss_window_start = now;
-                        if watchdog.missing_frames(1) {
-                            safe_mode_started = Some(FrameCheck::Valid);
-                        }
+                        watchdog.missing_frames(1);
                     }
                     let _ = sensor_listener.timed_wait(|_| {}, Duration::from_micros(period_ns / 2000));
                 }
@@ -285,9 +282,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 }
                 if !have_frame && clock::monotonic_ns() - last_frame_wall > period_ns * 3 / 2 {
                     stats.deadline_misses += 1;
-                    if watchdog.missing_frames(1) {
-                        safe_mode_started = Some(FrameCheck::Valid);
-                    }
+                    watchdog.missing_frames(1);
                 }
             }
         }
@@ -315,26 +310,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             // In lockstep a sequence gap is a frame that never came; in real time missing
             // frames are counted by the clock above (a gap there is a frame the loop was too
             // late for).
-            if lockstep && watchdog.missing_frames(skipped) {
-                safe_mode_started = Some(FrameCheck::Valid);
+            if lockstep {
+                watchdog.missing_frames(skipped);
             }
         }
         last_seq = frame.header.seq;
-        let (check, starts) = watchdog.check(&frame);
-        let valid = check == FrameCheck::Valid;
-        if starts {
-            safe_mode_started = Some(check);
-        }
-        if let Some(cause) = safe_mode_started.take() {
-            let cause = match cause {
-                FrameCheck::Valid => "missing frames",
-                FrameCheck::Incompatible => "incompatible frames",
-                FrameCheck::NonFinite => "non-finite readings",
-                FrameCheck::Implausible => "implausible readings (spikes)",
-                FrameCheck::Frozen => "a frozen sensor stream",
-            };
-            // Formatted after the loop: nothing is allocated here.
-            safe_mode_event = Some((frame.header.stamp_ns as f64 * 1e-9, watchdog.safe_mode_streak, cause));
+        let valid = watchdog.check(&frame).0 == FrameCheck::Valid;
+        if watchdog.safe_mode && safe_mode_at.is_none() {
+            // Latched by this frame or by the frames missing before it.
+            safe_mode_at = Some(frame.header.stamp_ns as f64 * 1e-9);
             safe_reference = standing_reference(&estimate, reference_sample_before);
         }
         let t_read = clock::monotonic_ns();
@@ -342,8 +326,6 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         // 2. Estimate.
         if valid {
             estimate.update(&model, &frame);
-        } else {
-            stats.rejected_frames += 1;
         }
         let t_observer = clock::monotonic_ns();
 
@@ -495,7 +477,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         t.cycle = cycle;
         t.sensor_seq = frame.header.seq;
         t.deadline_misses = stats.deadline_misses;
-        t.rejected_frames = stats.rejected_frames;
+        t.rejected_frames = watchdog.rejected();
         t.sensor_faults = watchdog.faults;
         t.safe_mode = u32::from(watchdog.safe_mode);
         t.sensor_fault_streak = watchdog.streak;
@@ -591,11 +573,12 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     if stop == StopReason::SensorTimeout {
         stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
     }
-    if let Some((t, streak, cause)) = safe_mode_event {
+    if let Some(t) = safe_mode_at {
         stats.safe_mode_at_s = Some(t);
         stats.faults.push(format!(
-            "rt-loop: safe mode at t={t:.3} s after {streak} consecutive faulty sensor cycles (last: {cause}); \
-             preview no longer followed, balancing over the current support"
+            "rt-loop: safe mode at t={t:.3} s after {} consecutive faulty sensor cycles (last: {}); \
+             preview no longer followed, balancing over the current support",
+            watchdog.safe_mode_streak, watchdog.safe_mode_cause
         ));
     }
     if watchdog.non_finite > 0 {
@@ -622,6 +605,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             stats.out_of_order_frames
         ));
     }
+    stats.rejected_frames = watchdog.rejected();
     stats.sensor_faults = watchdog.faults;
     stats.sensor_frames_missing = watchdog.missing;
     stats.sensor_frames_frozen = watchdog.frozen;

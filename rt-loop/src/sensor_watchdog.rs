@@ -38,6 +38,19 @@ pub enum FrameCheck {
     Frozen,
 }
 
+impl FrameCheck {
+    /// What is wrong with the frame, for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Valid => "valid",
+            Self::Incompatible => "incompatible frames",
+            Self::NonFinite => "non-finite readings",
+            Self::Implausible => "implausible readings (spikes)",
+            Self::Frozen => "a frozen sensor stream",
+        }
+    }
+}
+
 /// State of the sensor watchdog.
 #[derive(Debug, Clone)]
 pub struct SensorWatchdog {
@@ -68,6 +81,8 @@ pub struct SensorWatchdog {
     pub safe_mode: bool,
     /// The streak that latched safe mode.
     pub safe_mode_streak: u32,
+    /// What the last fault of that streak was ([`FrameCheck::describe`], or "missing frames").
+    pub safe_mode_cause: &'static str,
 }
 
 impl SensorWatchdog {
@@ -97,6 +112,7 @@ impl SensorWatchdog {
             frozen: 0,
             safe_mode: false,
             safe_mode_streak: 0,
+            safe_mode_cause: "",
         }
     }
 
@@ -113,26 +129,33 @@ impl SensorWatchdog {
             FrameCheck::Implausible => self.implausible += 1,
             FrameCheck::Frozen => self.frozen += 1,
         }
-        (check, self.count(check != FrameCheck::Valid, 1))
+        (check, self.count((check != FrameCheck::Valid).then(|| check.describe()), 1))
+    }
+
+    /// Frames received but not used (incompatible, non-finite, implausible or frozen).
+    pub fn rejected(&self) -> u64 {
+        self.non_finite + self.implausible + self.frozen
     }
 
     /// Counts `frames` missing frames as faults. Returns whether safe mode starts.
     pub fn missing_frames(&mut self, frames: u64) -> bool {
         self.missing += frames;
-        self.count(true, frames)
+        self.count(Some("missing frames"), frames)
     }
 
-    fn count(&mut self, faulty: bool, cycles: u64) -> bool {
-        if !faulty {
+    /// Counts `cycles` cycles, faulty with `fault` (its description) or good.
+    fn count(&mut self, fault: Option<&'static str>, cycles: u64) -> bool {
+        let Some(fault) = fault else {
             self.streak = 0;
             return false;
-        }
+        };
         self.faults += cycles;
         self.streak = self.streak.saturating_add(cycles.min(u64::from(u32::MAX)) as u32);
         let starts = !self.safe_mode && self.streak >= self.fault_limit;
         if starts {
             self.safe_mode = true;
             self.safe_mode_streak = self.streak;
+            self.safe_mode_cause = fault;
         }
         starts
     }

@@ -17,7 +17,7 @@ pub struct RunStats {
     pub frames_skipped: u64,
     /// Cycles whose compute exceeded the period in wall time (all modes).
     pub compute_overruns: u64,
-    /// Sensor frames refused (non-finite, wrong ABI version).
+    /// Sensor frames not used (wrong ABI or joint count, non-finite, implausible, frozen).
     pub rejected_frames: u64,
     /// Faulty sensor cycles (missing, rejected or frozen frames).
     pub sensor_faults: u64,
