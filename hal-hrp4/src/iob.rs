@@ -164,6 +164,15 @@ fn symbol<T: Copy>(library: &libloading::Library, path: &Path, name: &'static st
     unsafe { library.get::<T>(bytes.as_bytes()) }.map(|s| *s).map_err(|_| IobError::Symbol(path.to_path_buf(), name))
 }
 
+/// `Ok` when the iob call `name` returned TRUE, else the error naming the call and its value.
+fn expect_true(path: &Path, name: &'static str, ret: c_int) -> Result<(), IobError> {
+    if ret == TRUE {
+        Ok(())
+    } else {
+        Err(IobError::Call(path.to_path_buf(), name, i64::from(ret)))
+    }
+}
+
 impl IobBackend {
     /// Loads the library and runs the servo-on sequence (module documentation).
     pub fn open(options: &IobOptions) -> Result<Self, IobError> {
@@ -191,13 +200,7 @@ impl IobBackend {
             wait_for_iob_signal: symbol(&library, &path, "wait_for_iob_signal")?,
             read_iob_frame: symbol(&library, &path, "read_iob_frame")?,
         };
-        let check = |name: &'static str, ret: c_int| {
-            if ret == TRUE {
-                Ok(())
-            } else {
-                Err(IobError::Call(path.clone(), name, i64::from(ret)))
-            }
-        };
+        let check = |name: &'static str, ret: c_int| expect_true(&path, name, ret);
         // SAFETY (every call below): iob.h functions with their documented signatures; array
         // arguments hold number_of_joints() (angles), 6 (force) or 3 (IMU) doubles.
         check("open_iob", unsafe { (api.open_iob)() })?;
@@ -220,11 +223,8 @@ impl IobBackend {
             _library: library,
         };
         // From here on, Drop closes the library on every error path.
-        let locked = unsafe { (api.lock_iob)() };
-        if locked != TRUE {
-            // Not ours to unlock: Drop closes only.
-            return Err(IobError::Call(path, "lock_iob", i64::from(locked)));
-        }
+        // A lock refused is not ours to unlock: Drop then closes only.
+        check("lock_iob", unsafe { (api.lock_iob)() })?;
         backend.locked = true;
         let joints = unsafe { (api.number_of_joints)() }.max(0) as usize;
         if joints != options.joint_of_iob.len() {
@@ -254,20 +254,17 @@ impl IobBackend {
     /// Reads the actual angles and writes them as the command.
     fn hold_actual_angles(&mut self) -> Result<(), IobError> {
         // SAFETY: `angles` holds number_of_joints() doubles (checked in `open`).
-        let ret = unsafe { (self.api.read_actual_angles)(self.angles.as_mut_ptr()) };
-        if ret != TRUE {
-            return Err(IobError::Call(self.path.clone(), "read_actual_angles", i64::from(ret)));
-        }
+        expect_true(&self.path, "read_actual_angles", unsafe {
+            (self.api.read_actual_angles)(self.angles.as_mut_ptr())
+        })?;
         if self.angles.iter().any(|a| !a.is_finite()) {
             return Err(IobError::NonFiniteAngles(self.path.clone()));
         }
         self.command.copy_from_slice(&self.angles);
         // SAFETY: as above.
-        let ret = unsafe { (self.api.write_command_angles)(self.command.as_ptr()) };
-        if ret != TRUE {
-            return Err(IobError::Call(self.path.clone(), "write_command_angles", i64::from(ret)));
-        }
-        Ok(())
+        expect_true(&self.path, "write_command_angles", unsafe {
+            (self.api.write_command_angles)(self.command.as_ptr())
+        })
     }
 
     fn read3(&mut self, f: ReadSensor, id: c_int, out: &mut [f64; 3]) {

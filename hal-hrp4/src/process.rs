@@ -458,14 +458,15 @@ fn serve<B: Backend>(
         if let Some(fault) = faults.apply(k, &mut frame) {
             summary.faults.push(fault);
         }
-        for old in faults.replay(k) {
+        let replay = faults.replay(k);
+        for old in replay {
             let mut old = *old;
             old.header.publish_mono_ns = clock::monotonic_ns();
             if let Ok(sample) = sensor_publisher.loan_uninit() {
                 let _ = sample.write_payload(old).send();
             }
         }
-        if !faults.replay(k).is_empty() {
+        if !replay.is_empty() {
             summary.faults.push(format!(
                 "{REPLAYED_FRAMES} old sensor frames published again, out of sequence, at t={t:.3} s (injected)"
             ));
@@ -514,10 +515,8 @@ fn serve<B: Backend>(
                 if !watchdog_reported && last_command_seen.elapsed() > LOCKSTEP_WATCHDOG {
                     summary.commands_missed += 1;
                     // Simulated time stands still in lockstep: the posture is held as it is.
-                    for _ in 0..robot.safety.stale_command_cycles {
-                        filter.no_command();
-                    }
-                    hal_status.holding = 1;
+                    filter.hold();
+                    hal_status.holding = u32::from(filter.holding());
                     publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns());
                     summary.faults.push(format!(
                         "hal: no command for frame {seq} (t={:.3} s) within {} s; holding the last safe posture",

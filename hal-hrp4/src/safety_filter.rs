@@ -67,6 +67,12 @@ impl SafetyFilter {
         }
     }
 
+    /// Declares the commands stale now (the lockstep HAL's wall-clock watchdog, where periods
+    /// do not pass without commands): the last safe posture is held.
+    pub fn hold(&mut self) {
+        self.periods_without_command = self.periods_without_command.max(self.stale_after);
+    }
+
     /// Whether commands are stale and the last safe posture is held.
     pub fn holding(&self) -> bool {
         self.periods_without_command >= self.stale_after
@@ -165,5 +171,14 @@ mod tests {
         assert_eq!((verdict, change), (Verdict::Limited, Staleness::Resumed));
         assert!((f.output()[j] - (held[j] + step)).abs() < 1e-12);
         assert!(!f.holding());
+    }
+
+    #[test]
+    fn a_declared_hold_holds_at_once() {
+        let (_, q0, mut f) = filter();
+        f.hold();
+        assert!(f.holding());
+        assert_eq!(f.output(), &q0[..]);
+        assert_eq!(f.command(&q0).1, Staleness::Resumed);
     }
 }
