@@ -81,13 +81,12 @@ pub struct Lmpc {
     /// Row k: maps the initial state to the state after k + 1 steps (for z, v and xi).
     free_zmp: DMatrix<f64>,
     free_vel: DMatrix<f64>,
-    free_dcm: RowVector3<f64>,
-    free_dcm_all: DMatrix<f64>,
-    forced_dcm_all: DMatrix<f64>,
-    /// Row k: maps the jerks to the ZMP / velocity after k + 1 steps (the final DCM's row is the
-    /// first equality of `problem`).
+    free_dcm: DMatrix<f64>,
+    /// Row k: maps the jerks to the ZMP / velocity / DCM after k + 1 steps (the last DCM row is
+    /// also the first equality of `problem`).
     forced_zmp: DMatrix<f64>,
     forced_vel: DMatrix<f64>,
+    forced_dcm: DMatrix<f64>,
     problem: Problem,
     qp: DualQp,
     soft: Problem,
@@ -111,9 +110,8 @@ impl Lmpc {
         let mut free_vel = DMatrix::zeros(n, 3);
         let mut forced_zmp = DMatrix::zeros(n, n);
         let mut forced_vel = DMatrix::zeros(n, n);
-        let mut forced_dcm = DVector::zeros(n);
-        let mut free_dcm_all = DMatrix::zeros(n, 3);
-        let mut forced_dcm_all = DMatrix::zeros(n, n);
+        let mut free_dcm = DMatrix::zeros(n, 3);
+        let mut forced_dcm = DMatrix::zeros(n, n);
         // powers[k] = A^k.
         let mut powers = vec![Matrix3::identity()];
         for k in 1..=n {
@@ -122,28 +120,24 @@ impl Lmpc {
         for k in 0..n {
             free_zmp.row_mut(k).copy_from(&(c_zmp * powers[k + 1]));
             free_vel.row_mut(k).copy_from(&(c_vel * powers[k + 1]));
-            free_dcm_all.row_mut(k).copy_from(&(c_dcm * powers[k + 1]));
+            free_dcm.row_mut(k).copy_from(&(c_dcm * powers[k + 1]));
             for i in 0..=k {
                 let effect = powers[k - i] * b;
                 forced_zmp[(k, i)] = (c_zmp * effect)[0];
                 forced_vel[(k, i)] = (c_vel * effect)[0];
-                forced_dcm_all[(k, i)] = (c_dcm * effect)[0];
-                if k == n - 1 {
-                    forced_dcm[i] = (c_dcm * effect)[0];
-                }
+                forced_dcm[(k, i)] = (c_dcm * effect)[0];
             }
         }
-        let free_dcm = c_dcm * powers[n];
         let hessian = 2.0
             * (DMatrix::identity(n, n) * params.weight_jerk
                 + forced_zmp.transpose() * &forced_zmp * params.weight_zmp
                 + forced_vel.transpose() * &forced_vel * params.weight_velocity
-                + forced_dcm_all.transpose() * &forced_dcm_all * params.weight_dcm);
+                + forced_dcm.transpose() * &forced_dcm * params.weight_dcm);
         let mut g = DMatrix::zeros(2 * n, n);
         g.rows_mut(0, n).copy_from(&forced_zmp);
         g.rows_mut(n, n).copy_from(&(-&forced_zmp));
         let mut eq = DMatrix::zeros(2, n);
-        eq.row_mut(0).copy_from(&forced_dcm.transpose());
+        eq.row_mut(0).copy_from(&forced_dcm.row(n - 1));
         eq.row_mut(1).copy_from(&forced_zmp.row(n - 1));
         let w = params.weight_terminal_fallback;
         let soft = Problem {
@@ -163,8 +157,7 @@ impl Lmpc {
             free_zmp,
             free_vel,
             free_dcm,
-            free_dcm_all,
-            forced_dcm_all,
+            forced_dcm,
             forced_zmp,
             forced_vel,
             problem,
@@ -193,15 +186,15 @@ impl Lmpc {
             * (self.forced_zmp.transpose() * (&z0 - &zr) * p.weight_zmp
                 + self.forced_vel.transpose() * (&v0 - &vr) * p.weight_velocity);
         if p.weight_dcm > 0.0 {
-            let x0 = &self.free_dcm_all * input.state;
+            let x0 = &self.free_dcm * input.state;
             let xr = DVector::from_column_slice(&input.dcm_ref[..n]);
-            self.problem.q += 2.0 * self.forced_dcm_all.transpose() * (x0 - xr) * p.weight_dcm;
+            self.problem.q += 2.0 * self.forced_dcm.transpose() * (x0 - xr) * p.weight_dcm;
         }
         for k in 0..n {
             self.problem.h[k] = input.zmp_max[k] - z0[k];
             self.problem.h[n + k] = z0[k] - input.zmp_min[k];
         }
-        self.problem.b[0] = input.terminal_dcm - (self.free_dcm * input.state)[0];
+        self.problem.b[0] = input.terminal_dcm - (self.free_dcm.row(n - 1) * input.state)[0];
         self.problem.b[1] = input.zmp_ref[n - 1] - z0[n - 1];
         let status = self.qp.solve(&self.problem);
         self.iterations = self.qp.iterations;
@@ -285,7 +278,7 @@ mod tests {
         }
         let last = states[15];
         // The terminal-DCM equality row maps the jerks to the final DCM.
-        let dcm = (lmpc.free_dcm * s0)[0] + (lmpc.problem.a.row(0) * &jerks)[0];
+        let dcm = (lmpc.free_dcm.row(15) * s0)[0] + (lmpc.problem.a.row(0) * &jerks)[0];
         assert!((dcm - (last[0] + last[1] / params().omega)).abs() < 1e-12);
     }
 

@@ -16,6 +16,7 @@
 //! takes a ZMP held for each 5 ms period and is integrated exactly.
 
 use nalgebra::{Vector2, Vector3};
+use robot_model::convex_polygon::ConvexPolygon;
 
 use crate::foot_guided;
 use crate::lmpc::{AxisInput, Lmpc, Params as LmpcParams};
@@ -119,27 +120,10 @@ pub fn support_at(phases: &[Phase], t: f64) -> (Vector2<f64>, Region, Region) {
 
 /// Whether `p` is inside the convex hull of two rectangles (exactly, not their bounding box).
 fn in_hull_of_two(a: &Region, b: &Region, p: &Vector2<f64>, tol: f64) -> bool {
-    let mut pts: Vec<Vector2<f64>> = a.corners().into_iter().chain(b.corners()).collect();
-    pts.sort_by(|u, v| u.x.total_cmp(&v.x).then(u.y.total_cmp(&v.y)));
-    let cross = |o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>| (a - o).perp(&(b - o));
-    let mut hull: Vec<Vector2<f64>> = Vec::new();
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> =
-            if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
-        for q in iter {
-            while hull.len() >= start + 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
-                hull.pop();
-            }
-            hull.push(*q);
-        }
-        hull.pop();
-    }
-    (0..hull.len()).all(|i| {
-        let (u, v) = (hull[i], hull[(i + 1) % hull.len()]);
-        let edge = v - u;
-        cross(&u, &v, p) >= -tol * edge.norm()
-    })
+    let mut corners = [Vector2::zeros(); 8];
+    corners[..4].copy_from_slice(&a.corners());
+    corners[4..].copy_from_slice(&b.corners());
+    ConvexPolygon::hull(&mut corners).signed_distance(p) >= -tol
 }
 
 /// A pattern generator closed on the pendulum: the ZMP to hold for the next period.
@@ -265,8 +249,6 @@ pub struct LmpcController {
     pub failures: usize,
     /// Periods whose ZMP had to be clamped into the current region.
     pub clamped: usize,
-    /// First jerk of the last solve, per axis.
-    pub last_jerk: [f64; 2],
 }
 
 impl LmpcController {
@@ -279,7 +261,7 @@ impl LmpcController {
     pub fn with_params(params: LmpcParams) -> Self {
         let phases = phases();
         let reference = ReferenceDcm::new(&phases, params.omega);
-        Self { lmpc: Lmpc::new(params), phases, reference, failures: 0, clamped: 0, last_jerk: [0.0; 2] }
+        Self { lmpc: Lmpc::new(params), phases, reference, failures: 0, clamped: 0 }
     }
 }
 
@@ -331,7 +313,6 @@ impl Controller for LmpcController {
                     // would advance the ZMP by half a period per period: it would move at half
                     // the planned rate, which destabilised the loop.)
                     let j0 = jerks[0];
-                    self.last_jerk[axis] = j0;
                     let next = Lmpc::integrate(&state, j0, DT);
                     out[axis] = next[0] - next[2] / w2;
                 }

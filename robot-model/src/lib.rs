@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod convex_polygon;
 pub mod footstep_plan;
 pub mod kinematics;
 pub mod linalg;

@@ -12,7 +12,7 @@ use robot_model::scenario::CONTROL_PERIOD_S;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, LEFT, RIGHT};
 
-use crate::support_area::SupportArea;
+use crate::support_area::{self, SupportArea};
 use crate::wrench_distribution::{zmp_of, Foot, WorldWrench};
 
 /// Vertical force above which a foot counts as in contact [N] (DESIGN §5).
@@ -129,7 +129,7 @@ impl AnchorEstimate {
             .filter(|&f| on_plane[f])
             .fold((0.0, 0.0), |(s, n), f| (s + self.feet[f].pose.translation.vector.z, n + 1.0));
         self.support_height = sum / count;
-        self.support = SupportArea::from_soles(&self.feet, self.contact);
+        self.support = support_area::from_soles(&self.feet, self.contact);
         if any_contact && net.force.z > CONTACT_FORCE_THRESHOLD {
             self.zmp = zmp_of(&net, self.support_height);
         }

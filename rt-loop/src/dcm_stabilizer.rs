@@ -17,7 +17,7 @@ use shm_types::{PreviewSample, LEFT, RIGHT};
 use crate::anchor_estimate::AnchorEstimate;
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
-use crate::support_area::SupportArea;
+use crate::support_area;
 use crate::vhip_stabilizer::{self, PolePlacement, Support};
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
 use crate::whole_body_ik::{Targets, WholeBodyIk};
@@ -153,7 +153,7 @@ impl DcmStabilizer {
                 // In the air, the hull of both soles (where they will land).
                 let hull = estimate
                     .support
-                    .unwrap_or_else(|| SupportArea::from_soles(&estimate.feet, [true; 2]).expect("two soles"));
+                    .unwrap_or_else(|| support_area::from_soles(&estimate.feet, [true; 2]).expect("two soles"));
                 let support = Support::from_vertices(hull.vertices());
                 let reference = vhip_stabilizer::Reference { dcm: dcm_ref, omega, zmp: zmp_ref, lambda: omega * omega };
                 let out = self.pole_placement.solve(
