@@ -62,7 +62,15 @@ impl Loop {
     /// One control cycle (timed by the caller), then the plant's period (not timed).
     fn control(&mut self) {
         self.estimate.update(&self.model, &self.frame);
-        self.stabilizer.process(&self.model, &self.params, &self.estimate, None, CONTROL_PERIOD_S, &mut self.command);
+        self.stabilizer.process(
+            &self.model,
+            &self.params,
+            &self.estimate,
+            None,
+            None,
+            CONTROL_PERIOD_S,
+            &mut self.command,
+        );
     }
 
     fn plant(&mut self) {
@@ -110,7 +118,7 @@ fn bench(c: &mut Criterion) {
         let t0 = monotonic_ns();
         l.estimate.update(&l.model, &l.frame);
         let t1 = monotonic_ns();
-        l.stabilizer.process(&l.model, &l.params, &l.estimate, None, CONTROL_PERIOD_S, &mut l.command);
+        l.stabilizer.process(&l.model, &l.params, &l.estimate, None, None, CONTROL_PERIOD_S, &mut l.command);
         let t2 = monotonic_ns();
         allocations += heap_allocations() - before;
         h[0].record(t1 - t0);

@@ -137,6 +137,8 @@ pub struct HalSummary {
     pub sim_time_s: f64,
     /// Ground-truth base position at the end [m].
     pub final_base_position: Option<[f64; 3]>,
+    /// Ground-truth base position of the first frame [m] (standing in the initial stance).
+    pub initial_base_position: Option<[f64; 3]>,
     /// Whether the robot fell.
     pub fell: bool,
     /// Time of the fall [s].
@@ -167,6 +169,7 @@ impl HalSummary {
             "backend": self.backend,
             "sim_time_s": self.sim_time_s,
             "final_base_position": self.final_base_position,
+            "initial_base_position": self.initial_base_position,
             "fell": self.fell,
             "fall_time_s": self.fall_time_s,
             "wall_time_s": self.wall_time_s,
@@ -532,6 +535,7 @@ fn serve<B: Backend>(
         }
 
         if plant.ground_truth(&mut truth_sample) {
+            summary.initial_base_position.get_or_insert(truth_sample.base_position);
             truth_sample.header.seq = seq;
             truth_sample.header.stamp_ns = plant.time_ns();
             truth_sample.header.publish_mono_ns = clock::monotonic_ns();

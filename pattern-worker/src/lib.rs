@@ -11,8 +11,10 @@
 
 pub mod dual_qp;
 pub mod foot_guided;
+pub mod footstep_timeline;
 pub mod lmpc;
 pub mod pendulum_harness;
 pub mod process;
 pub mod standing;
 pub mod swing;
+pub mod walking_pattern;

@@ -14,6 +14,7 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{PlanRequest, Preview};
 
 use crate::standing;
+use crate::walking_pattern::WalkingPattern;
 
 /// Errors that stop the worker.
 #[derive(Debug)]
@@ -94,6 +95,9 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
     report.warn("pattern-worker");
 
     let params = standing::Params::default();
+    let model = robot.load_model()?;
+    let mut walking =
+        scenario.footstep_plan(&robot, &model)?.map(|plan| WalkingPattern::new(&plan, &robot, scenario.generator));
     let mut preview = Box::new(Preview::zeroed());
     let mut answered = 0u64;
     let mut solve = LatencyHistogram::new();
@@ -107,7 +111,10 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
         }
         let Some(request) = newest else { continue };
         let start = Instant::now();
-        standing::plan_once(&params, &request, &mut preview);
+        match walking.as_mut() {
+            Some(w) => w.plan_once(&request, &mut preview),
+            None => standing::plan_once(&params, &request, &mut preview),
+        }
         solve.record(start.elapsed().as_nanos() as u64);
         preview.header.seq = answered + 1;
         preview.header.stamp_ns = request.header.stamp_ns;
@@ -119,8 +126,12 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
         let _ = preview_notifier.notify();
     }
     if let Some(path) = &options.summary_out {
+        let stats = walking.as_ref().map(|w| w.stats).unwrap_or_default();
         let value = json!({
-            "generator": "standing",
+            "generator": if walking.is_some() { scenario.generator_name() } else { "standing" },
+            "lmpc_fallbacks": stats.lmpc_fallbacks,
+            "lmpc_failures": stats.lmpc_failures,
+            "zmp_clamped_samples": stats.zmp_clamped,
             "previews_published": answered,
             "solve_us_p50": solve.quantile(0.5) as f64 / 1000.0,
             "solve_us_max": solve.max() as f64 / 1000.0,

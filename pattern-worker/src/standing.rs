@@ -36,7 +36,7 @@ pub fn plan_once(params: &Params, request: &PlanRequest, preview: &mut Preview) 
         lambda: GRAVITY / height,
         left_foot_ratio: 0.5,
         phase: ContactPhase::DoubleSupport.raw(),
-        reserved: 0,
+        ..PreviewSample::zeroed()
     };
     preview.request_seq = request.header.seq;
     preview.start_cycle = request.cycle;

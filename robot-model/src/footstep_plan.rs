@@ -18,6 +18,8 @@ use crate::Model;
 
 /// Height the swing apex must keep above both of its contacts [m].
 pub const SWING_CLEARANCE_M: f64 = 0.02;
+/// How far the initial stance may be from the robot's standing stance [m].
+pub const STANCE_TOLERANCE_M: f64 = 0.005;
 /// Most contacts in a plan.
 pub const MAX_CONTACTS: usize = 200;
 
@@ -186,7 +188,38 @@ impl Plan {
         let mut plan = Self::from_str(&text, &file)?;
         plan.source = path.to_path_buf();
         plan.validate(&file, &ReachLimits::from_model(model, config))?;
+        plan.check_initial_stance(&file, model, config)?;
         Ok(plan)
+    }
+
+    /// Checks that the first two contacts are where the robot starts (DESIGN §9): its standing
+    /// (half-sitting) stance, centred on the plan's origin, facing x. The HAL places the robot
+    /// so; a plan starting elsewhere would make the first targets jump.
+    pub fn check_initial_stance(&self, file: &str, model: &Model, config: &RobotConfig) -> Result<(), ConfigError> {
+        let mut data = Data::new(model);
+        forward_kinematics(model, &mut data, &Isometry3::identity(), &config.half_sitting_posture(model));
+        let sole = |name: &str| model.link(name).map(|l| data.link_poses[l].translation.vector).unwrap_or_default();
+        let (left, right) = (sole(&config.feet.left_sole), sole(&config.feet.right_sole));
+        let mid = 0.5 * (left + right);
+        for (k, c) in self.contacts[..2].iter().enumerate() {
+            let expected = if c.foot == Foot::Left { left - mid } else { right - mid };
+            let p = Vector3::from(c.position);
+            if (p - Vector3::new(expected.x, expected.y, 0.0)).norm() > STANCE_TOLERANCE_M {
+                return Err(ConfigError::new(
+                    file,
+                    format!("contact[{k}].position"),
+                    format!(
+                        "the initial stance must be the robot's standing stance centred on the origin: \
+                         [{:.4}, {:.4}, 0] (within {STANCE_TOLERANCE_M} m)",
+                        expected.x, expected.y
+                    ),
+                ));
+            }
+            if c.yaw.abs() > 1e-3 {
+                return Err(ConfigError::new(file, format!("contact[{k}].yaw"), "the initial stance faces x: yaw 0"));
+            }
+        }
+        Ok(())
     }
 
     /// Parses a plan (no reach checks).

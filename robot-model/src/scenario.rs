@@ -519,10 +519,25 @@ impl Scenario {
         let missing = |key: &str, what: &str| {
             Err(ConfigError::new(&file, key, format!("{what} is not supported by this build of the stack yet")))
         };
-        if self.plan.is_some() {
-            return missing("plan", "walking from a footstep plan");
+        if self.plan.is_some() && self.generator == Generator::Vhip {
+            return missing("generator", "the VHIP capture problem (generator \"vhip\")");
         }
         Ok(())
+    }
+
+    /// The scenario's footstep plan, read relative to the scenario file and checked against the
+    /// robot (reach, and an initial stance that is the robot's standing stance centred on the
+    /// origin); its errors are wrapped under the key `plan`. `None` without a plan.
+    pub fn footstep_plan(
+        &self,
+        robot: &crate::RobotConfig,
+        model: &crate::Model,
+    ) -> Result<Option<crate::footstep_plan::Plan>, ConfigError> {
+        let Some(plan) = &self.plan else { return Ok(None) };
+        let path = self.source.parent().unwrap_or(Path::new(".")).join(plan);
+        crate::footstep_plan::Plan::from_file(&path, model, robot)
+            .map(Some)
+            .map_err(|e| ConfigError::new(self.source.display().to_string(), "plan", e.to_string()))
     }
 
     /// For `hal = "iob"`: the library's path and the iob joint index of each model joint,
@@ -672,9 +687,11 @@ mod tests {
 
     #[test]
     fn features_not_built_yet_are_refused_not_ignored() {
-        let s = Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\n"), "s.toml").unwrap();
+        let s = Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"vhip\"\n"), "s.toml").unwrap();
         let e = s.check_supported().unwrap_err();
-        assert_eq!(e.key, "plan");
+        assert_eq!(e.key, "generator");
         assert!(e.message.contains("not supported"), "{e}");
+        let s = Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"lmpc\"\n"), "s.toml").unwrap();
+        assert!(s.check_supported().is_ok());
     }
 }

@@ -50,6 +50,9 @@ pub struct AnchorEstimate {
     pub contact: [bool; 2],
     /// Measured ZMP on the support plane [m]; the last one when no foot is in contact.
     pub zmp: Vector3<f64>,
+    /// Walking anchor: world poses of the soles on the ground and the left foot's weight
+    /// ([`AnchorEstimate::set_anchor`]); `None`: the standing frame.
+    anchor: Option<([Isometry3<f64>; 2], f64)>,
 }
 
 impl AnchorEstimate {
@@ -75,7 +78,16 @@ impl AnchorEstimate {
             sole_wrench: [(Vector3::zeros(), Vector3::zeros()); 2],
             contact: [false; 2],
             zmp: Vector3::zeros(),
+            anchor: None,
         }
+    }
+
+    /// Anchors the next updates on the soles (DESIGN §5 step 2): the base is placed so that the
+    /// measured soles match `feet` (world poses: the control model's targets of the feet on the
+    /// ground), weighted `left_weight` for the left foot and `1 - left_weight` for the right (0
+    /// or 1 in single support: the foot in the air does not count); the yaw likewise.
+    pub fn set_anchor(&mut self, feet: [Isometry3<f64>; 2], left_weight: f64) {
+        self.anchor = Some((feet, left_weight.clamp(0.0, 1.0)));
     }
 
     /// Updates the estimate from a sensor frame. Allocation-free.
@@ -87,12 +99,36 @@ impl AnchorEstimate {
         let n = model.joint_count();
         let upright = Isometry3::from_parts(Translation3::identity(), tilt);
         kinematics::forward_kinematics(model, &mut self.data, &upright, &frame.q[..n]);
-        let l = self.data.link_poses[self.soles[0]].translation.vector;
-        let r = self.data.link_poses[self.soles[1]].translation.vector;
-        let mid = (l + r) / 2.0;
-        let shift = Vector3::new(-mid.x, -mid.y, -l.z.min(r.z));
-        self.base = Isometry3::from_parts(Translation3::from(shift), tilt);
-        let com = self.data.com + shift;
+        let offset = match self.anchor {
+            None => {
+                // Standing frame: the midpoint of the soles at the origin, on the ground.
+                let l = self.data.link_poses[self.soles[0]].translation.vector;
+                let r = self.data.link_poses[self.soles[1]].translation.vector;
+                let mid = (l + r) / 2.0;
+                Isometry3::from_parts(Translation3::new(-mid.x, -mid.y, -l.z.min(r.z)), UnitQuaternion::identity())
+            }
+            Some((feet, left_weight)) => {
+                let weights = [left_weight, 1.0 - left_weight];
+                let mut yaw = 0.0;
+                for f in [LEFT, RIGHT] {
+                    let measured = self.data.link_poses[self.soles[f]].rotation.euler_angles().2;
+                    let target = feet[f].rotation.euler_angles().2;
+                    let mut d = target - measured;
+                    d -= std::f64::consts::TAU * (d / std::f64::consts::TAU).round();
+                    yaw += weights[f] * d;
+                }
+                let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+                let mut shift = Vector3::zeros();
+                for f in [LEFT, RIGHT] {
+                    let measured = rz * self.data.link_poses[self.soles[f]].translation.vector;
+                    shift += weights[f] * (feet[f].translation.vector - measured);
+                }
+                Isometry3::from_parts(Translation3::from(shift), rz)
+            }
+        };
+        self.base = offset * Isometry3::from_parts(Translation3::identity(), tilt);
+        let com = offset * nalgebra::Point3::from(self.data.com);
+        let com = com.coords;
         if self.initialised {
             let raw = (com - self.com) / CONTROL_PERIOD_S;
             let tau = 1.0 / (2.0 * std::f64::consts::PI * COM_VELOCITY_CUTOFF_HZ);
@@ -101,7 +137,6 @@ impl AnchorEstimate {
         }
         self.com = com;
         self.initialised = true;
-        let offset = Isometry3::from_parts(Translation3::from(shift), UnitQuaternion::identity());
         for f in [LEFT, RIGHT] {
             self.feet[f].pose = offset * self.data.link_poses[self.soles[f]];
         }

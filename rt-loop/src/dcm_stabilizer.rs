@@ -17,6 +17,7 @@ use shm_types::{PreviewSample, LEFT, RIGHT};
 use crate::anchor_estimate::AnchorEstimate;
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
+use crate::footstep_follower::FootState;
 use crate::support_area;
 use crate::vhip_stabilizer::{self, PolePlacement, Support};
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
@@ -122,6 +123,7 @@ impl DcmStabilizer {
         params: &Params,
         estimate: &AnchorEstimate,
         reference: Option<&PreviewSample>,
+        walking: Option<&FootState>,
         dt: f64,
         q: &mut [f64],
     ) {
@@ -176,10 +178,13 @@ impl DcmStabilizer {
         let t1 = clock::monotonic_ns();
         let desired = WorldWrench { force: fb.force, moment: estimate.com.cross(&fb.force) };
         let feet = &estimate.feet;
-        let dist = match (estimate.contact[LEFT], estimate.contact[RIGHT]) {
+        // Walking: the feet the footstep follower puts the robot on; standing: those measured.
+        let contact = walking.map_or(estimate.contact, |w| w.contact);
+        let left_foot_ratio = walking.map_or(0.5, |w| w.left_foot_ratio);
+        let dist = match (contact[LEFT], contact[RIGHT]) {
             (true, false) => self.distribution.single_support(&params.distribution, &desired, &feet[LEFT], LEFT),
             (false, true) => self.distribution.single_support(&params.distribution, &desired, &feet[RIGHT], RIGHT),
-            _ => self.distribution.double_support(&params.distribution, &desired, feet, 0.5),
+            _ => self.distribution.double_support(&params.distribution, &desired, feet, left_foot_ratio),
         };
         // ZMP of the distributed wrench, on the plane of the soles in contact.
         let net = net_wrench(&dist, feet);
@@ -200,22 +205,47 @@ impl DcmStabilizer {
             &whole_body_admittance::Inputs {
                 desired: desired_feet,
                 measured: measured_feet,
-                contact: estimate.contact,
+                contact,
                 zmp_desired: zmp_distributed,
                 zmp_measured: estimate.zmp,
             },
             dt,
         );
         let t3 = clock::monotonic_ns();
-        let mut targets = Targets {
-            com: com_ref + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
-            feet: self.nominal_feet,
-            pelvis: self.nominal_pelvis,
-            chest: self.nominal_chest,
+        // Walking: the soles where the follower puts them, the pelvis and chest turned with the
+        // mean yaw of the feet.
+        let (feet_targets, yaw) = match walking {
+            Some(w) => {
+                let yaw =
+                    0.5 * (w.targets[LEFT].rotation.euler_angles().2 + w.targets[RIGHT].rotation.euler_angles().2);
+                (w.targets, UnitQuaternion::from_euler_angles(0.0, 0.0, yaw))
+            }
+            None => (self.nominal_feet, UnitQuaternion::identity()),
         };
+        // The control model's frame differs from the world by the servo errors of the steps so far.
+        let frame_offset = walking.map_or(Vector3::zeros(), |w| Vector3::new(w.offset.x, w.offset.y, 0.0));
+        let mut targets = Targets {
+            com: com_ref + frame_offset + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
+            feet: feet_targets,
+            pelvis: yaw * self.nominal_pelvis,
+            chest: yaw * self.nominal_chest,
+        };
+        // Single support: the admittance tilts the support foot's target while the real sole
+        // stays flat, which tilts the whole control model about that sole; the swing foot's
+        // target gets the same rigid motion, so that it lands where planned on the real ground.
+        let mut feet_targets = feet_targets;
+        if let (Some(_), [true, false] | [false, true]) = (walking, contact) {
+            let (support, swing) = if contact[LEFT] { (LEFT, RIGHT) } else { (RIGHT, LEFT) };
+            let r = self.admittance.foot_rotation[support];
+            let sole = feet_targets[support];
+            let tilt = sole
+                * Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_euler_angles(r.x, r.y, 0.0))
+                * sole.inverse();
+            feet_targets[swing] = tilt * feet_targets[swing];
+        }
         for f in [LEFT, RIGHT] {
             let r = self.admittance.foot_rotation[f];
-            let nominal = self.nominal_feet[f];
+            let nominal = feet_targets[f];
             targets.feet[f] = Isometry3::from_parts(
                 Translation3::from(nominal.translation.vector + Vector3::new(0.0, 0.0, self.admittance.foot_height[f])),
                 nominal.rotation * UnitQuaternion::from_euler_angles(r.x, r.y, 0.0),

@@ -14,6 +14,7 @@ pub mod controller;
 pub mod dcm_feedback;
 pub mod dcm_stabilizer;
 pub mod dense_qp;
+pub mod footstep_follower;
 pub mod hold_posture;
 pub mod process;
 pub mod reference;

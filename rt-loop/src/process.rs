@@ -19,6 +19,7 @@ use shm_types::{ContactPhase, JointCommand, PlanRequest, PreviewSample, SensorFr
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Controller, CycleInput};
+use crate::footstep_follower::FootstepFollower;
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
@@ -210,6 +211,12 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             )
         }
     };
+    let plan = scenario.footstep_plan(&robot, &model)?;
+    let steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
+    stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
+    let mut follower =
+        steps_planned.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
+    let mut walking_stop: Option<PreviewSample> = None;
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -323,8 +330,11 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         let t_read = clock::monotonic_ns();
 
-        // 2. Estimate.
+        // 2. Estimate (walking: anchored on the soles on the ground, as last commanded).
         if valid {
+            if let Some(state) = follower.as_ref().and_then(FootstepFollower::last) {
+                estimate.set_anchor(state.anchors, state.anchor_weight_left());
+            }
             estimate.update(&model, &frame);
         }
         let t_observer = clock::monotonic_ns();
@@ -358,6 +368,39 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             worker_unresponsive = false;
         }
         let mut reference = previews_in_use.reference(cycle);
+        // Walking: the follower turns the preview's phase and soles into contacts and foot
+        // targets; a missed touchdown stops walking over the support (the foot state frozen).
+        let mut foot_state = None;
+        if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
+            if watchdog.safe_mode || walking_stop.is_some() || !valid {
+                foot_state = f.last().copied();
+            } else {
+                let t = cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+                // The placement error of a touchdown, before the follower moves the target there.
+                let before = f.last().map(|s| s.targets);
+                let measured = [
+                    estimate.feet[shm_types::LEFT].pose.translation.vector,
+                    estimate.feet[shm_types::RIGHT].pose.translation.vector,
+                ];
+                foot_state = f.update(t, sample, estimate.foot_force_z, measured);
+                if let (Some(foot), Some(before)) = (foot_state.and_then(|s| s.touched_down), before) {
+                    // Where the foot landed (measured through the support foot) against its
+                    // target: the step's placement error.
+                    let world_target =
+                        before[foot].translation.vector - foot_state.map_or(nalgebra::Vector3::zeros(), |s| s.offset);
+                    let error = estimate.feet[foot].pose.translation.vector - world_target;
+                    stats.record_landing_error(error.x, error.y);
+                }
+                if f.missed_at.is_some() && walking_stop.is_none() {
+                    walking_stop = Some(standing_reference(&estimate, reference.sample));
+                    stats.walking_stopped_at_s = f.missed_at;
+                }
+            }
+        }
+        if let Some(stop) = walking_stop {
+            reference.sample = Some(stop);
+            reference.held = true;
+        }
         if watchdog.safe_mode {
             reference.sample = Some(safe_reference);
             reference.held = true;
@@ -373,6 +416,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     &stabilizer_params,
                     &estimate,
                     reference.sample.as_ref(),
+                    foot_state.as_ref(),
                     robot_model::scenario::CONTROL_PERIOD_S,
                     &mut command.q[..n],
                 ),
@@ -409,6 +453,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     request.com_acceleration = s.com_acceleration;
                     request.zmp = s.zmp;
                     request.phase = s.phase;
+                    request.step_index = s.step;
                 }
                 None => {
                     request.com = estimate.com.into();
@@ -605,6 +650,19 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             stats.out_of_order_frames
         ));
     }
+    if let Some(f) = follower.as_ref() {
+        stats.steps_planned = steps_planned;
+        stats.steps_completed = f.steps_completed;
+        stats.early_touchdowns = f.early_touchdowns;
+        stats.late_touchdowns = f.late_touchdowns;
+        stats.scuffs = f.scuffs;
+        if let Some(t) = f.missed_at {
+            stats.faults.push(format!(
+                "rt-loop: touchdown of step {} missed at t={t:.3} s; walking stopped, standing over the support",
+                f.steps_completed + 1
+            ));
+        }
+    }
     stats.rejected_frames = watchdog.rejected();
     stats.sensor_faults = watchdog.faults;
     stats.sensor_frames_missing = watchdog.missing;
@@ -686,6 +744,19 @@ fn finish(
         ] {
             histograms[name] = bins(h);
         }
+        let walking = stats.steps_planned.map(|steps_planned| {
+            json!({
+                "steps_planned": steps_planned,
+                "steps_completed": stats.steps_completed,
+                "early_touchdowns": stats.early_touchdowns,
+                "late_touchdowns": stats.late_touchdowns,
+                "scuffs": stats.scuffs,
+                "walking_stopped_at_s": stats.walking_stopped_at_s,
+                "goal": stats.walking_goal,
+                "landing_error_mean_m": stats.landing_error_mean(),
+                "landing_error_max_m": stats.landing_error_max,
+            })
+        });
         let value = json!({
             "stop": format!("{stop:?}"),
             "mode": scenario.mode_name(),
@@ -721,6 +792,7 @@ fn finish(
             "zmp_saturation_ratio": stats.zmp_saturation_ratio(),
             "zmp_saturation_margin_m": support_area::SATURATION_MARGIN_M,
             "previews_received": stats.previews_received,
+            "walking": walking,
             "preview_age_max_cycles": stats.preview_age_max_cycles,
             "rt_setup": {
                 "pinned_core": report.pinned_core,

@@ -54,6 +54,27 @@ pub struct RunStats {
     pub baseline_wake_latency: LatencyHistogram,
     /// Times the lockstep loop waited in vain for a preview (worker unresponsive).
     pub worker_timeouts: u64,
+    /// Walking: steps of the plan, `None` without a plan.
+    pub steps_planned: Option<u32>,
+    /// Walking: touchdowns of planned swings.
+    pub steps_completed: u32,
+    /// Walking: touchdowns more than 2 periods early.
+    pub early_touchdowns: u32,
+    /// Walking: touchdowns after the planned end.
+    pub late_touchdowns: u32,
+    /// Walking: forces on a swing foot before its landing window.
+    pub scuffs: u32,
+    /// Walking: sum of the touchdowns' placement errors (measured landing minus target), x and
+    /// y [m].
+    pub landing_error_sum: [f64; 2],
+    /// Walking: touchdowns whose placement error was recorded.
+    pub landing_errors: u32,
+    /// Walking: largest placement error (horizontal norm) [m].
+    pub landing_error_max: f64,
+    /// Walking: the plan's final stance midpoint [m].
+    pub walking_goal: Option<[f64; 3]>,
+    /// Walking: time walking stopped (missed touchdown or stale preview) [s].
+    pub walking_stopped_at_s: Option<f64>,
     /// Previews received.
     pub previews_received: u64,
     /// Largest age of the preview in use [cycles], `None` when no preview arrived.
@@ -101,6 +122,20 @@ impl RunStats {
         self.dcm_error_sq_sum += error * error;
         self.dcm_error_cycles += 1;
         self.dcm_error_max = self.dcm_error_max.max(error);
+    }
+
+    /// Counts one touchdown's placement error (x, y) [m].
+    pub fn record_landing_error(&mut self, x: f64, y: f64) {
+        self.landing_error_sum[0] += x;
+        self.landing_error_sum[1] += y;
+        self.landing_errors += 1;
+        self.landing_error_max = self.landing_error_max.max(x.hypot(y));
+    }
+
+    /// Mean placement error of the touchdowns (x, y) [m], `None` before the first.
+    pub fn landing_error_mean(&self) -> Option<[f64; 2]> {
+        let n = f64::from(self.landing_errors);
+        (self.landing_errors > 0).then(|| [self.landing_error_sum[0] / n, self.landing_error_sum[1] / n])
     }
 
     /// RMS of the DCM error [m], `None` without a reference.

@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 3;
+pub const ABI_VERSION: u32 = 4;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -269,12 +269,21 @@ pub struct PreviewSample {
     pub left_foot_ratio: f64,
     /// Contact phase ([`ContactPhase::raw`]).
     pub phase: u32,
-    /// Padding, zero.
-    pub reserved: u32,
+    /// Footstep in progress: 0 before the first swing, `k` from the start of the `k`-th step's
+    /// swing (1-based) until the next one starts.
+    pub step: u32,
+    /// Time left in the current contact phase [s] (for a single support: until the planned
+    /// touchdown); `f64::INFINITY` in the final stance.
+    pub phase_remaining: f64,
+    /// Sole frame targets, `[LEFT, RIGHT]`: the contact's position for a foot on the ground, the
+    /// swing trajectory for the swing foot [m].
+    pub sole_position: [[f64; 3]; 2],
+    /// Sole yaw targets, `[LEFT, RIGHT]` [rad] (soles are level).
+    pub sole_yaw: [f64; 2],
 }
 
 impl PreviewSample {
-    /// A sample with every quantity zero, in double support.
+    /// A sample with every quantity zero, in double support, without sole targets.
     pub const fn zeroed() -> Self {
         Self {
             com: [0.0; 3],
@@ -286,8 +295,17 @@ impl PreviewSample {
             lambda: 0.0,
             left_foot_ratio: 0.5,
             phase: ContactPhase::DoubleSupport.raw(),
-            reserved: 0,
+            step: 0,
+            phase_remaining: f64::INFINITY,
+            sole_position: [[f64::NAN; 3]; 2],
+            sole_yaw: [0.0; 2],
         }
+    }
+
+    /// Whether the sample carries sole targets (a walking pattern); the standing pattern leaves
+    /// them to the rt-loop (every coordinate NaN).
+    pub fn has_sole_targets(&self) -> bool {
+        self.sole_position.iter().flatten().all(|v| v.is_finite())
     }
 }
 

@@ -44,12 +44,20 @@ pub fn build(
     }
     let fell = get(hal, "fell").and_then(Value::as_bool);
     let final_base = get(hal, "final_base_position").cloned();
-    // Without a footstep plan the final stance is the initial one, centred on the origin.
-    let (steps_planned, steps_completed) = (0u64, 0u64);
+    // The rt-loop reports the plan's steps and goal (the final stance midpoint); without a plan
+    // the final stance is the initial one, centred on the origin.
+    let walking = get(rt, "walking");
+    let count = |key: &str| walking.and_then(|w| w.get(key)).and_then(Value::as_u64).unwrap_or(0);
+    let (steps_planned, steps_completed) = (count("steps_planned"), count("steps_completed"));
+    let goal = walking
+        .and_then(|w| w.get("goal"))
+        .and_then(Value::as_array)
+        .map(|g| [g[0].as_f64().unwrap_or(f64::NAN), g[1].as_f64().unwrap_or(f64::NAN)])
+        .unwrap_or([0.0; 2]);
     let goal_reached = match (&final_base, fell) {
         (Some(Value::Array(p)), Some(false)) if p.len() == 3 => {
-            let x = p[0].as_f64().unwrap_or(f64::NAN);
-            let y = p[1].as_f64().unwrap_or(f64::NAN);
+            let x = p[0].as_f64().unwrap_or(f64::NAN) - goal[0];
+            let y = p[1].as_f64().unwrap_or(f64::NAN) - goal[1];
             steps_completed == steps_planned && x.abs() <= GOAL_TOLERANCE_M && y.abs() <= GOAL_TOLERANCE_M
         }
         _ => false,

@@ -103,18 +103,11 @@ pub struct RunOutcome {
 /// Validates a scenario and everything it refers to, without starting anything.
 pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     let scenario = Scenario::from_file(path)?;
-    // A footstep plan is checked (format and reach) even while walking is refused below, so
-    // that a plan's errors are its own.
-    if let Some(plan) = &scenario.plan {
-        let plan_path = path.parent().unwrap_or(Path::new(".")).join(plan);
-        let robot = scenario.robot_config()?;
-        let model = robot.load_model()?;
-        robot_model::footstep_plan::Plan::from_file(&plan_path, &model, &robot)
-            .map_err(|e| ConfigError::new(path.display().to_string(), "plan", e.to_string()))?;
-    }
-    scenario.check_supported()?;
     let robot = scenario.robot_config()?;
     let model = robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
+    // The plan first (format, reach, stance), so that a plan's errors are its own.
+    scenario.footstep_plan(&robot, &model)?;
+    scenario.check_supported()?;
     scenario.stabilizer_config(&robot)?;
     scenario.iob_setup(&robot, &model)?;
     for (i, push) in scenario.push.iter().enumerate() {

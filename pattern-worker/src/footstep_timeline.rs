@@ -1,0 +1,418 @@
+//! A footstep plan laid out in time on the control grid: what every generator needs at each
+//! instant of the walk (contact phase, ZMP reference and the box the ZMP must stay in, the
+//! reference DCM, the CoM height, the sole targets with their swing trajectories).
+//!
+//! Phases, in pattern time `t` (the rt-loop's control time, cycle x period):
+//! * standing in the initial stance until [`WALK_START_S`] (the robot settles on its feet after
+//!   the HAL's start);
+//! * per step `s` landing on contact `c = s + 2`: a double support (the plan's
+//!   `init_dsp_duration` for the first step, the step's `double_support_duration` after) in
+//!   which the ZMP reference moves linearly from the previous support (the stance midpoint for
+//!   the first step) to the next support foot, contact `c - 1`, and the left-foot ratio with it;
+//!   then a single support on contact `c - 1` while the other foot swings from contact `c - 2`
+//!   to `c` ([`crate::swing`]);
+//! * a final double support (`final_dsp_duration`) moving the ZMP to the final stance's
+//!   midpoint, then standing there.
+//!
+//! The ZMP box of a support foot is its sole rectangle shrunk by [`ZMP_MARGIN_M`] (for a yawed
+//! foot, a box inside the rotated rectangle); during a double support the box moves linearly
+//! from the previous support's box to the next (so it stays inside their hull). The CoM height
+//! is `com_height` above the ground level of the support, which changes (minimum jerk) over the
+//! double support and single support that follow a step onto a different height (stairs). The
+//! reference DCM is the stable solution of `xi' = omega (xi - z_ref)`, integrated backwards from
+//! the final stance.
+
+use nalgebra::{Vector2, Vector3};
+use robot_model::footstep_plan::{Foot, Plan};
+use robot_model::pendulum::GRAVITY;
+use robot_model::RobotConfig;
+use shm_types::ContactPhase;
+
+use crate::swing::Swing;
+
+/// Standing time before the plan's first double support [s].
+pub const WALK_START_S: f64 = 1.0;
+/// Margin of the ZMP boxes inside the sole rectangles [m].
+pub const ZMP_MARGIN_M: f64 = 0.02;
+
+/// An axis-aligned box of the ground plane [m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZmpBox {
+    /// Lower corner.
+    pub min: Vector2<f64>,
+    /// Upper corner.
+    pub max: Vector2<f64>,
+}
+
+impl ZmpBox {
+    fn hull(a: &Self, b: &Self) -> Self {
+        Self { min: a.min.inf(&b.min), max: a.max.sup(&b.max) }
+    }
+
+    fn lerp(a: &Self, b: &Self, s: f64) -> Self {
+        Self { min: a.min + (b.min - a.min) * s, max: a.max + (b.max - a.max) * s }
+    }
+
+    /// Whether `p` is inside, within `tol`.
+    pub fn contains(&self, p: &Vector2<f64>, tol: f64) -> bool {
+        (0..2).all(|i| p[i] >= self.min[i] - tol && p[i] <= self.max[i] + tol)
+    }
+
+    /// `p` clamped into the box.
+    pub fn clamp(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        Vector2::new(p.x.clamp(self.min.x, self.max.x), p.y.clamp(self.min.y, self.max.y))
+    }
+}
+
+/// Everything about one instant of the pattern.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Instant {
+    /// Contact phase.
+    pub phase: ContactPhase,
+    /// Step in progress (0 before the first swing; see `shm_types::PreviewSample::step`).
+    pub step: u32,
+    /// End of the current phase [s] (`INFINITY` when standing at the end).
+    pub phase_end: f64,
+    /// ZMP reference; `z` is the ground level of the support [m].
+    pub zmp: Vector3<f64>,
+    /// Where the ZMP must stay.
+    pub zmp_box: ZmpBox,
+    /// Share of the weight on the left foot.
+    pub left_foot_ratio: f64,
+    /// Sole targets `[LEFT, RIGHT]`: position [m] and yaw [rad].
+    pub soles: [(Vector3<f64>, f64); 2],
+    /// CoM height reference: position, velocity, acceleration (world z).
+    pub com_z: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Segment {
+    /// Standing in a stance (both soles fixed).
+    Stand { zmp: Vector2<f64>, zmp_box: ZmpBox, lfr: f64 },
+    /// Double support moving from one support to the next.
+    Transfer { from: (Vector2<f64>, ZmpBox, f64), to: (Vector2<f64>, ZmpBox, f64) },
+    /// Single support on `support` while `swing` moves.
+    Single { swing: Swing, swing_foot: usize, zmp: Vector2<f64>, zmp_box: ZmpBox },
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Span {
+    start: f64,
+    end: f64,
+    step: u32,
+    segment: Segment,
+    /// Sole targets when no swing is in progress.
+    soles: [(Vector3<f64>, f64); 2],
+}
+
+/// A ground-level change of the support: from `from` to `to` over `[start, end]`.
+#[derive(Debug, Clone, Copy)]
+struct LevelChange {
+    start: f64,
+    end: f64,
+    from: f64,
+    to: f64,
+}
+
+/// The plan on a time grid.
+#[derive(Debug, Clone)]
+pub struct FootstepTimeline {
+    spans: Vec<Span>,
+    levels: Vec<LevelChange>,
+    initial_level: f64,
+    com_height: f64,
+    omega: f64,
+    dt: f64,
+    dcm: Vec<Vector2<f64>>,
+    steps: u32,
+    end: f64,
+}
+
+/// Minimum-jerk blend from 0 to 1 over s in [0, 1]: value, d/ds, d2/ds2.
+fn min_jerk(s: f64) -> (f64, f64, f64) {
+    let s = s.clamp(0.0, 1.0);
+    let (s2, s3) = (s * s, s * s * s);
+    (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+}
+
+impl FootstepTimeline {
+    /// Lays out `plan` for the soles of `config`, with the reference DCM on a grid of `dt` [s].
+    pub fn new(plan: &Plan, config: &RobotConfig, dt: f64) -> Self {
+        let sole_box = |c: usize| -> ZmpBox {
+            let contact = &plan.contacts[c];
+            let y = if contact.foot == Foot::Left { config.feet.left_sole_y } else { config.feet.right_sole_y };
+            let x = config.feet.sole_x;
+            let (x0, x1) = (x[0] + ZMP_MARGIN_M, x[1] - ZMP_MARGIN_M);
+            let (y0, y1) = (y[0] + ZMP_MARGIN_M, y[1] - ZMP_MARGIN_M);
+            let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+            let (hx, hy) = (0.5 * (x1 - x0), 0.5 * (y1 - y0));
+            let (s, c_) = contact.yaw.sin_cos();
+            let centre = Vector2::new(contact.position[0] + c_ * cx - s * cy, contact.position[1] + s * cx + c_ * cy);
+            let half =
+                Vector2::new((hx * c_.abs() - hy * s.abs()).max(0.005), (hy * c_.abs() - hx * s.abs()).max(0.005));
+            ZmpBox { min: centre - half, max: centre + half }
+        };
+        let point = |c: usize| Vector2::new(plan.contacts[c].position[0], plan.contacts[c].position[1]);
+        let sole = |c: usize| (Vector3::from(plan.contacts[c].position), plan.contacts[c].yaw);
+        let lfr_of = |c: usize| if plan.contacts[c].foot == Foot::Left { 1.0 } else { 0.0 };
+        let foot = |c: usize| plan.contacts[c].foot.index();
+
+        let mut spans = Vec::new();
+        let mut levels = Vec::new();
+        let mut soles = [sole(0), sole(1)];
+        if foot(0) != 0 {
+            soles.swap(0, 1);
+        }
+        let stance = |a: usize, b: usize| (0.5 * (point(a) + point(b)), ZmpBox::hull(&sole_box(a), &sole_box(b)), 0.5);
+        let initial = stance(0, 1);
+        let initial_level = plan.contacts[0].position[2];
+        spans.push(Span {
+            start: 0.0,
+            end: WALK_START_S,
+            step: 0,
+            segment: Segment::Stand { zmp: initial.0, zmp_box: initial.1, lfr: 0.5 },
+            soles,
+        });
+        let mut t = WALK_START_S;
+        let mut from = initial;
+        let mut level = initial_level;
+        let steps = plan.steps();
+        for (s, step) in steps.iter().enumerate() {
+            let c = step.contact;
+            let support = c - 1;
+            let to = (point(support), sole_box(support), lfr_of(support));
+            let dsp = if s == 0 { plan.init_dsp_duration } else { step.double_support };
+            spans.push(Span { start: t, end: t + dsp, step: s as u32, segment: Segment::Transfer { from, to }, soles });
+            // The support's ground level changes over this double support and the single
+            // support that follows (a step onto another height).
+            let support_level = plan.contacts[support].position[2];
+            if (support_level - level).abs() > 1e-9 {
+                levels.push(LevelChange {
+                    start: t,
+                    end: t + dsp + step.single_support,
+                    from: level,
+                    to: support_level,
+                });
+                level = support_level;
+            }
+            t += dsp;
+            let swing_foot = foot(c);
+            let (start, yaw0) = soles[swing_foot];
+            let swing = Swing::new(
+                start,
+                Vector3::from(plan.contacts[c].position),
+                [yaw0, plan.contacts[c].yaw],
+                step.single_support,
+                step.swing_height,
+            );
+            spans.push(Span {
+                start: t,
+                end: t + step.single_support,
+                step: s as u32 + 1,
+                segment: Segment::Single { swing, swing_foot, zmp: to.0, zmp_box: to.1 },
+                soles,
+            });
+            t += step.single_support;
+            soles[swing_foot] = sole(c);
+            from = to;
+        }
+        let n = plan.contacts.len();
+        let last = stance(n - 2, n - 1);
+        let final_level = 0.5 * (plan.contacts[n - 2].position[2] + plan.contacts[n - 1].position[2]);
+        if !steps.is_empty() {
+            spans.push(Span {
+                start: t,
+                end: t + plan.final_dsp_duration,
+                step: steps.len() as u32,
+                segment: Segment::Transfer { from, to: last },
+                soles,
+            });
+            if (final_level - level).abs() > 1e-9 {
+                levels.push(LevelChange { start: t, end: t + plan.final_dsp_duration, from: level, to: final_level });
+            }
+            t += plan.final_dsp_duration;
+        }
+        spans.push(Span {
+            start: t,
+            end: f64::INFINITY,
+            step: steps.len() as u32,
+            segment: Segment::Stand { zmp: last.0, zmp_box: last.1, lfr: 0.5 },
+            soles,
+        });
+        let omega = (GRAVITY / plan.com_height).sqrt();
+        let mut timeline = Self {
+            spans,
+            levels,
+            initial_level,
+            com_height: plan.com_height,
+            omega,
+            dt,
+            dcm: Vec::new(),
+            steps: steps.len() as u32,
+            end: t,
+        };
+        // Reference DCM, backwards from the final stance (2 s past the end of the walk).
+        let count = ((t + 2.0) / dt).ceil() as usize;
+        let mut dcm = vec![Vector2::zeros(); count + 1];
+        dcm[count] = last.0;
+        let decay = (-omega * dt).exp();
+        for k in (0..count).rev() {
+            let z = timeline.at((k as f64 + 0.5) * dt).zmp.xy();
+            dcm[k] = z + (dcm[k + 1] - z) * decay;
+        }
+        timeline.dcm = dcm;
+        timeline
+    }
+
+    /// The instant `t` [s] of the pattern.
+    pub fn at(&self, t: f64) -> Instant {
+        let k = self.spans.iter().rposition(|s| t >= s.start).unwrap_or(0);
+        let span = &self.spans[k];
+        let s = if span.end.is_finite() { ((t - span.start) / (span.end - span.start)).clamp(0.0, 1.0) } else { 0.0 };
+        let mut soles = span.soles;
+        let (phase, zmp, zmp_box, lfr) = match span.segment {
+            Segment::Stand { zmp, zmp_box, lfr } => (ContactPhase::DoubleSupport, zmp, zmp_box, lfr),
+            Segment::Transfer { from, to } => (
+                ContactPhase::DoubleSupport,
+                from.0 + (to.0 - from.0) * s,
+                ZmpBox::lerp(&from.1, &to.1, s),
+                from.2 + (to.2 - from.2) * s,
+            ),
+            Segment::Single { swing, swing_foot, zmp, zmp_box } => {
+                let state = swing.at(t - span.start);
+                soles[swing_foot] = (state.position, state.yaw);
+                let phase = if swing_foot == 0 { ContactPhase::RightSupport } else { ContactPhase::LeftSupport };
+                (phase, zmp, zmp_box, if swing_foot == 0 { 0.0 } else { 1.0 })
+            }
+        };
+        let ground = self.ground(t);
+        Instant {
+            phase,
+            step: span.step,
+            phase_end: span.end,
+            zmp: Vector3::new(zmp.x, zmp.y, ground[0]),
+            zmp_box,
+            left_foot_ratio: lfr,
+            soles,
+            com_z: ground + Vector3::new(self.com_height, 0.0, 0.0),
+        }
+    }
+
+    /// Ground level of the support at `t`: height, its rate and acceleration.
+    fn ground(&self, t: f64) -> Vector3<f64> {
+        let mut level = Vector3::new(self.initial_level, 0.0, 0.0);
+        for c in &self.levels {
+            if t >= c.end {
+                level = Vector3::new(c.to, 0.0, 0.0);
+            } else if t > c.start {
+                let d = c.end - c.start;
+                let (v, dv, ddv) = min_jerk((t - c.start) / d);
+                let h = c.to - c.from;
+                level = Vector3::new(c.from + h * v, h * dv / d, h * ddv / (d * d));
+            }
+        }
+        level
+    }
+
+    /// Reference DCM at `t` (horizontal) [m].
+    pub fn dcm(&self, t: f64) -> Vector2<f64> {
+        let x = (t / self.dt).clamp(0.0, (self.dcm.len() - 1) as f64);
+        let k = (x.floor() as usize).min(self.dcm.len() - 2);
+        let s = x - k as f64;
+        self.dcm[k] * (1.0 - s) + self.dcm[k + 1] * s
+    }
+
+    /// LIPM natural frequency of the plan's CoM height [1/s].
+    pub fn omega(&self) -> f64 {
+        self.omega
+    }
+
+    /// CoM height above the ground [m].
+    pub fn com_height(&self) -> f64 {
+        self.com_height
+    }
+
+    /// Number of steps.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// Time at which the robot stands in the final stance [s].
+    pub fn end(&self) -> f64 {
+        self.end
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(name: &str) -> (Plan, RobotConfig) {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans").join(name);
+        (Plan::from_file(&path, &model, &config).unwrap(), config)
+    }
+
+    #[test]
+    fn the_walk_alternates_phases_and_ends_standing_on_the_goal() {
+        let (plan, config) = load("walk_forward_2m.toml");
+        let tl = FootstepTimeline::new(&plan, &config, 0.005);
+        assert_eq!(tl.steps() as usize, plan.contacts.len() - 2);
+        let expected_end = WALK_START_S
+            + plan.init_dsp_duration
+            + plan.steps().iter().skip(1).map(|s| s.double_support).sum::<f64>()
+            + plan.steps().iter().map(|s| s.single_support).sum::<f64>()
+            + plan.final_dsp_duration;
+        assert!((tl.end() - expected_end).abs() < 1e-9);
+        // The first swing is the first step's foot, supported by the other.
+        let first = tl.at(WALK_START_S + plan.init_dsp_duration + 0.1);
+        let expected =
+            if plan.contacts[2].foot == Foot::Left { ContactPhase::RightSupport } else { ContactPhase::LeftSupport };
+        assert_eq!(first.phase, expected);
+        assert_eq!(first.step, 1);
+        let end = tl.at(tl.end() + 1.0);
+        let goal = plan.goal();
+        assert!((end.zmp.xy() - goal.xy()).norm() < 1e-9);
+        assert!((tl.dcm(tl.end() + 1.9) - goal.xy()).norm() < 1e-6);
+        assert_eq!(end.phase_end, f64::INFINITY);
+    }
+
+    #[test]
+    fn the_zmp_reference_stays_in_its_box_and_the_dcm_reference_is_the_stable_solution() {
+        let (plan, config) = load("walk_forward_2m.toml");
+        let dt = 0.005;
+        let tl = FootstepTimeline::new(&plan, &config, dt);
+        let omega = tl.omega();
+        let mut t = 0.0;
+        while t < tl.end() + 1.0 {
+            let i = tl.at(t);
+            assert!(i.zmp_box.contains(&i.zmp.xy(), 1e-9), "t={t}: {:?} outside {:?}", i.zmp, i.zmp_box);
+            // xi' = omega (xi - z_ref), by central differences on the grid.
+            let d = (tl.dcm(t + dt) - tl.dcm(t - dt)) / (2.0 * dt);
+            let rhs = (tl.dcm(t) - i.zmp.xy()) * omega;
+            if t > dt {
+                assert!((d - rhs).norm() < 0.02, "t={t}: {d:?} vs {rhs:?}");
+            }
+            t += dt;
+        }
+    }
+
+    #[test]
+    fn on_the_staircase_the_com_rises_smoothly_by_the_stairs_height() {
+        let (plan, config) = load("hrp4_staircase.toml");
+        let tl = FootstepTimeline::new(&plan, &config, 0.005);
+        let start = tl.at(0.0).com_z;
+        let end = tl.at(tl.end() + 0.5).com_z;
+        let top = plan.contacts.last().unwrap().position[2];
+        assert!((start[0] - plan.com_height).abs() < 1e-12);
+        assert!((end[0] - (top + plan.com_height)).abs() < 1e-9, "{end:?}");
+        // Smooth: the vertical acceleration stays far below g.
+        let mut t = 0.0;
+        while t < tl.end() {
+            let i = tl.at(t);
+            assert!(i.com_z[2].abs() < 2.0, "t={t}: {:?}", i.com_z);
+            t += 0.005;
+        }
+    }
+}

@@ -1,0 +1,355 @@
+//! Previews of a walk: the footstep plan's timeline ([`crate::footstep_timeline`]) with the
+//! horizontal CoM motion of the scenario's generator, re-planned from each request's state.
+//!
+//! * `lmpc`: the LMPC of [`crate::lmpc`] (N = 16 x 0.1 s, ZMP boxes of the timeline, terminal
+//!   DCM and ZMP on the last ZMP reference, a DCM tracking term on the timeline's reference DCM)
+//!   from the request's CoM position, velocity and acceleration; its piecewise-constant jerks are
+//!   integrated exactly on the 5 ms grid. Past the horizon the preview continues as the LIPM with
+//!   the ZMP held at its terminal value (where the DCM is: the CoM comes to rest over it).
+//! * `foot-guided`: [`crate::foot_guided::tracking_zmp`] re-evaluated every 5 ms sample along the
+//!   preview, from the request's CoM position and velocity, with the time left in the current
+//!   phase, clamped into the ZMP box, the LIPM integrated exactly over each sample; in the final
+//!   stance a DCM feedback onto the final stance midpoint.
+//!
+//! The CoM height, the ZMP's height, the contact phase, the left-foot ratio and the sole targets
+//! come from the timeline. The preview starts at the request's cycle; pattern time is the control
+//! time (cycle x 5 ms), so a lockstep run is deterministic whatever the worker's speed.
+
+use nalgebra::{Vector2, Vector3};
+use robot_model::footstep_plan::Plan;
+use robot_model::scenario::{Generator, CONTROL_PERIOD_NS, CONTROL_PERIOD_S};
+use robot_model::RobotConfig;
+use shm_types::{PlanRequest, Preview, PreviewSample, PREVIEW_CAPACITY};
+
+use crate::foot_guided;
+use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
+use crate::lmpc::{AxisInput, Lmpc, Params as LmpcParams};
+
+/// Weight of the LMPC's DCM tracking term (as in the pendulum benchmark).
+pub const LMPC_DCM_WEIGHT: f64 = 10.0;
+/// Gain of the foot-guided final-stance DCM feedback (`z = z_ref + k (xi - xi_ref)`, k > 1).
+pub const FINAL_DCM_GAIN: f64 = 3.0;
+
+/// Counters of the planning.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PatternStats {
+    /// Previews written.
+    pub previews: u64,
+    /// LMPC solves whose terminal constraints had to be softened.
+    pub lmpc_fallbacks: u64,
+    /// LMPC solves that failed (the preview was then planned by foot-guided control).
+    pub lmpc_failures: u64,
+    /// Foot-guided samples whose ZMP had to be clamped into the box.
+    pub zmp_clamped: u64,
+}
+
+#[derive(Debug, Clone)]
+enum Method {
+    Lmpc(Box<Lmpc>),
+    FootGuided,
+}
+
+/// The walking pattern generator of one plan.
+#[derive(Debug, Clone)]
+pub struct WalkingPattern {
+    timeline: FootstepTimeline,
+    method: Method,
+    omega: f64,
+    initial_height: Option<f64>,
+    /// Counters.
+    pub stats: PatternStats,
+}
+
+fn lipm_advance(c: &mut Vector2<f64>, cd: &mut Vector2<f64>, z: &Vector2<f64>, omega: f64, dt: f64) {
+    let (ch, sh) = ((omega * dt).cosh(), (omega * dt).sinh());
+    let x = *c - z;
+    *c = z + x * ch + *cd * (sh / omega);
+    *cd = x * (omega * sh) + *cd * ch;
+}
+
+impl WalkingPattern {
+    /// The pattern of `plan` for the soles of `config`, planned by `generator` (`Vhip` is not
+    /// built: the scenario check refuses it before start; here it plans as `FootGuided`).
+    pub fn new(plan: &Plan, config: &RobotConfig, generator: Generator) -> Self {
+        let timeline = FootstepTimeline::new(plan, config, CONTROL_PERIOD_S);
+        let omega = timeline.omega();
+        let method = match generator {
+            Generator::Lmpc => Method::Lmpc(Box::new(Lmpc::new(LmpcParams {
+                weight_dcm: LMPC_DCM_WEIGHT,
+                ..LmpcParams::hrp4(plan.com_height)
+            }))),
+            _ => Method::FootGuided,
+        };
+        Self { timeline, method, omega, initial_height: None, stats: PatternStats::default() }
+    }
+
+    /// The timeline.
+    pub fn timeline(&self) -> &FootstepTimeline {
+        &self.timeline
+    }
+
+    /// Writes into `preview` the pattern from `request`'s cycle and state.
+    pub fn plan_once(&mut self, request: &PlanRequest, preview: &mut Preview) {
+        // The CoM height moves from where the robot stands to the plan's over the standing time.
+        let h0 = *self.initial_height.get_or_insert(request.com[2]);
+        let t0 = request.cycle as f64 * CONTROL_PERIOD_S;
+        let c0 = Vector2::new(request.com[0], request.com[1]);
+        let cd0 = Vector2::new(request.com_velocity[0], request.com_velocity[1]);
+        let cdd0 = Vector2::new(request.com_acceleration[0], request.com_acceleration[1]);
+        let planned = match &mut self.method {
+            Method::Lmpc(lmpc) => {
+                let ok = Self::lmpc_preview(lmpc, &self.timeline, &mut self.stats, t0, c0, cd0, cdd0, preview);
+                if !ok {
+                    self.stats.lmpc_failures += 1;
+                }
+                ok
+            }
+            Method::FootGuided => false,
+        };
+        if !planned {
+            self.foot_guided_preview(t0, c0, cd0, preview);
+        }
+        for (k, s) in preview.samples.iter_mut().enumerate() {
+            let t = t0 + k as f64 * CONTROL_PERIOD_S;
+            if t < WALK_START_S {
+                let (v, dv, ddv) = min_jerk(t / WALK_START_S);
+                let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
+                s.com[2] = h0 + gap * v;
+                s.com_velocity[2] = gap * dv / WALK_START_S;
+                s.com_acceleration[2] = gap * ddv / (WALK_START_S * WALK_START_S);
+                s.dcm[2] = s.com[2];
+            }
+        }
+        preview.request_seq = request.header.seq;
+        preview.start_cycle = request.cycle;
+        preview.sample_period_ns = CONTROL_PERIOD_NS;
+        preview.sample_count = PREVIEW_CAPACITY as u32;
+        self.stats.previews += 1;
+    }
+
+    /// The preview sample at `t` for the horizontal CoM state `(c, cd, cdd)` and ZMP `z`.
+    fn sample(
+        timeline: &FootstepTimeline,
+        omega: f64,
+        t: f64,
+        c: Vector2<f64>,
+        cd: Vector2<f64>,
+        cdd: Vector2<f64>,
+        z: Vector2<f64>,
+    ) -> PreviewSample {
+        let i = timeline.at(t);
+        let xi = c + cd / omega;
+        let mut sole_position = [[0.0; 3]; 2];
+        let mut sole_yaw = [0.0; 2];
+        for f in 0..2 {
+            sole_position[f] = i.soles[f].0.into();
+            sole_yaw[f] = i.soles[f].1;
+        }
+        PreviewSample {
+            com: [c.x, c.y, i.com_z[0]],
+            com_velocity: [cd.x, cd.y, i.com_z[1]],
+            com_acceleration: [cdd.x, cdd.y, i.com_z[2]],
+            zmp: [z.x, z.y, i.zmp.z],
+            dcm: [xi.x, xi.y, i.com_z[0]],
+            omega,
+            lambda: omega * omega,
+            left_foot_ratio: i.left_foot_ratio,
+            phase: i.phase.raw(),
+            step: i.step,
+            phase_remaining: (i.phase_end - t).max(0.0),
+            sole_position,
+            sole_yaw,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn lmpc_preview(
+        lmpc: &mut Lmpc,
+        timeline: &FootstepTimeline,
+        stats: &mut PatternStats,
+        t0: f64,
+        c0: Vector2<f64>,
+        cd0: Vector2<f64>,
+        cdd0: Vector2<f64>,
+        preview: &mut Preview,
+    ) -> bool {
+        let p = *lmpc.params();
+        let n = p.horizon;
+        let w2 = p.omega * p.omega;
+        let mut jerks = [[0.0; 64]; 2];
+        for axis in 0..2 {
+            let (mut zr, mut xr, mut lo, mut hi) = ([0.0; 64], [0.0; 64], [0.0; 64], [0.0; 64]);
+            for k in 0..n {
+                let t = t0 + (k + 1) as f64 * p.step;
+                let i = timeline.at(t);
+                zr[k] = i.zmp[axis];
+                xr[k] = timeline.dcm(t)[axis];
+                lo[k] = i.zmp_box.min[axis];
+                hi[k] = i.zmp_box.max[axis];
+            }
+            let state = Vector3::new(c0[axis], cd0[axis], cdd0[axis]);
+            let input = AxisInput {
+                state,
+                zmp_ref: &zr[..n],
+                zmp_min: &lo[..n],
+                zmp_max: &hi[..n],
+                velocity_ref: &[0.0; 64][..n],
+                dcm_ref: &xr[..n],
+                terminal_dcm: zr[n - 1],
+            };
+            let fallbacks = lmpc.fallbacks;
+            match lmpc.solve(&input) {
+                Ok(x) => jerks[axis][..n].copy_from_slice(x.as_slice()),
+                Err(_) => return false,
+            }
+            stats.lmpc_fallbacks += lmpc.fallbacks - fallbacks;
+        }
+        let dt = CONTROL_PERIOD_S;
+        let per_step = (p.step / dt).round() as usize;
+        let horizon_samples = n * per_step;
+        let mut state = [Vector3::new(c0.x, cd0.x, cdd0.x), Vector3::new(c0.y, cd0.y, cdd0.y)];
+        let (mut c, mut cd, mut z_hold) = (c0, cd0, Vector2::zeros());
+        for (k, out) in preview.samples.iter_mut().enumerate() {
+            let t = t0 + k as f64 * dt;
+            if k < horizon_samples {
+                c = Vector2::new(state[0][0], state[1][0]);
+                cd = Vector2::new(state[0][1], state[1][1]);
+                let cdd = Vector2::new(state[0][2], state[1][2]);
+                *out = Self::sample(timeline, p.omega, t, c, cd, cdd, c - cdd / w2);
+                for axis in 0..2 {
+                    state[axis] = Lmpc::integrate(&state[axis], jerks[axis][k / per_step], dt);
+                }
+                if k + 1 == horizon_samples {
+                    // Past the horizon: the LIPM on the terminal ZMP.
+                    c = Vector2::new(state[0][0], state[1][0]);
+                    cd = Vector2::new(state[0][1], state[1][1]);
+                    z_hold = c - Vector2::new(state[0][2], state[1][2]) / w2;
+                }
+            } else {
+                *out = Self::sample(timeline, p.omega, t, c, cd, (c - z_hold) * w2, z_hold);
+                lipm_advance(&mut c, &mut cd, &z_hold, p.omega, dt);
+            }
+        }
+        true
+    }
+
+    fn foot_guided_preview(&mut self, t0: f64, c0: Vector2<f64>, cd0: Vector2<f64>, preview: &mut Preview) {
+        let dt = CONTROL_PERIOD_S;
+        let omega = self.omega;
+        let (mut c, mut cd) = (c0, cd0);
+        for (k, out) in preview.samples.iter_mut().enumerate() {
+            let t = t0 + k as f64 * dt;
+            let i = self.timeline.at(t);
+            let xi = c + cd / omega;
+            let xi_ref = self.timeline.dcm(t);
+            let z_ref = i.zmp.xy();
+            let z = if i.phase_end.is_finite() {
+                foot_guided::tracking_zmp(&xi, &xi_ref, &z_ref, omega, (i.phase_end - t).max(dt))
+            } else {
+                z_ref + (xi - xi_ref) * FINAL_DCM_GAIN
+            };
+            let clamped = i.zmp_box.clamp(&z);
+            if clamped != z {
+                self.stats.zmp_clamped += 1;
+            }
+            let cdd = (c - clamped) * (omega * omega);
+            *out = Self::sample(&self.timeline, omega, t, c, cd, cdd, clamped);
+            lipm_advance(&mut c, &mut cd, &clamped, omega, dt);
+        }
+    }
+}
+
+/// Minimum-jerk blend from 0 to 1 over s in [0, 1]: value, d/ds, d2/ds2.
+fn min_jerk(s: f64) -> (f64, f64, f64) {
+    let s = s.clamp(0.0, 1.0);
+    let (s2, s3) = (s * s, s * s * s);
+    (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::ContactPhase;
+
+    fn pattern(generator: Generator, plan: &str) -> (WalkingPattern, Plan) {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans").join(plan);
+        let plan = Plan::from_file(&path, &model, &config).unwrap();
+        (WalkingPattern::new(&plan, &config, generator), plan)
+    }
+
+    /// Replans every 0.1 s from the previous preview's sample (the rt-loop's reference state),
+    /// as the worker runs, over the whole walk; returns the samples used, one per 5 ms.
+    fn walk(p: &mut WalkingPattern, height: f64) -> Vec<PreviewSample> {
+        let mut preview = Box::new(Preview::zeroed());
+        let mut request = PlanRequest::zeroed();
+        request.com = [0.0, 0.0, height];
+        let mut used = Vec::new();
+        let end = ((p.timeline().end() + 1.5) / CONTROL_PERIOD_S) as u64;
+        let mut cycle = 0;
+        while cycle < end {
+            request.cycle = cycle;
+            p.plan_once(&request, &mut preview);
+            for k in 0..20 {
+                used.push(preview.samples[k]);
+            }
+            let next = preview.samples[20];
+            request.com = next.com;
+            request.com_velocity = next.com_velocity;
+            request.com_acceleration = next.com_acceleration;
+            cycle += 20;
+        }
+        used
+    }
+
+    fn check_walk(generator: Generator) {
+        let (mut p, plan) = pattern(generator, "walk_forward_2m.toml");
+        let samples = walk(&mut p, 0.76);
+        let tl = p.timeline().clone();
+        let omega = tl.omega();
+        for (k, s) in samples.iter().enumerate() {
+            let t = k as f64 * CONTROL_PERIOD_S;
+            let i = tl.at(t);
+            let z = Vector2::new(s.zmp[0], s.zmp[1]);
+            assert!(i.zmp_box.contains(&z, 2e-3), "{generator:?} t={t:.3}: zmp {z:?} outside {:?}", i.zmp_box);
+            // The samples are the LIPM: cdd = omega^2 (c - z).
+            for a in 0..2 {
+                let lhs = s.com_acceleration[a];
+                let rhs = omega * omega * (s.com[a] - s.zmp[a]);
+                assert!((lhs - rhs).abs() < 1e-6, "t={t}: {lhs} vs {rhs}");
+            }
+            assert_eq!(ContactPhase::from_raw(s.phase), Some(i.phase));
+        }
+        let last = samples.last().unwrap();
+        let goal = plan.goal();
+        let err = ((last.com[0] - goal.x).powi(2) + (last.com[1] - goal.y).powi(2)).sqrt();
+        let speed = (last.com_velocity[0].powi(2) + last.com_velocity[1].powi(2)).sqrt();
+        assert!(err < 0.01 && speed < 0.01, "{generator:?}: final CoM {err} m from the goal at {speed} m/s");
+        assert!((last.com[2] - plan.com_height).abs() < 1e-9);
+        assert_eq!(p.stats.lmpc_failures, 0);
+    }
+
+    #[test]
+    fn lmpc_walks_the_plan_with_the_zmp_in_its_boxes_and_stops_on_the_goal() {
+        check_walk(Generator::Lmpc);
+    }
+
+    #[test]
+    fn foot_guided_walks_the_plan_with_the_zmp_in_its_boxes_and_stops_on_the_goal() {
+        check_walk(Generator::FootGuided);
+    }
+
+    #[test]
+    fn the_height_moves_from_the_robots_to_the_plans_during_the_standing_time() {
+        let (mut p, plan) = pattern(Generator::Lmpc, "walk_forward_2m.toml");
+        let mut preview = Box::new(Preview::zeroed());
+        let mut request = PlanRequest::zeroed();
+        request.com = [0.0, 0.0, 0.75];
+        p.plan_once(&request, &mut preview);
+        assert!((preview.samples[0].com[2] - 0.75).abs() < 1e-12);
+        let at_start = (WALK_START_S / CONTROL_PERIOD_S) as usize;
+        assert!((preview.samples[at_start].com[2] - plan.com_height).abs() < 1e-9);
+        assert!(preview.samples.iter().all(|s| s.has_sole_targets()));
+    }
+}

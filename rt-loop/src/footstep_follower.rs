@@ -1,0 +1,354 @@
+//! Following a walking preview in the 5 ms loop: which feet carry the robot, where each sole
+//! must be, and which foot anchors the observer, from the preview's contact phase and sole
+//! targets and the swing foot's measured force ([`crate::contact_switching`]).
+//!
+//! * A single support of the preview starts a swing (one [`SwingMonitor`] per step); the swing
+//!   foot follows the preview's trajectory, lowered by the monitor's late descent once its
+//!   planned landing has passed without contact.
+//! * Touchdown (early, on time or late) ends the swing: the foot counts as in contact from then
+//!   on, even while the preview still says single support (early touchdown: double support
+//!   starts now), and it stays where it landed (its target at the touchdown, held until it
+//!   swings again). A foot the preview puts down but that has not touched the ground (late) does
+//!   not count as in contact. A missed touchdown stops walking (the caller stands still over the
+//!   support foot).
+//! * Steps completed: touchdowns of the plan's swings.
+//! * Two frames. The preview's targets are in the world (the plan's frame); the observer
+//!   anchors on where each foot *was measured* to land (real odometry, so placement errors do
+//!   not pile up in the estimate). The control model (the IK, whose joint angles are the
+//!   command) lags the measured robot by its servo errors: a landed foot keeps the target it had
+//!   at touchdown, and every other target (swing foot, CoM) is shifted by the offset between the
+//!   two frames at the feet on the ground ([`FootState::offset`]), so that the real robot goes
+//!   where the plan says although position servos under load do not reach their commands.
+//!
+//! Allocation-free.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use shm_types::{ContactPhase, PreviewSample, LEFT, RIGHT};
+
+use crate::contact_switching::{Event, Params, SwingMonitor};
+
+/// What the controller uses this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootState {
+    /// Sole targets, `[LEFT, RIGHT]` (world).
+    pub targets: [Isometry3<f64>; 2],
+    /// Feet that carry the robot (the wrench distribution's and the admittance's contacts).
+    pub contact: [bool; 2],
+    /// Share of the vertical force for the left foot when both carry it.
+    pub left_foot_ratio: f64,
+    /// The foot whose touchdown was confirmed this cycle.
+    pub touched_down: Option<usize>,
+    /// Where the observer anchors each sole (world): measured landing positions.
+    pub anchors: [Isometry3<f64>; 2],
+    /// Control-model frame minus world at the feet on the ground [m]: added to the world
+    /// targets (CoM, swing foot) to get the control model's.
+    pub offset: Vector3<f64>,
+}
+
+impl FootState {
+    /// Weight of the left foot in the observer's anchor (DESIGN §5 step 2): the left-foot ratio
+    /// in double support, 1 or 0 in single support.
+    pub fn anchor_weight_left(&self) -> f64 {
+        match self.contact {
+            [true, false] => 1.0,
+            [false, true] => 0.0,
+            _ => self.left_foot_ratio.clamp(0.0, 1.0),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Swinging {
+    foot: usize,
+    step: u32,
+    monitor: SwingMonitor,
+}
+
+/// The follower's state across cycles.
+#[derive(Debug, Clone)]
+pub struct FootstepFollower {
+    params: Params,
+    swing: Option<Swinging>,
+    /// Landed feet: control-model target at touchdown, measured position.
+    landed: [Option<(Isometry3<f64>, Vector3<f64>)>; 2],
+    last: Option<FootState>,
+    /// Touchdowns of planned swings.
+    pub steps_completed: u32,
+    /// Touchdowns before the planned end by more than 2 periods.
+    pub early_touchdowns: u32,
+    /// Touchdowns after the planned end.
+    pub late_touchdowns: u32,
+    /// Forces on a swing foot before its landing window (not contacts).
+    pub scuffs: u32,
+    /// Time of a missed touchdown [s], after which walking stopped.
+    pub missed_at: Option<f64>,
+}
+
+fn pose(position: [f64; 3], yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::from(Vector3::from(position)), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw))
+}
+
+impl FootstepFollower {
+    /// A follower with the contact-switching thresholds `params`.
+    pub fn new(params: Params) -> Self {
+        Self {
+            params,
+            swing: None,
+            landed: [None; 2],
+            last: None,
+            steps_completed: 0,
+            early_touchdowns: 0,
+            late_touchdowns: 0,
+            scuffs: 0,
+            missed_at: None,
+        }
+    }
+
+    /// Where a landed foot is in the world: measured horizontally, at its target's height (the
+    /// ground is where the plan says).
+    fn landing(target: &Isometry3<f64>, measured: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::new(measured.x, measured.y, target.translation.z)
+    }
+
+    /// The state of the last update.
+    pub fn last(&self) -> Option<&FootState> {
+        self.last.as_ref()
+    }
+
+    /// One cycle at time `t` [s] with a walking preview sample, the feet's measured normal
+    /// forces `fz` [N] and the measured sole positions (the observer's, through the support
+    /// foot). `None` when the sample has no sole targets (not walking).
+    pub fn update(
+        &mut self,
+        t: f64,
+        sample: &PreviewSample,
+        fz: [f64; 2],
+        measured: [Vector3<f64>; 2],
+    ) -> Option<FootState> {
+        if !sample.has_sole_targets() {
+            return None;
+        }
+        if self.missed_at.is_some() {
+            // Walking stopped: the feet stay as they were.
+            return self.last;
+        }
+        let phase = ContactPhase::from_raw(sample.phase).unwrap_or(ContactPhase::DoubleSupport);
+        let mut targets = [
+            pose(sample.sole_position[LEFT], sample.sole_yaw[LEFT]),
+            pose(sample.sole_position[RIGHT], sample.sole_yaw[RIGHT]),
+        ];
+        let mut contact = match phase {
+            ContactPhase::DoubleSupport => [true, true],
+            ContactPhase::LeftSupport => [true, false],
+            ContactPhase::RightSupport => [false, true],
+        };
+        // A new swing.
+        let swing_foot = match phase {
+            ContactPhase::LeftSupport => Some(RIGHT),
+            ContactPhase::RightSupport => Some(LEFT),
+            ContactPhase::DoubleSupport => None,
+        };
+        if let Some(foot) = swing_foot {
+            if self.swing.is_none_or(|s| s.step != sample.step) && self.missed_at.is_none() {
+                let end = t + sample.phase_remaining;
+                self.swing = Some(Swinging { foot, step: sample.step, monitor: SwingMonitor::new(self.params, end) });
+                self.landed[foot] = None;
+            }
+        }
+        // Frame offset at the feet on the ground (those of the last cycle: they do not change
+        // while a foot swings).
+        let offset = self.last.map_or(Vector3::zeros(), |last| {
+            let w = last.anchor_weight_left();
+            let at = |f: usize| self.landed[f].map_or(Vector3::zeros(), |(c, m)| c.translation.vector - m);
+            at(LEFT) * w + at(RIGHT) * (1.0 - w)
+        });
+        let mut touched_down = None;
+        if let Some(s) = self.swing.as_mut() {
+            targets[s.foot].translation.vector += offset;
+            let f = s.foot;
+            if !s.monitor.done() {
+                // Late: keep descending below the planned landing.
+                let descent = s.monitor.extra_descent(t);
+                targets[f].translation.vector.z -= descent;
+                match s.monitor.update(t, fz[f]) {
+                    Event::Touchdown { early_by } => {
+                        self.steps_completed += 1;
+                        if early_by > 2.0 * robot_model::scenario::CONTROL_PERIOD_S {
+                            self.early_touchdowns += 1;
+                        }
+                        self.landed[f] = Some((targets[f], Self::landing(&targets[f], &measured[f])));
+                        touched_down = Some(f);
+                    }
+                    Event::LateTouchdown { .. } => {
+                        self.steps_completed += 1;
+                        self.late_touchdowns += 1;
+                        self.landed[f] = Some((targets[f], Self::landing(&targets[f], &measured[f])));
+                        touched_down = Some(f);
+                    }
+                    Event::TouchdownMissed => self.missed_at = Some(t),
+                    Event::Scuff => self.scuffs += 1,
+                    Event::Liftoff | Event::None => {}
+                }
+            }
+            // In contact once landed; not before, whatever the preview says.
+            contact[f] = s.monitor.done() && self.missed_at.is_none();
+            if s.monitor.done() && phase == ContactPhase::DoubleSupport {
+                self.swing = None;
+            }
+        }
+        let mut anchors = targets;
+        for f in [LEFT, RIGHT] {
+            if let Some((target, position)) = self.landed[f] {
+                targets[f] = target;
+                anchors[f].translation.vector = position;
+            }
+        }
+        if !contact[LEFT] && !contact[RIGHT] {
+            // Never both in the air: the support foot of the preview.
+            contact = match phase {
+                ContactPhase::RightSupport => [false, true],
+                _ => [true, false],
+            };
+        }
+        let state =
+            FootState { targets, contact, left_foot_ratio: sample.left_foot_ratio, touched_down, anchors, offset };
+        self.last = Some(state);
+        Some(state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 0.005;
+    /// Measured soles for the tests that do not look at them.
+    const ORIGIN: [Vector3<f64>; 2] = [Vector3::new(0.0, 0.0, 0.0); 2];
+
+    fn sample(phase: ContactPhase, step: u32, remaining: f64, right_z: f64) -> PreviewSample {
+        let mut s = PreviewSample::zeroed();
+        s.phase = phase.raw();
+        s.step = step;
+        s.phase_remaining = remaining;
+        s.sole_position = [[0.0, 0.07, 0.0], [0.2, -0.07, right_z]];
+        s.sole_yaw = [0.0; 2];
+        s.left_foot_ratio = if phase == ContactPhase::LeftSupport { 1.0 } else { 0.5 };
+        s
+    }
+
+    fn follower() -> FootstepFollower {
+        FootstepFollower::new(Params::for_mass(40.0))
+    }
+
+    #[test]
+    fn the_standing_pattern_is_not_followed() {
+        assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN).is_none());
+    }
+
+    #[test]
+    fn a_swing_on_time_completes_a_step_and_the_foot_rejoins_the_support() {
+        let mut f = follower();
+        let weight = 40.0 * 9.81;
+        // Liftoff, 0.8 s of swing, landing at the planned end.
+        let mut t = 0.0;
+        while t < 0.8 - 1e-9 {
+            let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05);
+            let state = f.update(t, &s, [weight, 0.0], ORIGIN).unwrap();
+            assert_eq!(state.contact, [true, false], "t={t}");
+            assert_eq!(state.anchor_weight_left(), 1.0);
+            t += DT;
+        }
+        let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN).unwrap();
+        assert_eq!(f.steps_completed, 0, "one loaded period is not a touchdown");
+        assert_eq!(state.contact, [true, false]);
+        t += DT;
+        let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN).unwrap();
+        assert_eq!(f.steps_completed, 1);
+        assert_eq!(state.contact, [true, true]);
+        assert_eq!(f.late_touchdowns, 1, "landed 1 period after the planned end");
+    }
+
+    #[test]
+    fn an_early_touchdown_starts_the_double_support_and_holds_the_foot_where_it_landed() {
+        let mut f = follower();
+        let weight = 40.0 * 9.81;
+        let mut t = 0.0;
+        // Lift off.
+        for _ in 0..4 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [weight, 0.0], ORIGIN);
+            t += DT;
+        }
+        // Move to 0.1 s before the planned end, foot still 2 cm up in the plan, and it lands.
+        t = 0.7;
+        let mut last = None;
+        for _ in 0..3 {
+            last =
+                f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02), [weight * 0.7, weight * 0.3], ORIGIN);
+            t += DT;
+        }
+        let state = last.unwrap();
+        assert_eq!(f.steps_completed, 1);
+        assert_eq!(f.early_touchdowns, 1);
+        assert_eq!(state.contact, [true, true]);
+        // The plan goes on lowering the foot: the target stays where it landed.
+        let state = f
+            .update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.005), [weight * 0.7, weight * 0.3], ORIGIN)
+            .unwrap();
+        assert!((state.targets[RIGHT].translation.z - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_late_foot_descends_and_a_missed_touchdown_stops_walking() {
+        let mut f = follower();
+        let weight = 40.0 * 9.81;
+        let mut t = 0.0;
+        for _ in 0..4 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [weight, 0.0], ORIGIN);
+            t += DT;
+        }
+        t = 0.8;
+        let mut lowest: f64 = 1.0;
+        while t < 1.2 {
+            let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight, 0.0], ORIGIN).unwrap();
+            assert_eq!(state.contact, [true, false], "the foot is not down: not a support");
+            lowest = lowest.min(state.targets[RIGHT].translation.z);
+            t += DT;
+        }
+        assert!(lowest < -0.005, "the foot was lowered below the plan: {lowest}");
+        assert!(f.missed_at.is_some());
+        assert_eq!(f.steps_completed, 0);
+    }
+
+    #[test]
+    fn a_foot_measured_ahead_of_its_target_anchors_the_observer_there_and_shifts_the_next_targets() {
+        let mut f = follower();
+        let weight = 40.0 * 9.81;
+        let mut t = 0.0;
+        for _ in 0..4 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [weight, 0.0], ORIGIN);
+            t += DT;
+        }
+        // The right foot lands 1 cm further forward than its target (x = 0.2).
+        let measured = [Vector3::new(0.0, 0.07, 0.0), Vector3::new(0.21, -0.07, 0.0)];
+        t = 0.79;
+        let mut state = None;
+        for _ in 0..3 {
+            state = f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [weight / 2.0; 2], measured);
+            t += DT;
+        }
+        let state = state.unwrap();
+        assert_eq!(f.steps_completed, 1);
+        // The control model's foot stays at its target; the observer anchors on the measurement.
+        assert!((state.targets[RIGHT].translation.x - 0.2).abs() < 1e-12);
+        assert!((state.anchors[RIGHT].translation.x - 0.21).abs() < 1e-12);
+        // Once the right foot alone carries the robot, the left foot's swing target is shifted
+        // by the control-minus-world offset of the right foot, -1 cm.
+        let mut s = sample(ContactPhase::RightSupport, 2, 0.8, 0.0);
+        s.sole_position[LEFT] = [0.4, 0.07, 0.05];
+        s.left_foot_ratio = 0.0;
+        f.update(t, &s, [0.0, weight], measured);
+        let state = f.update(t + DT, &s, [0.0, weight], measured).unwrap();
+        assert!((state.offset.x + 0.01).abs() < 1e-12, "{:?}", state.offset);
+        assert!((state.targets[LEFT].translation.x - 0.39).abs() < 1e-12);
+    }
+}
