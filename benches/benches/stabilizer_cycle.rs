@@ -12,7 +12,7 @@ use hal_hrp4::mujoco_sim::{MujocoSim, SimOptions};
 use robot_model::scenario::{Push, CONTROL_PERIOD_S};
 use robot_model::{Model, RobotConfig};
 use rt_loop::anchor_estimate::AnchorEstimate;
-use rt_loop::dcm_stabilizer::{DcmStabilizer, Params};
+use rt_loop::dcm_stabilizer::{DcmStabilizer, Params, Reference};
 use rt_support::alloc_counter::heap_allocations;
 use rt_support::clock::monotonic_ns;
 use rt_support::LatencyHistogram;
@@ -66,8 +66,7 @@ impl Loop {
             &self.model,
             &self.params,
             &self.estimate,
-            None,
-            None,
+            &Reference::default(),
             CONTROL_PERIOD_S,
             &mut self.command,
         );
@@ -118,7 +117,7 @@ fn bench(c: &mut Criterion) {
         let t0 = monotonic_ns();
         l.estimate.update(&l.model, &l.frame);
         let t1 = monotonic_ns();
-        l.stabilizer.process(&l.model, &l.params, &l.estimate, None, None, CONTROL_PERIOD_S, &mut l.command);
+        l.stabilizer.process(&l.model, &l.params, &l.estimate, &Reference::default(), CONTROL_PERIOD_S, &mut l.command);
         let t2 = monotonic_ns();
         allocations += heap_allocations() - before;
         h[0].record(t1 - t0);

@@ -12,8 +12,9 @@
 //!   stance a DCM feedback onto the final stance midpoint.
 //!
 //! The CoM height, the ZMP's height, the contact phase, the left-foot ratio and the sole targets
-//! come from the timeline. The preview starts at the request's cycle; pattern time is the control
-//! time (cycle x 5 ms), so a lockstep run is deterministic whatever the worker's speed.
+//! come from the timeline. The preview starts at the request's cycle, at the request's pattern
+//! time (`pattern_cycle` x 5 ms: the control time minus the time the rt-loop held the walk), so
+//! a lockstep run is deterministic whatever the worker's speed.
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::Plan;
@@ -92,7 +93,7 @@ impl WalkingPattern {
     pub fn plan_once(&mut self, request: &PlanRequest, preview: &mut Preview) {
         // The CoM height moves from where the robot stands to the plan's over the standing time.
         let h0 = *self.initial_height.get_or_insert(request.com[2]);
-        let t0 = request.cycle as f64 * CONTROL_PERIOD_S;
+        let t0 = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
         let c0 = Vector2::new(request.com[0], request.com[1]);
         let cd0 = Vector2::new(request.com_velocity[0], request.com_velocity[1]);
         let cdd0 = Vector2::new(request.com_acceleration[0], request.com_acceleration[1]);
@@ -290,6 +291,7 @@ mod tests {
         let mut cycle = 0;
         while cycle < end {
             request.cycle = cycle;
+            request.pattern_cycle = cycle;
             p.plan_once(&request, &mut preview);
             for k in 0..20 {
                 used.push(preview.samples[k]);

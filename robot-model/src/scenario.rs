@@ -230,6 +230,9 @@ pub struct Faults {
     pub out_of_order_sensors_at: Option<f64>,
     /// A second publisher tries to attach to the command service (this project's addition).
     pub rogue_publisher_at: Option<f64>,
+    /// Simulated time between the worker's death and its restart [s] (default 0: at once;
+    /// this project's addition, to let a walking preview run out).
+    pub worker_restart_after: Option<f64>,
 }
 
 /// A checked `[iob]` set-up ([`Scenario::iob_setup`]).
@@ -459,6 +462,7 @@ impl Scenario {
             ("faults.spike_sensors_at", f.spike_sensors_at),
             ("faults.out_of_order_sensors_at", f.out_of_order_sensors_at),
             ("faults.rogue_publisher_at", f.rogue_publisher_at),
+            ("faults.worker_restart_after", f.worker_restart_after),
         ] {
             if let Some(t) = t {
                 check_range(file, key, t, 0.0, self.duration, "s (within the duration)")?;

@@ -57,6 +57,16 @@ pub struct Intermediates {
     pub stage_ns: [u32; 4],
 }
 
+/// What a cycle follows.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Reference<'a> {
+    /// The preview's sample; `None`: stand where the robot started.
+    pub sample: Option<&'a PreviewSample>,
+    /// Walking: the footstep follower's contacts and sole targets; `None`: standing on the
+    /// measured contacts, soles where they started.
+    pub feet: Option<&'a FootState>,
+}
+
 /// The balance law that turns the DCM error into a desired ZMP and contact force.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Law {
@@ -122,11 +132,11 @@ impl DcmStabilizer {
         model: &Model,
         params: &Params,
         estimate: &AnchorEstimate,
-        reference: Option<&PreviewSample>,
-        walking: Option<&FootState>,
+        reference: &Reference<'_>,
         dt: f64,
         q: &mut [f64],
     ) {
+        let (reference, walking) = (reference.sample, reference.feet);
         // Reference: the preview, or standing where the robot started.
         let (com_ref, dcm_ref, zmp_ref, com_acc, omega) = match reference {
             Some(s) => (

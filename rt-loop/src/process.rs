@@ -217,6 +217,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut follower =
         steps_planned.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
     let mut walking_stop: Option<PreviewSample> = None;
+    // Cycle at which the walking preview ran out.
+    let mut paused_at: Option<u64> = None;
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -371,6 +373,16 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         // Walking: the follower turns the preview's phase and soles into contacts and foot
         // targets; a missed touchdown stops walking over the support (the foot state frozen).
         let mut foot_state = None;
+        if let (Some(f), true, None) = (follower.as_ref(), reference.held, walking_stop) {
+            // The walking preview ran out (worker dead or late): the robot comes to rest over the
+            // feet it stands on, as they were (a swing foot stays where it is), and stays so.
+            // Resuming from rest mid-walk would need the rest of the plan re-timed (not built):
+            // a restarted worker's previews are not followed.
+            if let (Some(state), Some(sample)) = (f.last(), reference.sample.as_ref()) {
+                walking_stop = Some(resting(sample, state));
+                paused_at = Some(cycle);
+            }
+        }
         if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
             if watchdog.safe_mode || walking_stop.is_some() || !valid {
                 foot_state = f.last().copied();
@@ -415,8 +427,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     &model,
                     &stabilizer_params,
                     &estimate,
-                    reference.sample.as_ref(),
-                    foot_state.as_ref(),
+                    &crate::dcm_stabilizer::Reference { sample: reference.sample.as_ref(), feet: foot_state.as_ref() },
                     robot_model::scenario::CONTROL_PERIOD_S,
                     &mut command.q[..n],
                 ),
@@ -446,6 +457,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             request.header.stamp_ns = frame.header.stamp_ns;
             request.header.publish_mono_ns = t_command;
             request.cycle = cycle;
+            request.pattern_cycle = cycle;
             match reference.sample {
                 Some(s) => {
                     request.com = s.com;
@@ -650,6 +662,13 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             stats.out_of_order_frames
         ));
     }
+    if let Some(at) = paused_at {
+        let t = at as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+        stats.walking_stopped_at_s = Some(t);
+        stats.faults.push(format!(
+            "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped, at rest over the support (not resumed)"
+        ));
+    }
     if let Some(f) = follower.as_ref() {
         stats.steps_planned = steps_planned;
         stats.steps_completed = f.steps_completed;
@@ -701,6 +720,25 @@ fn standing_reference(estimate: &AnchorEstimate, last: Option<PreviewSample>) ->
     };
     s.phase = ContactPhase::DoubleSupport.raw();
     s
+}
+
+/// A walking preview sample brought to rest over the feet the robot stands on: the CoM at rest
+/// above the centre of their soles (world), the ZMP and DCM there; phase, sole targets and CoM
+/// height unchanged.
+fn resting(s: &PreviewSample, feet: &crate::footstep_follower::FootState) -> PreviewSample {
+    let (mut x, mut y, mut n) = (0.0, 0.0, 0.0);
+    for f in [shm_types::LEFT, shm_types::RIGHT].into_iter().filter(|&f| feet.contact[f]) {
+        x += feet.anchors[f].translation.x;
+        y += feet.anchors[f].translation.y;
+        n += 1.0;
+    }
+    let mut r = *s;
+    r.com = [x / n, y / n, s.com[2]];
+    r.com_velocity = [0.0; 3];
+    r.com_acceleration = [0.0; 3];
+    r.zmp = [x / n, y / n, s.zmp[2]];
+    r.dcm = r.com;
+    r
 }
 
 /// One entry per cycle stage, keyed `prefix + STAGE_NAMES[k]`.

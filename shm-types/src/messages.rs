@@ -227,6 +227,10 @@ pub struct PlanRequest {
     pub step_index: u32,
     /// Padding, zero.
     pub reserved2: u32,
+    /// Pattern time of the request [control periods], from which the worker plans. This build
+    /// keeps it equal to `cycle` (a walk that stopped is not resumed); the field lets a later
+    /// one hold the pattern clock while the robot rests.
+    pub pattern_cycle: u64,
 }
 
 impl PlanRequest {
@@ -243,6 +247,7 @@ impl PlanRequest {
             reserved: 0,
             step_index: 0,
             reserved2: 0,
+            pattern_cycle: 0,
         }
     }
 }

@@ -111,6 +111,16 @@ enum Cmd {
         #[arg(long)]
         robot: Option<PathBuf>,
     },
+    /// Print one stream of a log as JSON lines (one message per line, in log order), for
+    /// scripts and spreadsheets.
+    Export {
+        /// MCAP file written by `stack run --log`.
+        log: PathBuf,
+        /// Topic (`telemetry`, `sensors`, `commands`, ...); without it, the topics and their
+        /// message counts.
+        #[arg(long)]
+        topic: Option<String>,
+    },
     /// The logger process (started by `stack run --log`): write the domain's streams to MCAP
     /// until SIGINT/SIGTERM.
     #[command(hide = true)]
@@ -271,6 +281,37 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Cmd::Export { log, topic } => match tools::logger::read_json_messages(&log) {
+            Ok(messages) => match topic {
+                None => {
+                    for (topic, list) in &messages {
+                        println!("{topic}: {} messages", list.len());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Some(topic) => match messages.get(&topic) {
+                    Some(list) => {
+                        use std::io::Write;
+                        let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+                        for m in list {
+                            if writeln!(out, "{m}").is_err() {
+                                return ExitCode::FAILURE;
+                            }
+                        }
+                        ExitCode::SUCCESS
+                    }
+                    None => {
+                        let known = messages.keys().cloned().collect::<Vec<_>>().join(", ");
+                        eprintln!("error: {}: no topic {topic:?} (topics: {known})", log.display());
+                        ExitCode::FAILURE
+                    }
+                },
+            },
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Cmd::Plot { log, out, robot } => {
             let config = match robot {
                 Some(path) => robot_model::RobotConfig::from_file(&path),

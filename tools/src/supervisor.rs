@@ -313,6 +313,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     .collect();
     let mut clean = true;
     let mut rogue_at = scenario.faults.rogue_publisher_at;
+    // When a dead worker is to be restarted [s of simulated time].
+    let mut restart_worker_at: Option<f64> = None;
     let mut rt_loop_died: Option<Instant> = None;
 
     loop {
@@ -361,7 +363,6 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         }
         // Child exits.
         let mut stop_reason: Option<String> = None;
-        let mut restart_worker = false;
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
             let Some(child) = p.child.as_mut() else { continue };
             if let Ok(Some(status)) = child.try_wait() {
@@ -370,7 +371,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
                 match p.role {
                     Role::Worker => {
                         report.faults.push(format!("pattern-worker died ({}) at t={sim_time:.3} s", describe(&status)));
-                        restart_worker = true;
+                        restart_worker_at = Some(sim_time + scenario.faults.worker_restart_after.unwrap_or(0.0));
                     }
                     Role::RtLoop if !ok => {
                         report.faults.push(format!(
@@ -417,7 +418,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             ));
             break;
         }
-        if restart_worker {
+        if restart_worker_at.is_some_and(|t| sim_time >= t) {
+            restart_worker_at = None;
             if report.worker_restarts >= MAX_WORKER_RESTARTS {
                 report.faults.push(format!("pattern-worker not restarted: {MAX_WORKER_RESTARTS} restarts already"));
             } else {

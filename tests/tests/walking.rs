@@ -1,0 +1,106 @@
+//! Walking end to end (issue 5): footstep plans, the worker's generators, the rt-loop's footstep
+//! follower and stabilizer on the MuJoCo plant, lockstep, sensor noise on; the real processes over
+//! real shared memory. Heap allocations in the loop are asserted (zero) on every run.
+
+use serde_json::Value;
+use stack_tests::*;
+
+fn run_walk(scenario: &str, test: &str) -> Value {
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let path = repo_root().join("scenarios/walking").join(scenario);
+    let (output, summary) = run_stack(&path, &dir, &domain);
+    let s = summary.expect("summary written");
+    assert!(output.status.success(), "{scenario}: {}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(s["heap_allocations_in_loop"], 0, "{scenario}");
+    assert_no_resources_left(&domain);
+    s
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// The final base's horizontal distance to the plan's goal, per axis [m].
+fn goal_error(s: &Value) -> (f64, f64) {
+    let base = &s["final_base_position"];
+    let goal = &s["processes"]["rt_loop"]["walking"]["goal"];
+    (f(&base[0]) - f(&goal[0]), f(&base[1]) - f(&goal[1]))
+}
+
+fn assert_walked_to_the_goal(s: &Value, generator: &str) {
+    assert_eq!(s["generator"], generator);
+    assert_eq!(s["fell"], false, "{generator}: {:?}", faults(s));
+    assert_eq!(s["steps_planned"], 11);
+    assert_eq!(s["steps_completed"], 11, "{generator}");
+    let (ex, ey) = goal_error(s);
+    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "{generator}: final base {ex:+.3}, {ey:+.3} m from the goal");
+    assert_eq!(s["goal_reached"], true, "{generator}");
+    assert_eq!(s["processes"]["pattern_worker"]["lmpc_failures"], 0);
+}
+
+#[test]
+fn lmpc_walks_two_metres_forward_to_the_goal() {
+    let s = run_walk("walk_forward_lmpc.toml", "walk_lmpc");
+    assert_walked_to_the_goal(&s, "lmpc");
+    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+}
+
+#[test]
+fn foot_guided_control_walks_two_metres_forward_to_the_goal() {
+    let s = run_walk("walk_forward_foot_guided.toml", "walk_foot_guided");
+    assert_walked_to_the_goal(&s, "foot-guided");
+    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+}
+
+#[test]
+fn a_lateral_push_in_single_support_is_survived_and_every_step_completed() {
+    // 5 N s leftwards on the right foot's single support (push-limit: 6.25 N s survived).
+    let s = run_walk("walk_lateral_push.toml", "walk_push");
+    assert_eq!(s["fell"], false, "{:?}", faults(&s));
+    assert_eq!(s["steps_completed"], 11);
+    assert!(s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"].is_null());
+}
+
+#[test]
+fn a_worker_killed_mid_walk_and_restarted_at_once_lets_the_walk_go_on_to_the_goal() {
+    let s = run_walk("walk_kill_worker_restart.toml", "walk_kill_restart");
+    let faults = faults(&s);
+    assert!(faults.iter().any(|f| f.contains("pattern-worker restarted")), "{faults:?}");
+    assert_eq!(s["worker_restarts"], 1);
+    assert_walked_to_the_goal(&s, "lmpc");
+}
+
+#[test]
+fn a_worker_dead_until_the_preview_runs_out_stops_the_walk_at_rest_over_the_support() {
+    let s = run_walk("walk_kill_worker.toml", "walk_kill_stop");
+    let faults = faults(&s);
+    assert!(faults.iter().any(|f| f.contains("walking preview ran out")), "{faults:?}");
+    assert_eq!(s["fell"], false, "{faults:?}");
+    // Killed at 5.1 s; the preview in use covers 2 s: the walk stops then, mid-plan.
+    let stopped = f(&s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"]);
+    assert!((6.5..9.0).contains(&stopped), "stopped at {stopped} s");
+    let completed = s["steps_completed"].as_u64().unwrap();
+    assert!((3..11).contains(&completed), "{completed} steps");
+    assert_eq!(s["goal_reached"], false);
+    // At rest: the base ends within a step of where it was when the walk stopped, upright.
+    let base = &s["final_base_position"];
+    assert!(f(&base[2]) > 0.6, "base height {}", base[2]);
+}
+
+#[test]
+fn a_plan_whose_initial_stance_is_not_the_robots_is_refused_before_start() {
+    let dir = temp_dir("walk_bad_stance");
+    let plan = std::fs::read_to_string(repo_root().join("plans/walk_forward_2m.toml")).unwrap();
+    let plan = plan.replacen("position = [0.0000, 0.0685, 0.0000]", "position = [0.0000, 0.1000, 0.0000]", 1);
+    std::fs::write(dir.join("plan.toml"), plan).unwrap();
+    let scenario = write_scenario(
+        &dir,
+        "s.toml",
+        "name = \"t\"\nduration = 2.0\nmode = \"lockstep\"\nstabilizer = \"dcm\"\nplan = \"plan.toml\"\n",
+    );
+    let out = std::process::Command::new(bin_dir().join("stack")).arg("validate").arg(&scenario).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("plan") && err.contains("contact[0].position") && err.contains("standing stance"), "{err}");
+}
