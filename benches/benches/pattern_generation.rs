@@ -1,9 +1,10 @@
 //! Solve times of the pattern generators against DESIGN §10: the LMPC re-solve (N = 16, both
 //! horizontal axes) on the pendulum benchmark's walk, and one foot-guided evaluation (nominal, and
-//! with step-timing adaptation).
+//! with step-timing adaptation), and the VHIP capture problem (n = 10, a step up).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::Vector2;
+use nalgebra::{Vector2, Vector3};
+use pattern_worker::capture_problem::{CaptureProblem, Params as CaptureParams};
 use pattern_worker::foot_guided::{self, Rect, TimingBounds};
 use pattern_worker::pendulum_harness::{Controller, LmpcController};
 
@@ -31,5 +32,17 @@ fn foot_guided_control(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, lmpc, foot_guided_control);
+fn capture_problem(c: &mut Criterion) {
+    let mut solver = CaptureProblem::new(CaptureParams::for_height(0.8));
+    // A step up: the CoM 10 cm below its final height, rising, moving onto the foot.
+    let mut corners =
+        [Vector2::new(-0.03, -0.04), Vector2::new(0.13, -0.04), Vector2::new(0.13, 0.04), Vector2::new(-0.03, 0.04)];
+    let foot = robot_model::convex_polygon::ConvexPolygon::hull(&mut corners);
+    let (com, cd) = (Vector3::new(-0.03, 0.01, 0.7), Vector3::new(0.15, 0.0, 0.2));
+    c.bench_function("vhip_capture_problem_n10", |b| {
+        b.iter(|| std::hint::black_box(solver.solve(&com, &cd, &foot, 0.0).expect("capturable")));
+    });
+}
+
+criterion_group!(benches, lmpc, foot_guided_control, capture_problem);
 criterion_main!(benches);

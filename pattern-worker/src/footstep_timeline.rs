@@ -32,6 +32,12 @@ use crate::swing::Swing;
 
 /// Standing time before the plan's first double support [s].
 pub const WALK_START_S: f64 = 1.0;
+/// Takeoff pitch (toe down) of a swing stepping up by more than [`STEP_UP_M`] [rad]
+/// ([`Swing::with_takeoff_pitch`]): the trailing foot, lifted behind the body, stays within the
+/// ankle's range.
+pub const STEP_UP_TAKEOFF_PITCH: f64 = 0.25;
+/// Rise above which a step is a step up [m].
+pub const STEP_UP_M: f64 = 0.05;
 /// Margin of the ZMP boxes inside the sole rectangles [m].
 pub const ZMP_MARGIN_M: f64 = 0.02;
 
@@ -79,8 +85,8 @@ pub struct Instant {
     pub zmp_box: ZmpBox,
     /// Share of the weight on the left foot.
     pub left_foot_ratio: f64,
-    /// Sole targets `[LEFT, RIGHT]`: position [m] and yaw [rad].
-    pub soles: [(Vector3<f64>, f64); 2],
+    /// Sole targets `[LEFT, RIGHT]`: position [m], yaw and pitch (toe down) [rad].
+    pub soles: [(Vector3<f64>, f64, f64); 2],
     /// CoM height reference: position, velocity, acceleration (world z).
     pub com_z: Vector3<f64>,
 }
@@ -102,7 +108,7 @@ struct Span {
     step: u32,
     segment: Segment,
     /// Sole targets when no swing is in progress.
-    soles: [(Vector3<f64>, f64); 2],
+    soles: [(Vector3<f64>, f64, f64); 2],
 }
 
 /// A ground-level change of the support: from `from` to `to` over `[start, end]`.
@@ -153,7 +159,7 @@ impl FootstepTimeline {
             ZmpBox { min: centre - half, max: centre + half }
         };
         let point = |c: usize| Vector2::new(plan.contacts[c].position[0], plan.contacts[c].position[1]);
-        let sole = |c: usize| (Vector3::from(plan.contacts[c].position), plan.contacts[c].yaw);
+        let sole = |c: usize| (Vector3::from(plan.contacts[c].position), plan.contacts[c].yaw, 0.0);
         let lfr_of = |c: usize| if plan.contacts[c].foot == Foot::Left { 1.0 } else { 0.0 };
         let foot = |c: usize| plan.contacts[c].foot.index();
 
@@ -197,14 +203,13 @@ impl FootstepTimeline {
             }
             t += dsp;
             let swing_foot = foot(c);
-            let (start, yaw0) = soles[swing_foot];
-            let swing = Swing::new(
-                start,
-                Vector3::from(plan.contacts[c].position),
-                [yaw0, plan.contacts[c].yaw],
-                step.single_support,
-                step.swing_height,
-            );
+            let (start, yaw0, _) = soles[swing_foot];
+            let end = Vector3::from(plan.contacts[c].position);
+            let mut swing =
+                Swing::new(start, end, [yaw0, plan.contacts[c].yaw], step.single_support, step.swing_height);
+            if end.z - start.z > STEP_UP_M {
+                swing = swing.with_takeoff_pitch(STEP_UP_TAKEOFF_PITCH);
+            }
             spans.push(Span {
                 start: t,
                 end: t + step.single_support,
@@ -280,7 +285,7 @@ impl FootstepTimeline {
             ),
             Segment::Single { swing, swing_foot, zmp, zmp_box } => {
                 let state = swing.at(t - span.start);
-                soles[swing_foot] = (state.position, state.yaw);
+                soles[swing_foot] = (state.position, state.yaw, state.pitch);
                 let phase = if swing_foot == 0 { ContactPhase::RightSupport } else { ContactPhase::LeftSupport };
                 (phase, zmp, zmp_box, if swing_foot == 0 { 0.0 } else { 1.0 })
             }

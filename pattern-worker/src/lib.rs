@@ -9,6 +9,7 @@
 
 #![warn(missing_docs)]
 
+pub mod capture_problem;
 pub mod dual_qp;
 pub mod foot_guided;
 pub mod footstep_timeline;

@@ -34,6 +34,9 @@ pub struct Swing {
     pub duration: f64,
     /// Apex height [m] (world).
     pub apex: f64,
+    /// Sole pitch (toe down) at the end of the takeoff phase [rad], back to level by 60 % of
+    /// the swing; 0 by default (see [`Swing::with_takeoff_pitch`]).
+    pub takeoff_pitch: f64,
 }
 
 /// Position, velocity and acceleration of the sole, and its yaw, at a time of the swing.
@@ -47,13 +50,24 @@ pub struct SwingState {
     pub acceleration: Vector3<f64>,
     /// Yaw [rad].
     pub yaw: f64,
+    /// Pitch, toe down [rad].
+    pub pitch: f64,
 }
 
 impl Swing {
     /// A swing from `start` to `end` lasting `duration`, with the apex `swing_height` above the
     /// lower of the two.
     pub fn new(start: Vector3<f64>, end: Vector3<f64>, yaw: [f64; 2], duration: f64, swing_height: f64) -> Self {
-        Self { start, end, yaw, duration, apex: start.z.min(end.z) + swing_height }
+        Self { start, end, yaw, duration, apex: start.z.min(end.z) + swing_height, takeoff_pitch: 0.0 }
+    }
+
+    /// The same swing with the sole pitched toe down by `pitch` [rad] around takeoff (the heel
+    /// leaves first, as in lipm_walking_controller's takeoff pitch): it rises over the takeoff
+    /// phase, holds until 40 % of the swing and is back to level at 60 %, before the landing.
+    /// A trailing foot lifted behind the body (stepping up) then needs less ankle flexion.
+    pub fn with_takeoff_pitch(mut self, pitch: f64) -> Self {
+        self.takeoff_pitch = pitch;
+        self
     }
 
     /// The sole at time `t` [s] from takeoff (clamped to the swing).
@@ -81,6 +95,7 @@ impl Swing {
             velocity: Vector3::new(dxy.x * hd / span, dxy.y * hd / span, zd),
             acceleration: Vector3::new(dxy.x * hdd / (span * span), dxy.y * hdd / (span * span), zdd),
             yaw: self.yaw[0] + (self.yaw[1] - self.yaw[0]) * h,
+            pitch: self.takeoff_pitch * (min_jerk(t / t0).0 - min_jerk((t - 2.0 * t0) / t0).0),
         }
     }
 }
@@ -132,6 +147,20 @@ mod tests {
         // the tread.
         let over_edge = (0..=1400).map(|k| s.at(k as f64 * 1e-3)).find(|st| st.position.x >= 0.24 - 1e-9).unwrap();
         assert!(over_edge.position.z > 0.185, "{over_edge:?}");
+    }
+
+    #[test]
+    fn the_takeoff_pitch_rises_during_takeoff_and_is_gone_before_the_landing() {
+        let s = stair_step().with_takeoff_pitch(0.25);
+        let t0 = TAKEOFF_FRACTION * s.duration;
+        assert_eq!(s.at(0.0).pitch, 0.0);
+        assert!((s.at(t0).pitch - 0.25).abs() < 1e-12);
+        assert!((s.at(1.5 * t0).pitch - 0.25).abs() < 1e-12);
+        for k in 0..=100 {
+            let t = 3.0 * t0 + (s.duration - 3.0 * t0) * k as f64 / 100.0;
+            assert!(s.at(t).pitch.abs() < 1e-12, "level from 60 % of the swing: {t}");
+        }
+        assert_eq!(stair_step().at(t0).pitch, 0.0, "no pitch by default");
     }
 
     #[test]

@@ -142,9 +142,11 @@ impl WalkingPattern {
         let xi = c + cd / omega;
         let mut sole_position = [[0.0; 3]; 2];
         let mut sole_yaw = [0.0; 2];
+        let mut sole_pitch = [0.0; 2];
         for f in 0..2 {
             sole_position[f] = i.soles[f].0.into();
             sole_yaw[f] = i.soles[f].1;
+            sole_pitch[f] = i.soles[f].2;
         }
         PreviewSample {
             com: [c.x, c.y, i.com_z[0]],
@@ -160,6 +162,7 @@ impl WalkingPattern {
             phase_remaining: (i.phase_end - t).max(0.0),
             sole_position,
             sole_yaw,
+            sole_pitch,
         }
     }
 

@@ -84,8 +84,11 @@ pub struct FootstepFollower {
     pub missed_at: Option<f64>,
 }
 
-fn pose(position: [f64; 3], yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(Vector3::from(position)), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw))
+fn pose(position: [f64; 3], pitch: f64, yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(Vector3::from(position)),
+        UnitQuaternion::from_euler_angles(0.0, pitch, yaw),
+    )
 }
 
 impl FootstepFollower {
@@ -134,8 +137,8 @@ impl FootstepFollower {
         }
         let phase = ContactPhase::from_raw(sample.phase).unwrap_or(ContactPhase::DoubleSupport);
         let mut targets = [
-            pose(sample.sole_position[LEFT], sample.sole_yaw[LEFT]),
-            pose(sample.sole_position[RIGHT], sample.sole_yaw[RIGHT]),
+            pose(sample.sole_position[LEFT], sample.sole_pitch[LEFT], sample.sole_yaw[LEFT]),
+            pose(sample.sole_position[RIGHT], sample.sole_pitch[RIGHT], sample.sole_yaw[RIGHT]),
         ];
         let mut contact = match phase {
             ContactPhase::DoubleSupport => [true, true],

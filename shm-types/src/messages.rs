@@ -283,8 +283,11 @@ pub struct PreviewSample {
     /// Sole frame targets, `[LEFT, RIGHT]`: the contact's position for a foot on the ground, the
     /// swing trajectory for the swing foot [m].
     pub sole_position: [[f64; 3]; 2],
-    /// Sole yaw targets, `[LEFT, RIGHT]` [rad] (soles are level).
+    /// Sole yaw targets, `[LEFT, RIGHT]` [rad].
     pub sole_yaw: [f64; 2],
+    /// Sole pitch targets (toe down), `[LEFT, RIGHT]` [rad]: 0 on the ground, the takeoff pitch
+    /// of a swing foot.
+    pub sole_pitch: [f64; 2],
 }
 
 impl PreviewSample {
@@ -304,6 +307,7 @@ impl PreviewSample {
             phase_remaining: f64::INFINITY,
             sole_position: [[f64::NAN; 3]; 2],
             sole_yaw: [0.0; 2],
+            sole_pitch: [0.0; 2],
         }
     }
 
