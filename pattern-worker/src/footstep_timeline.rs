@@ -28,7 +28,7 @@ use robot_model::pendulum::GRAVITY;
 use robot_model::RobotConfig;
 use shm_types::ContactPhase;
 
-use crate::swing::Swing;
+use crate::swing::{min_jerk, Swing};
 
 /// Standing time before the plan's first double support [s].
 pub const WALK_START_S: f64 = 1.0;
@@ -132,13 +132,6 @@ pub struct FootstepTimeline {
     dcm: Vec<Vector2<f64>>,
     steps: u32,
     end: f64,
-}
-
-/// Minimum-jerk blend from 0 to 1 over s in [0, 1]: value, d/ds, d2/ds2.
-fn min_jerk(s: f64) -> (f64, f64, f64) {
-    let s = s.clamp(0.0, 1.0);
-    let (s2, s3) = (s * s, s * s * s);
-    (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
 }
 
 impl FootstepTimeline {

@@ -15,7 +15,7 @@ pub const TAKEOFF_FRACTION: f64 = 0.2;
 
 /// Quintic with zero velocity and acceleration at both ends, from 0 to 1 over s in [0, 1]:
 /// value, first and second derivative with respect to s.
-fn min_jerk(s: f64) -> (f64, f64, f64) {
+pub fn min_jerk(s: f64) -> (f64, f64, f64) {
     let s = s.clamp(0.0, 1.0);
     let (s2, s3) = (s * s, s * s * s);
     (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))

@@ -25,6 +25,7 @@ use shm_types::{PlanRequest, Preview, PreviewSample, PREVIEW_CAPACITY};
 use crate::foot_guided;
 use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
 use crate::lmpc::{AxisInput, Lmpc, Params as LmpcParams};
+use crate::swing::min_jerk;
 
 /// Weight of the LMPC's DCM tracking term (as in the pendulum benchmark).
 pub const LMPC_DCM_WEIGHT: f64 = 10.0;
@@ -261,13 +262,6 @@ impl WalkingPattern {
             lipm_advance(&mut c, &mut cd, &clamped, omega, dt);
         }
     }
-}
-
-/// Minimum-jerk blend from 0 to 1 over s in [0, 1]: value, d/ds, d2/ds2.
-fn min_jerk(s: f64) -> (f64, f64, f64) {
-    let s = s.clamp(0.0, 1.0);
-    let (s2, s3) = (s * s, s * s * s);
-    (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
 }
 
 #[cfg(test)]

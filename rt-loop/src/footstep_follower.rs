@@ -243,6 +243,20 @@ mod tests {
         FootstepFollower::new(Params::for_mass(40.0))
     }
 
+    /// Weight of the 40 kg robot of these tests [N].
+    const WEIGHT: f64 = 40.0 * 9.81;
+
+    /// A follower 4 periods into the right foot's 0.8 s swing (lifted off), and the time.
+    fn lifted_off() -> (FootstepFollower, f64) {
+        let mut f = follower();
+        let mut t = 0.0;
+        for _ in 0..4 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [WEIGHT, 0.0], ORIGIN);
+            t += DT;
+        }
+        (f, t)
+    }
+
     #[test]
     fn the_standing_pattern_is_not_followed() {
         assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN).is_none());
@@ -273,16 +287,10 @@ mod tests {
 
     #[test]
     fn an_early_touchdown_starts_the_double_support_and_holds_the_foot_where_it_landed() {
-        let mut f = follower();
-        let weight = 40.0 * 9.81;
-        let mut t = 0.0;
-        // Lift off.
-        for _ in 0..4 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [weight, 0.0], ORIGIN);
-            t += DT;
-        }
+        let (mut f, _) = lifted_off();
+        let weight = WEIGHT;
         // Move to 0.1 s before the planned end, foot still 2 cm up in the plan, and it lands.
-        t = 0.7;
+        let mut t = 0.7;
         let mut last = None;
         for _ in 0..3 {
             last =
@@ -302,14 +310,9 @@ mod tests {
 
     #[test]
     fn a_late_foot_descends_and_a_missed_touchdown_stops_walking() {
-        let mut f = follower();
-        let weight = 40.0 * 9.81;
-        let mut t = 0.0;
-        for _ in 0..4 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [weight, 0.0], ORIGIN);
-            t += DT;
-        }
-        t = 0.8;
+        let (mut f, _) = lifted_off();
+        let weight = WEIGHT;
+        let mut t = 0.8;
         let mut lowest: f64 = 1.0;
         while t < 1.2 {
             let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight, 0.0], ORIGIN).unwrap();
@@ -324,16 +327,11 @@ mod tests {
 
     #[test]
     fn a_foot_measured_ahead_of_its_target_anchors_the_observer_there_and_shifts_the_next_targets() {
-        let mut f = follower();
-        let weight = 40.0 * 9.81;
-        let mut t = 0.0;
-        for _ in 0..4 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [weight, 0.0], ORIGIN);
-            t += DT;
-        }
+        let (mut f, _) = lifted_off();
+        let weight = WEIGHT;
         // The right foot lands 1 cm further forward than its target (x = 0.2).
         let measured = [Vector3::new(0.0, 0.07, 0.0), Vector3::new(0.21, -0.07, 0.0)];
-        t = 0.79;
+        let mut t = 0.79;
         let mut state = None;
         for _ in 0..3 {
             state = f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [weight / 2.0; 2], measured);

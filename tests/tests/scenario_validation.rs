@@ -195,11 +195,14 @@ fn an_unreachable_footstep_in_the_plan_is_refused_with_the_plan_file_and_key() {
 }
 
 #[test]
-fn a_valid_plan_is_checked_then_refused_until_walking_is_built() {
+fn a_valid_plan_with_the_vhip_generator_is_refused_until_it_is_built() {
     let plan = repo_root().join("plans/hrp4_staircase.toml");
     refused(
         "plan_unsupported",
-        &format!("name = \"x\"\nduration = 5.0\nmode = \"lockstep\"\nplan = {:?}\n", plan.display().to_string()),
-        &["key `plan`", "not supported"],
+        &format!(
+            "name = \"x\"\nduration = 5.0\nmode = \"lockstep\"\ngenerator = \"vhip\"\nplan = {:?}\n",
+            plan.display().to_string()
+        ),
+        &["key `generator`", "not supported"],
     );
 }

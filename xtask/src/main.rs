@@ -6,7 +6,7 @@
 //!   git-ignored `third_party/mujoco/` (`lib/`, `include/`), which `.cargo/config.toml` points
 //!   `MUJOCO_DYNAMIC_LINK_DIR` at. Every other task runs it first.
 //! * `demo [SCENARIO]`: build everything, then `stack run` the scenario (default
-//!   `scenarios/stand.toml`).
+//!   `scenarios/walking/walk_forward_lmpc.toml`, the 2 m walk).
 //! * `test`: build every binary in release, then run every test in release (the end-to-end tests
 //!   start the real processes, so the binaries must exist first).
 
@@ -124,11 +124,11 @@ fn build() -> Result<(), String> {
 fn demo(scenario: Option<&str>) -> Result<(), String> {
     // `build` runs `setup` first.
     build()?;
-    let scenario = scenario.unwrap_or("scenarios/stand.toml");
+    let scenario = scenario.unwrap_or("scenarios/walking/walk_forward_lmpc.toml");
     let stack = root().join("target/release/stack");
     eprintln!("xtask: stack run {scenario}");
     let status = Command::new(stack)
-        .args(["run", scenario, "--summary", "target/demo-summary.json"])
+        .args(["run", scenario, "--summary", "target/demo-summary.json", "--log", "target/demo.mcap"])
         .current_dir(root())
         .status()
         .map_err(|e| format!("cannot run stack: {e}"))?;
