@@ -564,6 +564,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             t.com_ref = s.com;
             t.dcm_ref = s.dcm;
             t.zmp_ref = s.zmp;
+            t.phase = s.phase;
+            t.step = s.step;
+        }
+        if let Some(state) = foot_state.as_ref() {
+            for f in [shm_types::LEFT, shm_types::RIGHT] {
+                t.foot_support[f] = u32::from(state.contact[f]);
+                t.sole_target[f] = state.targets[f].translation.vector.into();
+            }
+            t.frame_offset = state.offset.into();
         }
         match stabilizer.as_ref() {
             Some(stab) => {

@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 4;
+pub const ABI_VERSION: u32 = 5;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -469,6 +469,17 @@ pub struct Telemetry {
     pub foot_force_z: [f64; 2],
     /// Whether each foot is in contact (0 or 1).
     pub foot_contact: [u32; 2],
+    /// Walking: the feet the footstep follower puts the robot on (0 or 1; both when standing).
+    pub foot_support: [u32; 2],
+    /// The reference's contact phase ([`ContactPhase::raw`]).
+    pub phase: u32,
+    /// Walking: the step in progress ([`PreviewSample::step`]).
+    pub step: u32,
+    /// Walking: the sole targets given to the IK (control-model frame), `[LEFT, RIGHT]` [m]
+    /// (zero when standing).
+    pub sole_target: [[f64; 3]; 2],
+    /// Walking: control-model frame minus world at the feet on the ground [m].
+    pub frame_offset: [f64; 3],
     /// Foot wrenches given by the distribution, in the sole frames at the sole centres,
     /// `[LEFT, RIGHT]` (zero without stabilizer).
     pub foot_wrench_desired: [Wrench; 2],
@@ -537,6 +548,11 @@ impl Telemetry {
             sole_yaw: [0.0; 2],
             foot_force_z: [0.0; 2],
             foot_contact: [0; 2],
+            foot_support: [1; 2],
+            phase: 0,
+            step: 0,
+            sole_target: [[0.0; 3]; 2],
+            frame_offset: [0.0; 3],
             foot_wrench_desired: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
             foot_rotation_offset: [[0.0; 2]; 2],
             foot_height_offset: [0.0; 2],
