@@ -218,7 +218,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         steps_planned.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
     let mut walking_stop: Option<PreviewSample> = None;
     // Cycle at which the walking preview ran out.
-    let mut paused_at: Option<u64> = None;
+    let mut preview_ran_out_at: Option<u64> = None;
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -371,7 +371,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         let mut reference = previews_in_use.reference(cycle);
         // Walking: the follower turns the preview's phase and soles into contacts and foot
-        // targets; a missed touchdown stops walking over the support (the foot state frozen).
+        // targets; a missed touchdown, or a preview that runs out, stops walking at rest over the
+        // support (the foot state frozen).
         let mut foot_state = None;
         if let (Some(f), true, None) = (follower.as_ref(), reference.held, walking_stop) {
             // The walking preview ran out (worker dead or late): the robot comes to rest over the
@@ -380,7 +381,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             // a restarted worker's previews are not followed.
             if let (Some(state), Some(sample)) = (f.last(), reference.sample.as_ref()) {
                 walking_stop = Some(resting(sample, state));
-                paused_at = Some(cycle);
+                preview_ran_out_at = Some(cycle);
             }
         }
         if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
@@ -388,7 +389,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 foot_state = f.last().copied();
             } else {
                 let t = cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-                // The placement error of a touchdown, before the follower moves the target there.
+                // The targets before this update: a touchdown's placement error is against them.
                 let before = f.last().map(|s| s.targets);
                 let measured = [
                     estimate.feet[shm_types::LEFT].pose.translation.vector,
@@ -403,8 +404,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     let error = estimate.feet[foot].pose.translation.vector - world_target;
                     stats.record_landing_error(error.x, error.y);
                 }
-                if f.missed_at.is_some() && walking_stop.is_none() {
-                    walking_stop = Some(standing_reference(&estimate, reference.sample));
+                if let (Some(_), None, Some(state)) = (f.missed_at, walking_stop, foot_state.as_ref()) {
+                    walking_stop = Some(resting(sample, state));
                     stats.walking_stopped_at_s = f.missed_at;
                 }
             }
@@ -671,7 +672,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             stats.out_of_order_frames
         ));
     }
-    if let Some(at) = paused_at {
+    if let Some(at) = preview_ran_out_at {
         let t = at as f64 * robot_model::scenario::CONTROL_PERIOD_S;
         stats.walking_stopped_at_s = Some(t);
         stats.faults.push(format!(
