@@ -13,8 +13,8 @@
 //!
 //! The CoM height, the ZMP's height, the contact phase, the left-foot ratio and the sole targets
 //! come from the timeline. The preview starts at the request's cycle, at the request's pattern
-//! time (`pattern_cycle` x 5 ms: the control time minus the time the rt-loop held the walk), so
-//! a lockstep run is deterministic whatever the worker's speed.
+//! time (`pattern_cycle` x 5 ms, which the rt-loop keeps equal to its control time), so a lockstep
+//! run is deterministic whatever the worker's speed.
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::Plan;
