@@ -18,7 +18,13 @@ fn bench(c: &mut Criterion) {
     let mut targets = move || {
         k += 1;
         let t = k as f64 * 0.005;
-        Targets { com: com + Vector3::new(0.0, 0.03 * t.sin(), 0.0), feet, pelvis, chest }
+        Targets {
+            com: com + Vector3::new(0.0, 0.03 * t.sin(), 0.0),
+            com_velocity: Vector3::zeros(),
+            feet,
+            pelvis,
+            chest,
+        }
     };
     c.bench_function("whole_body_ik_step", |b| b.iter(|| ik.step(&model, &params, &targets(), 0.005).len()));
     let mut h = rt_support::LatencyHistogram::new();

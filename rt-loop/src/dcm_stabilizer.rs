@@ -236,6 +236,7 @@ impl DcmStabilizer {
         let frame_offset = walking.map_or(Vector3::zeros(), |w| Vector3::new(w.offset.x, w.offset.y, 0.0));
         let mut targets = Targets {
             com: com_ref + frame_offset + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
+            com_velocity: reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
             feet: feet_targets,
             pelvis: yaw * self.nominal_pelvis,
             chest: yaw * self.nominal_chest,

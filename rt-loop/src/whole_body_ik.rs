@@ -23,6 +23,9 @@ pub use robot_model::stabilizer::IkParams as Params;
 pub struct Targets {
     /// CoM [m].
     pub com: Vector3<f64>,
+    /// CoM velocity of the reference [m/s], fed forward (the task asks `velocity + gain *
+    /// error`, so a moving target is followed without the lag `velocity / gain`).
+    pub com_velocity: Vector3<f64>,
     /// Sole frames, `[LEFT, RIGHT]`.
     pub feet: [Isometry3<f64>; 2],
     /// Pelvis (root link) orientation.
@@ -124,7 +127,7 @@ impl WholeBodyIk {
         }
         // CoM.
         kinematics::com_jacobian(model, &self.data, &mut self.jac_com);
-        let dc = (targets.com - self.data.com) * params.gain;
+        let dc = targets.com_velocity + (targets.com - self.data.com) * params.gain;
         self.normal.gemm_tr(params.w_com, &self.jac_com, &self.jac_com, 1.0);
         self.rhs.gemv_tr(params.w_com, &self.jac_com, &dc, 1.0);
         // Posture and damping.
@@ -177,7 +180,7 @@ mod tests {
 
     fn targets_now(ik: &mut WholeBodyIk, model: &Model) -> Targets {
         let (com, feet, pelvis, chest) = ik.current(model);
-        Targets { com, feet, pelvis, chest }
+        Targets { com, com_velocity: Vector3::zeros(), feet, pelvis, chest }
     }
 
     #[test]
@@ -222,5 +225,24 @@ mod tests {
         for (k, j) in model.joints.iter().enumerate() {
             assert!(ik.q[k].is_finite() && ik.q[k] >= j.lower && ik.q[k] <= j.upper, "{}: {}", j.name, ik.q[k]);
         }
+    }
+
+    #[test]
+    fn a_moving_com_target_is_followed_without_lag_when_its_velocity_is_fed_forward() {
+        // 0.1 m/s sideways for 0.5 s: without the feedforward the control model would trail by
+        // velocity / gain = 2.5 mm.
+        let (model, _, mut ik) = setup();
+        let start = targets_now(&mut ik, &model);
+        let velocity = Vector3::new(0.0, 0.1, 0.0);
+        let dt = 0.005;
+        let mut targets = start;
+        targets.com_velocity = velocity;
+        for k in 1..=100 {
+            targets.com = start.com + velocity * (k as f64 * dt);
+            ik.step(&model, &Params::hrp4_defaults(), &targets, dt);
+        }
+        let (com, _, _, _) = ik.current(&model);
+        let lag = (targets.com - com).norm();
+        assert!(lag < 5e-4, "CoM {lag} m behind its target");
     }
 }

@@ -20,7 +20,13 @@ fn a_thousand_ik_steps_make_no_heap_allocation() {
     let before = thread_heap_allocations();
     for k in 0..1000 {
         let t = k as f64 * 0.005;
-        let targets = Targets { com: com + Vector3::new(0.0, 0.03 * t.sin(), 0.0), feet, pelvis, chest };
+        let targets = Targets {
+            com: com + Vector3::new(0.0, 0.03 * t.sin(), 0.0),
+            com_velocity: Vector3::zeros(),
+            feet,
+            pelvis,
+            chest,
+        };
         ik.step(&model, &params, &targets, 0.005);
     }
     assert_eq!(thread_heap_allocations(), before, "no heap allocation in 1000 IK steps");
