@@ -83,8 +83,8 @@ impl AnchorEstimate {
     }
 
     /// Anchors the next updates on the soles (DESIGN §5 step 2): the base is placed so that the
-    /// measured soles match `feet` (world poses: the control model's targets of the feet on the
-    /// ground), weighted `left_weight` for the left foot and `1 - left_weight` for the right (0
+    /// measured soles match `feet` (world poses of the feet on the ground: where they were
+    /// measured to land, see `footstep_follower`), weighted `left_weight` for the left foot and `1 - left_weight` for the right (0
     /// or 1 in single support: the foot in the air does not count); the yaw likewise.
     pub fn set_anchor(&mut self, feet: [Isometry3<f64>; 2], left_weight: f64) {
         self.anchor = Some((feet, left_weight.clamp(0.0, 1.0)));
@@ -127,8 +127,7 @@ impl AnchorEstimate {
             }
         };
         self.base = offset * Isometry3::from_parts(Translation3::identity(), tilt);
-        let com = offset * nalgebra::Point3::from(self.data.com);
-        let com = com.coords;
+        let com = (offset * nalgebra::Point3::from(self.data.com)).coords;
         if self.initialised {
             let raw = (com - self.com) / CONTROL_PERIOD_S;
             let tau = 1.0 / (2.0 * std::f64::consts::PI * COM_VELOCITY_CUTOFF_HZ);

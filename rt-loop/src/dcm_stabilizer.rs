@@ -224,7 +224,7 @@ impl DcmStabilizer {
         let t3 = clock::monotonic_ns();
         // Walking: the soles where the follower puts them, the pelvis and chest turned with the
         // mean yaw of the feet.
-        let (feet_targets, yaw) = match walking {
+        let (mut feet_targets, yaw) = match walking {
             Some(w) => {
                 let yaw =
                     0.5 * (w.targets[LEFT].rotation.euler_angles().2 + w.targets[RIGHT].rotation.euler_angles().2);
@@ -232,19 +232,9 @@ impl DcmStabilizer {
             }
             None => (self.nominal_feet, UnitQuaternion::identity()),
         };
-        // The control model's frame differs from the world by the servo errors of the steps so far.
-        let frame_offset = walking.map_or(Vector3::zeros(), |w| Vector3::new(w.offset.x, w.offset.y, 0.0));
-        let mut targets = Targets {
-            com: com_ref + frame_offset + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
-            com_velocity: reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
-            feet: feet_targets,
-            pelvis: yaw * self.nominal_pelvis,
-            chest: yaw * self.nominal_chest,
-        };
         // Single support: the admittance tilts the support foot's target while the real sole
         // stays flat, which tilts the whole control model about that sole; the swing foot's
         // target gets the same rigid motion, so that it lands where planned on the real ground.
-        let mut feet_targets = feet_targets;
         if let (Some(_), [true, false] | [false, true]) = (walking, contact) {
             let (support, swing) = if contact[LEFT] { (LEFT, RIGHT) } else { (RIGHT, LEFT) };
             let r = self.admittance.foot_rotation[support];
@@ -254,6 +244,15 @@ impl DcmStabilizer {
                 * sole.inverse();
             feet_targets[swing] = tilt * feet_targets[swing];
         }
+        // The control model's frame differs from the world by the servo errors of the steps so far.
+        let frame_offset = walking.map_or(Vector3::zeros(), |w| Vector3::new(w.offset.x, w.offset.y, 0.0));
+        let mut targets = Targets {
+            com: com_ref + frame_offset + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
+            com_velocity: reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
+            feet: feet_targets,
+            pelvis: yaw * self.nominal_pelvis,
+            chest: yaw * self.nominal_chest,
+        };
         for f in [LEFT, RIGHT] {
             let r = self.admittance.foot_rotation[f];
             let nominal = feet_targets[f];

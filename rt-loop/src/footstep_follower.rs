@@ -36,8 +36,9 @@ pub struct FootState {
     pub contact: [bool; 2],
     /// Share of the vertical force for the left foot when both carry it.
     pub left_foot_ratio: f64,
-    /// The foot whose touchdown was confirmed this cycle.
-    pub touched_down: Option<usize>,
+    /// The touchdown confirmed this cycle: the foot, and where it was measured to land minus its
+    /// target in the world [m] (the step's placement error).
+    pub touched_down: Option<(usize, Vector3<f64>)>,
     /// Where the observer anchors each sole (world): measured landing positions.
     pub anchors: [Isometry3<f64>; 2],
     /// Control-model frame minus world at the feet on the ground [m]: added to the world
@@ -173,24 +174,23 @@ impl FootstepFollower {
                 // Late: keep descending below the planned landing.
                 let descent = s.monitor.extra_descent(t);
                 targets[f].translation.vector.z -= descent;
-                match s.monitor.update(t, fz[f]) {
-                    Event::Touchdown { early_by } => {
-                        self.steps_completed += 1;
-                        if early_by > 2.0 * robot_model::scenario::CONTROL_PERIOD_S {
-                            self.early_touchdowns += 1;
-                        }
-                        self.landed[f] = Some((targets[f], Self::landing(&targets[f], &measured[f])));
-                        touched_down = Some(f);
+                let event = s.monitor.update(t, fz[f]);
+                match event {
+                    Event::Touchdown { early_by } if early_by > 2.0 * robot_model::scenario::CONTROL_PERIOD_S => {
+                        self.early_touchdowns += 1;
                     }
-                    Event::LateTouchdown { .. } => {
-                        self.steps_completed += 1;
-                        self.late_touchdowns += 1;
-                        self.landed[f] = Some((targets[f], Self::landing(&targets[f], &measured[f])));
-                        touched_down = Some(f);
-                    }
+                    Event::LateTouchdown { .. } => self.late_touchdowns += 1,
                     Event::TouchdownMissed => self.missed_at = Some(t),
                     Event::Scuff => self.scuffs += 1,
-                    Event::Liftoff | Event::None => {}
+                    Event::Touchdown { .. } | Event::Liftoff | Event::None => {}
+                }
+                if let Event::Touchdown { .. } | Event::LateTouchdown { .. } = event {
+                    self.steps_completed += 1;
+                    let position = Self::landing(&targets[f], &measured[f]);
+                    self.landed[f] = Some((targets[f], position));
+                    let mut error = measured[f] - (targets[f].translation.vector - offset);
+                    error.z = 0.0;
+                    touched_down = Some((f, error));
                 }
             }
             // In contact once landed; not before, whatever the preview says.

@@ -212,10 +212,10 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
     };
     let plan = scenario.footstep_plan(&robot, &model)?;
-    let steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
+    stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
     let mut follower =
-        steps_planned.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
+        plan.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
     let mut walking_stop: Option<PreviewSample> = None;
     // Cycle at which the walking preview ran out.
     let mut preview_ran_out_at: Option<u64> = None;
@@ -389,24 +389,16 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 foot_state = f.last().copied();
             } else {
                 let t = cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-                // The targets before this update: a touchdown's placement error is against them.
-                let before = f.last().map(|s| s.targets);
                 let measured = [
                     estimate.feet[shm_types::LEFT].pose.translation.vector,
                     estimate.feet[shm_types::RIGHT].pose.translation.vector,
                 ];
                 foot_state = f.update(t, sample, estimate.foot_force_z, measured);
-                if let (Some(foot), Some(before)) = (foot_state.and_then(|s| s.touched_down), before) {
-                    // Where the foot landed (measured through the support foot) against its
-                    // target: the step's placement error.
-                    let world_target =
-                        before[foot].translation.vector - foot_state.map_or(nalgebra::Vector3::zeros(), |s| s.offset);
-                    let error = estimate.feet[foot].pose.translation.vector - world_target;
+                if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
                     stats.record_landing_error(error.x, error.y);
                 }
                 if let (Some(_), None, Some(state)) = (f.missed_at, walking_stop, foot_state.as_ref()) {
                     walking_stop = Some(resting(sample, state));
-                    stats.walking_stopped_at_s = f.missed_at;
                 }
             }
         }
@@ -680,7 +672,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         ));
     }
     if let Some(f) = follower.as_ref() {
-        stats.steps_planned = steps_planned;
+        stats.walking_stopped_at_s = stats.walking_stopped_at_s.or(f.missed_at);
         stats.steps_completed = f.steps_completed;
         stats.early_touchdowns = f.early_touchdowns;
         stats.late_touchdowns = f.late_touchdowns;
