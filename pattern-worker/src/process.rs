@@ -126,7 +126,7 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
         let _ = preview_notifier.notify();
     }
     if let Some(path) = &options.summary_out {
-        let stats = walking.as_ref().map(|w| w.stats).unwrap_or_default();
+        let stats = walking.as_ref().map(WalkingPattern::stats).unwrap_or_default();
         let value = json!({
             "generator": if walking.is_some() { scenario.generator_name() } else { "standing" },
             "lmpc_fallbacks": stats.lmpc_fallbacks,

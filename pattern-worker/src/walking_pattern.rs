@@ -58,8 +58,8 @@ pub struct WalkingPattern {
     method: Method,
     omega: f64,
     initial_height: Option<f64>,
-    /// Counters.
-    pub stats: PatternStats,
+    /// Counters (the LMPC's fallbacks are its own, see [`WalkingPattern::stats`]).
+    counts: PatternStats,
 }
 
 fn lipm_advance(c: &mut Vector2<f64>, cd: &mut Vector2<f64>, z: &Vector2<f64>, omega: f64, dt: f64) {
@@ -82,7 +82,16 @@ impl WalkingPattern {
             }))),
             _ => Method::FootGuided,
         };
-        Self { timeline, method, omega, initial_height: None, stats: PatternStats::default() }
+        Self { timeline, method, omega, initial_height: None, counts: PatternStats::default() }
+    }
+
+    /// Counters of the planning so far.
+    pub fn stats(&self) -> PatternStats {
+        let lmpc_fallbacks = match &self.method {
+            Method::Lmpc(lmpc) => lmpc.fallbacks,
+            Method::FootGuided => 0,
+        };
+        PatternStats { lmpc_fallbacks, ..self.counts }
     }
 
     /// The timeline.
@@ -100,9 +109,9 @@ impl WalkingPattern {
         let cdd0 = Vector2::new(request.com_acceleration[0], request.com_acceleration[1]);
         let planned = match &mut self.method {
             Method::Lmpc(lmpc) => {
-                let ok = Self::lmpc_preview(lmpc, &self.timeline, &mut self.stats, t0, c0, cd0, cdd0, preview);
+                let ok = Self::lmpc_preview(lmpc, &self.timeline, t0, c0, cd0, cdd0, preview);
                 if !ok {
-                    self.stats.lmpc_failures += 1;
+                    self.counts.lmpc_failures += 1;
                 }
                 ok
             }
@@ -111,11 +120,11 @@ impl WalkingPattern {
         if !planned {
             self.foot_guided_preview(t0, c0, cd0, preview);
         }
+        let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
         for (k, s) in preview.samples.iter_mut().enumerate() {
             let t = t0 + k as f64 * CONTROL_PERIOD_S;
             if t < WALK_START_S {
                 let (v, dv, ddv) = min_jerk(t / WALK_START_S);
-                let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
                 s.com[2] = h0 + gap * v;
                 s.com_velocity[2] = gap * dv / WALK_START_S;
                 s.com_acceleration[2] = gap * ddv / (WALK_START_S * WALK_START_S);
@@ -126,7 +135,7 @@ impl WalkingPattern {
         preview.start_cycle = request.cycle;
         preview.sample_period_ns = CONTROL_PERIOD_NS;
         preview.sample_count = PREVIEW_CAPACITY as u32;
-        self.stats.previews += 1;
+        self.counts.previews += 1;
     }
 
     /// The preview sample at `t` for the horizontal CoM state `(c, cd, cdd)` and ZMP `z`.
@@ -167,11 +176,9 @@ impl WalkingPattern {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn lmpc_preview(
         lmpc: &mut Lmpc,
         timeline: &FootstepTimeline,
-        stats: &mut PatternStats,
         t0: f64,
         c0: Vector2<f64>,
         cd0: Vector2<f64>,
@@ -181,33 +188,34 @@ impl WalkingPattern {
         let p = *lmpc.params();
         let n = p.horizon;
         let w2 = p.omega * p.omega;
+        // The horizon's references, both axes at once: [axis][step].
+        let (mut zr, mut xr, mut lo, mut hi) = ([[0.0; 64]; 2], [[0.0; 64]; 2], [[0.0; 64]; 2], [[0.0; 64]; 2]);
+        for k in 0..n {
+            let t = t0 + (k + 1) as f64 * p.step;
+            let i = timeline.at(t);
+            let dcm = timeline.dcm(t);
+            for axis in 0..2 {
+                zr[axis][k] = i.zmp[axis];
+                xr[axis][k] = dcm[axis];
+                lo[axis][k] = i.zmp_box.min[axis];
+                hi[axis][k] = i.zmp_box.max[axis];
+            }
+        }
         let mut jerks = [[0.0; 64]; 2];
         for axis in 0..2 {
-            let (mut zr, mut xr, mut lo, mut hi) = ([0.0; 64], [0.0; 64], [0.0; 64], [0.0; 64]);
-            for k in 0..n {
-                let t = t0 + (k + 1) as f64 * p.step;
-                let i = timeline.at(t);
-                zr[k] = i.zmp[axis];
-                xr[k] = timeline.dcm(t)[axis];
-                lo[k] = i.zmp_box.min[axis];
-                hi[k] = i.zmp_box.max[axis];
-            }
-            let state = Vector3::new(c0[axis], cd0[axis], cdd0[axis]);
             let input = AxisInput {
-                state,
-                zmp_ref: &zr[..n],
-                zmp_min: &lo[..n],
-                zmp_max: &hi[..n],
+                state: Vector3::new(c0[axis], cd0[axis], cdd0[axis]),
+                zmp_ref: &zr[axis][..n],
+                zmp_min: &lo[axis][..n],
+                zmp_max: &hi[axis][..n],
                 velocity_ref: &[0.0; 64][..n],
-                dcm_ref: &xr[..n],
-                terminal_dcm: zr[n - 1],
+                dcm_ref: &xr[axis][..n],
+                terminal_dcm: zr[axis][n - 1],
             };
-            let fallbacks = lmpc.fallbacks;
             match lmpc.solve(&input) {
                 Ok(x) => jerks[axis][..n].copy_from_slice(x.as_slice()),
                 Err(_) => return false,
             }
-            stats.lmpc_fallbacks += lmpc.fallbacks - fallbacks;
         }
         let dt = CONTROL_PERIOD_S;
         let per_step = (p.step / dt).round() as usize;
@@ -255,7 +263,7 @@ impl WalkingPattern {
             };
             let clamped = i.zmp_box.clamp(&z);
             if clamped != z {
-                self.stats.zmp_clamped += 1;
+                self.counts.zmp_clamped += 1;
             }
             let cdd = (c - clamped) * (omega * omega);
             *out = Self::sample(&self.timeline, omega, t, c, cd, cdd, clamped);
@@ -326,7 +334,7 @@ mod tests {
         let speed = (last.com_velocity[0].powi(2) + last.com_velocity[1].powi(2)).sqrt();
         assert!(err < 0.01 && speed < 0.01, "{generator:?}: final CoM {err} m from the goal at {speed} m/s");
         assert!((last.com[2] - plan.com_height).abs() < 1e-9);
-        assert_eq!(p.stats.lmpc_failures, 0);
+        assert_eq!(p.stats().lmpc_failures, 0);
     }
 
     #[test]
