@@ -196,9 +196,7 @@ pub struct CaptureProblem {
     params: Params,
     qp: DualQp,
     problem: Problem,
-    /// `lambda = D phi` (`phi_0 = 0`).
-    d: DMatrix<f64>,
-    base_p: DMatrix<f64>,
+    /// The cost's linear term without the proximal part.
     base_q: DVector<f64>,
 }
 
@@ -209,6 +207,7 @@ impl CaptureProblem {
     /// A solver for `params`.
     pub fn new(params: Params) -> Self {
         let n = INTERVALS;
+        // lambda = D phi (phi_0 = 0).
         let mut d = DMatrix::zeros(n, n);
         for i in 0..n {
             d[(i, i)] = 1.0 / delta(i);
@@ -224,17 +223,29 @@ impl CaptureProblem {
         }
         let lambda_f = GRAVITY / params.final_height;
         let w = params.weight_final;
-        let base_p = (v.transpose() * &v + d.transpose() * &d * w) * 2.0;
+        // What every subproblem shares: the cost's Hessian (with the proximal term), the final
+        // stiffness equality (row 1 of A), the lambda bounds (rows 0..2n of G) and the omega(0)
+        // rows (2n, 2n + 1; their bounds come with each solve's state).
+        let p = (v.transpose() * &v + d.transpose() * &d * w + DMatrix::identity(n, n) * PROXIMAL) * 2.0;
         let base_q = d.transpose() * DVector::from_element(n, -2.0 * w * lambda_f);
-        let problem = Problem {
-            p: DMatrix::zeros(n, n),
-            q: DVector::zeros(n),
-            a: DMatrix::zeros(2, n),
-            b: DVector::zeros(2),
-            g: DMatrix::zeros(2 * n + 2, n),
-            h: DVector::zeros(2 * n + 2),
-        };
-        Self { params, qp: DualQp::new(n, 2 * n + 4), problem, d, base_p, base_q }
+        let mut a = DMatrix::zeros(2, n);
+        a.row_mut(1).copy_from(&d.row(0));
+        let mut b = DVector::zeros(2);
+        b[1] = lambda_f;
+        let mut g = DMatrix::zeros(2 * n + 2, n);
+        let mut h = DVector::zeros(2 * n + 2);
+        for i in 0..n {
+            for k in 0..n {
+                g[(i, k)] = d[(i, k)];
+                g[(n + i, k)] = -d[(i, k)];
+            }
+            h[i] = params.lambda_max;
+            h[n + i] = -params.lambda_min;
+        }
+        g[(2 * n, n - 1)] = 1.0;
+        g[(2 * n + 1, n - 1)] = -1.0;
+        let problem = Problem { p, q: DVector::zeros(n), a, b, g, h };
+        Self { params, qp: DualQp::new(n, 2 * n + 4), problem, base_q }
     }
 
     /// Parameters.
@@ -264,6 +275,8 @@ impl CaptureProblem {
         for k in 0..n - 1 {
             x[k] = x[k].min(x[n - 1] * s_at(k + 1).powi(2));
         }
+        self.problem.h[2 * n] = omega[1] * omega[1];
+        self.problem.h[2 * n + 1] = -omega[0] * omega[0];
         let mut phi = [0.0; INTERVALS + 1];
         for iteration in 1..=MAX_SQP_ITERATIONS {
             for k in 0..n {
@@ -284,36 +297,13 @@ impl CaptureProblem {
             // Subproblem: the cost with a proximal term, the linearised condition, lambda_0 fixed,
             // lambda bounds, omega(0) bounds.
             let pr = &mut self.problem;
-            pr.p.copy_from(&self.base_p);
-            pr.q.copy_from(&self.base_q);
-            for k in 0..n {
-                pr.p[(k, k)] += 2.0 * PROXIMAL;
-                pr.q[k] -= 2.0 * PROXIMAL * x[k];
-            }
             let mut lin = 0.0;
             for k in 0..n {
+                pr.q[k] = self.base_q[k] - 2.0 * PROXIMAL * x[k];
                 pr.a[(0, k)] = grad[k];
                 lin += grad[k] * x[k];
-                pr.a[(1, k)] = self.d[(0, k)];
             }
             pr.b[0] = lin - residual;
-            pr.b[1] = lambda_f;
-            for i in 0..n {
-                for k in 0..n {
-                    pr.g[(i, k)] = self.d[(i, k)];
-                    pr.g[(n + i, k)] = -self.d[(i, k)];
-                }
-                pr.h[i] = p.lambda_max;
-                pr.h[n + i] = -p.lambda_min;
-            }
-            for k in 0..n {
-                pr.g[(2 * n, k)] = 0.0;
-                pr.g[(2 * n + 1, k)] = 0.0;
-            }
-            pr.g[(2 * n, n - 1)] = 1.0;
-            pr.h[2 * n] = omega[1] * omega[1];
-            pr.g[(2 * n + 1, n - 1)] = -1.0;
-            pr.h[2 * n + 1] = -omega[0] * omega[0];
             match self.qp.solve(&self.problem) {
                 Status::Optimal => {}
                 Status::Infeasible => return Err(CaptureError::Infeasible),
