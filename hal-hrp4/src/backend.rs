@@ -32,4 +32,19 @@ pub trait Backend {
 
     /// Time of the fall [ns], where the backend detects falls.
     fn fall_time_ns(&self) -> Option<u64>;
+
+    /// Contacts of the robot's body other than its soles with the scene before any fall (a
+    /// shin on a stair's nosing, a toe on a riser), where the backend sees them (simulations).
+    fn body_contacts(&self) -> Option<&BodyContacts> {
+        None
+    }
+}
+
+/// Contacts of links other than the feet with the scene, before a fall.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BodyContacts {
+    /// Control periods with at least one such contact.
+    pub periods: u64,
+    /// Time of the first [ns] and the link that made it.
+    pub first: Option<(u64, String)>,
 }

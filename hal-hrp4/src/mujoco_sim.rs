@@ -19,7 +19,7 @@ use robot_model::scenario::{Push, Scene, CONTROL_PERIOD_NS};
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
 
-use crate::backend::Backend;
+use crate::backend::{Backend, BodyContacts};
 use crate::mjcf::{self, ModelError, SimSpec};
 
 /// Fall criteria of DESIGN §9.
@@ -109,6 +109,7 @@ pub struct MujocoSim {
     nominal_base_height: f64,
     base_reference_height: f64,
     fall_time_ns: Option<u64>,
+    body_contacts: BodyContacts,
     time_ns: u64,
     total_mass: f64,
 }
@@ -223,6 +224,7 @@ impl MujocoSim {
             nominal_base_height,
             base_reference_height: options.stance.z,
             fall_time_ns: None,
+            body_contacts: BodyContacts::default(),
             time_ns: 0,
             total_mass,
         })
@@ -306,6 +308,32 @@ impl MujocoSim {
         let tilt = up.z.clamp(-1.0, 1.0).acos();
         if height < FALL_HEIGHT_RATIO * self.nominal_base_height || tilt > FALL_TILT_RAD {
             self.fall_time_ns = Some(self.time_ns);
+        }
+    }
+
+    /// Counts the periods in which a link other than the feet touches the scene (world geoms),
+    /// up to a fall.
+    fn update_body_contacts(&mut self) {
+        if self.fall_time_ns.is_some() {
+            return;
+        }
+        let model = self.data.model();
+        let geom_body = model.geom_bodyid();
+        let touching = self.data.contact().iter().find_map(|c| {
+            let (b1, b2) = (geom_body[c.geom[0] as usize] as usize, geom_body[c.geom[1] as usize] as usize);
+            // The scene's geoms belong to the world body (0).
+            let robot = match (b1, b2) {
+                (0, b) | (b, 0) => b,
+                _ => return None,
+            };
+            (robot != 0 && !self.foot_bodies.contains(&robot)).then_some(robot)
+        });
+        if let Some(body) = touching {
+            self.body_contacts.periods += 1;
+            if self.body_contacts.first.is_none() {
+                let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, body).unwrap_or("?").to_string();
+                self.body_contacts.first = Some((self.time_ns, name));
+            }
         }
     }
 
@@ -395,6 +423,7 @@ impl Backend for MujocoSim {
         // Sensors, sites and contacts of the state reached.
         self.data.forward();
         self.update_fall();
+        self.update_body_contacts();
     }
 
     fn time_ns(&self) -> u64 {
@@ -409,13 +438,17 @@ impl Backend for MujocoSim {
     fn fall_time_ns(&self) -> Option<u64> {
         self.fall_time_ns
     }
+
+    fn body_contacts(&self) -> Option<&BodyContacts> {
+        Some(&self.body_contacts)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use robot_model::pendulum::GRAVITY;
-    use robot_model::scenario::SceneKind;
+    use robot_model::scenario::{SceneBox, SceneKind};
 
     fn robot() -> (Model, RobotConfig) {
         let config = RobotConfig::hrp4c_defaults().unwrap();
@@ -554,6 +587,37 @@ mod tests {
             }
             assert!(sim.fall_time_ns().is_none());
         }
+    }
+
+    #[test]
+    fn a_shin_touching_a_box_is_a_body_contact_and_standing_on_the_soles_is_none() {
+        let (model, config) = robot();
+        let q0 = config.half_sitting_posture(&model);
+        let mut clear = MujocoSim::new(&model, &config, &SimOptions::default()).unwrap();
+        hold(&mut clear, &q0, 1.0);
+        assert_eq!(clear.body_contacts(), Some(&BodyContacts::default()));
+        // A box against the front of the left shin (half-sitting: knee at x = 0.10, z = 0.41,
+        // ankle at x = -0.02, z = 0.09; the shin's 4.5 cm cylinder reaches x = 0.106 at z = 0.3).
+        let obstacle = SceneBox { center: [0.11, 0.0685, 0.30], size: [0.04, 0.04, 0.04], yaw: 0.0 };
+        let scene = Scene {
+            kind: SceneKind::Flat,
+            rise: 0.0,
+            tread: 0.0,
+            steps: 0,
+            start_x: 0.0,
+            landing: 0.6,
+            width: 1.0,
+            boxes: vec![obstacle],
+        };
+        let mut sim =
+            MujocoSim::new(&model, &config, &SimOptions { scene: Some(scene), ..Default::default() }).unwrap();
+        hold(&mut sim, &q0, 1.0);
+        let contacts = sim.body_contacts().unwrap();
+        assert!(contacts.periods > 0, "{contacts:?}");
+        let (t, link) = contacts.first.as_ref().unwrap();
+        assert_eq!(link, "L_KNEE_P_LINK");
+        assert!(*t < 100_000_000, "from the start: {t} ns");
+        assert!(sim.fall_time_ns().is_none());
     }
 
     #[test]

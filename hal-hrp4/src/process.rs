@@ -143,6 +143,10 @@ pub struct HalSummary {
     pub fell: bool,
     /// Time of the fall [s].
     pub fall_time_s: Option<f64>,
+    /// Periods in which a link other than the feet touched the scene before a fall (simulation).
+    pub body_contact_periods: Option<u64>,
+    /// The first such contact: time [s] and link.
+    pub first_body_contact: Option<(f64, String)>,
     /// Wall time of the run loop [s].
     pub wall_time_s: f64,
     /// Whether the run stopped early on SIGINT/SIGTERM.
@@ -172,6 +176,8 @@ impl HalSummary {
             "initial_base_position": self.initial_base_position,
             "fell": self.fell,
             "fall_time_s": self.fall_time_s,
+            "body_contact_periods": self.body_contact_periods,
+            "first_body_contact": self.first_body_contact.as_ref().map(|(t, link)| serde_json::json!({"time_s": t, "link": link})),
             "wall_time_s": self.wall_time_s,
             "interrupted": self.interrupted,
             "faults": self.faults,
@@ -568,6 +574,10 @@ fn serve<B: Backend>(
     }
     summary.fall_time_s = plant.fall_time_ns().map(|t| t as f64 * 1e-9);
     summary.fell = summary.fall_time_s.is_some();
+    if let Some(contacts) = plant.body_contacts() {
+        summary.body_contact_periods = Some(contacts.periods);
+        summary.first_body_contact = contacts.first.as_ref().map(|(t, link)| (*t as f64 * 1e-9, link.clone()));
+    }
     finish(options, summary)
 }
 

@@ -18,7 +18,8 @@
 //! foot, a box inside the rotated rectangle); during a double support the box moves linearly
 //! from the previous support's box to the next (so it stays inside their hull). The CoM height
 //! is `com_height` above the ground level of the support, which changes (minimum jerk) over the
-//! double support and single support that follow a step onto a different height (stairs). The
+//! double support and the first [`LEVEL_SSP_SHARE`] of the single support that follow a step
+//! onto a different height (stairs). The
 //! reference DCM is the stable solution of `xi' = omega (xi - z_ref)`, integrated backwards from
 //! the final stance.
 
@@ -38,6 +39,12 @@ pub const WALK_START_S: f64 = 1.0;
 pub const STEP_UP_TAKEOFF_PITCH: f64 = 0.25;
 /// Rise above which a step is a step up [m].
 pub const STEP_UP_M: f64 = 0.05;
+/// Share of the single support by the end of which the CoM height has reached a new support
+/// level (the change starts with the double support before it). On the HRP-4 staircase the
+/// support knee, bent deepest at the start of each step up, must straighten early enough for
+/// the shin to clear the next nosing: 0.9-1.0 let it touch, 0.6-0.7 climb clean, 0.4-0.5 rise
+/// too fast and fall (the climb measured with each).
+pub const LEVEL_SSP_SHARE: f64 = 0.65;
 /// Margin of the ZMP boxes inside the sole rectangles [m].
 pub const ZMP_MARGIN_M: f64 = 0.02;
 
@@ -151,6 +158,8 @@ impl FootstepTimeline {
                 Vector2::new((hx * c_.abs() - hy * s.abs()).max(0.005), (hy * c_.abs() - hx * s.abs()).max(0.005));
             ZmpBox { min: centre - half, max: centre + half }
         };
+        // The toe edge, pivot of a takeoff pitch.
+        let toe = config.feet.sole_x[1];
         let point = |c: usize| Vector2::new(plan.contacts[c].position[0], plan.contacts[c].position[1]);
         let sole = |c: usize| (Vector3::from(plan.contacts[c].position), plan.contacts[c].yaw, 0.0);
         let lfr_of = |c: usize| if plan.contacts[c].foot == Foot::Left { 1.0 } else { 0.0 };
@@ -188,7 +197,7 @@ impl FootstepTimeline {
             if (support_level - level).abs() > 1e-9 {
                 levels.push(LevelChange {
                     start: t,
-                    end: t + dsp + step.single_support,
+                    end: t + dsp + LEVEL_SSP_SHARE * step.single_support,
                     from: level,
                     to: support_level,
                 });
@@ -201,7 +210,7 @@ impl FootstepTimeline {
             let mut swing =
                 Swing::new(start, end, [yaw0, plan.contacts[c].yaw], step.single_support, step.swing_height);
             if end.z - start.z > STEP_UP_M {
-                swing = swing.with_takeoff_pitch(STEP_UP_TAKEOFF_PITCH);
+                swing = swing.with_takeoff_pitch(STEP_UP_TAKEOFF_PITCH, toe);
             }
             spans.push(Span {
                 start: t,
@@ -412,5 +421,32 @@ mod tests {
             assert!(i.com_z[2].abs() < 2.0, "t={t}: {:?}", i.com_z);
             t += 0.005;
         }
+        // Each step up has raised the CoM to its new level by LEVEL_SSP_SHARE of the single
+        // support standing on the higher tread.
+        let support_level = |i: &Instant| match i.phase {
+            ContactPhase::LeftSupport => Some(i.soles[0].0.z),
+            ContactPhase::RightSupport => Some(i.soles[1].0.z),
+            ContactPhase::DoubleSupport => None,
+        };
+        let (mut t, mut step_ups, mut previous, mut last_level) = (0.0, 0, tl.at(0.0), 0.0);
+        while t < tl.end() {
+            let i = tl.at(t);
+            last_level = support_level(&previous).unwrap_or(last_level);
+            match (support_level(&previous), support_level(&i)) {
+                (None, Some(level)) if level > last_level + 0.1 => {
+                    step_ups += 1;
+                    let ssp = plan.single_support_duration;
+                    let reached = tl.at(t + LEVEL_SSP_SHARE * ssp + 1e-6);
+                    assert!((reached.com_z[0] - (level + plan.com_height)).abs() < 1e-6, "t={t}: {:?}", reached.com_z);
+                    assert!(reached.com_z[1].abs() < 1e-6, "at rest: {:?}", reached.com_z);
+                    let start = tl.at(t + 1e-6);
+                    assert!(start.com_z[0] < level + plan.com_height - 0.1, "still rising at {t}: {:?}", start.com_z);
+                }
+                _ => {}
+            }
+            previous = i;
+            t += 0.005;
+        }
+        assert_eq!(step_ups, 5, "one per tread");
     }
 }

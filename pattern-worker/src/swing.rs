@@ -37,6 +37,8 @@ pub struct Swing {
     /// Sole pitch (toe down) at the end of the takeoff phase [rad], back to level by 60 % of
     /// the swing; 0 by default (see [`Swing::with_takeoff_pitch`]).
     pub takeoff_pitch: f64,
+    /// Distance from the sole centre forward to the toe edge [m], the pivot of the pitch.
+    pub toe: f64,
 }
 
 /// Position, velocity and acceleration of the sole, and its yaw, at a time of the swing.
@@ -58,15 +60,21 @@ impl Swing {
     /// A swing from `start` to `end` lasting `duration`, with the apex `swing_height` above the
     /// lower of the two.
     pub fn new(start: Vector3<f64>, end: Vector3<f64>, yaw: [f64; 2], duration: f64, swing_height: f64) -> Self {
-        Self { start, end, yaw, duration, apex: start.z.min(end.z) + swing_height, takeoff_pitch: 0.0 }
+        Self { start, end, yaw, duration, apex: start.z.min(end.z) + swing_height, takeoff_pitch: 0.0, toe: 0.0 }
     }
 
     /// The same swing with the sole pitched toe down by `pitch` [rad] around takeoff (the heel
     /// leaves first, as in lipm_walking_controller's takeoff pitch): it rises over the takeoff
     /// phase, holds until 40 % of the swing and is back to level at 60 %, before the landing.
     /// A trailing foot lifted behind the body (stepping up) then needs less ankle flexion.
-    pub fn with_takeoff_pitch(mut self, pitch: f64) -> Self {
+    ///
+    /// The sole turns about its toe edge, `toe` [m] ahead of the sole centre: the centre rises
+    /// by `toe sin(pitch)` and moves forward by `toe (1 - cos(pitch))` on top of the swing, so that
+    /// the toe never goes below the swing's path (pitching about the centre would push the toe
+    /// into the ground and the robot forward).
+    pub fn with_takeoff_pitch(mut self, pitch: f64, toe: f64) -> Self {
         self.takeoff_pitch = pitch;
+        self.toe = toe;
         self
     }
 
@@ -90,12 +98,32 @@ impl Swing {
             let fall = self.end.z - self.apex;
             (self.apex + fall * v, fall * d / half, fall * dd / (half * half))
         };
+        let yaw = self.yaw[0] + (self.yaw[1] - self.yaw[0]) * h;
+        // Pitch: up over the takeoff phase, down over the same duration from 40 % of the swing.
+        let (up, upd, updd) = min_jerk(t / t0);
+        let (down, downd, downdd) = min_jerk((t - 2.0 * t0) / t0);
+        let pitch = self.takeoff_pitch * (up - down);
+        let pitchd = self.takeoff_pitch * (upd - downd) / t0;
+        let pitchdd = self.takeoff_pitch * (updd - downdd) / (t0 * t0);
+        // The pivot about the toe: offset (toe (1 - cos), toe sin) along the sole's forward axis
+        // (taken at the takeoff yaw: the offset is 2.5 mm at most for 0.25 rad, so a turn during
+        // the pitched part of the swing moves the toe by well under a millimetre) and up.
+        let (sp, cp) = pitch.sin_cos();
+        let (fwd, up_) = (self.toe * (1.0 - cp), self.toe * sp);
+        let (fwdd, upd_) = (self.toe * sp * pitchd, self.toe * cp * pitchd);
+        let (fwddd, updd_) =
+            (self.toe * (cp * pitchd * pitchd + sp * pitchdd), self.toe * (cp * pitchdd - sp * pitchd * pitchd));
+        let (sy, cy) = self.yaw[0].sin_cos();
         SwingState {
-            position: Vector3::new(self.start.x + dxy.x * h, self.start.y + dxy.y * h, z),
-            velocity: Vector3::new(dxy.x * hd / span, dxy.y * hd / span, zd),
-            acceleration: Vector3::new(dxy.x * hdd / (span * span), dxy.y * hdd / (span * span), zdd),
-            yaw: self.yaw[0] + (self.yaw[1] - self.yaw[0]) * h,
-            pitch: self.takeoff_pitch * (min_jerk(t / t0).0 - min_jerk((t - 2.0 * t0) / t0).0),
+            position: Vector3::new(self.start.x + dxy.x * h + fwd * cy, self.start.y + dxy.y * h + fwd * sy, z + up_),
+            velocity: Vector3::new(dxy.x * hd / span + fwdd * cy, dxy.y * hd / span + fwdd * sy, zd + upd_),
+            acceleration: Vector3::new(
+                dxy.x * hdd / (span * span) + fwddd * cy,
+                dxy.y * hdd / (span * span) + fwddd * sy,
+                zdd + updd_,
+            ),
+            yaw,
+            pitch,
         }
     }
 }
@@ -151,7 +179,7 @@ mod tests {
 
     #[test]
     fn the_takeoff_pitch_rises_during_takeoff_and_is_gone_before_the_landing() {
-        let s = stair_step().with_takeoff_pitch(0.25);
+        let s = stair_step().with_takeoff_pitch(0.25, 0.08);
         let t0 = TAKEOFF_FRACTION * s.duration;
         assert_eq!(s.at(0.0).pitch, 0.0);
         assert!((s.at(t0).pitch - 0.25).abs() < 1e-12);
@@ -164,8 +192,29 @@ mod tests {
     }
 
     #[test]
+    fn a_pitched_sole_turns_about_its_toe_which_follows_the_level_swing() {
+        let (level, toe) = (stair_step(), 0.08);
+        let pitched = level.with_takeoff_pitch(0.25, toe);
+        let mut highest_lift = 0.0_f64;
+        for k in 0..=1400 {
+            let t = k as f64 * 1e-3;
+            let (a, b) = (level.at(t), pitched.at(t));
+            // Toe edge of the pitched sole (toe down = positive pitch about the sole's y axis).
+            let toe_of = |st: &SwingState| {
+                let (sp, cp) = st.pitch.sin_cos();
+                st.position + Vector3::new(toe * cp * st.yaw.cos(), toe * cp * st.yaw.sin(), -toe * sp)
+            };
+            let level_toe = a.position + Vector3::new(toe * a.yaw.cos(), toe * a.yaw.sin(), 0.0);
+            assert!((toe_of(&b).z - level_toe.z).abs() < 1e-12, "t = {t}: the toe stays on the path");
+            assert!((toe_of(&b) - level_toe).norm() < 1e-3, "t = {t}: {:?} vs {level_toe:?}", toe_of(&b));
+            highest_lift = highest_lift.max(b.position.z - a.position.z);
+        }
+        assert!((highest_lift - toe * 0.25_f64.sin()).abs() < 1e-9, "{highest_lift}");
+    }
+
+    #[test]
     fn velocities_and_accelerations_are_the_derivatives_of_the_positions() {
-        let s = stair_step();
+        let s = stair_step().with_takeoff_pitch(0.25, 0.08);
         let h = 1e-6;
         for k in 1..140 {
             let t = k as f64 * 0.01;

@@ -93,7 +93,12 @@ pub struct AdmittanceParams {
     pub max_foot_rotation: f64,
     /// Foot force difference control on.
     pub force_difference: bool,
-    /// Force-difference admittance `A_dfz` [m/(N s)].
+    /// Force-difference admittance `A_dfz` [m/(N s)]. 3e-3 in simulation: at 1e-4 (the value
+    /// lipm_walking_controller ships for HRP-4) the 0.2 s double supports do not move the weight:
+    /// a lifting foot still carried 90-270 N, which pushed the DCM out over the support's outer
+    /// edge on the staircase and in the lateral walk (both fell); 2e-3 to 8e-3 climb and walk
+    /// them all. To be re-tuned on the robot, whose ankles and soles are stiffer than the
+    /// simulated contact.
     pub dfz_admittance: f64,
     /// Vertical drift compensation frequency [1/s].
     pub vdc_frequency: f64,
@@ -121,7 +126,7 @@ impl AdmittanceParams {
             max_ankle_velocity: 0.2,
             max_foot_rotation: 0.2,
             force_difference: true,
-            dfz_admittance: 1e-4,
+            dfz_admittance: 3e-3,
             vdc_frequency: 1.0,
             max_foot_height: 0.04,
             com_admittance: false,

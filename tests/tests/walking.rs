@@ -17,6 +17,26 @@ fn run_walk(scenario: &str, test: &str) -> Value {
     s
 }
 
+/// Runs a walk with a log; returns the summary and the ground-truth base height [m] at `t` [s].
+fn run_logged_walk(scenario: &str, test: &str, t: f64) -> (Value, f64) {
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let path = repo_root().join("scenarios/walking").join(scenario);
+    let mcap = dir.join("run.mcap");
+    let output = stack_command(&path, &dir.join("summary.json"), &domain).arg("--log").arg(&mcap).output().unwrap();
+    assert!(output.status.success(), "{scenario}: {}", String::from_utf8_lossy(&output.stderr));
+    let s = read_summary(&dir.join("summary.json")).expect("summary written");
+    assert_eq!(s["heap_allocations_in_loop"], 0, "{scenario}");
+    assert_no_resources_left(&domain);
+    let messages = tools::logger::read_json_messages(&mcap).expect("the log is a finalized MCAP file");
+    let truth = messages.get("/ground_truth").expect("ground truth logged");
+    let at = truth
+        .iter()
+        .find(|m| f(&m["time_s"]) >= t - 1e-9)
+        .unwrap_or_else(|| panic!("{scenario}: no ground truth at {t} s"));
+    (s, f(&at["base_position"][2]))
+}
+
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
@@ -37,6 +57,7 @@ fn assert_walked_to_the_goal(s: &Value, generator: &str) {
     assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "{generator}: final base {ex:+.3}, {ey:+.3} m from the goal");
     assert_eq!(s["goal_reached"], true, "{generator}");
     assert_eq!(s["processes"]["pattern_worker"]["lmpc_failures"], 0);
+    assert_eq!(s["body_contact_periods"], 0, "{generator}: {}", s["first_body_contact"]);
 }
 
 #[test]
@@ -51,6 +72,50 @@ fn foot_guided_control_walks_two_metres_forward_to_the_goal() {
     let s = run_walk("walk_forward_foot_guided.toml", "walk_foot_guided");
     assert_walked_to_the_goal(&s, "foot-guided");
     assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+}
+
+/// The staircase of plans/hrp4_staircase.toml: five treads, ten steps, top tread at 0.925 m.
+fn assert_climbed_the_staircase(s: &Value, standing_base_height: f64, generator: &str) {
+    assert_eq!(s["generator"], generator);
+    assert_eq!(s["fell"], false, "{generator}: {:?}", faults(s));
+    assert!(faults(s).is_empty(), "{generator}: {:?}", faults(s));
+    assert_eq!(s["steps_planned"], 10);
+    assert_eq!(s["steps_completed"], 10, "{generator}");
+    assert_eq!(s["goal_reached"], true, "{generator}: final base {}", s["final_base_position"]);
+    // Only the soles touched the stairs (a shin on a nosing would carry the robot up).
+    assert_eq!(s["body_contact_periods"], 0, "{generator}: {}", s["first_body_contact"]);
+    // Standing on the top tread as it stood on the floor before the first step.
+    let top = 5.0 * 0.185;
+    let height = f(&s["final_base_position"][2]);
+    let expected = top + standing_base_height;
+    assert!((height - expected).abs() <= 0.03, "{generator}: base at {height:.3} m, expected {expected:.3} m");
+}
+
+#[test]
+fn lmpc_climbs_the_hrp4_staircase() {
+    // The walk starts at 1 s: the base height then is the standing height at the plan's CoM height.
+    let (s, standing) = run_logged_walk("stairs_lmpc.toml", "stairs_lmpc", 1.0);
+    assert_climbed_the_staircase(&s, standing, "lmpc");
+    assert_eq!(s["processes"]["pattern_worker"]["lmpc_failures"], 0);
+}
+
+#[test]
+fn foot_guided_control_climbs_the_hrp4_staircase() {
+    let (s, standing) = run_logged_walk("stairs_foot_guided.toml", "stairs_foot_guided", 1.0);
+    assert_climbed_the_staircase(&s, standing, "foot-guided");
+}
+
+#[test]
+fn lmpc_walks_the_lateral_and_turning_plan_to_the_goal() {
+    let s = run_walk("walk_lateral_turn_lmpc.toml", "walk_lateral_turn");
+    assert_eq!(s["fell"], false, "{:?}", faults(&s));
+    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
+    assert_eq!(s["steps_planned"], 18);
+    assert_eq!(s["steps_completed"], 18);
+    let (ex, ey) = goal_error(&s);
+    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "final base {ex:+.3}, {ey:+.3} m from the goal");
+    assert_eq!(s["goal_reached"], true);
+    assert_eq!(s["body_contact_periods"], 0);
 }
 
 #[test]

@@ -367,6 +367,14 @@ fn main() -> ExitCode {
                     for f in s["faults"].as_array().into_iter().flatten() {
                         println!("  fault: {}", f.as_str().unwrap_or(""));
                     }
+                    if let Some(first) = s["first_body_contact"].as_object() {
+                        println!(
+                            "  body contact: {} touched the scene at {} s ({} periods before any fall)",
+                            show(&first["link"]),
+                            show(&first["time_s"]),
+                            show(&s["body_contact_periods"])
+                        );
+                    }
                     if outcome.clean {
                         ExitCode::SUCCESS
                     } else {

@@ -80,6 +80,9 @@ pub fn build(
         "deadline_misses": get(rt, "deadline_misses"),
         "fell": fell,
         "fall_time_s": get(hal, "fall_time_s"),
+        // Links other than the feet touching the scene before a fall (null without a simulation).
+        "body_contact_periods": get(hal, "body_contact_periods"),
+        "first_body_contact": get(hal, "first_body_contact"),
         "steps_planned": steps_planned,
         "steps_completed": steps_completed,
         "goal_reached": goal_reached,
