@@ -1,12 +1,19 @@
 //! Solve times of the pattern generators against DESIGN §10: the LMPC re-solve (N = 16, both
 //! horizontal axes) on the pendulum benchmark's walk, and one foot-guided evaluation (nominal, and
-//! with step-timing adaptation), and the VHIP capture problem (n = 10, a step up).
+//! with step-timing adaptation), the VHIP capture problem (n = 10, a step up; and its vertical
+//! part alone, as the walking VHIP solves it), and one whole walking preview (400 samples of 5 ms)
+//! per generator on the staircase plan.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
 use pattern_worker::capture_problem::{CaptureProblem, Params as CaptureParams};
 use pattern_worker::foot_guided::{self, Rect, TimingBounds};
 use pattern_worker::pendulum_harness::{Controller, LmpcController};
+use pattern_worker::walking_pattern::WalkingPattern;
+use robot_model::footstep_plan::Plan;
+use robot_model::scenario::Generator;
+use robot_model::RobotConfig;
+use shm_types::{PlanRequest, Preview};
 
 fn lmpc(c: &mut Criterion) {
     let mut controller = LmpcController::new();
@@ -42,7 +49,42 @@ fn capture_problem(c: &mut Criterion) {
     c.bench_function("vhip_capture_problem_n10", |b| {
         b.iter(|| std::hint::black_box(solver.solve(&com, &cd, &foot, 0.0).expect("capturable")));
     });
+    // The staircase's step up: at rest 0.635 m above the new tread, to rest 0.82 m above it.
+    let mut vertical = CaptureProblem::new(CaptureParams::for_height(0.82));
+    let omega = [vertical.params().lambda_min.sqrt(), vertical.params().lambda_max.sqrt()];
+    c.bench_function("vhip_capture_problem_vertical_step_up", |b| {
+        b.iter(|| std::hint::black_box(vertical.solve_vertical(0.635, 0.0, 0.185, omega).expect("capturable")));
+    });
 }
 
-criterion_group!(benches, lmpc, foot_guided_control, capture_problem);
+fn walking_previews(c: &mut Criterion) {
+    let config = RobotConfig::hrp4c_defaults().unwrap();
+    let model = config.load_model().unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans/hrp4_staircase.toml");
+    let plan = Plan::from_file(&path, &model, &config).unwrap();
+    let mut preview = Box::new(Preview::zeroed());
+    // Mid-climb: the request of the reference state 3.1 s in (the double support onto tread 1).
+    for (generator, name) in
+        [(Generator::Lmpc, "lmpc"), (Generator::FootGuided, "foot_guided"), (Generator::Vhip, "vhip")]
+    {
+        let mut pattern = WalkingPattern::new(&plan, &config, generator);
+        let mut request = PlanRequest::zeroed();
+        request.com = [0.0, 0.0, 0.82];
+        pattern.plan_once(&request, &mut preview);
+        let state = preview.samples[0];
+        request.pattern_cycle = 620;
+        request.cycle = 620;
+        request.com = [0.14, 0.0, 0.83];
+        request.com_velocity = [0.35, 0.17, 0.1];
+        request.com_acceleration = state.com_acceleration;
+        c.bench_function(&format!("walking_preview_400_samples_{name}"), |b| {
+            b.iter(|| {
+                pattern.plan_once(&request, &mut preview);
+                std::hint::black_box(preview.samples[399].com)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, lmpc, foot_guided_control, capture_problem, walking_previews);
 criterion_main!(benches);

@@ -262,11 +262,33 @@ impl CaptureProblem {
         support: &ConvexPolygon,
         ground: f64,
     ) -> Result<CaptureSolution, CaptureError> {
-        let n = INTERVALS;
         let p = self.params;
         let omega = omega_range(support, &c.xy(), &cd.xy(), [p.lambda_min.sqrt() * 0.5, p.lambda_max.sqrt() * 2.0])
             .ok_or(CaptureError::NoContactPoint)?;
-        let (z0, zd0) = (c.z - ground, cd.z);
+        let (phi, iterations) = self.solve_phi(c.z - ground, cd.z, omega)?;
+        let omega0 = phi[INTERVALS].sqrt();
+        let r = c.xy() + cd.xy() / omega0;
+        Ok(Self::solution(phi, Vector3::new(r.x, r.y, ground), iterations))
+    }
+
+    /// The vertical capture problem alone: from `z0` [m] above the contact height and `zd0`
+    /// [m/s] to rest at the final height, with `omega(0)` within `omega` [1/s] (the caller
+    /// chooses the horizontal contact point; the solution's `contact` is `(NaN, NaN, ground)`).
+    pub fn solve_vertical(
+        &mut self,
+        z0: f64,
+        zd0: f64,
+        ground: f64,
+        omega: [f64; 2],
+    ) -> Result<CaptureSolution, CaptureError> {
+        let (phi, iterations) = self.solve_phi(z0, zd0, omega)?;
+        Ok(Self::solution(phi, Vector3::new(f64::NAN, f64::NAN, ground), iterations))
+    }
+
+    /// The tailored SQP: `phi_0..phi_n` and the iterations.
+    fn solve_phi(&mut self, z0: f64, zd0: f64, omega: [f64; 2]) -> Result<([f64; INTERVALS + 1], u32), CaptureError> {
+        let n = INTERVALS;
+        let p = self.params;
         let lambda_f = GRAVITY / p.final_height;
         // Start: constant stiffness at the final value, omega(0) clamped into its range.
         let mut x = DVector::from_fn(n, |k, _| lambda_f * s_at(k + 1).powi(2));
@@ -312,7 +334,10 @@ impl CaptureProblem {
             let step = (&self.qp.x - &x).amax();
             x.copy_from(&self.qp.x);
             if residual.abs() < TOLERANCE && step < 1e-9 {
-                return Ok(self.solution(&x, c, cd, ground, iteration));
+                for k in 0..n {
+                    phi[k + 1] = x[k];
+                }
+                return Ok((phi, iteration));
             }
         }
         // Accept the last iterate when it meets the condition.
@@ -321,30 +346,17 @@ impl CaptureProblem {
         }
         let residual = boundedness_integral(&phi) - zd0 - phi[n].sqrt() * z0;
         if residual.abs() < 1e3 * TOLERANCE {
-            return Ok(self.solution(&x, c, cd, ground, MAX_SQP_ITERATIONS));
+            return Ok((phi, MAX_SQP_ITERATIONS));
         }
         Err(CaptureError::NotConverged)
     }
 
-    fn solution(
-        &self,
-        x: &DVector<f64>,
-        c: &Vector3<f64>,
-        cd: &Vector3<f64>,
-        ground: f64,
-        iterations: u32,
-    ) -> CaptureSolution {
-        let mut phi = [0.0; INTERVALS + 1];
-        for k in 0..INTERVALS {
-            phi[k + 1] = x[k];
-        }
+    fn solution(phi: [f64; INTERVALS + 1], contact: Vector3<f64>, iterations: u32) -> CaptureSolution {
         let mut lambda = [0.0; INTERVALS];
         for (i, l) in lambda.iter_mut().enumerate() {
             *l = (phi[i + 1] - phi[i]) / delta(i);
         }
-        let omega0 = phi[INTERVALS].sqrt();
-        let r = c.xy() + cd.xy() / omega0;
-        CaptureSolution { phi, lambda, omega0, contact: Vector3::new(r.x, r.y, ground), iterations }
+        CaptureSolution { phi, lambda, omega0: phi[INTERVALS].sqrt(), contact, iterations }
     }
 }
 

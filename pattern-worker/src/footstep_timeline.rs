@@ -141,6 +141,29 @@ pub struct FootstepTimeline {
     end: f64,
 }
 
+/// Half-sizes of the largest axis-aligned box centred in a rectangle of half-sizes `(a, b)`
+/// turned by `yaw`. A centred box `(u, v)` is inside iff `u |cos| + v |sin| <= a` and
+/// `u |sin| + v |cos| <= b`; the largest area is where both bind, or where one binds at its own
+/// optimum (`u |cos| = v |sin| = a / 2`, or the same for `b`) with the other satisfied.
+pub fn inscribed_half(a: f64, b: f64, yaw: f64) -> Vector2<f64> {
+    let (c, s) = (yaw.cos().abs(), yaw.sin().abs());
+    let inside = |u: f64, v: f64| u > 0.0 && v > 0.0 && u * c + v * s <= a + 1e-12 && u * s + v * c <= b + 1e-12;
+    let det = c * c - s * s;
+    let mut candidates = [(0.0, 0.0); 3];
+    if det.abs() > 1e-12 {
+        candidates[0] = ((a * c - b * s) / det, (b * c - a * s) / det);
+    }
+    if s > 1e-12 {
+        candidates[1] = (a / (2.0 * c.max(1e-12)), a / (2.0 * s));
+        candidates[2] = (b / (2.0 * s), b / (2.0 * c.max(1e-12)));
+    }
+    candidates
+        .iter()
+        .filter(|(u, v)| inside(*u, *v))
+        .max_by(|p, q| (p.0 * p.1).total_cmp(&(q.0 * q.1)))
+        .map_or(Vector2::new(0.005, 0.005), |&(u, v)| Vector2::new(u, v))
+}
+
 impl FootstepTimeline {
     /// Lays out `plan` for the soles of `config`, with the reference DCM on a grid of `dt` [s].
     pub fn new(plan: &Plan, config: &RobotConfig, dt: f64) -> Self {
@@ -154,8 +177,7 @@ impl FootstepTimeline {
             let (hx, hy) = (0.5 * (x1 - x0), 0.5 * (y1 - y0));
             let (s, c_) = contact.yaw.sin_cos();
             let centre = Vector2::new(contact.position[0] + c_ * cx - s * cy, contact.position[1] + s * cx + c_ * cy);
-            let half =
-                Vector2::new((hx * c_.abs() - hy * s.abs()).max(0.005), (hy * c_.abs() - hx * s.abs()).max(0.005));
+            let half = inscribed_half(hx, hy, contact.yaw);
             ZmpBox { min: centre - half, max: centre + half }
         };
         // The toe edge, pivot of a takeoff pitch.
@@ -321,6 +343,12 @@ impl FootstepTimeline {
         level
     }
 
+    /// The support level the CoM height is heading for at `t` [m]: the end of the level change
+    /// in progress (or the current level).
+    pub fn target_level(&self, t: f64) -> f64 {
+        self.levels.iter().rev().find(|c| t >= c.start).map_or(self.initial_level, |c| c.to)
+    }
+
     /// Reference DCM at `t` (horizontal) [m].
     pub fn dcm(&self, t: f64) -> Vector2<f64> {
         let x = (t / self.dt).clamp(0.0, (self.dcm.len() - 1) as f64);
@@ -402,6 +430,36 @@ mod tests {
                 assert!((d - rhs).norm() < 0.02, "t={t}: {d:?} vs {rhs:?}");
             }
             t += dt;
+        }
+    }
+
+    #[test]
+    fn the_zmp_box_of_a_turned_sole_is_the_largest_centred_box_inside_it() {
+        let (a, b) = (0.06, 0.018);
+        assert!((inscribed_half(a, b, 0.0) - Vector2::new(a, b)).norm() < 1e-12);
+        assert!((inscribed_half(a, b, std::f64::consts::FRAC_PI_2) - Vector2::new(b, a)).norm() < 1e-9);
+        for k in 1..16 {
+            let yaw = k as f64 * 0.1;
+            let h = inscribed_half(a, b, yaw);
+            // Every corner inside the turned rectangle.
+            let (s, c) = yaw.sin_cos();
+            for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let (x, y) = (sx * h.x, sy * h.y);
+                let (u, v) = (c * x + s * y, -s * x + c * y);
+                assert!(u.abs() <= a + 1e-9 && v.abs() <= b + 1e-9, "yaw {yaw}: corner ({x}, {y})");
+            }
+            // No centred box of larger area fits (grid search over the first constraint's line
+            // and below).
+            let mut best: f64 = 0.0;
+            for i in 1..400 {
+                for j in 1..400 {
+                    let (u, v) = (a * i as f64 / 400.0, a * j as f64 / 400.0);
+                    if u * c.abs() + v * s.abs() <= a && u * s.abs() + v * c.abs() <= b {
+                        best = best.max(u * v);
+                    }
+                }
+            }
+            assert!(h.x * h.y >= best - 1e-6, "yaw {yaw}: {} < {best}", h.x * h.y);
         }
     }
 

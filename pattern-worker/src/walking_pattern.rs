@@ -10,6 +10,15 @@
 //!   preview, from the request's CoM position and velocity, with the time left in the current
 //!   phase, clamped into the ZMP box, the LIPM integrated exactly over each sample; in the final
 //!   stance a DCM feedback onto the final stance midpoint.
+//! * `vhip`: the variable-height inverted pendulum `cdd = lambda (c - r) + g`. Vertically, the
+//!   capture problem of [`crate::capture_problem`] (piecewise-constant `lambda`, boundedness
+//!   condition, tailored SQP) from the request's CoM height and vertical velocity to rest at
+//!   `com_height` above the support level the timeline is heading for, re-solved wherever that
+//!   level changes along the preview (a step onto another tread): the CoM height is the captured
+//!   solution's, not a prescribed curve. Horizontally, the VHIP's DCM `xi = c + cd / omega` obeys
+//!   `xi' = (lambda / omega) (xi - r)`; the contact point `r` is foot-guided control's tracking
+//!   ZMP with the solution's `omega(t)`, clamped into the ZMP box. `s = exp(-Omega)` and the CoM
+//!   are integrated together (fourth-order Runge-Kutta, 10 substeps per 5 ms sample).
 //!
 //! The CoM height, the ZMP's height, the contact phase, the left-foot ratio and the sole targets
 //! come from the timeline. The preview starts at the request's cycle, at the request's pattern
@@ -22,6 +31,7 @@ use robot_model::scenario::{Generator, CONTROL_PERIOD_NS, CONTROL_PERIOD_S};
 use robot_model::RobotConfig;
 use shm_types::{PlanRequest, Preview, PreviewSample, PREVIEW_CAPACITY};
 
+use crate::capture_problem::{CaptureProblem, CaptureSolution, Params as CaptureParams};
 use crate::foot_guided;
 use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
 use crate::lmpc::{AxisInput, Lmpc, Params as LmpcParams};
@@ -41,15 +51,26 @@ pub struct PatternStats {
     pub lmpc_fallbacks: u64,
     /// LMPC solves that failed (the preview was then planned by foot-guided control).
     pub lmpc_failures: u64,
-    /// Foot-guided samples whose ZMP had to be clamped into the box.
+    /// Foot-guided (and VHIP) samples whose ZMP had to be clamped into the box.
     pub zmp_clamped: u64,
+    /// VHIP capture problems solved.
+    pub capture_solves: u64,
+    /// VHIP capture problems without a solution (the preview was then planned by foot-guided
+    /// control at constant height).
+    pub capture_failures: u64,
+    /// Largest residual of the vertical boundedness condition over the capture solutions [m/s].
+    pub capture_residual_max: f64,
 }
 
 #[derive(Debug, Clone)]
 enum Method {
     Lmpc(Box<Lmpc>),
     FootGuided,
+    Vhip(Box<CaptureProblem>),
 }
+
+/// RK4 substeps per 5 ms sample of the VHIP preview.
+const VHIP_SUBSTEPS: usize = 10;
 
 /// The walking pattern generator of one plan.
 #[derive(Debug, Clone)]
@@ -70,8 +91,7 @@ fn lipm_advance(c: &mut Vector2<f64>, cd: &mut Vector2<f64>, z: &Vector2<f64>, o
 }
 
 impl WalkingPattern {
-    /// The pattern of `plan` for the soles of `config`, planned by `generator` (`Vhip` is not
-    /// built: the scenario check refuses it before start; here it plans as `FootGuided`).
+    /// The pattern of `plan` for the soles of `config`, planned by `generator`.
     pub fn new(plan: &Plan, config: &RobotConfig, generator: Generator) -> Self {
         let timeline = FootstepTimeline::new(plan, config, CONTROL_PERIOD_S);
         let omega = timeline.omega();
@@ -80,7 +100,8 @@ impl WalkingPattern {
                 weight_dcm: LMPC_DCM_WEIGHT,
                 ..LmpcParams::hrp4(plan.com_height)
             }))),
-            _ => Method::FootGuided,
+            Generator::FootGuided => Method::FootGuided,
+            Generator::Vhip => Method::Vhip(Box::new(CaptureProblem::new(CaptureParams::for_height(plan.com_height)))),
         };
         Self { timeline, method, omega, initial_height: None, counts: PatternStats::default() }
     }
@@ -89,7 +110,7 @@ impl WalkingPattern {
     pub fn stats(&self) -> PatternStats {
         let lmpc_fallbacks = match &self.method {
             Method::Lmpc(lmpc) => lmpc.fallbacks,
-            Method::FootGuided => 0,
+            Method::FootGuided | Method::Vhip(_) => 0,
         };
         PatternStats { lmpc_fallbacks, ..self.counts }
     }
@@ -116,9 +137,27 @@ impl WalkingPattern {
                 ok
             }
             Method::FootGuided => false,
+            Method::Vhip(_) => {
+                let c = Vector3::from(request.com);
+                let cd = Vector3::from(request.com_velocity);
+                let ok = self.vhip_preview(t0, c, cd, preview);
+                if !ok {
+                    self.counts.capture_failures += 1;
+                }
+                ok
+            }
         };
         if !planned {
             self.foot_guided_preview(t0, c0, cd0, preview);
+        }
+        if planned && matches!(self.method, Method::Vhip(_)) {
+            // The VHIP's own vertical motion, from the standing height too.
+            preview.request_seq = request.header.seq;
+            preview.start_cycle = request.cycle;
+            preview.sample_period_ns = CONTROL_PERIOD_NS;
+            preview.sample_count = PREVIEW_CAPACITY as u32;
+            self.counts.previews += 1;
+            return;
         }
         let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
         for (k, s) in preview.samples.iter_mut().enumerate() {
@@ -246,27 +285,108 @@ impl WalkingPattern {
         true
     }
 
+    /// Foot-guided control's ZMP for the DCM `xi` at `t` with the natural frequency `omega`:
+    /// the tracking ZMP with the time left in the phase, in the final stance a DCM feedback;
+    /// clamped into the ZMP box (counted).
+    fn guided_zmp(
+        &mut self,
+        i: &crate::footstep_timeline::Instant,
+        t: f64,
+        xi: &Vector2<f64>,
+        omega: f64,
+    ) -> Vector2<f64> {
+        let xi_ref = self.timeline.dcm(t);
+        let z_ref = i.zmp.xy();
+        let z = if i.phase_end.is_finite() {
+            foot_guided::tracking_zmp(xi, &xi_ref, &z_ref, omega, (i.phase_end - t).max(CONTROL_PERIOD_S))
+        } else {
+            z_ref + (xi - xi_ref) * FINAL_DCM_GAIN
+        };
+        let clamped = i.zmp_box.clamp(&z);
+        if clamped != z {
+            self.counts.zmp_clamped += 1;
+        }
+        clamped
+    }
+
+    /// The VHIP preview from the CoM `c0`, `cd0` (see the module's documentation); `false` when
+    /// a capture problem has no solution.
+    fn vhip_preview(&mut self, t0: f64, c0: Vector3<f64>, cd0: Vector3<f64>, preview: &mut Preview) -> bool {
+        let dt = CONTROL_PERIOD_S;
+        let h = dt / VHIP_SUBSTEPS as f64;
+        let g = Vector3::new(0.0, 0.0, -robot_model::pendulum::GRAVITY);
+        let lambda_bounds = match &self.method {
+            Method::Vhip(problem) => [problem.params().lambda_min, problem.params().lambda_max],
+            _ => return false,
+        };
+        let omega_bounds = [lambda_bounds[0].sqrt(), lambda_bounds[1].sqrt()];
+        let (mut c, mut cd) = (c0, cd0);
+        let mut level = f64::NAN;
+        let mut solution: Option<CaptureSolution> = None;
+        let mut s = 1.0f64;
+        for k in 0..preview.samples.len() {
+            let t = t0 + k as f64 * dt;
+            let target = self.timeline.target_level(t);
+            if target != level {
+                level = target;
+                let Method::Vhip(problem) = &mut self.method else { return false };
+                self.counts.capture_solves += 1;
+                match problem.solve_vertical(c.z - level, cd.z, level, omega_bounds) {
+                    Ok(sol) => {
+                        let residual = sol.boundedness_residual(c.z - level, cd.z).abs();
+                        self.counts.capture_residual_max = self.counts.capture_residual_max.max(residual);
+                        solution = Some(sol);
+                    }
+                    Err(_) => return false,
+                }
+                s = 1.0;
+            }
+            let Some(sol) = solution.as_ref() else { return false };
+            let omega_at = |s: f64| if s > 1e-6 { sol.phi_at(s).max(0.0).sqrt() / s } else { sol.lambda[0].sqrt() };
+            let omega = omega_at(s);
+            let lambda = sol.lambda_at(s);
+            let i = self.timeline.at(t);
+            let xi = c.xy() + cd.xy() / omega;
+            let zmp = self.guided_zmp(&i, t, &xi, omega);
+            let r = Vector3::new(zmp.x, zmp.y, level);
+            let cdd = (c - r) * lambda + g;
+            let mut sample = Self::sample(&self.timeline, omega, t, c.xy(), cd.xy(), cdd.xy(), zmp);
+            sample.com[2] = c.z;
+            sample.com_velocity[2] = cd.z;
+            sample.com_acceleration[2] = cdd.z;
+            sample.zmp[2] = level;
+            sample.dcm[2] = c.z;
+            sample.lambda = lambda;
+            preview.samples[k] = sample;
+            // s, c and cd together over the sample, r held.
+            let f = |s: f64, c: Vector3<f64>, cd: Vector3<f64>| {
+                let s = s.clamp(0.0, 1.0);
+                (-sol.phi_at(s).max(0.0).sqrt(), cd, (c - r) * sol.lambda_at(s) + g)
+            };
+            for _ in 0..VHIP_SUBSTEPS {
+                let k1 = f(s, c, cd);
+                let k2 = f(s + 0.5 * h * k1.0, c + k1.1 * (0.5 * h), cd + k1.2 * (0.5 * h));
+                let k3 = f(s + 0.5 * h * k2.0, c + k2.1 * (0.5 * h), cd + k2.2 * (0.5 * h));
+                let k4 = f(s + h * k3.0, c + k3.1 * h, cd + k3.2 * h);
+                s = (s + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0)).max(0.0);
+                c += (k1.1 + k2.1 * 2.0 + k3.1 * 2.0 + k4.1) * (h / 6.0);
+                cd += (k1.2 + k2.2 * 2.0 + k3.2 * 2.0 + k4.2) * (h / 6.0);
+            }
+        }
+        true
+    }
+
     fn foot_guided_preview(&mut self, t0: f64, c0: Vector2<f64>, cd0: Vector2<f64>, preview: &mut Preview) {
         let dt = CONTROL_PERIOD_S;
         let omega = self.omega;
         let (mut c, mut cd) = (c0, cd0);
-        for (k, out) in preview.samples.iter_mut().enumerate() {
+        for k in 0..preview.samples.len() {
             let t = t0 + k as f64 * dt;
             let i = self.timeline.at(t);
             let xi = c + cd / omega;
-            let xi_ref = self.timeline.dcm(t);
-            let z_ref = i.zmp.xy();
-            let z = if i.phase_end.is_finite() {
-                foot_guided::tracking_zmp(&xi, &xi_ref, &z_ref, omega, (i.phase_end - t).max(dt))
-            } else {
-                z_ref + (xi - xi_ref) * FINAL_DCM_GAIN
-            };
-            let clamped = i.zmp_box.clamp(&z);
-            if clamped != z {
-                self.counts.zmp_clamped += 1;
-            }
+            let clamped = self.guided_zmp(&i, t, &xi, omega);
             let cdd = (c - clamped) * (omega * omega);
-            *out = Self::sample(&self.timeline, omega, t, c, cd, cdd, clamped);
+            preview.samples[k] = Self::sample(&self.timeline, omega, t, c, cd, cdd, clamped);
             lipm_advance(&mut c, &mut cd, &clamped, omega, dt);
         }
     }
@@ -345,6 +465,61 @@ mod tests {
     #[test]
     fn foot_guided_walks_the_plan_with_the_zmp_in_its_boxes_and_stops_on_the_goal() {
         check_walk(Generator::FootGuided);
+    }
+
+    #[test]
+    fn the_vhip_climbs_the_staircase_plan_on_captured_heights_with_the_zmp_in_its_boxes() {
+        let (mut p, plan) = pattern(Generator::Vhip, "hrp4_staircase.toml");
+        let samples = walk(&mut p, 0.81);
+        let tl = p.timeline().clone();
+        let params = CaptureParams::for_height(plan.com_height);
+        let stats = p.stats();
+        assert_eq!(stats.capture_failures, 0);
+        assert!(stats.capture_solves > 0);
+        // The boundedness condition holds on every solution.
+        assert!(stats.capture_residual_max < 1e-7, "{}", stats.capture_residual_max);
+        let g = robot_model::pendulum::GRAVITY;
+        let mut first_step_up_end = None;
+        for (k, s) in samples.iter().enumerate() {
+            let t = k as f64 * CONTROL_PERIOD_S;
+            let i = tl.at(t);
+            let z = Vector2::new(s.zmp[0], s.zmp[1]);
+            assert!(i.zmp_box.contains(&z, 2e-3), "t={t:.3}: zmp {z:?} outside {:?}", i.zmp_box);
+            // The samples are the VHIP: cdd = lambda (c - r) + g, lambda within its bounds.
+            for a in 0..3 {
+                let rhs = s.lambda * (s.com[a] - s.zmp[a]) - if a == 2 { g } else { 0.0 };
+                assert!((s.com_acceleration[a] - rhs).abs() < 1e-6, "t={t}, axis {a}: {s:?}");
+            }
+            assert!(s.lambda >= params.lambda_min - 1e-9 && s.lambda <= params.lambda_max + 1e-9, "t={t}: {s:?}");
+            if first_step_up_end.is_none() && s.step == 2 && i.phase == ContactPhase::DoubleSupport {
+                first_step_up_end = Some(*s);
+            }
+        }
+        // The height is the captured solution's: it rose most of the way onto the first tread
+        // during the single support on it.
+        let rest = first_step_up_end.expect("second step").com[2];
+        assert!(rest > 0.185 + 0.95 * plan.com_height && rest < 0.185 + plan.com_height + 0.01, "{rest}");
+        let last = samples.last().unwrap();
+        let goal = plan.goal();
+        let top = plan.contacts.last().unwrap().position[2];
+        let err = ((last.com[0] - goal.x).powi(2) + (last.com[1] - goal.y).powi(2)).sqrt();
+        let speed = Vector3::from(last.com_velocity).norm();
+        assert!(err < 0.01 && speed < 0.01, "final CoM {err} m from the goal at {speed} m/s");
+        assert!((last.com[2] - (top + plan.com_height)).abs() < 0.01, "final height {}", last.com[2]);
+    }
+
+    #[test]
+    fn the_vhip_walks_the_flat_plan_like_foot_guided_control_at_constant_height() {
+        // On flat ground the captured stiffness is the LIPM's, g / com_height.
+        let (mut p, plan) = pattern(Generator::Vhip, "walk_forward_2m.toml");
+        let samples = walk(&mut p, plan.com_height);
+        let lambda = robot_model::pendulum::GRAVITY / plan.com_height;
+        for s in &samples {
+            assert!((s.lambda - lambda).abs() < 1e-3 * lambda && (s.com[2] - plan.com_height).abs() < 1e-4, "{s:?}");
+        }
+        let last = samples.last().unwrap();
+        let goal = plan.goal();
+        assert!(((last.com[0] - goal.x).powi(2) + (last.com[1] - goal.y).powi(2)).sqrt() < 0.01);
     }
 
     #[test]

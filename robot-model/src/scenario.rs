@@ -4,9 +4,9 @@
 //! same file through [`Scenario::from_file`], so that all of them agree on it. Unknown keys, wrong
 //! types and out-of-range values are refused with the file, the key and the allowed range.
 //!
-//! Keys of DESIGN §9 whose feature is not built yet are still parsed and range-checked (the file
-//! format is a contract), but [`Scenario::check_supported`] refuses them with a message saying so,
-//! rather than silently ignoring them.
+//! Keys of DESIGN §9 whose feature is not built yet would still be parsed and range-checked (the
+//! file format is a contract), and [`Scenario::check_supported`] would refuse them with a message
+//! saying so, rather than silently ignoring them (every key is built in this version).
 //!
 //! # Examples
 //!
@@ -519,13 +519,7 @@ impl Scenario {
     /// Refuses the keys whose feature this build of the stack does not have yet, so that a
     /// scenario never runs with part of it silently ignored.
     pub fn check_supported(&self) -> Result<(), ConfigError> {
-        let file = self.source.display().to_string();
-        let missing = |key: &str, what: &str| {
-            Err(ConfigError::new(&file, key, format!("{what} is not supported by this build of the stack yet")))
-        };
-        if self.plan.is_some() && self.generator == Generator::Vhip {
-            return missing("generator", "the VHIP capture problem (generator \"vhip\")");
-        }
+        // Every key of the format is built in this version; new keys join here until they are.
         Ok(())
     }
 
@@ -690,12 +684,11 @@ mod tests {
     }
 
     #[test]
-    fn features_not_built_yet_are_refused_not_ignored() {
-        let s = Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"vhip\"\n"), "s.toml").unwrap();
-        let e = s.check_supported().unwrap_err();
-        assert_eq!(e.key, "generator");
-        assert!(e.message.contains("not supported"), "{e}");
-        let s = Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"lmpc\"\n"), "s.toml").unwrap();
-        assert!(s.check_supported().is_ok());
+    fn every_generator_with_a_plan_is_supported() {
+        for g in ["lmpc", "foot-guided", "vhip"] {
+            let s =
+                Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"{g}\"\n"), "s.toml").unwrap();
+            assert!(s.check_supported().is_ok(), "{g}");
+        }
     }
 }

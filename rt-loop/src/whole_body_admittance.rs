@@ -177,24 +177,49 @@ mod tests {
         );
     }
 
-    #[test]
-    fn the_force_difference_converges_and_the_mean_height_returns_to_zero() {
-        // Contact model: lowering a foot by h adds k h of normal force.
-        let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
-        let k = 2e5;
-        let (f0, dfz_d) = ([260.0, 160.0], -40.0);
+    /// Runs the force-difference loop on a contact model where lowering a foot by h adds k h of
+    /// normal force (legs of stiffness `k` [N/m], no lag); returns the final force difference
+    /// and foot heights.
+    fn force_difference_loop(params: &Params, k: f64, cycles: usize) -> (f64, [f64; 2]) {
+        let f0 = [260.0, 160.0];
         let mut adm = WholeBodyAdmittance::new();
         let mut f = f0;
-        for _ in 0..4000 {
+        for _ in 0..cycles {
             let desired =
                 [FootWrench { fz: 190.0, ..Default::default() }, FootWrench { fz: 230.0, ..Default::default() }];
             let measured =
                 [FootWrench { fz: f[0], ..Default::default() }, FootWrench { fz: f[1], ..Default::default() }];
-            adm.update(&params, &inputs(desired, measured), DT);
+            adm.update(params, &inputs(desired, measured), DT);
             f = [f0[0] - k * adm.foot_height[0], f0[1] - k * adm.foot_height[1]];
         }
-        assert!(((f[0] - f[1]) - dfz_d).abs() < 0.5, "dfz {} vs {dfz_d}", f[0] - f[1]);
-        assert!((adm.foot_height[0] + adm.foot_height[1]).abs() < 1e-6, "mean height kept at zero");
+        (f[0] - f[1], adm.foot_height)
+    }
+
+    #[test]
+    fn the_force_difference_converges_and_the_mean_height_returns_to_zero() {
+        let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
+        // The loop's rate is dfz_admittance x k; per 5 ms cycle the error is multiplied by
+        // 1 - dfz_admittance k DT. Legs of the simulated ones' order (1e5 N/m with the default
+        // 3e-3: 1.5 per cycle) and a quarter of that stiffness.
+        for k in [2.5e4, 1e5] {
+            let (dfz, h) = force_difference_loop(&params, k, 4000);
+            assert!((dfz - -40.0).abs() < 0.5, "k {k}: dfz {dfz} vs -40");
+            assert!((h[0] + h[1]).abs() < 1e-6, "k {k}: mean height kept at zero");
+        }
+    }
+
+    #[test]
+    fn the_force_difference_loop_is_unstable_on_legs_too_stiff_for_its_admittance() {
+        // Past dfz_admittance k DT = 2 the loop diverges (held only by the height bound): the
+        // reason the robot's scenario (deploy/scenario.toml) starts from 1e-4 m/(N s).
+        let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
+        let stiff = 3.0 / (params.dfz_admittance * DT);
+        let (dfz, h) = force_difference_loop(&params, stiff, 400);
+        assert!((dfz - -40.0).abs() > 100.0, "diverged: dfz {dfz}");
+        assert!(h.iter().any(|v| (v.abs() - params.max_foot_height).abs() < 1e-12), "{h:?}");
+        let robot = Params { dfz_admittance: 1e-4, ..params };
+        let (dfz, _) = force_difference_loop(&robot, stiff, 4000);
+        assert!((dfz - -40.0).abs() < 0.5, "1e-4 on the same legs: {dfz}");
     }
 
     #[test]

@@ -195,14 +195,16 @@ fn an_unreachable_footstep_in_the_plan_is_refused_with_the_plan_file_and_key() {
 }
 
 #[test]
-fn a_valid_plan_with_the_vhip_generator_is_refused_until_it_is_built() {
+fn a_valid_plan_validates_with_every_generator() {
     let plan = repo_root().join("plans/hrp4_staircase.toml");
-    refused(
-        "plan_unsupported",
-        &format!(
-            "name = \"x\"\nduration = 5.0\nmode = \"lockstep\"\ngenerator = \"vhip\"\nplan = {:?}\n",
+    let dir = temp_dir("plan_generators");
+    for generator in ["lmpc", "foot-guided", "vhip"] {
+        let text = format!(
+            "name = \"x\"\nduration = 5.0\nmode = \"lockstep\"\ngenerator = \"{generator}\"\nplan = {:?}\n",
             plan.display().to_string()
-        ),
-        &["key `generator`", "not supported"],
-    );
+        );
+        let scenario = write_scenario(&dir, &format!("{generator}.toml"), &text);
+        let out = Command::new(bin_dir().join("stack")).arg("validate").arg(&scenario).output().unwrap();
+        assert!(out.status.success(), "{generator}: {}", String::from_utf8_lossy(&out.stderr));
+    }
 }

@@ -48,11 +48,12 @@ fn goal_error(s: &Value) -> (f64, f64) {
     (f(&base[0]) - f(&goal[0]), f(&base[1]) - f(&goal[1]))
 }
 
-fn assert_walked_to_the_goal(s: &Value, generator: &str) {
+/// Every one of the plan's `steps` completed, no fall, the base within 5 cm of the goal.
+fn assert_walked_to_the_goal(s: &Value, generator: &str, steps: u64) {
     assert_eq!(s["generator"], generator);
     assert_eq!(s["fell"], false, "{generator}: {:?}", faults(s));
-    assert_eq!(s["steps_planned"], 11);
-    assert_eq!(s["steps_completed"], 11, "{generator}");
+    assert_eq!(s["steps_planned"], steps);
+    assert_eq!(s["steps_completed"], steps, "{generator}");
     let (ex, ey) = goal_error(s);
     assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "{generator}: final base {ex:+.3}, {ey:+.3} m from the goal");
     assert_eq!(s["goal_reached"], true, "{generator}");
@@ -63,14 +64,14 @@ fn assert_walked_to_the_goal(s: &Value, generator: &str) {
 #[test]
 fn lmpc_walks_two_metres_forward_to_the_goal() {
     let s = run_walk("walk_forward_lmpc.toml", "walk_lmpc");
-    assert_walked_to_the_goal(&s, "lmpc");
+    assert_walked_to_the_goal(&s, "lmpc", 11);
     assert!(faults(&s).is_empty(), "{:?}", faults(&s));
 }
 
 #[test]
 fn foot_guided_control_walks_two_metres_forward_to_the_goal() {
     let s = run_walk("walk_forward_foot_guided.toml", "walk_foot_guided");
-    assert_walked_to_the_goal(&s, "foot-guided");
+    assert_walked_to_the_goal(&s, "foot-guided", 11);
     assert!(faults(&s).is_empty(), "{:?}", faults(&s));
 }
 
@@ -106,16 +107,27 @@ fn foot_guided_control_climbs_the_hrp4_staircase() {
 }
 
 #[test]
+fn the_vhip_climbs_the_hrp4_staircase() {
+    let (s, standing) = run_logged_walk("stairs_vhip.toml", "stairs_vhip", 1.0);
+    assert_climbed_the_staircase(&s, standing, "vhip");
+    let worker = &s["processes"]["pattern_worker"];
+    assert_eq!(worker["capture_failures"], 0);
+    assert!(worker["capture_solves"].as_u64().unwrap() > 0);
+    assert!(f(&worker["capture_residual_max"]) < 1e-7, "boundedness condition: {}", worker["capture_residual_max"]);
+}
+
+#[test]
 fn lmpc_walks_the_lateral_and_turning_plan_to_the_goal() {
     let s = run_walk("walk_lateral_turn_lmpc.toml", "walk_lateral_turn");
-    assert_eq!(s["fell"], false, "{:?}", faults(&s));
+    assert_walked_to_the_goal(&s, "lmpc", 18);
     assert!(faults(&s).is_empty(), "{:?}", faults(&s));
-    assert_eq!(s["steps_planned"], 18);
-    assert_eq!(s["steps_completed"], 18);
-    let (ex, ey) = goal_error(&s);
-    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "final base {ex:+.3}, {ey:+.3} m from the goal");
-    assert_eq!(s["goal_reached"], true);
-    assert_eq!(s["body_contact_periods"], 0);
+}
+
+#[test]
+fn foot_guided_control_walks_the_lateral_and_turning_plan_to_the_goal() {
+    let s = run_walk("walk_lateral_turn_foot_guided.toml", "walk_lateral_turn_fg");
+    assert_walked_to_the_goal(&s, "foot-guided", 18);
+    assert!(faults(&s).is_empty(), "{:?}", faults(&s));
 }
 
 #[test]
@@ -133,7 +145,7 @@ fn a_worker_killed_mid_walk_and_restarted_at_once_lets_the_walk_go_on_to_the_goa
     let faults = faults(&s);
     assert!(faults.iter().any(|f| f.contains("pattern-worker restarted")), "{faults:?}");
     assert_eq!(s["worker_restarts"], 1);
-    assert_walked_to_the_goal(&s, "lmpc");
+    assert_walked_to_the_goal(&s, "lmpc", 11);
 }
 
 #[test]
