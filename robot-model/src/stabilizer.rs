@@ -93,13 +93,17 @@ pub struct AdmittanceParams {
     pub max_foot_rotation: f64,
     /// Foot force difference control on.
     pub force_difference: bool,
-    /// Force-difference admittance `A_dfz` [m/(N s)]. 3e-3 in simulation: at 1e-4 (the value
-    /// lipm_walking_controller ships for HRP-4) the 0.2 s double supports do not move the weight:
-    /// a lifting foot still carried 90-270 N, which pushed the DCM out over the support's outer
-    /// edge on the staircase and in the lateral walk (both fell); 2e-3 to 8e-3 climb and walk
-    /// them all. To be re-tuned on the robot, whose ankles and soles are stiffer than the
-    /// simulated contact.
+    /// Force-difference admittance `A_dfz` [m/(N s)] (lipm_walking_controller's HRP-4 value).
     pub dfz_admittance: f64,
+    /// Force-difference admittance while the reference moves the weight from one foot to the
+    /// other (a walking double support) [m/(N s)]. 3e-3 for the simulated legs: at 1e-4 the 0.2 s
+    /// double supports did not move the weight, a lifting foot still carried 90-270 N, which
+    /// pushed the DCM out over the support's outer edge (the staircase and the lateral walk
+    /// fell); 2e-3 to 8e-3 climb and walk them all. Standing, 3e-3 costs 10 % of the lateral push
+    /// limit (18.4 -> 16.6 N s), hence two values. The loop's rate is the admittance times the
+    /// legs' stiffness and must stay below 2 / 5 ms: on legs stiffer than the simulated ones,
+    /// lower it (the robot's scenario starts from 1e-4).
+    pub dfz_transfer_admittance: f64,
     /// Vertical drift compensation frequency [1/s].
     pub vdc_frequency: f64,
     /// Bound of the foot height offsets [m].
@@ -126,7 +130,8 @@ impl AdmittanceParams {
             max_ankle_velocity: 0.2,
             max_foot_rotation: 0.2,
             force_difference: true,
-            dfz_admittance: 3e-3,
+            dfz_admittance: 1e-4,
+            dfz_transfer_admittance: 3e-3,
             vdc_frequency: 1.0,
             max_foot_height: 0.04,
             com_admittance: false,
@@ -293,6 +298,7 @@ impl StabilizerConfig {
         check_range(file, &key("admittance.max_ankle_velocity"), a.max_ankle_velocity, 0.0, 5.0, "rad/s")?;
         check_range(file, &key("admittance.max_foot_rotation"), a.max_foot_rotation, 0.0, 0.5, "rad")?;
         check_range(file, &key("admittance.dfz_admittance"), a.dfz_admittance, 0.0, 1e-2, "m/(N s)")?;
+        check_range(file, &key("admittance.dfz_transfer_admittance"), a.dfz_transfer_admittance, 0.0, 1e-2, "m/(N s)")?;
         check_range(file, &key("admittance.vdc_frequency"), a.vdc_frequency, 0.0, 100.0, "1/s")?;
         check_range(file, &key("admittance.max_foot_height"), a.max_foot_height, 0.0, 0.2, "m")?;
         check_range(file, &key("admittance.com_offset_frequency"), a.com_offset_frequency, 0.01, 20.0, "Hz")?;

@@ -90,6 +90,8 @@ pub struct DcmStabilizer {
     nominal_chest: UnitQuaternion<f64>,
     initial_com: Vector3<f64>,
     mass: f64,
+    /// The reference's left-foot ratio of the previous cycle (walking).
+    previous_left_foot_ratio: Option<f64>,
     /// Intermediates of the last cycle.
     pub last: Intermediates,
 }
@@ -122,6 +124,7 @@ impl DcmStabilizer {
             nominal_chest: chest,
             initial_com: com,
             mass: model.total_mass,
+            previous_left_foot_ratio: None,
             last: Intermediates::default(),
         })
     }
@@ -191,6 +194,11 @@ impl DcmStabilizer {
         // Walking: the feet the footstep follower puts the robot on; standing: those measured.
         let contact = walking.map_or(estimate.contact, |w| w.contact);
         let left_foot_ratio = walking.map_or(0.5, |w| w.left_foot_ratio);
+        // A walking double support moving the weight: the ratio changes from cycle to cycle.
+        let previous = std::mem::replace(&mut self.previous_left_foot_ratio, walking.map(|w| w.left_foot_ratio));
+        let transfer = contact[LEFT]
+            && contact[RIGHT]
+            && previous.zip(walking).is_some_and(|(p, w)| (w.left_foot_ratio - p).abs() > 1e-9);
         let dist = match (contact[LEFT], contact[RIGHT]) {
             (true, false) => self.distribution.single_support(&params.distribution, &desired, &feet[LEFT], LEFT),
             (false, true) => self.distribution.single_support(&params.distribution, &desired, &feet[RIGHT], RIGHT),
@@ -218,6 +226,7 @@ impl DcmStabilizer {
                 contact,
                 zmp_desired: zmp_distributed,
                 zmp_measured: estimate.zmp,
+                transfer,
             },
             dt,
         );

@@ -50,6 +50,9 @@ pub struct Inputs {
     pub zmp_desired: Vector3<f64>,
     /// Measured ZMP [m].
     pub zmp_measured: Vector3<f64>,
+    /// The reference moves the weight from one foot to the other (a walking double support):
+    /// the force difference is controlled with `dfz_transfer_admittance`.
+    pub transfer: bool,
 }
 
 /// State and outputs: offsets to add to the IK targets.
@@ -97,7 +100,8 @@ impl WholeBodyAdmittance {
         if params.force_difference && inputs.contact[0] && inputs.contact[1] {
             let dfz_d = inputs.desired[0].fz - inputs.desired[1].fz;
             let dfz_m = inputs.measured[0].fz - inputs.measured[1].fz;
-            let dz = params.dfz_admittance * (dfz_d - dfz_m);
+            let gain = if inputs.transfer { params.dfz_transfer_admittance } else { params.dfz_admittance };
+            let dz = gain * (dfz_d - dfz_m);
             let vdc = params.vdc_frequency * (self.foot_height[0] + self.foot_height[1]) / 2.0;
             self.foot_height[0] += (-0.5 * dz - vdc) * dt;
             self.foot_height[1] += (0.5 * dz - vdc) * dt;
@@ -145,6 +149,7 @@ mod tests {
             contact: [true, true],
             zmp_desired: Vector3::zeros(),
             zmp_measured: Vector3::zeros(),
+            transfer: false,
         }
     }
 
@@ -178,9 +183,9 @@ mod tests {
     }
 
     /// Runs the force-difference loop on a contact model where lowering a foot by h adds k h of
-    /// normal force (legs of stiffness `k` [N/m], no lag); returns the final force difference
-    /// and foot heights.
-    fn force_difference_loop(params: &Params, k: f64, cycles: usize) -> (f64, [f64; 2]) {
+    /// normal force (legs of stiffness `k` [N/m], no lag), in a weight transfer or not; returns
+    /// the final force difference and foot heights.
+    fn force_difference_loop(params: &Params, k: f64, transfer: bool, cycles: usize) -> (f64, [f64; 2]) {
         let f0 = [260.0, 160.0];
         let mut adm = WholeBodyAdmittance::new();
         let mut f = f0;
@@ -189,7 +194,7 @@ mod tests {
                 [FootWrench { fz: 190.0, ..Default::default() }, FootWrench { fz: 230.0, ..Default::default() }];
             let measured =
                 [FootWrench { fz: f[0], ..Default::default() }, FootWrench { fz: f[1], ..Default::default() }];
-            adm.update(params, &inputs(desired, measured), DT);
+            adm.update(params, &Inputs { transfer, ..inputs(desired, measured) }, DT);
             f = [f0[0] - k * adm.foot_height[0], f0[1] - k * adm.foot_height[1]];
         }
         (f[0] - f[1], adm.foot_height)
@@ -198,27 +203,33 @@ mod tests {
     #[test]
     fn the_force_difference_converges_and_the_mean_height_returns_to_zero() {
         let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
-        // The loop's rate is dfz_admittance x k; per 5 ms cycle the error is multiplied by
-        // 1 - dfz_admittance k DT. Legs of the simulated ones' order (1e5 N/m with the default
-        // 3e-3: 1.5 per cycle) and a quarter of that stiffness.
+        // The loop's rate is the admittance times k; per 5 ms cycle the error is multiplied by
+        // 1 - admittance k DT. Legs of the simulated ones' order (1e5 N/m: 0.95 standing with
+        // 1e-4, -0.5 in a transfer with 3e-3) and a quarter of that stiffness.
         for k in [2.5e4, 1e5] {
-            let (dfz, h) = force_difference_loop(&params, k, 4000);
-            assert!((dfz - -40.0).abs() < 0.5, "k {k}: dfz {dfz} vs -40");
-            assert!((h[0] + h[1]).abs() < 1e-6, "k {k}: mean height kept at zero");
+            for transfer in [false, true] {
+                let (dfz, h) = force_difference_loop(&params, k, transfer, 4000);
+                assert!((dfz - -40.0).abs() < 0.5, "k {k}, transfer {transfer}: dfz {dfz} vs -40");
+                assert!((h[0] + h[1]).abs() < 1e-6, "k {k}: mean height kept at zero");
+            }
         }
+        // The transfer's admittance is the faster: after 10 cycles on the soft legs.
+        let (slow, _) = force_difference_loop(&params, 2.5e4, false, 10);
+        let (fast, _) = force_difference_loop(&params, 2.5e4, true, 10);
+        assert!((fast - -40.0).abs() < 0.1 * (slow - -40.0).abs(), "transfer {fast}, standing {slow}");
     }
 
     #[test]
     fn the_force_difference_loop_is_unstable_on_legs_too_stiff_for_its_admittance() {
-        // Past dfz_admittance k DT = 2 the loop diverges (held only by the height bound): the
-        // reason the robot's scenario (deploy/scenario.toml) starts from 1e-4 m/(N s).
+        // Past admittance k DT = 2 the loop diverges (held only by the height bound): the reason
+        // the robot's scenario (deploy/scenario.toml) starts its transfers from 1e-4 m/(N s).
         let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
-        let stiff = 3.0 / (params.dfz_admittance * DT);
-        let (dfz, h) = force_difference_loop(&params, stiff, 400);
+        let stiff = 3.0 / (params.dfz_transfer_admittance * DT);
+        let (dfz, h) = force_difference_loop(&params, stiff, true, 400);
         assert!((dfz - -40.0).abs() > 100.0, "diverged: dfz {dfz}");
         assert!(h.iter().any(|v| (v.abs() - params.max_foot_height).abs() < 1e-12), "{h:?}");
-        let robot = Params { dfz_admittance: 1e-4, ..params };
-        let (dfz, _) = force_difference_loop(&robot, stiff, 4000);
+        let robot = Params { dfz_transfer_admittance: 1e-4, ..params };
+        let (dfz, _) = force_difference_loop(&robot, stiff, true, 4000);
         assert!((dfz - -40.0).abs() < 0.5, "1e-4 on the same legs: {dfz}");
     }
 
