@@ -1,5 +1,9 @@
 //! The pendulum-level benchmark of the pattern generators (issue 5): each generator closed-loop
-//! on an ideal linear inverted pendulum at 5 ms.
+//! on an ideal inverted pendulum at 5 ms: the variable-height pendulum `cdd = lambda (c - r) + g`
+//! with the contact point `r` on the ground and the stiffness `lambda` held for each period,
+//! integrated exactly. The LIPM generators ask for `lambda = g / 1.0 m` (the LIPM at its height);
+//! the VHIP generator chooses `lambda` with the capture problem, and also runs the benchmark
+//! starting 5 cm below its height, which it must regain while walking.
 //!
 //! The benchmark: CoM height 1.0 m; feet starting at y = +-0.1; six footsteps L(0.2, 0.1),
 //! R(0.4, -0.1), L(0.6, 0.1), R(0.8, -0.1), L(0.6, 0.1), R(0.6, -0.1), one per second from
@@ -12,12 +16,12 @@
 //! phases, the initial stance (the hull of both feet, centre the midpoint) until t = 2 s, then
 //! each footstep for 1 s, then the final stance (the hull of the last two footsteps) from 8 s on;
 //! during the first 0.2 s of a phase the ZMP may be anywhere in the hull of the previous phase's
-//! region and the new one, and its reference moves linearly between their centres. The plant
-//! takes a ZMP held for each 5 ms period and is integrated exactly.
+//! region and the new one, and its reference moves linearly between their centres.
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::convex_polygon::ConvexPolygon;
 
+use crate::capture_problem::{CaptureProblem, Params as CaptureParams};
 use crate::foot_guided;
 use crate::lmpc::{AxisInput, Lmpc, Params as LmpcParams};
 
@@ -138,6 +142,17 @@ pub trait Controller {
         com_velocity: &Vector2<f64>,
         zmp_before: &Vector2<f64>,
     ) -> Vector2<f64>;
+    /// Contact point (horizontal) and stiffness `lambda` [1/s^2] for `[t, t + DT)` given the
+    /// CoM's 3D position and velocity; by default the LIPM at the benchmark's height.
+    fn contact(
+        &mut self,
+        t: f64,
+        com: &Vector3<f64>,
+        com_velocity: &Vector3<f64>,
+        zmp_before: &Vector2<f64>,
+    ) -> (Vector2<f64>, f64) {
+        (self.zmp(t, &com.xy(), &com_velocity.xy(), zmp_before), robot_model::pendulum::GRAVITY / HEIGHT)
+    }
 }
 
 /// What a run measured.
@@ -149,8 +164,12 @@ pub struct Outcome {
     pub zmp_outside_periods: usize,
     /// Final CoM's distance to the final support centre [m].
     pub final_com_error: f64,
-    /// Final CoM speed [m/s].
+    /// Final CoM speed, horizontal [m/s].
     pub final_com_speed: f64,
+    /// Final CoM height's distance to the benchmark's [m].
+    pub final_height_error: f64,
+    /// Final CoM vertical speed [m/s].
+    pub final_vertical_speed: f64,
     /// Samples (t, com, zmp) every period.
     pub trajectory: Vec<(f64, Vector2<f64>, Vector2<f64>)>,
     /// Solve times [ns] of the controller, one per period.
@@ -160,7 +179,11 @@ pub struct Outcome {
 impl Outcome {
     /// The benchmark's pass criteria.
     pub fn passed(&self) -> bool {
-        self.zmp_outside_periods == 0 && self.final_com_error < 0.01 && self.final_com_speed < 0.01
+        self.zmp_outside_periods == 0
+            && self.final_com_error < 0.01
+            && self.final_com_speed < 0.01
+            && self.final_height_error < 0.01
+            && self.final_vertical_speed < 0.01
     }
 }
 
@@ -179,10 +202,16 @@ pub fn run(controller: &mut dyn Controller) -> Outcome {
 
 /// Runs `controller` through the benchmark's schedule with the given CoM velocity impulses.
 pub fn run_with(controller: &mut dyn Controller, impulses: &[(f64, [f64; 2])]) -> Outcome {
+    run_from_height(controller, HEIGHT, impulses)
+}
+
+/// Runs `controller` through the benchmark's schedule from the CoM height `height` [m].
+pub fn run_from_height(controller: &mut dyn Controller, height: f64, impulses: &[(f64, [f64; 2])]) -> Outcome {
     let phases = phases();
-    let omega = (robot_model::pendulum::GRAVITY / HEIGHT).sqrt();
+    let g = robot_model::pendulum::GRAVITY;
     let mut c = phases[0].centre;
     let mut cd = Vector2::zeros();
+    let (mut cz, mut czd) = (height, 0.0);
     let mut z = c;
     let steps = (DURATION / DT).round() as usize;
     let mut outcome = Outcome {
@@ -190,6 +219,8 @@ pub fn run_with(controller: &mut dyn Controller, impulses: &[(f64, [f64; 2])]) -
         zmp_outside_periods: 0,
         final_com_error: 0.0,
         final_com_speed: 0.0,
+        final_height_error: 0.0,
+        final_vertical_speed: 0.0,
         trajectory: Vec::with_capacity(steps),
         solve_ns: Vec::with_capacity(steps),
     };
@@ -205,7 +236,8 @@ pub fn run_with(controller: &mut dyn Controller, impulses: &[(f64, [f64; 2])]) -
             }
         });
         let start = std::time::Instant::now();
-        z = controller.zmp(t, &c, &cd, &z);
+        let (contact, lambda) = controller.contact(t, &Vector3::new(c.x, c.y, cz), &Vector3::new(cd.x, cd.y, czd), &z);
+        z = contact;
         outcome.solve_ns.push(start.elapsed().as_nanos() as u64);
         // Checked at the start and the end of the period (the region moves in transitions).
         for tc in [t, t + DT - 1e-9] {
@@ -225,11 +257,19 @@ pub fn run_with(controller: &mut dyn Controller, impulses: &[(f64, [f64; 2])]) -
             }
         }
         outcome.trajectory.push((t, c, z));
+        // cdd = lambda (c - r) + g with lambda held: horizontally the LIPM of omega = sqrt(lambda)
+        // about r, vertically the same about g / lambda.
+        let omega = lambda.sqrt();
         lipm_step(&mut c, &mut cd, &z, omega, DT);
+        let (mut v, mut vd) = (Vector2::new(cz, 0.0), Vector2::new(czd, 0.0));
+        lipm_step(&mut v, &mut vd, &Vector2::new(g / lambda, 0.0), omega, DT);
+        (cz, czd) = (v.x, vd.x);
     }
     let goal = phases.last().expect("phases").centre;
     outcome.final_com_error = (c - goal).norm();
     outcome.final_com_speed = cd.norm();
+    outcome.final_height_error = (cz - HEIGHT).abs();
+    outcome.final_vertical_speed = czd.abs();
     outcome
 }
 
@@ -400,13 +440,20 @@ impl Controller for FootGuidedController {
     }
 
     fn zmp(&mut self, t: f64, com: &Vector2<f64>, cd: &Vector2<f64>, _zmp_before: &Vector2<f64>) -> Vector2<f64> {
+        self.zmp_with_omega(t, com, cd, self.omega)
+    }
+}
+
+impl FootGuidedController {
+    /// The ZMP for the natural frequency `omega` (the LIPM's, or a VHIP's `omega(t)`).
+    fn zmp_with_omega(&mut self, t: f64, com: &Vector2<f64>, cd: &Vector2<f64>, omega: f64) -> Vector2<f64> {
         let k = phase_index(&self.phases, t);
         let p = &self.phases[k];
-        let xi = com + cd / self.omega;
+        let xi = com + cd / omega;
         let (z_ref, allowed, _) = support_at(&self.phases, t);
         let xi_ref = self.reference.at(t);
         let z = if p.end.is_finite() {
-            foot_guided::tracking_zmp(&xi, &xi_ref, &z_ref, self.omega, p.end - t)
+            foot_guided::tracking_zmp(&xi, &xi_ref, &z_ref, omega, p.end - t)
         } else {
             z_ref + (xi - xi_ref) * FINAL_DCM_GAIN
         };
@@ -416,6 +463,72 @@ impl Controller for FootGuidedController {
             self.clamped += 1;
         }
         clamped
+    }
+}
+
+/// The walking VHIP of the worker on the pendulum: every period, the vertical capture problem
+/// from the CoM height and vertical velocity to rest at the benchmark's height gives `omega(0)`
+/// and the stiffness to apply now (its first interval's `lambda`); the contact point is
+/// foot-guided control's tracking ZMP with that `omega(0)`, clamped into the allowed region.
+#[derive(Debug, Clone)]
+pub struct VhipController {
+    guided: FootGuidedController,
+    problem: CaptureProblem,
+    omega_bounds: [f64; 2],
+    /// Capture problems without a solution (the period then used the LIPM stiffness).
+    pub failures: usize,
+    /// Largest residual of the boundedness condition over the solutions [m/s].
+    pub residual_max: f64,
+}
+
+impl VhipController {
+    /// The VHIP generator for the benchmark.
+    pub fn new() -> Self {
+        let problem = CaptureProblem::new(CaptureParams::for_height(HEIGHT));
+        let omega_bounds = [problem.params().lambda_min.sqrt(), problem.params().lambda_max.sqrt()];
+        Self { guided: FootGuidedController::new(), problem, omega_bounds, failures: 0, residual_max: 0.0 }
+    }
+
+    /// Periods whose contact point had to be clamped.
+    pub fn clamped(&self) -> usize {
+        self.guided.clamped
+    }
+}
+
+impl Default for VhipController {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Controller for VhipController {
+    fn name(&self) -> &'static str {
+        "vhip"
+    }
+
+    fn zmp(&mut self, t: f64, com: &Vector2<f64>, cd: &Vector2<f64>, zmp_before: &Vector2<f64>) -> Vector2<f64> {
+        self.guided.zmp(t, com, cd, zmp_before)
+    }
+
+    fn contact(
+        &mut self,
+        t: f64,
+        com: &Vector3<f64>,
+        cd: &Vector3<f64>,
+        _zmp_before: &Vector2<f64>,
+    ) -> (Vector2<f64>, f64) {
+        let lipm = robot_model::pendulum::GRAVITY / HEIGHT;
+        let (omega, lambda) = match self.problem.solve_vertical(com.z, cd.z, 0.0, self.omega_bounds) {
+            Ok(sol) => {
+                self.residual_max = self.residual_max.max(sol.boundedness_residual(com.z, cd.z).abs());
+                (sol.omega0, sol.lambda_at(1.0))
+            }
+            Err(_) => {
+                self.failures += 1;
+                (lipm.sqrt(), lipm)
+            }
+        };
+        (self.guided.zmp_with_omega(t, &com.xy(), &cd.xy(), omega), lambda)
     }
 }
 
@@ -474,6 +587,33 @@ mod tests {
             o.final_com_error, o.final_com_speed, c.clamped
         );
         assert!(o.passed());
+    }
+
+    #[test]
+    fn the_vhip_passes_the_pendulum_benchmark_and_regains_its_height_while_walking() {
+        for start in [HEIGHT, HEIGHT - 0.05] {
+            let mut c = VhipController::new();
+            let o = run_from_height(&mut c, start, &IMPULSES);
+            eprintln!(
+                "vhip from {start} m: zmp excess max {:.4} m ({} periods), final CoM error {:.4} m, speed {:.4} m/s, height error {:.4} m, vertical speed {:.4} m/s, clamped {}, residual max {:.1e}",
+                o.zmp_excess_max, o.zmp_outside_periods, o.final_com_error, o.final_com_speed, o.final_height_error,
+                o.final_vertical_speed, c.clamped(), c.residual_max
+            );
+            assert_eq!(c.failures, 0);
+            // The boundedness condition holds on every solution.
+            assert!(c.residual_max < 1e-7, "{}", c.residual_max);
+            assert!(
+                o.passed(),
+                "{start}: {:?}",
+                (
+                    o.zmp_outside_periods,
+                    o.final_com_error,
+                    o.final_com_speed,
+                    o.final_height_error,
+                    o.final_vertical_speed
+                )
+            );
+        }
     }
 
     #[test]
