@@ -117,6 +117,20 @@ fn the_vhip_climbs_the_hrp4_staircase() {
 }
 
 #[test]
+fn lmpc_climbs_the_staircase_on_a_robot_heavier_than_its_model_with_its_com_off() {
+    let (s, standing) = run_logged_walk("stairs_lmpc_model_error.toml", "stairs_model_error", 1.0);
+    assert_climbed_the_staircase(&s, standing, "lmpc");
+}
+
+#[test]
+fn the_vhip_generator_and_the_vhip_stabilizer_climb_the_staircase_together() {
+    let (s, standing) = run_logged_walk("stairs_vhip_vhip_stabilizer.toml", "stairs_vhip_vhip", 1.0);
+    assert_eq!(s["stabilizer"], "vhip");
+    assert_climbed_the_staircase(&s, standing, "vhip");
+    assert_eq!(s["processes"]["pattern_worker"]["capture_failures"], 0);
+}
+
+#[test]
 fn lmpc_walks_the_lateral_and_turning_plan_to_the_goal() {
     let s = run_walk("walk_lateral_turn_lmpc.toml", "walk_lateral_turn");
     assert_walked_to_the_goal(&s, "lmpc", 18);
