@@ -37,6 +37,12 @@ pub const WALK_START_S: f64 = 1.0;
 /// ([`Swing::with_takeoff_pitch`]): the trailing foot, lifted behind the body, stays within the
 /// ankle's range.
 pub const STEP_UP_TAKEOFF_PITCH: f64 = 0.25;
+/// Standing on the support foot after a halted swing has landed, before the walk resumes [s]
+/// ([`FootstepTimeline::resume_at`]).
+pub const RESUME_PAUSE_S: f64 = 0.3;
+/// A CoM at rest further than this from the support foot's centre in single support is still on
+/// both feet ([`FootstepTimeline::resume_at`]) [m].
+pub const RESUME_OFF_SUPPORT_M: f64 = 0.03;
 /// Rise above which a step is a step up [m].
 pub const STEP_UP_M: f64 = 0.05;
 /// Share of the single support by the end of which the CoM height has reached a new support
@@ -280,17 +286,98 @@ impl FootstepTimeline {
             steps: steps.len() as u32,
             end: t,
         };
-        // Reference DCM, backwards from the final stance (2 s past the end of the walk).
-        let count = ((t + 2.0) / dt).ceil() as usize;
+        timeline.integrate_dcm();
+        timeline
+    }
+
+    /// Reference DCM, backwards from the final stance (2 s past the end of the walk).
+    fn integrate_dcm(&mut self) {
+        let count = ((self.end + 2.0) / self.dt).ceil() as usize;
         let mut dcm = vec![Vector2::zeros(); count + 1];
-        dcm[count] = last.0;
-        let decay = (-omega * dt).exp();
+        dcm[count] = self.at(self.end + 2.0).zmp.xy();
+        let decay = (-self.omega * self.dt).exp();
         for k in (0..count).rev() {
-            let z = timeline.at((k as f64 + 0.5) * dt).zmp.xy();
+            let z = self.at((k as f64 + 0.5) * self.dt).zmp.xy();
             dcm[k] = z + (dcm[k + 1] - z) * decay;
         }
-        timeline.dcm = dcm;
-        timeline
+        self.dcm = dcm;
+    }
+
+    /// Re-times the rest of the walk for a robot that stood halted at rest at `h` [s] with its
+    /// CoM over `rest` (the feet it stood on; the walk's clock stopped) and goes on from there;
+    /// returns whether anything changed (not while standing before or after the walk). Halted
+    /// in a single support over its support foot, the swing finishes as planned with the ZMP on
+    /// that foot, the robot stands [`RESUME_PAUSE_S`] on it, and the next double support lasts
+    /// `transfer` [s] (the plan's initial one: the robot starts from rest, as at the first step).
+    /// Halted in a double support (or as a single support began, the CoM not yet over the
+    /// support foot), a double support of `transfer` from `rest` to the next support takes its
+    /// place. Everything after is shifted in time; the reference DCM is integrated again.
+    pub fn resume_at(&mut self, h: f64, rest: &Vector2<f64>, transfer: f64) -> bool {
+        let k = self.spans.iter().rposition(|s| h >= s.start).unwrap_or(0);
+        let span = self.spans[k];
+        let (inserted, rest_from, delta) = match span.segment {
+            // Halted as a single support began, the weight still on both feet: a double support
+            // from where the robot rests onto the support, then the single support anew.
+            Segment::Single { zmp, zmp_box, swing_foot, .. } if (rest - zmp).norm() > RESUME_OFF_SUPPORT_M && k > 0 => {
+                let Segment::Transfer { from, .. } = self.spans[k - 1].segment else { return false };
+                let lfr = if swing_foot == 0 { 0.0 } else { 1.0 };
+                let moved = Span {
+                    start: h,
+                    end: h + transfer,
+                    step: self.spans[k - 1].step,
+                    segment: Segment::Transfer {
+                        from: (*rest, ZmpBox::hull(&from.1, &zmp_box), 0.5),
+                        to: (zmp, zmp_box, lfr),
+                    },
+                    soles: span.soles,
+                };
+                (vec![moved], k, h + transfer - span.start)
+            }
+            Segment::Single { .. } => {
+                let Some(next) = self.spans.get(k + 1).copied() else { return false };
+                let Segment::Transfer { from, to } = next.segment else { return false };
+                let stand = Span {
+                    start: span.end,
+                    end: span.end + RESUME_PAUSE_S,
+                    step: next.step,
+                    segment: Segment::Stand { zmp: from.0, zmp_box: from.1, lfr: from.2 },
+                    soles: next.soles,
+                };
+                let moved = Span {
+                    start: stand.end,
+                    end: stand.end + transfer,
+                    step: next.step,
+                    segment: Segment::Transfer { from, to },
+                    soles: next.soles,
+                };
+                (vec![span, stand, moved], k + 2, RESUME_PAUSE_S + transfer - (next.end - next.start))
+            }
+            Segment::Transfer { from, to } if span.end.is_finite() => {
+                let both = ZmpBox::hull(&from.1, &to.1);
+                let moved = Span {
+                    start: h,
+                    end: h + transfer,
+                    step: span.step,
+                    segment: Segment::Transfer { from: (*rest, both, 0.5), to },
+                    soles: span.soles,
+                };
+                (vec![Span { end: h, ..span }, moved], k + 1, h + transfer - span.end)
+            }
+            _ => return false,
+        };
+        let shift = |s: &Span| Span { start: s.start + delta, end: s.end + delta, ..*s };
+        let mut spans: Vec<Span> = self.spans[..k].to_vec();
+        spans.extend(inserted);
+        spans.extend(self.spans[rest_from..].iter().map(shift));
+        self.spans = spans;
+        let pivot = self.spans[k].end;
+        for c in self.levels.iter_mut().filter(|c| c.start >= pivot - 1e-9) {
+            c.start += delta;
+            c.end += delta;
+        }
+        self.end += delta;
+        self.integrate_dcm();
+        true
     }
 
     /// The instant `t` [s] of the pattern.
@@ -387,6 +474,75 @@ mod tests {
         let model = config.load_model().unwrap();
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans").join(name);
         (Plan::from_file(&path, &model, &config).unwrap(), config)
+    }
+
+    /// The reference DCM satisfies xi' = omega (xi - z_ref) over [from, to].
+    fn assert_dcm_consistent(tl: &FootstepTimeline, from: f64, to: f64) {
+        let dt = 0.005;
+        let mut t = from + dt;
+        while t < to {
+            let d = (tl.dcm(t + dt) - tl.dcm(t - dt)) / (2.0 * dt);
+            let rhs = (tl.dcm(t) - tl.at(t).zmp.xy()) * tl.omega();
+            assert!((d - rhs).norm() < 0.02, "t={t}: {d:?} vs {rhs:?}");
+            t += dt;
+        }
+    }
+
+    #[test]
+    fn a_walk_halted_in_a_single_support_resumes_by_finishing_the_swing_standing_and_a_long_transfer() {
+        let (plan, config) = load("walk_forward_2m.toml");
+        let original = FootstepTimeline::new(&plan, &config, 0.005);
+        let mut tl = original.clone();
+        // Mid-swing of the fifth step (its single support is [5.6, 6.4]), at rest over the support.
+        let h = 6.0;
+        let before = original.at(h);
+        let support = if before.phase == ContactPhase::LeftSupport { 0 } else { 1 };
+        let rest = before.soles[support].0.xy();
+        assert!(tl.resume_at(h, &rest, plan.init_dsp_duration));
+        // The swing goes on as planned to its landing at 6.4 s.
+        for t in [6.0, 6.2, 6.399] {
+            assert_eq!(tl.at(t).soles, original.at(t).soles, "t={t}");
+            assert_eq!(tl.at(t).phase, before.phase);
+        }
+        // Then standing on the support foot, then the long transfer, then the next step.
+        let stand = tl.at(6.4 + 0.5 * RESUME_PAUSE_S);
+        assert_eq!(stand.phase, ContactPhase::DoubleSupport);
+        assert!((stand.zmp.xy() - rest).norm() < 1e-9, "{stand:?}");
+        let transfer_end = 6.4 + RESUME_PAUSE_S + plan.init_dsp_duration;
+        assert_eq!(tl.at(transfer_end - 0.01).phase, ContactPhase::DoubleSupport);
+        assert_ne!(tl.at(transfer_end + 0.01).phase, ContactPhase::DoubleSupport);
+        let delta = RESUME_PAUSE_S + plan.init_dsp_duration - plan.double_support_duration;
+        assert!((tl.end() - (original.end() + delta)).abs() < 1e-9);
+        assert_eq!(tl.at(tl.end() + 1.0).zmp.xy(), original.at(original.end() + 1.0).zmp.xy(), "same goal");
+        // The reference DCM at the halt is near the robot at rest over its support (the
+        // original's was on its way to the next foot).
+        let (resumed, planned) = ((tl.dcm(h) - rest).norm(), (original.dcm(h) - rest).norm());
+        assert!(resumed < 0.015 && resumed < 0.5 * planned, "{resumed} vs {planned}");
+        assert_dcm_consistent(&tl, h, tl.end());
+    }
+
+    #[test]
+    fn a_walk_halted_on_both_feet_resumes_with_a_transfer_from_where_it_rests() {
+        let (plan, config) = load("walk_forward_2m.toml");
+        let original = FootstepTimeline::new(&plan, &config, 0.005);
+        // In the double support [6.4, 6.6], and as the next single support begins (the weight
+        // still on both feet).
+        for h in [6.5, 6.6] {
+            let mut tl = original.clone();
+            let soles = original.at(6.5).soles;
+            let rest = 0.5 * (soles[0].0.xy() + soles[1].0.xy());
+            assert!(tl.resume_at(h, &rest, plan.init_dsp_duration));
+            let start = tl.at(h + 1e-6);
+            assert_eq!(start.phase, ContactPhase::DoubleSupport, "h={h}");
+            assert!((start.zmp.xy() - rest).norm() < 1e-3, "h={h}: {start:?}");
+            assert_ne!(tl.at(h + plan.init_dsp_duration + 0.01).phase, ContactPhase::DoubleSupport, "h={h}");
+            assert_eq!(tl.steps, original.steps);
+            assert_dcm_consistent(&tl, h, tl.end());
+        }
+        // Standing before the walk or after it: nothing to re-time.
+        let mut tl = original.clone();
+        assert!(!tl.resume_at(0.5, &Vector2::zeros(), plan.init_dsp_duration));
+        assert!(!tl.resume_at(original.end() + 1.0, &Vector2::zeros(), plan.init_dsp_duration));
     }
 
     #[test]

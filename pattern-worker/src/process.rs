@@ -135,6 +135,7 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
             "capture_solves": stats.capture_solves,
             "capture_failures": stats.capture_failures,
             "capture_residual_max": stats.capture_residual_max,
+            "resumes": stats.resumes,
             "previews_published": answered,
             "solve_us_p50": solve.quantile(0.5) as f64 / 1000.0,
             "solve_us_max": solve.max() as f64 / 1000.0,

@@ -60,6 +60,8 @@ pub struct PatternStats {
     pub capture_failures: u64,
     /// Largest residual of the vertical boundedness condition over the capture solutions [m/s].
     pub capture_residual_max: f64,
+    /// Walks re-timed to resume from rest after a halt.
+    pub resumes: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -76,6 +78,10 @@ const VHIP_SUBSTEPS: usize = 10;
 #[derive(Debug, Clone)]
 pub struct WalkingPattern {
     timeline: FootstepTimeline,
+    /// The plan's initial double support, that of a walk resumed from rest [s].
+    resume_transfer: f64,
+    /// Pattern cycle of the last halt the timeline was re-timed for.
+    resumed_from: Option<u64>,
     method: Method,
     omega: f64,
     initial_height: Option<f64>,
@@ -103,7 +109,15 @@ impl WalkingPattern {
             Generator::FootGuided => Method::FootGuided,
             Generator::Vhip => Method::Vhip(Box::new(CaptureProblem::new(CaptureParams::for_height(plan.com_height)))),
         };
-        Self { timeline, method, omega, initial_height: None, counts: PatternStats::default() }
+        Self {
+            timeline,
+            resume_transfer: plan.init_dsp_duration,
+            resumed_from: None,
+            method,
+            omega,
+            initial_height: None,
+            counts: PatternStats::default(),
+        }
     }
 
     /// Counters of the planning so far.
@@ -125,6 +139,15 @@ impl WalkingPattern {
         // The CoM height moves from where the robot stands to the plan's over the standing time.
         let h0 = *self.initial_height.get_or_insert(request.com[2]);
         let t0 = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
+        // The walk stands halted at rest there: the rest of it is re-timed to go on from rest
+        // (once per halt).
+        if request.header.flags & PlanRequest::FLAG_HALTED != 0 && self.resumed_from != Some(request.pattern_cycle) {
+            self.resumed_from = Some(request.pattern_cycle);
+            let rest = Vector2::new(request.com[0], request.com[1]);
+            if self.timeline.resume_at(t0, &rest, self.resume_transfer) {
+                self.counts.resumes += 1;
+            }
+        }
         let c0 = Vector2::new(request.com[0], request.com[1]);
         let cd0 = Vector2::new(request.com_velocity[0], request.com_velocity[1]);
         let cdd0 = Vector2::new(request.com_acceleration[0], request.com_acceleration[1]);

@@ -93,6 +93,9 @@ pub struct RtLoopOptions {
     pub summary_out: Option<PathBuf>,
 }
 
+/// Largest DCM error [m] with which a halted walk resumes (at rest over its support).
+const RESUME_DCM_ERROR_M: f64 = 0.02;
+
 /// Why the loop stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
@@ -217,8 +220,17 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut follower =
         plan.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
     let mut walking_stop: Option<PreviewSample> = None;
-    // Cycle at which the walking preview ran out.
+    // Cycle at which the walking preview ran out, and at which walking resumed (first times).
     let mut preview_ran_out_at: Option<u64> = None;
+    let mut resumed_at: Option<u64> = None;
+    // Pattern time is control time less the cycles walking stood halted: while halted by a
+    // preview that ran out, pattern time stands still at `halted.0` (the requests ask for it,
+    // from the resting state) until a preview answering a request made since (`halted.1`)
+    // arrives; the walk then resumes from there.
+    let mut paused_cycles = 0u64;
+    let mut halted: Option<(u64, u64)> = None;
+    // A worker came back while the robot was not at rest: the walk stays halted.
+    let mut resume_refused = false;
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -370,25 +382,45 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             worker_unresponsive = false;
         }
         let mut reference = previews_in_use.reference(cycle);
+        if let (Some((pattern, since)), Some(start)) = (halted, reference.start_cycle) {
+            if start > since && !reference.held && reference.sample.is_some() && !watchdog.safe_mode {
+                // A worker is back: its preview starts at the halted pattern time. The walk
+                // resumes only from rest: the DCM on the resting reference, and no foot loaded
+                // that the robot does not stand on (a swing foot it leans on).
+                let weight = model.total_mass * robot_model::pendulum::GRAVITY;
+                let at_rest = stabilizer.as_ref().is_some_and(|s| s.last.dcm_error.norm() < RESUME_DCM_ERROR_M)
+                    && follower.as_ref().and_then(FootstepFollower::last).is_some_and(|state| {
+                        (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight)
+                    });
+                if at_rest {
+                    walking_stop = None;
+                    halted = None;
+                    paused_cycles = start - pattern;
+                    resumed_at.get_or_insert(cycle);
+                } else {
+                    resume_refused = true;
+                }
+            }
+        }
         // Walking: the follower turns the preview's phase and soles into contacts and foot
         // targets; a missed touchdown, or a preview that runs out, stops walking at rest over the
         // support (the foot state frozen).
         let mut foot_state = None;
         if let (Some(f), true, None) = (follower.as_ref(), reference.held, walking_stop) {
             // The walking preview ran out (worker dead or late): the robot comes to rest over the
-            // feet it stands on, as they were (a swing foot stays where it is), and stays so.
-            // Resuming from rest mid-walk would need the rest of the plan re-timed (not built):
-            // a restarted worker's previews are not followed.
+            // feet it stands on, as they were (a swing foot stays where it is), and stays so
+            // until a worker answers again.
             if let (Some(state), Some(sample)) = (f.last(), reference.sample.as_ref()) {
                 walking_stop = Some(resting(sample, state));
-                preview_ran_out_at = Some(cycle);
+                preview_ran_out_at.get_or_insert(cycle);
+                halted = Some((cycle - paused_cycles, cycle));
             }
         }
         if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
             if watchdog.safe_mode || walking_stop.is_some() || !valid {
                 foot_state = f.last().copied();
             } else {
-                let t = cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+                let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
                 let measured = [
                     estimate.feet[shm_types::LEFT].pose.translation.vector,
                     estimate.feet[shm_types::RIGHT].pose.translation.vector,
@@ -450,7 +482,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             request.header.stamp_ns = frame.header.stamp_ns;
             request.header.publish_mono_ns = t_command;
             request.cycle = cycle;
-            request.pattern_cycle = cycle;
+            request.pattern_cycle = halted.map_or(cycle - paused_cycles, |(pattern, _)| pattern);
+            request.header.flags = if halted.is_some() { PlanRequest::FLAG_HALTED } else { 0 };
             match reference.sample {
                 Some(s) => {
                     request.com = s.com;
@@ -664,14 +697,26 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             stats.out_of_order_frames
         ));
     }
+    let dt = robot_model::scenario::CONTROL_PERIOD_S;
     if let Some(at) = preview_ran_out_at {
-        let t = at as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+        let t = at as f64 * dt;
         stats.walking_stopped_at_s = Some(t);
-        stats.faults.push(format!(
-            "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped, at rest over the support (not resumed)"
-        ));
+        stats.walking_resumed_at_s = resumed_at.map(|c| c as f64 * dt);
+        stats.faults.push(match stats.walking_resumed_at_s {
+            Some(r) => format!(
+                "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped at rest over the support, resumed at t={r:.3} s"
+            ),
+            None if resume_refused => format!(
+                "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped over the support, not resumed (the robot was not at rest on its support when the worker answered again)"
+            ),
+            None => format!(
+                "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped, at rest over the support (not resumed)"
+            ),
+        });
     }
-    if let Some(f) = follower.as_ref() {
+    if let Some(f) = follower.as_mut() {
+        // The follower counts in pattern time; the report in control time.
+        f.missed_at = f.missed_at.map(|t| t + paused_cycles as f64 * dt);
         stats.walking_stopped_at_s = stats.walking_stopped_at_s.or(f.missed_at);
         stats.steps_completed = f.steps_completed;
         stats.early_touchdowns = f.early_touchdowns;
@@ -792,6 +837,7 @@ fn finish(
                 "late_touchdowns": stats.late_touchdowns,
                 "scuffs": stats.scuffs,
                 "walking_stopped_at_s": stats.walking_stopped_at_s,
+                "walking_resumed_at_s": stats.walking_resumed_at_s,
                 "goal": stats.walking_goal,
                 "landing_error_mean_m": stats.landing_error_mean(),
                 "landing_error_max_m": stats.landing_error_max,

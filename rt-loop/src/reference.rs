@@ -23,6 +23,8 @@ pub struct Reference {
     pub age_cycles: u32,
     /// Whether the preview has run out and its last sample is held.
     pub held: bool,
+    /// Cycle of the request the preview in use answers (`None` before the first preview).
+    pub start_cycle: Option<u64>,
 }
 
 /// Tracks the previews received and picks the one in use.
@@ -80,11 +82,16 @@ impl PreviewTracker {
     /// The reference at `cycle`.
     pub fn reference(&mut self, cycle: u64) -> Reference {
         match &self.current {
-            None => Reference { sample: None, age_cycles: u32::MAX, held: false },
+            None => Reference { sample: None, age_cycles: u32::MAX, held: false, start_cycle: None },
             Some(p) => {
                 let age = cycle.saturating_sub(p.start_cycle).min(u64::from(u32::MAX - 1)) as u32;
                 self.age_max_cycles = self.age_max_cycles.max(age);
-                Reference { sample: p.sample_at(cycle).copied(), age_cycles: age, held: p.is_exhausted_at(cycle) }
+                Reference {
+                    sample: p.sample_at(cycle).copied(),
+                    age_cycles: age,
+                    held: p.is_exhausted_at(cycle),
+                    start_cycle: Some(p.start_cycle),
+                }
             }
         }
     }

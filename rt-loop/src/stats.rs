@@ -75,6 +75,8 @@ pub struct RunStats {
     pub walking_goal: Option<[f64; 3]>,
     /// Walking: time walking stopped (missed touchdown or stale preview) [s].
     pub walking_stopped_at_s: Option<f64>,
+    /// When walking resumed after a preview that ran out, the first time [s].
+    pub walking_resumed_at_s: Option<f64>,
     /// Previews received.
     pub previews_received: u64,
     /// Largest age of the preview in use [cycles], `None` when no preview arrived.

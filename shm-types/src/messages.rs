@@ -227,13 +227,16 @@ pub struct PlanRequest {
     pub step_index: u32,
     /// Padding, zero.
     pub reserved2: u32,
-    /// Pattern time of the request [control periods], from which the worker plans. This build
-    /// keeps it equal to `cycle` (a walk that stopped is not resumed); the field lets a later
-    /// one hold the pattern clock while the robot rests.
+    /// Pattern time of the request [control periods], from which the worker plans: the control
+    /// cycle less the cycles the walk stood halted (it stands still while halted).
     pub pattern_cycle: u64,
 }
 
 impl PlanRequest {
+    /// Set in `header.flags` while the walk stands halted at rest at `pattern_cycle` (its
+    /// preview ran out): the worker re-times the rest of the walk to go on from rest there.
+    pub const FLAG_HALTED: u32 = 1;
+
     /// A request at cycle 0 with every state zero.
     pub const fn zeroed() -> Self {
         Self {

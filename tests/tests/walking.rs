@@ -163,20 +163,19 @@ fn a_worker_killed_mid_walk_and_restarted_at_once_lets_the_walk_go_on_to_the_goa
 }
 
 #[test]
-fn a_worker_dead_until_the_preview_runs_out_stops_the_walk_at_rest_over_the_support() {
-    let s = run_walk("walk_kill_worker.toml", "walk_kill_stop");
+fn a_worker_dead_until_the_preview_runs_out_halts_the_walk_at_rest_and_the_walk_resumes_when_it_is_back() {
+    let s = run_walk("walk_kill_worker.toml", "walk_kill_halt");
     let faults = faults(&s);
-    assert!(faults.iter().any(|f| f.contains("walking preview ran out")), "{faults:?}");
-    assert_eq!(s["fell"], false, "{faults:?}");
-    // Killed at 5.1 s; the preview in use covers 2 s: the walk stops then, mid-plan.
-    let stopped = f(&s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"]);
-    assert!((6.5..9.0).contains(&stopped), "stopped at {stopped} s");
-    let completed = s["steps_completed"].as_u64().unwrap();
-    assert!((3..11).contains(&completed), "{completed} steps");
-    assert_eq!(s["goal_reached"], false);
-    // At rest: the base ends within a step of where it was when the walk stopped, upright.
-    let base = &s["final_base_position"];
-    assert!(f(&base[2]) > 0.6, "base height {}", base[2]);
+    assert!(faults.iter().any(|f| f.contains("walking preview ran out") && f.contains("resumed at")), "{faults:?}");
+    let walking = &s["processes"]["rt_loop"]["walking"];
+    // Killed at 5.1 s; the preview in use covers 2 s: the walk halts then, mid-plan.
+    let stopped = f(&walking["walking_stopped_at_s"]);
+    assert!((6.5..9.0).contains(&stopped), "halted at {stopped} s");
+    // Restarted 3 s after its death: the walk resumes once its first preview is due.
+    let resumed = f(&walking["walking_resumed_at_s"]);
+    assert!(resumed > 8.0 && resumed < 9.5, "resumed at {resumed} s");
+    assert_eq!(s["processes"]["pattern_worker"]["resumes"], 1);
+    assert_walked_to_the_goal(&s, "lmpc", 11);
 }
 
 #[test]
