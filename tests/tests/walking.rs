@@ -124,7 +124,7 @@ fn lmpc_climbs_the_staircase_on_a_robot_heavier_than_its_model_with_its_com_off(
 
 #[test]
 fn the_vhip_generator_and_the_vhip_stabilizer_climb_the_staircase_together() {
-    let (s, standing) = run_logged_walk("stairs_vhip_vhip_stabilizer.toml", "stairs_vhip_vhip", 1.0);
+    let (s, standing) = run_logged_walk("stairs_vhip_vhip_stabilizer.toml", "vhip_stabilizer_stairs", 1.0);
     assert_eq!(s["stabilizer"], "vhip");
     assert_climbed_the_staircase(&s, standing, "vhip");
     assert_eq!(s["processes"]["pattern_worker"]["capture_failures"], 0);
@@ -132,14 +132,14 @@ fn the_vhip_generator_and_the_vhip_stabilizer_climb_the_staircase_together() {
 
 #[test]
 fn lmpc_walks_the_lateral_and_turning_plan_to_the_goal() {
-    let s = run_walk("walk_lateral_turn_lmpc.toml", "walk_lateral_turn");
+    let s = run_walk("walk_lateral_turn_lmpc.toml", "turn_lmpc");
     assert_walked_to_the_goal(&s, "lmpc", 18);
     assert!(faults(&s).is_empty(), "{:?}", faults(&s));
 }
 
 #[test]
 fn foot_guided_control_walks_the_lateral_and_turning_plan_to_the_goal() {
-    let s = run_walk("walk_lateral_turn_foot_guided.toml", "walk_lateral_turn_fg");
+    let s = run_walk("walk_lateral_turn_foot_guided.toml", "turn_fg");
     assert_walked_to_the_goal(&s, "foot-guided", 18);
     assert!(faults(&s).is_empty(), "{:?}", faults(&s));
 }
