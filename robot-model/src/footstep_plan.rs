@@ -20,8 +20,9 @@ use crate::Model;
 pub const SWING_CLEARANCE_M: f64 = 0.02;
 /// How far the initial stance may be from the robot's standing stance [m].
 pub const STANCE_TOLERANCE_M: f64 = 0.005;
-/// Most contacts in a plan.
-pub const MAX_CONTACTS: usize = 200;
+/// Most contacts in a plan: about a step a second over the longest run (3600 s; the soak walks
+/// back and forth for 1800 s).
+pub const MAX_CONTACTS: usize = 4000;
 
 /// Which foot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
