@@ -173,19 +173,13 @@ impl WalkingPattern {
         if !planned {
             self.foot_guided_preview(t0, c0, cd0, preview);
         }
-        if planned && matches!(self.method, Method::Vhip(_)) {
-            // The VHIP's own vertical motion, from the standing height too.
-            preview.request_seq = request.header.seq;
-            preview.start_cycle = request.cycle;
-            preview.sample_period_ns = CONTROL_PERIOD_NS;
-            preview.sample_count = PREVIEW_CAPACITY as u32;
-            self.counts.previews += 1;
-            return;
-        }
+        // The VHIP plans its own vertical motion, from the standing height too; the others rise
+        // from the robot's height to the plan's over the standing time.
+        let own_height = planned && matches!(self.method, Method::Vhip(_));
         let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
         for (k, s) in preview.samples.iter_mut().enumerate() {
             let t = t0 + k as f64 * CONTROL_PERIOD_S;
-            if t < WALK_START_S {
+            if t < WALK_START_S && !own_height {
                 let (v, dv, ddv) = min_jerk(t / WALK_START_S);
                 s.com[2] = h0 + gap * v;
                 s.com_velocity[2] = gap * dv / WALK_START_S;
