@@ -51,7 +51,7 @@ fn capture_problem(c: &mut Criterion) {
     });
     // The staircase's step up: at rest 0.635 m above the new tread, to rest 0.82 m above it.
     let mut vertical = CaptureProblem::new(CaptureParams::for_height(0.82));
-    let omega = [vertical.params().lambda_min.sqrt(), vertical.params().lambda_max.sqrt()];
+    let omega = vertical.params().omega_bounds();
     c.bench_function("vhip_capture_problem_vertical_step_up", |b| {
         b.iter(|| std::hint::black_box(vertical.solve_vertical(0.635, 0.0, 0.185, omega).expect("capturable")));
     });

@@ -61,6 +61,12 @@ impl Params {
         let l = GRAVITY / final_height;
         Self { lambda_min: 0.1 * l, lambda_max: 2.0 * l, final_height, weight_final: 1e-3 }
     }
+
+    /// The natural frequencies of the stiffness bounds, `[sqrt(lambda_min), sqrt(lambda_max)]`
+    /// [1/s]: the range of `omega(0)` for a vertical capture problem alone.
+    pub fn omega_bounds(&self) -> [f64; 2] {
+        [self.lambda_min.sqrt(), self.lambda_max.sqrt()]
+    }
 }
 
 /// Why a capture problem has no solution.
@@ -123,10 +129,50 @@ impl CaptureSolution {
         self.phi[i] + self.lambda[i] * (s * s - s_at(i).powi(2))
     }
 
-    /// The CoM from `(c, cd)` under this solution, sampled every `dt` for `count` samples:
-    /// `(c, cd, cdd, lambda)` each. `s` and the CoM are integrated together (fourth-order
-    /// Runge-Kutta, [`SUBSTEPS`] per sample, `lambda` evaluated at each stage's `s`): the VHIP is
-    /// unstable, so the time map must be accurate for the CoM to stay on the captured solution.
+    /// `omega` at `s` in [0, 1]: `sqrt(phi(s)) / s` (at `s = 0`, the final stiffness's).
+    pub fn omega_at(&self, s: f64) -> f64 {
+        if s > 1e-6 {
+            self.phi_at(s).max(0.0).sqrt() / s
+        } else {
+            self.lambda[0].sqrt()
+        }
+    }
+
+    /// Advances `s`, the CoM `c` and its velocity `cd` together by `dt` under this solution's
+    /// `lambda` with the contact point `r` held: fourth-order Runge-Kutta in `substeps` steps,
+    /// `lambda` evaluated at each stage's `s` (the VHIP is unstable, so the time map must be
+    /// accurate for the CoM to stay on the captured solution).
+    pub fn advance(
+        &self,
+        (s, c, cd): (f64, Vector3<f64>, Vector3<f64>),
+        r: &Vector3<f64>,
+        dt: f64,
+        substeps: usize,
+    ) -> (f64, Vector3<f64>, Vector3<f64>) {
+        let g = Vector3::new(0.0, 0.0, -GRAVITY);
+        let h = dt / substeps as f64;
+        let f = |s: f64, c: Vector3<f64>, cd: Vector3<f64>| {
+            let s = s.clamp(0.0, 1.0);
+            (-self.phi_at(s).max(0.0).sqrt(), cd, (c - r) * self.lambda_at(s) + g)
+        };
+        let mut state = (s, c, cd);
+        for _ in 0..substeps {
+            let (s, c, cd) = state;
+            let k1 = f(s, c, cd);
+            let k2 = f(s + 0.5 * h * k1.0, c + k1.1 * (0.5 * h), cd + k1.2 * (0.5 * h));
+            let k3 = f(s + 0.5 * h * k2.0, c + k2.1 * (0.5 * h), cd + k2.2 * (0.5 * h));
+            let k4 = f(s + h * k3.0, c + k3.1 * h, cd + k3.2 * h);
+            state = (
+                (s + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0)).max(0.0),
+                c + (k1.1 + k2.1 * 2.0 + k3.1 * 2.0 + k4.1) * (h / 6.0),
+                cd + (k1.2 + k2.2 * 2.0 + k3.2 * 2.0 + k4.2) * (h / 6.0),
+            );
+        }
+        state
+    }
+
+    /// The CoM from `(c, cd)` under this solution with its contact point, sampled every `dt` for
+    /// `count` samples: `(c, cd, cdd, lambda)` each ([`Self::advance`], [`SUBSTEPS`] per sample).
     pub fn trajectory(
         &self,
         c: Vector3<f64>,
@@ -136,28 +182,12 @@ impl CaptureSolution {
     ) -> impl Iterator<Item = (Vector3<f64>, Vector3<f64>, Vector3<f64>, f64)> + '_ {
         let g = Vector3::new(0.0, 0.0, -GRAVITY);
         let r = self.contact;
-        let h = dt / SUBSTEPS as f64;
-        let f = move |s: f64, c: Vector3<f64>, cd: Vector3<f64>| {
-            let s = s.clamp(0.0, 1.0);
-            (-self.phi_at(s).max(0.0).sqrt(), cd, (c - r) * self.lambda_at(s) + g)
-        };
         let mut state = (1.0f64, c, cd);
         (0..count).map(move |_| {
             let (s0, c0, cd0) = state;
             let lambda = self.lambda_at(s0);
             let out = (c0, cd0, (c0 - r) * lambda + g, lambda);
-            for _ in 0..SUBSTEPS {
-                let (s, c, cd) = state;
-                let k1 = f(s, c, cd);
-                let k2 = f(s + 0.5 * h * k1.0, c + k1.1 * (0.5 * h), cd + k1.2 * (0.5 * h));
-                let k3 = f(s + 0.5 * h * k2.0, c + k2.1 * (0.5 * h), cd + k2.2 * (0.5 * h));
-                let k4 = f(s + h * k3.0, c + k3.1 * h, cd + k3.2 * h);
-                state = (
-                    (s + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0)).max(0.0),
-                    c + (k1.1 + k2.1 * 2.0 + k3.1 * 2.0 + k4.1) * (h / 6.0),
-                    cd + (k1.2 + k2.2 * 2.0 + k3.2 * 2.0 + k4.2) * (h / 6.0),
-                );
-            }
+            state = self.advance(state, &r, dt, SUBSTEPS);
             out
         })
     }

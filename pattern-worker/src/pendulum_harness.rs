@@ -485,7 +485,7 @@ impl VhipController {
     /// The VHIP generator for the benchmark.
     pub fn new() -> Self {
         let problem = CaptureProblem::new(CaptureParams::for_height(HEIGHT));
-        let omega_bounds = [problem.params().lambda_min.sqrt(), problem.params().lambda_max.sqrt()];
+        let omega_bounds = problem.params().omega_bounds();
         Self { guided: FootGuidedController::new(), problem, omega_bounds, failures: 0, residual_max: 0.0 }
     }
 

@@ -330,13 +330,11 @@ impl WalkingPattern {
     /// a capture problem has no solution.
     fn vhip_preview(&mut self, t0: f64, c0: Vector3<f64>, cd0: Vector3<f64>, preview: &mut Preview) -> bool {
         let dt = CONTROL_PERIOD_S;
-        let h = dt / VHIP_SUBSTEPS as f64;
         let g = Vector3::new(0.0, 0.0, -robot_model::pendulum::GRAVITY);
-        let lambda_bounds = match &self.method {
-            Method::Vhip(problem) => [problem.params().lambda_min, problem.params().lambda_max],
+        let omega_bounds = match &self.method {
+            Method::Vhip(problem) => problem.params().omega_bounds(),
             _ => return false,
         };
-        let omega_bounds = [lambda_bounds[0].sqrt(), lambda_bounds[1].sqrt()];
         let (mut c, mut cd) = (c0, cd0);
         let mut level = f64::NAN;
         let mut solution: Option<CaptureSolution> = None;
@@ -359,8 +357,7 @@ impl WalkingPattern {
                 s = 1.0;
             }
             let Some(sol) = solution.as_ref() else { return false };
-            let omega_at = |s: f64| if s > 1e-6 { sol.phi_at(s).max(0.0).sqrt() / s } else { sol.lambda[0].sqrt() };
-            let omega = omega_at(s);
+            let omega = sol.omega_at(s);
             let lambda = sol.lambda_at(s);
             let i = self.timeline.at(t);
             let xi = c.xy() + cd.xy() / omega;
@@ -375,20 +372,7 @@ impl WalkingPattern {
             sample.dcm[2] = c.z;
             sample.lambda = lambda;
             preview.samples[k] = sample;
-            // s, c and cd together over the sample, r held.
-            let f = |s: f64, c: Vector3<f64>, cd: Vector3<f64>| {
-                let s = s.clamp(0.0, 1.0);
-                (-sol.phi_at(s).max(0.0).sqrt(), cd, (c - r) * sol.lambda_at(s) + g)
-            };
-            for _ in 0..VHIP_SUBSTEPS {
-                let k1 = f(s, c, cd);
-                let k2 = f(s + 0.5 * h * k1.0, c + k1.1 * (0.5 * h), cd + k1.2 * (0.5 * h));
-                let k3 = f(s + 0.5 * h * k2.0, c + k2.1 * (0.5 * h), cd + k2.2 * (0.5 * h));
-                let k4 = f(s + h * k3.0, c + k3.1 * h, cd + k3.2 * h);
-                s = (s + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0)).max(0.0);
-                c += (k1.1 + k2.1 * 2.0 + k3.1 * 2.0 + k4.1) * (h / 6.0);
-                cd += (k1.2 + k2.2 * 2.0 + k3.2 * 2.0 + k4.2) * (h / 6.0);
-            }
+            (s, c, cd) = sol.advance((s, c, cd), &r, dt, VHIP_SUBSTEPS);
         }
         true
     }
