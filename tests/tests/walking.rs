@@ -5,29 +5,32 @@
 use serde_json::Value;
 use stack_tests::*;
 
-fn run_walk(scenario: &str, test: &str) -> Value {
-    let dir = temp_dir(test);
-    let domain = domain(test);
-    let path = repo_root().join("scenarios/walking").join(scenario);
-    let (output, summary) = run_stack(&path, &dir, &domain);
-    let s = summary.expect("summary written");
-    assert!(output.status.success(), "{scenario}: {}", String::from_utf8_lossy(&output.stderr));
-    assert_eq!(s["heap_allocations_in_loop"], 0, "{scenario}");
-    assert_no_resources_left(&domain);
-    s
-}
-
-/// Runs a walk with a log; returns the summary and the ground-truth base height [m] at `t` [s].
-fn run_logged_walk(scenario: &str, test: &str, t: f64) -> (Value, f64) {
+/// Runs a walk (with a log at the returned path when `log`): the run succeeded, its loop did not
+/// allocate, and it left no iceoryx2 resource behind.
+fn run_checked(scenario: &str, test: &str, log: bool) -> (Value, std::path::PathBuf) {
     let dir = temp_dir(test);
     let domain = domain(test);
     let path = repo_root().join("scenarios/walking").join(scenario);
     let mcap = dir.join("run.mcap");
-    let output = stack_command(&path, &dir.join("summary.json"), &domain).arg("--log").arg(&mcap).output().unwrap();
+    let mut command = stack_command(&path, &dir.join("summary.json"), &domain);
+    if log {
+        command.arg("--log").arg(&mcap);
+    }
+    let output = command.output().expect("run stack");
     assert!(output.status.success(), "{scenario}: {}", String::from_utf8_lossy(&output.stderr));
     let s = read_summary(&dir.join("summary.json")).expect("summary written");
     assert_eq!(s["heap_allocations_in_loop"], 0, "{scenario}");
     assert_no_resources_left(&domain);
+    (s, mcap)
+}
+
+fn run_walk(scenario: &str, test: &str) -> Value {
+    run_checked(scenario, test, false).0
+}
+
+/// Runs a walk with a log; returns the summary and the ground-truth base height [m] at `t` [s].
+fn run_logged_walk(scenario: &str, test: &str, t: f64) -> (Value, f64) {
+    let (s, mcap) = run_checked(scenario, test, true);
     let messages = tools::logger::read_json_messages(&mcap).expect("the log is a finalized MCAP file");
     let truth = messages.get("/ground_truth").expect("ground truth logged");
     let at = truth
