@@ -16,6 +16,7 @@ use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_data::MjData;
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use robot_model::scenario::{Push, Scene, CONTROL_PERIOD_NS};
+use robot_model::stance::StandingPosture;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
 
@@ -54,8 +55,12 @@ impl std::error::Error for SimError {}
 /// Options of the simulation beyond the robot configuration.
 #[derive(Debug, Clone)]
 pub struct SimOptions {
-    /// Midpoint of the sole centres at start, on the support surface [m].
+    /// Midpoint of the sole centres at start, on the support surface [m] (the half-sitting
+    /// posture facing x; ignored when `posture` is given).
     pub stance: Vector3<f64>,
+    /// The posture standing on a plan's initial stance ([`robot_model::stance::standing_posture`]):
+    /// base pose and joint angles; `None`: the half-sitting posture at `stance`.
+    pub posture: Option<StandingPosture>,
     /// Scene; `None`: flat floor.
     pub scene: Option<Scene>,
     /// Model error of the simulated robot.
@@ -72,6 +77,7 @@ impl Default for SimOptions {
     fn default() -> Self {
         Self {
             stance: Vector3::zeros(),
+            posture: None,
             scene: None,
             model_error: ModelError::default(),
             pushes: Vec::new(),
@@ -131,11 +137,28 @@ pub fn standing_root_pose(model: &Model, config: &RobotConfig, q: &[f64], stance
     Isometry3::from_parts(Translation3::from(t), UnitQuaternion::identity())
 }
 
+/// Height of the lower sole of a standing posture [m].
+fn ground_under(model: &Model, config: &RobotConfig, p: &StandingPosture) -> f64 {
+    let mut data = Data::new(model);
+    kinematics::forward_kinematics(model, &mut data, &p.base, &p.q);
+    let sole = |name: &str| data.link_poses[model.link(name).expect("checked")].translation.z;
+    sole(&config.feet.left_sole).min(sole(&config.feet.right_sole))
+}
+
 impl MujocoSim {
     /// Builds the simulation of `model` with `config` and `options`.
     pub fn new(model: &Model, config: &RobotConfig, options: &SimOptions) -> Result<Self, SimError> {
-        let q0 = config.half_sitting_posture(model);
-        let root_pose = standing_root_pose(model, config, &q0, &options.stance);
+        let (q0, root_pose, ground) = match &options.posture {
+            Some(p) => {
+                let lift = Translation3::new(0.0, 0.0, START_CLEARANCE);
+                (p.q.clone(), lift * p.base, ground_under(model, config, p))
+            }
+            None => {
+                let q0 = config.half_sitting_posture(model);
+                let root_pose = standing_root_pose(model, config, &q0, &options.stance);
+                (q0, root_pose, options.stance.z)
+            }
+        };
         let spec = SimSpec {
             model,
             config,
@@ -204,7 +227,7 @@ impl MujocoSim {
         }
         data.forward();
         let total_mass = data.model().body_subtreemass()[root_body];
-        let nominal_base_height = root_pose.translation.vector.z - options.stance.z;
+        let nominal_base_height = root_pose.translation.vector.z - ground;
         Ok(Self {
             data,
             joint_qpos,
@@ -222,7 +245,7 @@ impl MujocoSim {
             pending: VecDeque::with_capacity(64),
             pushes,
             nominal_base_height,
-            base_reference_height: options.stance.z,
+            base_reference_height: ground,
             fall_time_ns: None,
             body_contacts: BodyContacts::default(),
             time_ns: 0,

@@ -297,7 +297,16 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     scenario.check_supported()?;
     let robot = scenario.robot_config()?;
     let model = robot.load_model()?;
+    // A plan's initial stance is where the robot starts standing (checked with the plan).
+    let posture = match scenario.footstep_plan(&robot, &model)? {
+        Some(plan) => Some(
+            robot_model::stance::standing_posture(&model, &robot, &plan.initial_stance())
+                .map_err(|e| ConfigError::new(plan.source.display().to_string(), "contact[1].position", e.0))?,
+        ),
+        None => None,
+    };
     let sim_options = SimOptions {
+        posture,
         scene: scenario.scene.clone(),
         model_error: scenario
             .model_error

@@ -102,6 +102,11 @@ pub struct Instant {
     pub soles: [(Vector3<f64>, f64, f64); 2],
     /// CoM height reference: position, velocity, acceleration (world z).
     pub com_z: Vector3<f64>,
+    /// Reference CoM velocity (the plan's `ref_vel` of the step in progress; zero standing)
+    /// [m/s].
+    pub ref_vel: Vector2<f64>,
+    /// Chest pitch (the plan's `torso_pitch`, reached over the standing time) [rad].
+    pub torso_pitch: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -122,6 +127,8 @@ struct Span {
     segment: Segment,
     /// Sole targets when no swing is in progress.
     soles: [(Vector3<f64>, f64, f64); 2],
+    /// Reference CoM velocity [m/s].
+    ref_vel: Vector2<f64>,
 }
 
 /// A ground-level change of the support: from `from` to `to` over `[start, end]`.
@@ -140,6 +147,7 @@ pub struct FootstepTimeline {
     levels: Vec<LevelChange>,
     initial_level: f64,
     com_height: f64,
+    torso_pitch: f64,
     omega: f64,
     dt: f64,
     dcm: Vec<Vector2<f64>>,
@@ -186,8 +194,8 @@ impl FootstepTimeline {
             let half = inscribed_half(hx, hy, contact.yaw);
             ZmpBox { min: centre - half, max: centre + half }
         };
-        // The toe edge, pivot of a takeoff pitch.
-        let toe = config.feet.sole_x[1];
+        // The toe edge, pivot of a takeoff pitch; the heel edge, of a landing pitch.
+        let (toe, heel) = (config.feet.sole_x[1], -config.feet.sole_x[0]);
         let point = |c: usize| Vector2::new(plan.contacts[c].position[0], plan.contacts[c].position[1]);
         let sole = |c: usize| (Vector3::from(plan.contacts[c].position), plan.contacts[c].yaw, 0.0);
         let lfr_of = |c: usize| if plan.contacts[c].foot == Foot::Left { 1.0 } else { 0.0 };
@@ -208,6 +216,7 @@ impl FootstepTimeline {
             step: 0,
             segment: Segment::Stand { zmp: initial.0, zmp_box: initial.1, lfr: 0.5 },
             soles,
+            ref_vel: Vector2::zeros(),
         });
         let mut t = WALK_START_S;
         let mut from = initial;
@@ -218,7 +227,15 @@ impl FootstepTimeline {
             let support = c - 1;
             let to = (point(support), sole_box(support), lfr_of(support));
             let dsp = if s == 0 { plan.init_dsp_duration } else { step.double_support };
-            spans.push(Span { start: t, end: t + dsp, step: s as u32, segment: Segment::Transfer { from, to }, soles });
+            let ref_vel = step.ref_vel.xy();
+            spans.push(Span {
+                start: t,
+                end: t + dsp,
+                step: s as u32,
+                segment: Segment::Transfer { from, to },
+                soles,
+                ref_vel,
+            });
             // The support's ground level changes over this double support and the single
             // support that follows (a step onto another height).
             let support_level = plan.contacts[support].position[2];
@@ -236,9 +253,17 @@ impl FootstepTimeline {
             let (start, yaw0, _) = soles[swing_foot];
             let end = Vector3::from(plan.contacts[c].position);
             let mut swing =
-                Swing::new(start, end, [yaw0, plan.contacts[c].yaw], step.single_support, step.swing_height);
-            if end.z - start.z > STEP_UP_M {
-                swing = swing.with_takeoff_pitch(STEP_UP_TAKEOFF_PITCH, toe);
+                Swing::new(start, end, [yaw0, plan.contacts[c].yaw], step.single_support, step.swing_height)
+                    .with_phases(step.takeoff_duration, step.landing_duration)
+                    .with_takeoff_offset(step.takeoff_offset);
+            // The plan's takeoff pitch, or this project's automatic one for a step up.
+            let automatic = if end.z - start.z > STEP_UP_M { STEP_UP_TAKEOFF_PITCH } else { 0.0 };
+            let pitch = step.takeoff_pitch.unwrap_or(automatic);
+            if pitch != 0.0 {
+                swing = swing.with_takeoff_pitch(pitch, toe);
+            }
+            if step.landing_pitch != 0.0 {
+                swing = swing.with_landing_pitch(step.landing_pitch, heel);
             }
             spans.push(Span {
                 start: t,
@@ -246,6 +271,7 @@ impl FootstepTimeline {
                 step: s as u32 + 1,
                 segment: Segment::Single { swing, swing_foot, zmp: to.0, zmp_box: to.1 },
                 soles,
+                ref_vel,
             });
             t += step.single_support;
             soles[swing_foot] = sole(c);
@@ -261,6 +287,7 @@ impl FootstepTimeline {
                 step: steps.len() as u32,
                 segment: Segment::Transfer { from, to: last },
                 soles,
+                ref_vel: Vector2::zeros(),
             });
             if (final_level - level).abs() > 1e-9 {
                 levels.push(LevelChange { start: t, end: t + plan.final_dsp_duration, from: level, to: final_level });
@@ -273,6 +300,7 @@ impl FootstepTimeline {
             step: steps.len() as u32,
             segment: Segment::Stand { zmp: last.0, zmp_box: last.1, lfr: 0.5 },
             soles,
+            ref_vel: Vector2::zeros(),
         });
         let omega = (GRAVITY / plan.com_height).sqrt();
         let mut timeline = Self {
@@ -280,6 +308,7 @@ impl FootstepTimeline {
             levels,
             initial_level,
             com_height: plan.com_height,
+            torso_pitch: plan.torso_pitch.unwrap_or(0.0),
             omega,
             dt,
             dcm: Vec::new(),
@@ -330,6 +359,7 @@ impl FootstepTimeline {
                         to: (zmp, zmp_box, lfr),
                     },
                     soles: span.soles,
+                    ref_vel: span.ref_vel,
                 };
                 (vec![moved], k, h + transfer - span.start)
             }
@@ -342,6 +372,7 @@ impl FootstepTimeline {
                     step: next.step,
                     segment: Segment::Stand { zmp: from.0, zmp_box: from.1, lfr: from.2 },
                     soles: next.soles,
+                    ref_vel: Vector2::zeros(),
                 };
                 let moved = Span {
                     start: stand.end,
@@ -349,6 +380,7 @@ impl FootstepTimeline {
                     step: next.step,
                     segment: Segment::Transfer { from, to },
                     soles: next.soles,
+                    ref_vel: next.ref_vel,
                 };
                 (vec![span, stand, moved], k + 2, RESUME_PAUSE_S + transfer - (next.end - next.start))
             }
@@ -360,6 +392,7 @@ impl FootstepTimeline {
                     step: span.step,
                     segment: Segment::Transfer { from: (*rest, both, 0.5), to },
                     soles: span.soles,
+                    ref_vel: span.ref_vel,
                 };
                 (vec![Span { end: h, ..span }, moved], k + 1, h + transfer - span.end)
             }
@@ -411,6 +444,8 @@ impl FootstepTimeline {
             left_foot_ratio: lfr,
             soles,
             com_z: ground + Vector3::new(self.com_height, 0.0, 0.0),
+            ref_vel: span.ref_vel,
+            torso_pitch: self.torso_pitch * min_jerk(t / WALK_START_S).0,
         }
     }
 
@@ -662,5 +697,31 @@ mod tests {
             t += 0.005;
         }
         assert_eq!(step_ups, 5, "one per tread");
+    }
+    #[test]
+    fn the_plans_swing_keys_shape_the_sole_targets() {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let text = "takeoff_duration = 0.3\nlanding_duration = 0.1\nlanding_pitch = 0.2\n\
+            [[contact]]\nfoot = \"left\"\nposition = [0.0, 0.09, 0.0]\n\
+            [contact.swing]\ntakeoff_pitch = 0.4\ntakeoff_offset = [-0.02, 0.0, 0.0]\n\
+            [[contact]]\nfoot = \"right\"\nposition = [0.0, -0.09, 0.0]\n\
+            [[contact]]\nfoot = \"left\"\nposition = [0.2, 0.09, 0.0]\n";
+        let plan = Plan::from_str(text, "p.toml").unwrap();
+        plan.check("p.toml", &model, &config).unwrap();
+        let tl = FootstepTimeline::new(&plan, &config, 0.005);
+        let start = WALK_START_S + plan.init_dsp_duration;
+        let left = |t: f64| tl.at(start + t).soles[0];
+        // The swing leaving contact 0 (its takeoff offset and pitch), 0.3 s of takeoff, 0.1 s of
+        // landing, heel first by 0.2 rad.
+        let (p0, _, pitch0) = left(0.3);
+        assert!((p0.x + 0.02 - (1.0 - 0.4f64.cos()) * config.feet.sole_x[1]).abs() < 1e-9, "{p0:?}");
+        assert!((pitch0 - 0.4).abs() < 1e-12);
+        let land = plan.single_support_duration - 0.1;
+        let (p1, _, pitch1) = left(land);
+        assert!((pitch1 + 0.2).abs() < 1e-12, "toe up by the landing pitch: {pitch1}");
+        assert!((p1.x - 0.2 + (1.0 - 0.2f64.cos()) * -config.feet.sole_x[0]).abs() < 1e-9, "{p1:?}");
+        let (p2, _, pitch2) = left(plan.single_support_duration);
+        assert!((p2 - Vector3::new(0.2, 0.09, 0.0)).norm() < 1e-12 && pitch2.abs() < 1e-12);
     }
 }

@@ -1,17 +1,26 @@
-//! Swing-foot trajectories (DESIGN §6): quintic pieces with takeoff and landing phases.
+//! Swing-foot trajectories (docs/walking.md, "Swing"): quintic pieces with takeoff and landing
+//! phases, in the manner of lipm_walking_controller's swing foot.
 //!
 //! Over a single-support duration `T`:
 //! * vertical: one quintic from the takeoff height up to the apex at `T/2`, one from the apex
 //!   down to the landing height, each with zero velocity and acceleration at its ends; the apex
 //!   is `min(z_takeoff, z_landing) + swing_height`;
 //! * horizontal position and yaw: a quintic (zero velocity and acceleration at both ends) over
-//!   `[takeoff, T - landing]` only, with `takeoff = landing = TAKEOFF_FRACTION * T`: the foot
-//!   first lifts straight up (clear of a stair's nosing) and lands straight down (no scuffing).
+//!   `[takeoff, T - landing]` only: the foot first lifts straight up (clear of a stair's nosing)
+//!   and lands straight down (no scuffing). The takeoff and landing durations are the plan's
+//!   (`takeoff_duration`, `landing_duration`), [`TAKEOFF_FRACTION`] of `T` by default;
+//! * a takeoff offset (the plan's `takeoff_offset`, in the takeoff sole's frame) is reached at the
+//!   end of the takeoff and blended out over the aerial phase;
+//! * a takeoff pitch (toe down) about the toe edge rises over the takeoff and falls back to level
+//!   over the same time after a hold; a landing pitch (toe up) about the heel edge rises before
+//!   the landing and returns to level at touchdown.
 
 use nalgebra::Vector3;
 
-/// Share of the swing spent lifting (and landing) vertically.
-pub const TAKEOFF_FRACTION: f64 = 0.2;
+/// Share of the swing spent lifting (and landing) vertically by default.
+pub const TAKEOFF_FRACTION: f64 = robot_model::footstep_plan::DEFAULT_TAKEOFF_FRACTION;
+/// Shortest time over which a sole pitch changes, as a share of the swing.
+pub const MIN_PITCH_FRACTION: f64 = 0.1;
 
 /// Quintic with zero velocity and acceleration at both ends, from 0 to 1 over s in [0, 1]:
 /// value, first and second derivative with respect to s.
@@ -19,6 +28,12 @@ pub fn min_jerk(s: f64) -> (f64, f64, f64) {
     let s = s.clamp(0.0, 1.0);
     let (s2, s3) = (s * s, s * s * s);
     (s3 * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+}
+
+/// [`min_jerk`] over `[t0, t0 + span]` of time `t`: value, first and second time derivatives.
+fn ramp(t: f64, t0: f64, span: f64) -> (f64, f64, f64) {
+    let (v, d, dd) = min_jerk((t - t0) / span);
+    (v, d / span, dd / (span * span))
 }
 
 /// One swing of a foot.
@@ -34,11 +49,22 @@ pub struct Swing {
     pub duration: f64,
     /// Apex height [m] (world).
     pub apex: f64,
-    /// Sole pitch (toe down) at the end of the takeoff phase [rad], back to level by 60 % of
-    /// the swing; 0 by default (see [`Swing::with_takeoff_pitch`]).
+    /// Vertical lift at the start [s].
+    pub takeoff: f64,
+    /// Vertical descent at the end [s].
+    pub landing: f64,
+    /// Sole offset at the end of the takeoff, in the takeoff sole's frame [m].
+    pub takeoff_offset: Vector3<f64>,
+    /// Sole pitch (toe down) at the end of the takeoff phase [rad], back to level after a hold
+    /// (see [`Swing::with_takeoff_pitch`]); 0 by default.
     pub takeoff_pitch: f64,
-    /// Distance from the sole centre forward to the toe edge [m], the pivot of the pitch.
+    /// Distance from the sole centre forward to the toe edge [m], the pivot of the takeoff pitch.
     pub toe: f64,
+    /// Sole pitch (toe up) at the start of the landing phase [rad], level at touchdown; 0 by
+    /// default.
+    pub landing_pitch: f64,
+    /// Distance from the sole centre back to the heel edge [m], the pivot of the landing pitch.
+    pub heel: f64,
 }
 
 /// Position, velocity and acceleration of the sole, and its yaw, at a time of the swing.
@@ -52,21 +78,50 @@ pub struct SwingState {
     pub acceleration: Vector3<f64>,
     /// Yaw [rad].
     pub yaw: f64,
-    /// Pitch, toe down [rad].
+    /// Pitch, toe down [rad] (negative: toe up).
     pub pitch: f64,
 }
 
 impl Swing {
     /// A swing from `start` to `end` lasting `duration`, with the apex `swing_height` above the
-    /// lower of the two.
+    /// lower of the two, lifting and landing over [`TAKEOFF_FRACTION`] of it.
     pub fn new(start: Vector3<f64>, end: Vector3<f64>, yaw: [f64; 2], duration: f64, swing_height: f64) -> Self {
-        Self { start, end, yaw, duration, apex: start.z.min(end.z) + swing_height, takeoff_pitch: 0.0, toe: 0.0 }
+        Self {
+            start,
+            end,
+            yaw,
+            duration,
+            apex: start.z.min(end.z) + swing_height,
+            takeoff: TAKEOFF_FRACTION * duration,
+            landing: TAKEOFF_FRACTION * duration,
+            takeoff_offset: Vector3::zeros(),
+            takeoff_pitch: 0.0,
+            toe: 0.0,
+            landing_pitch: 0.0,
+            heel: 0.0,
+        }
+    }
+
+    /// The same swing lifting over `takeoff` and landing over `landing` [s] (the plan's
+    /// `takeoff_duration` and `landing_duration`; their sum below the swing's duration).
+    pub fn with_phases(mut self, takeoff: f64, landing: f64) -> Self {
+        let big_t = self.duration.max(1e-6);
+        self.takeoff = takeoff.clamp(0.0, 0.45 * big_t);
+        self.landing = landing.clamp(0.0, 0.45 * big_t);
+        self
+    }
+
+    /// The same swing reaching `offset` (in the takeoff sole's frame) at the end of its takeoff.
+    pub fn with_takeoff_offset(mut self, offset: Vector3<f64>) -> Self {
+        self.takeoff_offset = offset;
+        self
     }
 
     /// The same swing with the sole pitched toe down by `pitch` [rad] around takeoff (the heel
-    /// leaves first, as in lipm_walking_controller's takeoff pitch): it rises over the takeoff
-    /// phase, holds until 40 % of the swing and is back to level at 60 %, before the landing.
-    /// A trailing foot lifted behind the body (stepping up) then needs less ankle flexion.
+    /// leaves first, as lipm_walking_controller's takeoff pitch): it rises over the takeoff
+    /// phase (at least [`MIN_PITCH_FRACTION`] of the swing), holds as long, and falls back to
+    /// level over as long again. A trailing foot lifted behind the body (stepping up) then needs
+    /// less ankle flexion.
     ///
     /// The sole turns about its toe edge, `toe` [m] ahead of the sole centre: the centre rises
     /// by `toe sin(pitch)` and moves forward by `toe (1 - cos(pitch))` on top of the swing, so that
@@ -78,52 +133,93 @@ impl Swing {
         self
     }
 
+    /// The same swing landing heel first: the sole pitched toe up by `pitch` [rad] at the start
+    /// of the landing phase (rising over as long before it), back to level at touchdown, turning
+    /// about its heel edge `heel` [m] behind the sole centre (the heel stays on the swing's path).
+    pub fn with_landing_pitch(mut self, pitch: f64, heel: f64) -> Self {
+        self.landing_pitch = pitch;
+        self.heel = heel;
+        self
+    }
+
     /// The sole at time `t` [s] from takeoff (clamped to the swing).
     pub fn at(&self, t: f64) -> SwingState {
         let big_t = self.duration.max(1e-6);
         let t = t.clamp(0.0, big_t);
-        // Horizontal: between the takeoff and landing phases.
-        let t0 = TAKEOFF_FRACTION * big_t;
-        let span = big_t - 2.0 * t0;
-        let (h, hd, hdd) = min_jerk((t - t0) / span);
+        // Horizontal: between the takeoff and landing phases; the takeoff offset reached at the
+        // end of the takeoff, blended out over the aerial phase.
+        let (t0, t1) = (self.takeoff, self.landing);
+        let span = (big_t - t0 - t1).max(1e-6);
+        let (h, hd, hdd) = ramp(t, t0, span);
+        let (a, ad, add) = if t0 > 0.0 { ramp(t, 0.0, t0) } else { (1.0, 0.0, 0.0) };
         let dxy = self.end - self.start;
+        let (sy0, cy0) = self.yaw[0].sin_cos();
+        let o = &self.takeoff_offset;
+        let offset = Vector3::new(cy0 * o.x - sy0 * o.y, sy0 * o.x + cy0 * o.y, o.z);
+        let (w, wd, wdd) = (a - h, ad - hd, add - hdd);
         // Vertical: two pieces meeting at the apex.
         let half = 0.5 * big_t;
         let (z, zd, zdd) = if t <= half {
-            let (v, d, dd) = min_jerk(t / half);
+            let (v, d, dd) = ramp(t, 0.0, half);
             let rise = self.apex - self.start.z;
-            (self.start.z + rise * v, rise * d / half, rise * dd / (half * half))
+            (self.start.z + rise * v, rise * d, rise * dd)
         } else {
-            let (v, d, dd) = min_jerk((t - half) / half);
+            let (v, d, dd) = ramp(t, half, half);
             let fall = self.end.z - self.apex;
-            (self.apex + fall * v, fall * d / half, fall * dd / (half * half))
+            (self.apex + fall * v, fall * d, fall * dd)
         };
         let yaw = self.yaw[0] + (self.yaw[1] - self.yaw[0]) * h;
-        // Pitch: up over the takeoff phase, down over the same duration from 40 % of the swing.
-        let (up, upd, updd) = min_jerk(t / t0);
-        let (down, downd, downdd) = min_jerk((t - 2.0 * t0) / t0);
-        let pitch = self.takeoff_pitch * (up - down);
-        let pitchd = self.takeoff_pitch * (upd - downd) / t0;
-        let pitchdd = self.takeoff_pitch * (updd - downdd) / (t0 * t0);
-        // The pivot about the toe: offset (toe (1 - cos), toe sin) along the sole's forward axis
-        // (taken at the takeoff yaw: the offset is 2.5 mm at most for 0.25 rad, so a turn during
-        // the pitched part of the swing moves the toe by well under a millimetre) and up.
-        let (sp, cp) = pitch.sin_cos();
-        let (fwd, up_) = (self.toe * (1.0 - cp), self.toe * sp);
-        let (fwdd, upd_) = (self.toe * sp * pitchd, self.toe * cp * pitchd);
-        let (fwddd, updd_) =
-            (self.toe * (cp * pitchd * pitchd + sp * pitchdd), self.toe * (cp * pitchdd - sp * pitchd * pitchd));
-        let (sy, cy) = self.yaw[0].sin_cos();
+        // Takeoff pitch: up over its time, held as long, down over as long again; level again
+        // before a landing pitch begins (or before the landing), however long the takeoff.
+        let up_span = t0.max(MIN_PITCH_FRACTION * big_t);
+        let land_span = t1.max(MIN_PITCH_FRACTION * big_t);
+        let level_by = if self.landing_pitch != 0.0 { big_t - t1 - land_span } else { big_t - t1 };
+        let down_end = (3.0 * up_span).min(level_by).max(up_span + 1e-6);
+        let down_span = up_span.min(down_end - up_span);
+        let (u, ud, udd) = ramp(t, 0.0, up_span);
+        let (dn, dnd, dndd) = ramp(t, down_end - down_span, down_span);
+        let (p, pd, pdd) =
+            (self.takeoff_pitch * (u - dn), self.takeoff_pitch * (ud - dnd), self.takeoff_pitch * (udd - dndd));
+        // Landing pitch (toe up): up before the landing, down over it.
+        let (lu, lud, ludd) = ramp(t, big_t - t1 - land_span, land_span);
+        let (ld, ldd, lddd) = if t1 > 0.0 { ramp(t, big_t - t1, t1) } else { (lu, lud, ludd) };
+        let (q, qd, qdd) =
+            (self.landing_pitch * (lu - ld), self.landing_pitch * (lud - ldd), self.landing_pitch * (ludd - lddd));
+        // The pivots: about the toe (offset toe (1 - cos p) forward, toe sin p up) and about the
+        // heel (heel (1 - cos q) backward, heel sin q up), along the sole's forward axis at the
+        // takeoff yaw (the offset is a few millimetres at most, so a turn during the pitched
+        // part of the swing moves the pivot by well under a millimetre).
+        let pivot = |r: f64, x: f64, xd: f64, xdd: f64| {
+            let (sx, cx) = x.sin_cos();
+            (
+                (r * (1.0 - cx), r * sx),
+                (r * sx * xd, r * cx * xd),
+                (r * (cx * xd * xd + sx * xdd), r * (cx * xdd - sx * xd * xd)),
+            )
+        };
+        let (tp, tv, ta) = pivot(self.toe, p, pd, pdd);
+        let (lp, lv, la) = pivot(self.heel, q, qd, qdd);
+        let (fwd, up) = (tp.0 - lp.0, tp.1 + lp.1);
+        let (fwdd, upd) = (tv.0 - lv.0, tv.1 + lv.1);
+        let (fwddd, updd) = (ta.0 - la.0, ta.1 + la.1);
         SwingState {
-            position: Vector3::new(self.start.x + dxy.x * h + fwd * cy, self.start.y + dxy.y * h + fwd * sy, z + up_),
-            velocity: Vector3::new(dxy.x * hd / span + fwdd * cy, dxy.y * hd / span + fwdd * sy, zd + upd_),
+            position: Vector3::new(
+                self.start.x + dxy.x * h + offset.x * w + fwd * cy0,
+                self.start.y + dxy.y * h + offset.y * w + fwd * sy0,
+                z + offset.z * w + up,
+            ),
+            velocity: Vector3::new(
+                dxy.x * hd + offset.x * wd + fwdd * cy0,
+                dxy.y * hd + offset.y * wd + fwdd * sy0,
+                zd + offset.z * wd + upd,
+            ),
             acceleration: Vector3::new(
-                dxy.x * hdd / (span * span) + fwddd * cy,
-                dxy.y * hdd / (span * span) + fwddd * sy,
-                zdd + updd_,
+                dxy.x * hdd + offset.x * wdd + fwddd * cy0,
+                dxy.y * hdd + offset.y * wdd + fwddd * sy0,
+                zdd + offset.z * wdd + updd,
             ),
             yaw,
-            pitch,
+            pitch: p - q,
         }
     }
 }
@@ -213,8 +309,59 @@ mod tests {
     }
 
     #[test]
+    fn the_takeoff_and_landing_durations_bound_the_horizontal_motion() {
+        // lipm_walking_controller's staircase: takeoff 0.42 s, landing 0.1 s of a 1.4 s swing.
+        let s = stair_step().with_phases(0.42, 0.1);
+        let flat = |p: Vector3<f64>| Vector3::new(p.x, p.y, 0.0);
+        for k in 0..=100 {
+            let up = s.at(0.42 * k as f64 / 100.0);
+            let down = s.at(s.duration - 0.1 * k as f64 / 100.0);
+            assert!((flat(up.position) - flat(s.start)).norm() < 1e-12, "lifting straight up");
+            assert!((flat(down.position) - flat(s.end)).norm() < 1e-12, "landing straight down");
+        }
+        let default = stair_step();
+        let t = 0.35;
+        assert!(default.at(t).position.x > 1e-3 && s.at(t).position.x.abs() < 1e-12, "the phases are the plan's");
+    }
+
+    #[test]
+    fn the_takeoff_offset_is_reached_at_the_end_of_the_takeoff_in_the_sole_frame() {
+        let yawed = Swing::new(Vector3::zeros(), Vector3::new(0.3, 0.0, 0.0), [0.5, 0.5], 1.0, 0.05)
+            .with_phases(0.2, 0.2)
+            .with_takeoff_offset(Vector3::new(-0.03, 0.0, 0.0));
+        let at = yawed.at(0.2).position;
+        assert!((at.x + 0.03 * 0.5f64.cos()).abs() < 1e-12 && (at.y + 0.03 * 0.5f64.sin()).abs() < 1e-12, "{at:?}");
+        assert!((yawed.at(1.0).position - yawed.end).norm() < 1e-12, "blended out by the landing");
+        // It moves the foot back first: behind the start during the takeoff.
+        assert!(yawed.at(0.1).position.x < -1e-3);
+    }
+
+    #[test]
+    fn the_landing_pitch_lands_heel_first_about_the_heel() {
+        let (heel, level) = (0.08, stair_step().with_phases(0.28, 0.28));
+        let pitched = level.with_landing_pitch(0.3, heel);
+        let land = pitched.duration - pitched.landing;
+        assert!((pitched.at(land).pitch + 0.3).abs() < 1e-12, "toe up at the start of the landing");
+        assert!(pitched.at(pitched.duration).pitch.abs() < 1e-12, "level at touchdown");
+        assert!(pitched.at(0.5 * pitched.duration).pitch.abs() < 1e-12, "level in mid-swing");
+        for k in 0..=1400 {
+            let t = k as f64 * 1e-3;
+            let (a, b) = (level.at(t), pitched.at(t));
+            // Heel edge of the pitched sole: toe up is a negative pitch about the sole's y axis.
+            let (sp, cp) = b.pitch.sin_cos();
+            let heel_of = b.position + Vector3::new(-heel * cp, 0.0, heel * sp);
+            let level_heel = a.position + Vector3::new(-heel, 0.0, 0.0);
+            assert!((heel_of - level_heel).norm() < 1e-9, "t = {t}: the heel stays on the path");
+        }
+    }
+
+    #[test]
     fn velocities_and_accelerations_are_the_derivatives_of_the_positions() {
-        let s = stair_step().with_takeoff_pitch(0.25, 0.08);
+        let s = stair_step()
+            .with_phases(0.3, 0.2)
+            .with_takeoff_offset(Vector3::new(-0.03, 0.01, 0.01))
+            .with_landing_pitch(0.2, 0.08)
+            .with_takeoff_pitch(0.25, 0.08);
         let h = 1e-6;
         for k in 1..140 {
             let t = k as f64 * 0.01;

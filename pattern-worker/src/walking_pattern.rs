@@ -66,7 +66,8 @@ pub struct PatternStats {
 
 #[derive(Debug, Clone)]
 enum Method {
-    Lmpc(Box<Lmpc>),
+    /// One LMPC per axis (their velocity weights may differ: a plan's `mpc.weights.vel`).
+    Lmpc(Box<[Lmpc; 2]>),
     FootGuided,
     Vhip(Box<CaptureProblem>),
 }
@@ -96,16 +97,35 @@ fn lipm_advance(c: &mut Vector2<f64>, cd: &mut Vector2<f64>, z: &Vector2<f64>, o
     *cd = x * (omega * sh) + *cd * ch;
 }
 
+/// The LMPC's parameters of each axis for `plan`: this project's weights, or the plan's
+/// `mpc.weights` (lipm_walking_controller's, same cost terms: jerk, velocity error per axis, ZMP
+/// error), the DCM tracking term (this project's addition) and the soft-terminal fallback keeping
+/// their ratio to the ZMP weight.
+pub fn lmpc_params(plan: &Plan) -> [LmpcParams; 2] {
+    let base = LmpcParams { weight_dcm: LMPC_DCM_WEIGHT, ..LmpcParams::hrp4(plan.com_height) };
+    let Some(mpc) = &plan.mpc else { return [base; 2] };
+    let w = &mpc.weights;
+    let scale = w.zmp / base.weight_zmp;
+    [0, 1].map(|axis| LmpcParams {
+        weight_jerk: w.jerk,
+        weight_zmp: w.zmp,
+        weight_velocity: w.vel[axis],
+        weight_dcm: base.weight_dcm * scale,
+        weight_terminal_fallback: base.weight_terminal_fallback * scale,
+        ..base
+    })
+}
+
 impl WalkingPattern {
     /// The pattern of `plan` for the soles of `config`, planned by `generator`.
     pub fn new(plan: &Plan, config: &RobotConfig, generator: Generator) -> Self {
         let timeline = FootstepTimeline::new(plan, config, CONTROL_PERIOD_S);
         let omega = timeline.omega();
         let method = match generator {
-            Generator::Lmpc => Method::Lmpc(Box::new(Lmpc::new(LmpcParams {
-                weight_dcm: LMPC_DCM_WEIGHT,
-                ..LmpcParams::hrp4(plan.com_height)
-            }))),
+            Generator::Lmpc => {
+                let params = lmpc_params(plan);
+                Method::Lmpc(Box::new([Lmpc::new(params[0]), Lmpc::new(params[1])]))
+            }
             Generator::FootGuided => Method::FootGuided,
             Generator::Vhip => Method::Vhip(Box::new(CaptureProblem::new(CaptureParams::for_height(plan.com_height)))),
         };
@@ -123,7 +143,7 @@ impl WalkingPattern {
     /// Counters of the planning so far.
     pub fn stats(&self) -> PatternStats {
         let lmpc_fallbacks = match &self.method {
-            Method::Lmpc(lmpc) => lmpc.fallbacks,
+            Method::Lmpc(lmpc) => lmpc[0].fallbacks + lmpc[1].fallbacks,
             Method::FootGuided | Method::Vhip(_) => 0,
         };
         PatternStats { lmpc_fallbacks, ..self.counts }
@@ -229,11 +249,12 @@ impl WalkingPattern {
             sole_position,
             sole_yaw,
             sole_pitch,
+            torso_pitch: i.torso_pitch,
         }
     }
 
     fn lmpc_preview(
-        lmpc: &mut Lmpc,
+        lmpc: &mut [Lmpc; 2],
         timeline: &FootstepTimeline,
         t0: f64,
         c0: Vector2<f64>,
@@ -241,11 +262,12 @@ impl WalkingPattern {
         cdd0: Vector2<f64>,
         preview: &mut Preview,
     ) -> bool {
-        let p = *lmpc.params();
+        let p = *lmpc[0].params();
         let n = p.horizon;
         let w2 = p.omega * p.omega;
         // The horizon's references, both axes at once: [axis][step].
         let (mut zr, mut xr, mut lo, mut hi) = ([[0.0; 64]; 2], [[0.0; 64]; 2], [[0.0; 64]; 2], [[0.0; 64]; 2]);
+        let mut vr = [[0.0; 64]; 2];
         for k in 0..n {
             let t = t0 + (k + 1) as f64 * p.step;
             let i = timeline.at(t);
@@ -254,6 +276,7 @@ impl WalkingPattern {
                 zr[axis][k] = i.zmp[axis];
                 xr[axis][k] = dcm[axis];
                 lo[axis][k] = i.zmp_box.min[axis];
+                vr[axis][k] = i.ref_vel[axis];
                 hi[axis][k] = i.zmp_box.max[axis];
             }
         }
@@ -264,11 +287,11 @@ impl WalkingPattern {
                 zmp_ref: &zr[axis][..n],
                 zmp_min: &lo[axis][..n],
                 zmp_max: &hi[axis][..n],
-                velocity_ref: &[0.0; 64][..n],
+                velocity_ref: &vr[axis][..n],
                 dcm_ref: &xr[axis][..n],
                 terminal_dcm: zr[axis][n - 1],
             };
-            match lmpc.solve(&input) {
+            match lmpc[axis].solve(&input) {
                 Ok(x) => jerks[axis][..n].copy_from_slice(x.as_slice()),
                 Err(_) => return false,
             }
@@ -534,5 +557,78 @@ mod tests {
         let at_start = (WALK_START_S / CONTROL_PERIOD_S) as usize;
         assert!((preview.samples[at_start].com[2] - plan.com_height).abs() < 1e-9);
         assert!(preview.samples.iter().all(|s| s.has_sole_targets()));
+    }
+    #[test]
+    fn the_plans_ref_vel_pulls_the_lmpc_com_velocity_towards_it() {
+        // The velocity term is a light one beside the ZMP's (the plan's weights, 10 against
+        // 1000, lipm_walking_controller's): ref_vel nudges the pattern, the ZMP boxes and the
+        // footsteps set the gait.
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let (_, plan) = pattern(Generator::Lmpc, "kajita_2010.toml");
+        let mut without = plan.clone();
+        without.contacts.iter_mut().for_each(|c| c.ref_vel = [0.0; 3]);
+        let a = walk(&mut WalkingPattern::new(&plan, &config, Generator::Lmpc), 0.78);
+        let b = walk(&mut WalkingPattern::new(&without, &config, Generator::Lmpc), 0.78);
+        let steps = plan.steps();
+        let reference = |s: &PreviewSample| {
+            let k = s.step as usize;
+            if (1..=steps.len()).contains(&k) {
+                steps[k - 1].ref_vel.x
+            } else {
+                0.0
+            }
+        };
+        let cost = |samples: &[PreviewSample]| {
+            samples.iter().map(|s| (s.com_velocity[0] - reference(s)).powi(2)).sum::<f64>() / samples.len() as f64
+        };
+        let (with, none) = (cost(&a), cost(&b));
+        assert!(with < none, "mean squared velocity error {with} with ref_vel, {none} without");
+        // Weighted as much as the ZMP, it moves the CoM ahead of the pattern without it.
+        let heavy = |p: &Plan| {
+            let mut p = p.clone();
+            p.mpc.as_mut().unwrap().weights.vel = [1000.0; 2];
+            p
+        };
+        let a = walk(&mut WalkingPattern::new(&heavy(&plan), &config, Generator::Lmpc), 0.78);
+        let b = walk(&mut WalkingPattern::new(&heavy(&without), &config, Generator::Lmpc), 0.78);
+        let ahead = a.iter().zip(&b).map(|(p, q)| p.com[0] - q.com[0]).fold(f64::MIN, f64::max);
+        assert!(ahead > 1e-3, "the CoM is at most {ahead} m ahead");
+        assert!(cost(&a) < cost(&b), "{} vs {}", cost(&a), cost(&b));
+    }
+
+    #[test]
+    fn the_plans_mpc_weights_are_the_lmpcs_per_axis() {
+        let (_, plan) = pattern(Generator::Lmpc, "kajita_2010.toml");
+        let w = plan.mpc.unwrap().weights;
+        let [x, y] = lmpc_params(&plan);
+        assert_eq!(
+            (x.weight_jerk, x.weight_zmp, x.weight_velocity, y.weight_velocity),
+            (w.jerk, w.zmp, w.vel[0], w.vel[1])
+        );
+        // The DCM tracking term keeps its ratio to the ZMP weight.
+        assert!((x.weight_dcm / x.weight_zmp - LMPC_DCM_WEIGHT).abs() < 1e-12);
+        let mut plain = plan.clone();
+        plain.mpc = None;
+        let [d, _] = lmpc_params(&plain);
+        assert_eq!((d.weight_jerk, d.weight_velocity), (1e-4, 1e-3), "this project's defaults");
+        // Different weights, different patterns: the velocity weight changes the CoM path.
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let a = walk(&mut WalkingPattern::new(&plan, &config, Generator::Lmpc), 0.78);
+        let b = walk(&mut WalkingPattern::new(&plain, &config, Generator::Lmpc), 0.78);
+        let gap = a.iter().zip(&b).map(|(p, q)| (p.com[0] - q.com[0]).abs()).fold(0.0, f64::max);
+        assert!(gap > 5e-3, "largest CoM difference {gap} m");
+    }
+
+    #[test]
+    fn the_torso_pitch_is_reached_over_the_standing_time_and_carried_by_the_samples() {
+        let (mut p, plan) = pattern(Generator::Lmpc, "hrp4_staircase.toml");
+        assert_eq!(plan.torso_pitch, Some(0.2));
+        let samples = walk(&mut p, 0.82);
+        assert_eq!(samples[0].torso_pitch, 0.0, "from the standing posture's");
+        let at_start = (WALK_START_S / CONTROL_PERIOD_S) as usize;
+        assert!(samples[at_start / 2].torso_pitch > 0.05 && samples[at_start / 2].torso_pitch < 0.15);
+        assert!(samples[at_start..].iter().all(|s| (s.torso_pitch - 0.2).abs() < 1e-12));
+        let (mut flat, _) = pattern(Generator::FootGuided, "walk_forward_2m.toml");
+        assert!(walk(&mut flat, 0.76).iter().all(|s| s.torso_pitch == 0.0), "no torso pitch without the key");
     }
 }

@@ -12,10 +12,12 @@ pub mod convex_polygon;
 pub mod footstep_plan;
 pub mod kinematics;
 pub mod linalg;
+pub mod lipm_plan;
 pub mod model;
 pub mod pendulum;
 pub mod scenario;
 pub mod stabilizer;
+pub mod stance;
 #[cfg(test)]
 mod test_models;
 

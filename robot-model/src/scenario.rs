@@ -531,9 +531,19 @@ impl Scenario {
         robot: &crate::RobotConfig,
         model: &crate::Model,
     ) -> Result<Option<crate::footstep_plan::Plan>, ConfigError> {
+        Ok(self.footstep_plan_with_warnings(robot, model)?.map(|(plan, _)| plan))
+    }
+
+    /// [`Scenario::footstep_plan`] with the warnings of reading the plan
+    /// ([`crate::footstep_plan::Plan::load`]).
+    pub fn footstep_plan_with_warnings(
+        &self,
+        robot: &crate::RobotConfig,
+        model: &crate::Model,
+    ) -> Result<Option<(crate::footstep_plan::Plan, Vec<String>)>, ConfigError> {
         let Some(plan) = &self.plan else { return Ok(None) };
         let path = self.source.parent().unwrap_or(Path::new(".")).join(plan);
-        crate::footstep_plan::Plan::from_file(&path, model, robot)
+        crate::footstep_plan::Plan::load(&path, model, robot)
             .map(Some)
             .map_err(|e| ConfigError::new(self.source.display().to_string(), "plan", e.to_string()))
     }

@@ -53,6 +53,8 @@ pub struct AnchorEstimate {
     /// Walking anchor: world poses of the soles on the ground and the left foot's weight
     /// ([`AnchorEstimate::set_anchor`]); `None`: the standing frame.
     anchor: Option<([Isometry3<f64>; 2], f64)>,
+    /// Frame of the initial stance ([`AnchorEstimate::set_standing_frame`]).
+    standing_frame: Isometry3<f64>,
 }
 
 impl AnchorEstimate {
@@ -79,7 +81,16 @@ impl AnchorEstimate {
             contact: [false; 2],
             zmp: Vector3::zeros(),
             anchor: None,
+            standing_frame: Isometry3::identity(),
         }
+    }
+
+    /// Expresses the standing estimate in `frame`, the frame of the initial stance (a plan's first
+    /// two contacts, [`robot_model::stance::Stance::frame`]): the midpoint of the soles at its
+    /// origin, the robot facing its x axis. The identity (the default) is the frame of a run
+    /// without a plan.
+    pub fn set_standing_frame(&mut self, frame: Isometry3<f64>) {
+        self.standing_frame = frame;
     }
 
     /// Anchors the next updates on the soles (DESIGN §5 step 2): the base is placed so that the
@@ -101,11 +112,15 @@ impl AnchorEstimate {
         kinematics::forward_kinematics(model, &mut self.data, &upright, &frame.q[..n]);
         let offset = match self.anchor {
             None => {
-                // Standing frame: the midpoint of the soles at the origin, on the ground.
+                // Standing frame: the midpoint of the soles at its origin, on the ground.
                 let l = self.data.link_poses[self.soles[0]].translation.vector;
                 let r = self.data.link_poses[self.soles[1]].translation.vector;
                 let mid = (l + r) / 2.0;
-                Isometry3::from_parts(Translation3::new(-mid.x, -mid.y, -l.z.min(r.z)), UnitQuaternion::identity())
+                self.standing_frame
+                    * Isometry3::from_parts(
+                        Translation3::new(-mid.x, -mid.y, -l.z.min(r.z)),
+                        UnitQuaternion::identity(),
+                    )
             }
             Some((feet, left_weight)) => {
                 let weights = [left_weight, 1.0 - left_weight];

@@ -86,14 +86,23 @@ pub struct DcmStabilizer {
     admittance: WholeBodyAdmittance,
     ik: WholeBodyIk,
     nominal_feet: [Isometry3<f64>; 2],
+    /// Pelvis and chest orientations of the standing posture, relative to the stance's yaw.
     nominal_pelvis: UnitQuaternion<f64>,
     nominal_chest: UnitQuaternion<f64>,
+    /// Yaw of the initial stance (the mean yaw of the soles).
+    stance_yaw: UnitQuaternion<f64>,
     initial_com: Vector3<f64>,
     mass: f64,
     /// The reference's left-foot ratio of the previous cycle (walking).
     previous_left_foot_ratio: Option<f64>,
     /// Intermediates of the last cycle.
     pub last: Intermediates,
+}
+
+/// Mean yaw of two sole poses, wrapped [rad].
+fn mean_yaw(soles: &[Isometry3<f64>; 2]) -> f64 {
+    let (l, r) = (soles[LEFT].rotation.euler_angles().2, soles[RIGHT].rotation.euler_angles().2);
+    r + 0.5 * robot_model::stance::wrap_angle(l - r)
 }
 
 impl DcmStabilizer {
@@ -112,6 +121,7 @@ impl DcmStabilizer {
     ) -> Option<Self> {
         let mut ik = WholeBodyIk::new(model, config, CHEST_LINK, estimate.base, q)?;
         let (com, feet, pelvis, chest) = ik.current(model);
+        let stance_yaw = UnitQuaternion::from_euler_angles(0.0, 0.0, mean_yaw(&feet));
         Some(Self {
             law,
             feedback: DcmFeedback::new(),
@@ -120,8 +130,9 @@ impl DcmStabilizer {
             admittance: WholeBodyAdmittance::new(),
             ik,
             nominal_feet: feet,
-            nominal_pelvis: pelvis,
-            nominal_chest: chest,
+            nominal_pelvis: stance_yaw.inverse() * pelvis,
+            nominal_chest: stance_yaw.inverse() * chest,
+            stance_yaw,
             initial_com: com,
             mass: model.total_mass,
             previous_left_foot_ratio: None,
@@ -234,12 +245,15 @@ impl DcmStabilizer {
         // Walking: the soles where the follower puts them, the pelvis and chest turned with the
         // mean yaw of the feet.
         let (mut feet_targets, yaw) = match walking {
-            Some(w) => {
-                let yaw =
-                    0.5 * (w.targets[LEFT].rotation.euler_angles().2 + w.targets[RIGHT].rotation.euler_angles().2);
-                (w.targets, UnitQuaternion::from_euler_angles(0.0, 0.0, yaw))
-            }
-            None => (self.nominal_feet, UnitQuaternion::identity()),
+            Some(w) => (w.targets, UnitQuaternion::from_euler_angles(0.0, 0.0, mean_yaw(&w.targets))),
+            None => (self.nominal_feet, self.stance_yaw),
+        };
+        // A plan's torso pitch, about the robot's lateral axis.
+        let torso_pitch = reference.map_or(0.0, |s| s.torso_pitch);
+        let chest = if torso_pitch == 0.0 {
+            yaw * self.nominal_chest
+        } else {
+            yaw * UnitQuaternion::from_euler_angles(0.0, torso_pitch, 0.0) * self.nominal_chest
         };
         // Single support: the admittance tilts the support foot's target while the real sole
         // stays flat, which tilts the whole control model about that sole; the swing foot's
@@ -260,7 +274,7 @@ impl DcmStabilizer {
             com_velocity: reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
             feet: feet_targets,
             pelvis: yaw * self.nominal_pelvis,
-            chest: yaw * self.nominal_chest,
+            chest,
         };
         for f in [LEFT, RIGHT] {
             let r = self.admittance.foot_rotation[f];

@@ -11,11 +11,14 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use robot_model::scenario::{Clock, Mode, Scenario, CONTROL_PERIOD_NS};
+use robot_model::stance::{self, Stance};
 use robot_model::{ConfigError, Model};
 use rt_support::{alloc_counter, clock, rt_setup, signals};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
-use shm_types::{ContactPhase, JointCommand, PlanRequest, PreviewSample, SensorFrame, Telemetry, MAX_JOINTS};
+use shm_types::{
+    ContactPhase, JointCommand, PlanRequest, PreviewSample, SensorFrame, Telemetry, LEFT, MAX_JOINTS, RIGHT,
+};
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Controller, CycleInput};
@@ -49,6 +52,13 @@ pub enum RtLoopError {
     TooManyJoints(usize),
     /// The summary could not be written.
     Summary(String),
+    /// The robot does not stand in the plan's initial stance.
+    StanceMismatch {
+        /// The plan's stance.
+        plan: String,
+        /// The measured one.
+        measured: String,
+    },
 }
 
 impl fmt::Display for RtLoopError {
@@ -60,6 +70,12 @@ impl fmt::Display for RtLoopError {
             Self::NoSensorFrame => write!(f, "no valid sensor frame within {} s", SENSOR_TIMEOUT.as_secs()),
             Self::TooManyJoints(n) => write!(f, "the model has {n} joints, messages carry at most {MAX_JOINTS}"),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
+            Self::StanceMismatch { plan, measured } => write!(
+                f,
+                "the robot does not stand in the plan's initial stance (tolerance {} m, {} rad per sole); nothing was commanded\n  plan:     {plan}\n  measured: {measured}",
+                stance::MATCH_TOLERANCE_M,
+                stance::MATCH_TOLERANCE_RAD
+            ),
         }
     }
 }
@@ -195,8 +211,26 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     }
     let mut controller = HoldPosture::new(n);
     controller.start(&frame);
+    let plan = scenario.footstep_plan(&robot, &model)?;
     let mut estimate = AnchorEstimate::new(&model, &robot);
+    if let Some(plan) = &plan {
+        estimate.set_standing_frame(plan.initial_stance().frame());
+    }
     estimate.update(&model, &frame);
+    if let Some(plan) = &plan {
+        // The plan is expressed relative to where the robot stands (docs/design.md, "Geometry"):
+        // its initial stance must be the measured one (in simulation the HAL placed the robot on
+        // it; on the robot the operator did).
+        let planned = plan.initial_stance();
+        let measured = Stance { soles: [estimate.feet[LEFT].pose, estimate.feet[RIGHT].pose] };
+        let (dp, dyaw) = planned.difference(&measured);
+        if dp > stance::MATCH_TOLERANCE_M || dyaw > stance::MATCH_TOLERANCE_RAD {
+            return Err(RtLoopError::StanceMismatch {
+                plan: format!("{}: {}", plan.source.display(), planned.describe()),
+                measured: measured.describe(),
+            });
+        }
+    }
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
     let mut stabilizer = match scenario.stabilizer {
         robot_model::scenario::Stabilizer::None => None,
@@ -214,7 +248,6 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             )
         }
     };
-    let plan = scenario.footstep_plan(&robot, &model)?;
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
     let mut follower =

@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 5;
+pub const ABI_VERSION: u32 = 6;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -289,8 +289,10 @@ pub struct PreviewSample {
     /// Sole yaw targets, `[LEFT, RIGHT]` [rad].
     pub sole_yaw: [f64; 2],
     /// Sole pitch targets (toe down), `[LEFT, RIGHT]` [rad]: 0 on the ground, the takeoff pitch
-    /// of a swing foot.
+    /// (positive) or landing pitch (negative, toe up) of a swing foot.
     pub sole_pitch: [f64; 2],
+    /// Chest pitch, forward, relative to the standing posture's [rad] (a plan's `torso_pitch`).
+    pub torso_pitch: f64,
 }
 
 impl PreviewSample {
@@ -311,6 +313,7 @@ impl PreviewSample {
             sole_position: [[f64::NAN; 3]; 2],
             sole_yaw: [0.0; 2],
             sole_pitch: [0.0; 2],
+            torso_pitch: 0.0,
         }
     }
 

@@ -230,3 +230,38 @@ fn when_the_rt_loop_dies_the_iob_hal_holds_the_last_safe_posture_and_the_stack_r
     }
     assert_eq!(calls(&run.trace).last().map(|c| c.0.as_str()), Some("close_iob"));
 }
+
+/// The half-sitting posture in iob order (the extra joint at 0.3).
+fn half_sitting_angles() -> Vec<f64> {
+    let config = robot_model::RobotConfig::hrp4c_defaults().unwrap();
+    let model = config.load_model().unwrap();
+    let q = config.half_sitting_posture(&model);
+    joint_map().iter().map(|name| if name.is_empty() { 0.3 } else { q[model.joint(name).unwrap()] }).collect()
+}
+
+#[test]
+fn on_the_robot_a_plan_is_refused_when_its_initial_stance_is_not_where_the_robot_stands() {
+    // The robot stands in its half-sitting stance (0.137 m wide); the plan starts 0.18 m wide.
+    let plan = repo_root().join("plans/walk_forward_2m_wide.toml");
+    let run = run_on_mock("iob_stance", &format!("plan = {:?}\n", plan.display().to_string()), &half_sitting_angles());
+    assert!(!run.output.status.success());
+    let text = format!("{}{:?}", String::from_utf8_lossy(&run.output.stderr), faults(&run.summary));
+    assert!(text.contains("does not stand in the plan's initial stance"), "{text}");
+    assert!(
+        text.contains("plan:") && text.contains("measured:") && text.contains("walk_forward_2m_wide.toml"),
+        "{text}"
+    );
+    // Both stances printed: the plan's feet at y = +-0.09, the measured ones at about +-0.068.
+    assert!(text.contains("0.0900") && text.contains("-0.0900") && text.contains("0.068"), "{text}");
+    // Nothing was commanded but the held posture.
+    for (c, q0) in commands(&run.trace).iter().zip(&half_sitting_angles()) {
+        assert!((c - q0).abs() < 1e-4);
+    }
+    // The same stance as the robot's is accepted: the rt-loop runs to the end.
+    let plan = repo_root().join("plans/walk_forward_2m.toml");
+    let run =
+        run_on_mock("iob_stance_ok", &format!("plan = {:?}\n", plan.display().to_string()), &half_sitting_angles());
+    let text = format!("{}{:?}", String::from_utf8_lossy(&run.output.stderr), faults(&run.summary));
+    assert!(!text.contains("does not stand"), "{text}");
+    assert!(run.summary["cycles"].as_u64().unwrap_or(0) > 0, "{text}");
+}

@@ -180,20 +180,3 @@ fn a_worker_dead_until_the_preview_runs_out_halts_the_walk_at_rest_and_the_walk_
     assert_eq!(s["processes"]["pattern_worker"]["resumes"], 1);
     assert_walked_to_the_goal(&s, "lmpc", 11);
 }
-
-#[test]
-fn a_plan_whose_initial_stance_is_not_the_robots_is_refused_before_start() {
-    let dir = temp_dir("walk_bad_stance");
-    let plan = std::fs::read_to_string(repo_root().join("plans/walk_forward_2m.toml")).unwrap();
-    let plan = plan.replacen("position = [0.0000, 0.0685, 0.0000]", "position = [0.0000, 0.1000, 0.0000]", 1);
-    std::fs::write(dir.join("plan.toml"), plan).unwrap();
-    let scenario = write_scenario(
-        &dir,
-        "s.toml",
-        "name = \"t\"\nduration = 2.0\nmode = \"lockstep\"\nstabilizer = \"dcm\"\nplan = \"plan.toml\"\n",
-    );
-    let out = std::process::Command::new(bin_dir().join("stack")).arg("validate").arg(&scenario).output().unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("plan") && err.contains("contact[0].position") && err.contains("standing stance"), "{err}");
-}

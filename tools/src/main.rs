@@ -37,6 +37,11 @@ enum Cmd {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// Footstep plans.
+    Plan {
+        #[command(subcommand)]
+        command: PlanCmd,
+    },
     /// The latency-jitter bench: a bare SCHED_FIFO clock_nanosleep loop and the rt-loop in real
     /// time, alternately on the same pinned core (and cyclictest where installed).
     Bench {
@@ -138,6 +143,22 @@ enum Cmd {
 }
 
 #[derive(Debug, Subcommand)]
+enum PlanCmd {
+    /// Write a plan (a lipm_walking_controller YAML plan `FILE.yaml#robot/name`, a generated
+    /// plan, or any plan file) as this project's TOML, every contact listed, after checking it.
+    Convert {
+        /// The plan: `FILE.yaml#robot/name` or a TOML plan file.
+        plan: PathBuf,
+        /// Write the TOML here (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Robot configuration (default: the HRP-4C configuration shipped with the stack).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 enum PolesCmd {
     /// LIP tracking x = [c, cdot], u = z = kp c + kv cdot.
     Lip {
@@ -171,11 +192,70 @@ fn show(v: &Value) -> String {
     }
 }
 
+/// `stack plan convert`: exit 2 on a bad plan (file and key named), 1 when the output cannot be
+/// written.
+fn convert_plan(plan: &std::path::Path, out: Option<&std::path::Path>, robot: Option<&std::path::Path>) -> ExitCode {
+    let config = match robot {
+        Some(path) => robot_model::RobotConfig::from_file(path),
+        None => robot_model::RobotConfig::hrp4c_defaults(),
+    };
+    let loaded = config.and_then(|config| {
+        let model = config
+            .load_model()
+            .map_err(|e| robot_model::ConfigError::new(config.source.display().to_string(), "model", e.to_string()))?;
+        robot_model::footstep_plan::Plan::load(plan, &model, &config)
+    });
+    let (plan_value, warnings) = match loaded {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let text = match plan_value.to_toml() {
+        Ok(t) => format!(
+            "# Converted by `stack plan convert {}`: {} steps, goal {:?}.\n{t}",
+            plan.display(),
+            plan_value.steps().len(),
+            <[f64; 3]>::from(plan_value.goal())
+        ),
+        Err(e) => {
+            eprintln!("error: cannot write the plan as TOML: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match out {
+        None => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        Some(path) => match std::fs::write(path, text) {
+            Ok(()) => {
+                eprintln!("{}: {} contacts written", path.display(), plan_value.contacts.len());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {}: {e}", path.display());
+                ExitCode::FAILURE
+            }
+        },
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Cmd::Validate { scenario } => match supervisor::validate(&scenario) {
-            Ok(s) => {
+        Cmd::Plan { command: PlanCmd::Convert { plan, out, robot } } => {
+            convert_plan(&plan, out.as_deref(), robot.as_deref())
+        }
+        Cmd::Validate { scenario } => match supervisor::validate_with_warnings(&scenario) {
+            Ok((s, warnings)) => {
+                for w in &warnings {
+                    eprintln!("warning: {w}");
+                }
                 println!("{}: valid ({} s, {}, {} cycles)", scenario.display(), s.duration, s.mode_name(), s.cycles());
                 ExitCode::SUCCESS
             }

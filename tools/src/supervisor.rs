@@ -102,11 +102,17 @@ pub struct RunOutcome {
 
 /// Validates a scenario and everything it refers to, without starting anything.
 pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
+    validate_with_warnings(path).map(|(scenario, _)| scenario)
+}
+
+/// [`validate`], with the warnings of reading the scenario's plan (a lipm_walking_controller file's
+/// sole size ignored, a generated plan's defaults).
+pub fn validate_with_warnings(path: &Path) -> Result<(Scenario, Vec<String>), ConfigError> {
     let scenario = Scenario::from_file(path)?;
     let robot = scenario.robot_config()?;
     let model = robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
     // The plan first (format, reach, stance), so that a plan's errors are its own.
-    scenario.footstep_plan(&robot, &model)?;
+    let warnings = scenario.footstep_plan_with_warnings(&robot, &model)?.map(|(_, w)| w).unwrap_or_default();
     scenario.check_supported()?;
     scenario.stabilizer_config(&robot)?;
     scenario.iob_setup(&robot, &model)?;
@@ -119,7 +125,7 @@ pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
             ));
         }
     }
-    Ok(scenario)
+    Ok((scenario, warnings))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -203,7 +209,10 @@ fn read_json(path: &Path) -> Option<Value> {
 /// Runs a scenario end to end.
 pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let wall_start = Instant::now();
-    let scenario = validate(&options.scenario)?;
+    let (scenario, warnings) = validate_with_warnings(&options.scenario)?;
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
     let scenario_path = std::fs::canonicalize(&options.scenario)
         .map_err(|e| RunError::Io(format!("{}: {e}", options.scenario.display())))?;
     let bin_dir = match &options.bin_dir {
