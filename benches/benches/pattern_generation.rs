@@ -1,4 +1,4 @@
-//! Solve times of the pattern generators against DESIGN §10: the LMPC re-solve (N = 16, both
+//! Solve times of the pattern generators against docs/design.md §10: the LMPC re-solve (N = 16, both
 //! horizontal axes) on the pendulum benchmark's walk, and one foot-guided evaluation (nominal, and
 //! with step-timing adaptation), the VHIP capture problem (n = 10, a step up; and its vertical
 //! part alone, as the walking VHIP solves it), and one whole walking preview (400 samples of 5 ms)

@@ -1,6 +1,6 @@
 //! Lockstep simulation speed: one 5 ms control period of the MuJoCo plant of the full HRP-4C model
 //! (command, five 1 ms physics steps, sensors), standing in half-sitting. The real-time factor is
-//! 5 ms divided by the time per period (budget: at least 5x, DESIGN §10).
+//! 5 ms divided by the time per period (budget: at least 5x, docs/design.md §10).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hal_hrp4::backend::Backend;

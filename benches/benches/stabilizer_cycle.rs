@@ -1,8 +1,8 @@
-//! The control part of the rt-loop cycle with the DCM stabilizer (DESIGN §5 steps 2 and 4-7:
+//! The control part of the rt-loop cycle with the DCM stabilizer (docs/design.md §5 steps 2 and 4-7:
 //! observer, DCM feedback, wrench distribution, whole-body admittance, whole-body IK), closed
 //! loop on the MuJoCo plant of the full HRP-4C model, pushed forward and sideways every second so
 //! that the distribution's active set and the admittance change. Only the controller is timed
-//! (the plant steps between samples). Budget (DESIGN §10): whole cycle p99 <= 150 us, max <= 500
+//! (the plant steps between samples). Budget (docs/design.md §10): whole cycle p99 <= 150 us, max <= 500
 //! us; the shared-memory read and publish are measured by `stack bench`. The percentile pass also
 //! counts heap allocations inside the timed section (budget 0).
 

@@ -1,4 +1,4 @@
-//! Whole-body IK step on the full HRP-4C model (DESIGN §10 budget: p50 <= 50 us): feet, CoM,
+//! Whole-body IK step on the full HRP-4C model (docs/design.md §10 budget: p50 <= 50 us): feet, CoM,
 //! pelvis and chest tasks, posture, 36 velocity unknowns.
 
 use criterion::{criterion_group, criterion_main, Criterion};

@@ -1,4 +1,4 @@
-//! Wrench distribution QP (DESIGN §10 budget: p50 <= 10 us, p99 <= 30 us): double support with a
+//! Wrench distribution QP (docs/design.md §10 budget: p50 <= 10 us, p99 <= 30 us): double support with a
 //! ZMP moving inside and outside the support, warm-started as in the loop; single support.
 
 use criterion::{criterion_group, criterion_main, Criterion};

@@ -1,5 +1,5 @@
 //! The `iob` backend: the real robot through the vendor's I/O library, which implements hrpsys'
-//! iob C ABI (DESIGN §7). The library is loaded at run time from the scenario's
+//! iob C ABI (docs/design.md §7). The library is loaded at run time from the scenario's
 //! `[iob] library`; iob joint ids are mapped to model joints by the robot configuration's (or the
 //! scenario's) `joint_map`; the library's signal (`wait_for_iob_signal`) clocks the HAL.
 //!

@@ -1,4 +1,4 @@
-//! Hardware abstraction layer of the HRP-4 stack (DESIGN §7).
+//! Hardware abstraction layer of the HRP-4 stack (docs/design.md §7).
 //!
 //! The HAL process owns the robot (or its simulation): it publishes a sensor frame every control
 //! period and applies the joint commands of the rt-loop through the safety filter. Backends sit

@@ -1,5 +1,5 @@
 //! Generation of the MuJoCo model (MJCF) of the simulated robot and its scene, from the project's
-//! robot model, so that the simulation and the controller share one description (DESIGN §7, §8).
+//! robot model, so that the simulation and the controller share one description (docs/design.md §7, §8).
 //!
 //! * A free joint on the root link, a hinge (or slide) per actuated joint with armature (the
 //!   reflected rotor inertia) and damping, and a position servo per joint with its torque limit:
@@ -7,7 +7,7 @@
 //! * Fixed joints become welded bodies; massless frames (soles, sensors, IMU) carry a site.
 //! * The robot collides with the scene only, never with itself (contype/conaffinity); the feet's
 //!   contact is compliant (solref/solimp) with friction.
-//! * The scene: a floor plane, optional stairs (DESIGN §9 geometry) and extra boxes.
+//! * The scene: a floor plane, optional stairs (docs/design.md §9 geometry) and extra boxes.
 //! * The model error of the scenario (mass scale, CoM offset) is applied here, to the simulated
 //!   robot only.
 

@@ -1,4 +1,4 @@
-//! The loopback backend: a rigid-body simulation of the robot in MuJoCo (DESIGN §7).
+//! The loopback backend: a rigid-body simulation of the robot in MuJoCo (docs/design.md §7).
 //!
 //! Each 5 ms control period runs `0.005 / timestep` physics steps (1 ms by default). Joint
 //! commands reach the position servos after the configured servo delay. The ankle force/torque
@@ -23,7 +23,7 @@ use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
 use crate::backend::{Backend, BodyContacts};
 use crate::mjcf::{self, ModelError, SimSpec};
 
-/// Fall criteria of DESIGN §9.
+/// Fall criteria of docs/design.md §9.
 const FALL_HEIGHT_RATIO: f64 = 0.6;
 const FALL_TILT_RAD: f64 = std::f64::consts::FRAC_PI_4;
 /// Height of the soles above the scene at start [m]: they settle onto it in the first steps.

@@ -1,5 +1,5 @@
 //! The HAL process: publishes sensor frames, applies joint commands, in lockstep or real time
-//! (DESIGN §4).
+//! (docs/design.md §4).
 //!
 //! * Lockstep: publish frame k, wait for the command answering frame k, step the plant by one
 //!   period. Simulated time advances by exactly one period per command, so a run is
@@ -35,9 +35,9 @@ const ATTACH_TIMEOUT: Duration = Duration::from_secs(20);
 const LOCKSTEP_WATCHDOG: Duration = Duration::from_secs(2);
 /// How long the real-time HAL waits for the answer to its last frame before it exits.
 const LAST_COMMAND_WAIT: Duration = Duration::from_millis(200);
-/// Number of frames a `nan_sensors_at` fault corrupts (DESIGN §9).
+/// Number of frames a `nan_sensors_at` fault corrupts (docs/design.md §9).
 const NAN_FRAMES: u64 = 10;
-/// Duration of a `freeze_sensors_at` fault [s] (DESIGN §9).
+/// Duration of a `freeze_sensors_at` fault [s] (docs/design.md §9).
 const FREEZE_S: f64 = 0.5;
 /// Number of frames a `spike_sensors_at` fault corrupts.
 const SPIKE_FRAMES: u64 = 3;

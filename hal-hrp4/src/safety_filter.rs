@@ -1,4 +1,4 @@
-//! The command safety filter every backend goes through (DESIGN §7):
+//! The command safety filter every backend goes through (docs/design.md §7):
 //! * non-finite commands (or a wrong joint count) are rejected and the last safe command held;
 //! * joint limits are clamped;
 //! * the change per period is rate-limited by the joints' velocity limits;

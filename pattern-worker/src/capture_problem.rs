@@ -33,7 +33,7 @@ use robot_model::pendulum::GRAVITY;
 
 use crate::dual_qp::{DualQp, Problem, Status};
 
-/// Intervals of the partition of `s` (DESIGN §6: n = 10).
+/// Intervals of the partition of `s` (docs/design.md §6: n = 10).
 pub const INTERVALS: usize = 10;
 /// Most SQP iterations.
 pub const MAX_SQP_ITERATIONS: u32 = 20;

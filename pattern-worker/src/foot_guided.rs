@@ -1,4 +1,4 @@
-//! Foot-guided control (DESIGN §6): the ZMP that brings the DCM to a target at the end of the
+//! Foot-guided control (docs/design.md §6): the ZMP that brings the DCM to a target at the end of the
 //! step with the least deviation from the support foot's centre, in closed form, re-evaluated
 //! from the current DCM as often as wanted; and step-timing adaptation when that ZMP would leave
 //! the support area.

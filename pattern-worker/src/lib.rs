@@ -1,4 +1,4 @@
-//! The pattern worker of the HRP-4 stack (DESIGN §6): answers the rt-loop's plan requests with
+//! The pattern worker of the HRP-4 stack (docs/design.md §6): answers the rt-loop's plan requests with
 //! previews, asynchronously, at lower priority on the other core.
 //!
 //! Generators, one per file: [`standing`] (no footstep plan), [`lmpc`] (linear MPC, solved by

@@ -1,8 +1,8 @@
-//! Linear MPC of the CoM (DESIGN §6), one horizontal axis at a time: the LIPM as a triple
+//! Linear MPC of the CoM (docs/design.md §6), one horizontal axis at a time: the LIPM as a triple
 //! integrator with CoM jerk as input, `N` steps of `T`; cost on jerk, ZMP tracking and CoM
 //! velocity tracking; constraints: the ZMP within its bounds at every step, and at the end of the
 //! horizon the ZMP on its reference and the DCM on a given value: the last ZMP reference, as
-//! DESIGN §6 has it (the pattern can always stop there), unless the caller knows better. This
+//! docs/design.md §6 has it (the pattern can always stop there), unless the caller knows better. This
 //! project adds an optional DCM tracking term (`weight_dcm`, off by default). Solved by the dual
 //! active-set method ([`crate::dual_qp`]); the prediction matrices
 //! are built once.
@@ -38,7 +38,7 @@ pub struct Params {
 }
 
 impl Params {
-    /// DESIGN §6: N = 16 steps of 0.1 s, for a CoM `height` [m] above the ground.
+    /// docs/design.md §6: N = 16 steps of 0.1 s, for a CoM `height` [m] above the ground.
     pub fn hrp4(height: f64) -> Self {
         Self {
             horizon: 16,

@@ -274,11 +274,11 @@ pub fn run_from_height(controller: &mut dyn Controller, height: f64, impulses: &
 }
 
 /// Weight of the DCM tracking term the pendulum benchmark's LMPC adds (`Params::weight_dcm`,
-/// this project's addition to DESIGN §6's cost: without it the benchmark passes as well, with
+/// this project's addition to docs/design.md §6's cost: without it the benchmark passes as well, with
 /// 1.5 mm instead of 0.3 mm of final error).
 pub const DCM_WEIGHT: f64 = 10.0;
 
-/// The LMPC closed on the measured pendulum state every period (DESIGN §6's closed-loop option),
+/// The LMPC closed on the measured pendulum state every period (docs/design.md §6's closed-loop option),
 /// with a DCM tracking term on the reference DCM of the ZMP reference.
 #[derive(Debug, Clone)]
 pub struct LmpcController {
@@ -292,7 +292,7 @@ pub struct LmpcController {
 }
 
 impl LmpcController {
-    /// The LMPC of DESIGN §6 (N = 16 steps of 0.1 s) for the benchmark's pendulum.
+    /// The LMPC of docs/design.md §6 (N = 16 steps of 0.1 s) for the benchmark's pendulum.
     pub fn new() -> Self {
         Self::with_params(LmpcParams { weight_dcm: DCM_WEIGHT, ..LmpcParams::hrp4(HEIGHT) })
     }
@@ -334,7 +334,7 @@ impl Controller for LmpcController {
                 hi[k] = allowed.max[axis];
             }
             let state = Vector3::new(com[axis], cd[axis], w2 * (com[axis] - zmp_before[axis]));
-            // DESIGN §6: the DCM at the horizon's end on the last ZMP reference.
+            // docs/design.md §6: the DCM at the horizon's end on the last ZMP reference.
             let terminal_dcm = zr[n - 1];
             let input = AxisInput {
                 state,
@@ -578,7 +578,7 @@ mod tests {
 
     #[test]
     fn the_lmpc_without_dcm_tracking_passes_too() {
-        // DESIGN §6's cost (jerk, ZMP, CoM velocity) alone.
+        // docs/design.md §6's cost (jerk, ZMP, CoM velocity) alone.
         let params = LmpcParams { weight_dcm: 0.0, ..LmpcParams::hrp4(HEIGHT) };
         let mut c = LmpcController::with_params(params);
         let o = run(&mut c);

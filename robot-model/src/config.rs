@@ -136,7 +136,7 @@ pub struct RtConfig {
     pub hal_priority: i32,
 }
 
-/// Safety limits of the HAL's command filter and the rt-loop's sensor watchdog (DESIGN §7, §4).
+/// Safety limits of the HAL's command filter and the rt-loop's sensor watchdog (docs/design.md §7, §4).
 /// Every key is optional; the defaults are the values below.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -1,10 +1,10 @@
-//! Scenario files (DESIGN §9): what one run of the stack does.
+//! Scenario files (docs/design.md §9): what one run of the stack does.
 //!
 //! The `stack` launcher validates the file before anything starts; every child process reads the
 //! same file through [`Scenario::from_file`], so that all of them agree on it. Unknown keys, wrong
 //! types and out-of-range values are refused with the file, the key and the allowed range.
 //!
-//! Keys of DESIGN §9 whose feature is not built yet would still be parsed and range-checked (the
+//! Keys of docs/design.md §9 whose feature is not built yet would still be parsed and range-checked (the
 //! file format is a contract), and [`Scenario::check_supported`] would refuse them with a message
 //! saying so, rather than silently ignoring them (every key is built in this version).
 //!
@@ -23,7 +23,7 @@ use serde::Deserialize;
 
 use crate::config::{check_range, ConfigError};
 
-/// Control period of the stack [s] (DESIGN §4).
+/// Control period of the stack [s] (docs/design.md §4).
 pub const CONTROL_PERIOD_S: f64 = 0.005;
 /// Control period of the stack [ns].
 pub const CONTROL_PERIOD_NS: u64 = 5_000_000;
@@ -62,7 +62,7 @@ pub enum Stabilizer {
     None,
 }
 
-/// Clock that paces the rt-loop (DESIGN §4).
+/// Clock that paces the rt-loop (docs/design.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Clock {
@@ -277,7 +277,7 @@ pub struct Rt {
     #[serde(default)]
     pub baseline_cycles: u32,
     /// Worker latency modelled in lockstep: a preview requested at cycle k is used from cycle
-    /// k + `preview_latency_cycles` (DESIGN §4).
+    /// k + `preview_latency_cycles` (docs/design.md §4).
     #[serde(default = "default_preview_latency")]
     pub preview_latency_cycles: u32,
     /// Cycles between two plan requests.

@@ -1,5 +1,5 @@
 //! Parameters of the rt-loop's stabilizer: the `[stabilizer]` section of the robot configuration
-//! (DESIGN §5), one table per stage. Every key is optional; an omitted key takes the HRP-4 value
+//! (docs/design.md §5), one table per stage. Every key is optional; an omitted key takes the HRP-4 value
 //! given here. A scenario may override any of them for one run in its `[tuning]` section (same
 //! layout), which is how the CoM admittance is switched on and off in the Figure 1 scenarios.
 //!
@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{check_range, ConfigError};
 
-/// `[stabilizer.dcm]`: DCM feedback (DESIGN §5 step 4).
+/// `[stabilizer.dcm]`: DCM feedback (docs/design.md §5 step 4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DcmFeedbackParams {
@@ -29,7 +29,7 @@ pub struct DcmFeedbackParams {
 }
 
 impl DcmFeedbackParams {
-    /// The HRP-4 stair-climbing stabilizer's gains (DESIGN §5).
+    /// The HRP-4 stair-climbing stabilizer's gains (docs/design.md §5).
     pub fn hrp4_defaults() -> Self {
         Self {
             kp: 5.0,
@@ -48,7 +48,7 @@ impl Default for DcmFeedbackParams {
     }
 }
 
-/// `[stabilizer.distribution]`: wrench distribution (DESIGN §5 step 5).
+/// `[stabilizer.distribution]`: wrench distribution (docs/design.md §5 step 5).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DistributionParams {
@@ -67,7 +67,7 @@ pub struct DistributionParams {
 }
 
 impl DistributionParams {
-    /// The HRP-4 stabilizer's values (DESIGN §5).
+    /// The HRP-4 stabilizer's values (docs/design.md §5).
     pub fn hrp4_defaults() -> Self {
         Self { friction: 0.7, min_normal_force: 15.0, w_net: 1e4, w_ankle: 100.0, w_ratio: 1.0, w_force: 1e-3 }
     }
@@ -79,7 +79,7 @@ impl Default for DistributionParams {
     }
 }
 
-/// `[stabilizer.admittance]`: whole-body admittance (DESIGN §5 step 6).
+/// `[stabilizer.admittance]`: whole-body admittance (docs/design.md §5 step 6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AdmittanceParams {
@@ -148,7 +148,7 @@ impl Default for AdmittanceParams {
     }
 }
 
-/// `[stabilizer.ik]`: whole-body IK (DESIGN §5 step 7).
+/// `[stabilizer.ik]`: whole-body IK (docs/design.md §5 step 7).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IkParams {
@@ -192,7 +192,7 @@ impl Default for IkParams {
     }
 }
 
-/// `[stabilizer.vhip]`: the 4D DCM stabilizer of the variable-height inverted pendulum (DESIGN §5,
+/// `[stabilizer.vhip]`: the 4D DCM stabilizer of the variable-height inverted pendulum (docs/design.md §5,
 /// alternative): least-squares pole placement of the linearized error dynamics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -1,10 +1,10 @@
 //! Floating-base estimate for a robot standing on flat ground: base roll and pitch from the IMU,
 //! yaw zero, and the base placed so that the midpoint of the sole centres is at the world origin
-//! on the ground (the initial-stance frame of DESIGN §9). From it: the CoM by forward kinematics,
+//! on the ground (the initial-stance frame of docs/design.md §9). From it: the CoM by forward kinematics,
 //! its velocity by filtered differentiation, the DCM, the sole poses, and the measured ZMP from the
 //! two ankle force/torque sensors (a foot counts when it carries more than
 //! [`CONTACT_FORCE_THRESHOLD`]). The stabilizer's observer extends it with the support-foot anchor
-//! of walking (DESIGN §5 step 2).
+//! of walking (docs/design.md §5 step 2).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use robot_model::pendulum::GRAVITY;
@@ -15,7 +15,7 @@ use shm_types::{SensorFrame, LEFT, RIGHT};
 use crate::support_area::{self, SupportArea};
 use crate::wrench_distribution::{zmp_of, Foot, WorldWrench};
 
-/// Vertical force above which a foot counts as in contact [N] (DESIGN §5).
+/// Vertical force above which a foot counts as in contact [N] (docs/design.md §5).
 pub const CONTACT_FORCE_THRESHOLD: f64 = 15.0;
 /// Cut-off frequency of the CoM velocity filter [Hz].
 pub const COM_VELOCITY_CUTOFF_HZ: f64 = 15.0;
@@ -93,7 +93,7 @@ impl AnchorEstimate {
         self.standing_frame = frame;
     }
 
-    /// Anchors the next updates on the soles (DESIGN §5 step 2): the base is placed so that the
+    /// Anchors the next updates on the soles (docs/design.md §5 step 2): the base is placed so that the
     /// measured soles match `feet` (world poses of the feet on the ground: where they were
     /// measured to land, see `footstep_follower`), weighted `left_weight` for the left foot and `1 - left_weight` for the right (0
     /// or 1 in single support: the foot in the air does not count); the yaw likewise.

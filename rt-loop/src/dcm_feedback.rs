@@ -1,4 +1,4 @@
-//! DCM feedback (DESIGN §5 step 4), in its ZMP form:
+//! DCM feedback (docs/design.md §5 step 4), in its ZMP form:
 //!
 //! ```text
 //! z_d = z_ref + (1 + kp / omega) (xi - xi_ref) + (ki / omega) avg(xi - xi_ref) + (kd / omega) d/dt (xi - xi_ref)

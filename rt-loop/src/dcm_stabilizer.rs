@@ -1,4 +1,4 @@
-//! The 3D DCM stabilizer of the HRP-4 stair-climbing work (DESIGN §5 steps 4-7), chaining
+//! The 3D DCM stabilizer of the HRP-4 stair-climbing work (docs/design.md §5 steps 4-7), chaining
 //! [`crate::dcm_feedback`], [`crate::wrench_distribution`], [`crate::whole_body_admittance`] and
 //! [`crate::whole_body_ik`] on the observer's estimate ([`crate::anchor_estimate`]).
 //!
@@ -70,7 +70,7 @@ pub struct Reference<'a> {
 /// The balance law that turns the DCM error into a desired ZMP and contact force.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Law {
-    /// 3D DCM feedback (DESIGN §5 step 4).
+    /// 3D DCM feedback (docs/design.md §5 step 4).
     Dcm,
     /// 4D DCM of the VHIP, least-squares pole placement ([`crate::vhip_stabilizer`]).
     Vhip,

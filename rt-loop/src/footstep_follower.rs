@@ -47,7 +47,7 @@ pub struct FootState {
 }
 
 impl FootState {
-    /// Weight of the left foot in the observer's anchor (DESIGN §5 step 2): the left-foot ratio
+    /// Weight of the left foot in the observer's anchor (docs/design.md §5 step 2): the left-foot ratio
     /// in double support, 1 or 0 in single support.
     pub fn anchor_weight_left(&self) -> f64 {
         match self.contact {

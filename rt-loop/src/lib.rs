@@ -1,4 +1,4 @@
-//! The real-time process of the HRP-4 stack (DESIGN §4, §5): a pinned, SCHED_FIFO, 5 ms loop
+//! The real-time process of the HRP-4 stack (docs/design.md §4, §5): a pinned, SCHED_FIFO, 5 ms loop
 //! that allocates nothing, locks nothing and does no I/O after start-up.
 //!
 //! One algorithm per file: [`anchor_estimate`] (standing base and CoM estimate),

@@ -1,4 +1,4 @@
-//! The rt-loop process: set-up, then the 5 ms cycle (DESIGN §4, §5).
+//! The rt-loop process: set-up, then the 5 ms cycle (docs/design.md §4, §5).
 //!
 //! Everything is allocated and connected before the loop; the loop then reads the newest sensor
 //! frame, estimates, samples the reference, runs the controller, publishes the command (echoing

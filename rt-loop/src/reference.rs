@@ -1,9 +1,9 @@
 //! The reference of the cycle: the newest usable preview of the pattern worker, sampled at the
-//! current cycle (DESIGN §2, §5 step 3).
+//! current cycle (docs/design.md §2, §5 step 3).
 //!
 //! Previews stay in shared memory (zero-copy): the tracker holds the iceoryx2 sample in use and
 //! the next one received. A preview becomes usable when it arrives (real time) or, in lockstep,
-//! from the cycle of its request plus the modelled worker latency `L` (DESIGN §4), so that a
+//! from the cycle of its request plus the modelled worker latency `L` (docs/design.md §4), so that a
 //! lockstep run does not depend on how fast the worker happened to answer. A preview that has run
 //! out is held at its last sample (stand still over the current support) and flagged.
 

@@ -1,4 +1,4 @@
-//! The rt-loop's sensor watchdog (DESIGN §4): which frames the controller may use, and when the
+//! The rt-loop's sensor watchdog (docs/design.md §4): which frames the controller may use, and when the
 //! sensor stream has failed for long enough that the loop must fall back to safe mode.
 //!
 //! A control cycle's sensor input is *faulty* when the frame

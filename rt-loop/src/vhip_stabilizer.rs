@@ -1,5 +1,5 @@
 //! The 4D DCM stabilizer of the variable-height inverted pendulum (VHIP), after the DCM seminar
-//! (DESIGN §5, alternative), and the 3D DCM "VRP" law it is compared with.
+//! (docs/design.md §5, alternative), and the 3D DCM "VRP" law it is compared with.
 //!
 //! The VHIP `cdd = lambda (c - z) + g` (both the ZMP `z` and the stiffness `lambda` are inputs)
 //! has the exponential dichotomy of the 4D DCM `(xi, omega)`:

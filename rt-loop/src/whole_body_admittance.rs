@@ -1,4 +1,4 @@
-//! Whole-body admittance control (DESIGN §5 step 6): how a position-controlled robot realises the
+//! Whole-body admittance control (docs/design.md §5 step 6): how a position-controlled robot realises the
 //! distributed foot wrenches. Three parts, each can be switched off:
 //!
 //! * **Foot CoP damping**: each foot in contact rotates (roll, pitch in its sole frame) at

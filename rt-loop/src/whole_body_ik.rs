@@ -1,4 +1,4 @@
-//! Whole-body kinematic control (DESIGN §5 step 7): from CoM, foot-pose, pelvis and chest
+//! Whole-body kinematic control (docs/design.md §5 step 7): from CoM, foot-pose, pelvis and chest
 //! orientation targets to joint position commands, by weighted damped least squares on joint and
 //! floating-base velocities, one resolved-rate step per control cycle.
 //!

@@ -1,4 +1,4 @@
-//! Wrench distribution (DESIGN §5 step 5): split the desired net contact wrench between the feet.
+//! Wrench distribution (docs/design.md §5 step 5): split the desired net contact wrench between the feet.
 //!
 //! Double support, a QP over the two 6D foot wrenches `x = [f_L, tau_L, f_R, tau_R]` (world
 //! frame, at the sole centres):

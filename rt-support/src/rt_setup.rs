@@ -1,4 +1,4 @@
-//! Real-time set-up of a process (DESIGN §4): pin to a core, SCHED_FIFO priority, `mlockall`,
+//! Real-time set-up of a process (docs/design.md §4): pin to a core, SCHED_FIFO priority, `mlockall`,
 //! prefault stack and heap. Where a step is not permitted (an unprivileged CI container, say), it
 //! is reported once as a warning and the process continues.
 

@@ -1,4 +1,4 @@
-//! Shared-memory message types of the HRP-4 stack (DESIGN §2).
+//! Shared-memory message types of the HRP-4 stack (docs/design.md §2).
 //!
 //! Every payload is `#[repr(C)]`, [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend), of fixed
 //! size and free of heap pointers, so that it can live in an iceoryx2 shared-memory segment and

@@ -1,4 +1,4 @@
-//! `stack bench` runs the bare loop and the rt-loop alternately and reports the DESIGN §9 keys.
+//! `stack bench` runs the bare loop and the rt-loop alternately and reports the docs/design.md §9 keys.
 
 use std::process::Command;
 

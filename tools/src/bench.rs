@@ -1,5 +1,5 @@
 //! `stack bench [--cycles N] [--json FILE] [--out DIR]`: the latency-jitter bench of the stack
-//! (DESIGN §9, §10).
+//! (docs/design.md §9, §10).
 //!
 //! In one invocation, in alternating rounds on the rt-loop's pinned core:
 //! 1. a bare SCHED_FIFO absolute-deadline `clock_nanosleep` loop (the cyclictest equivalent),
@@ -170,7 +170,7 @@ fn cyclictest(cycles: u32, core: usize, priority: i32) -> Option<Value> {
     }))
 }
 
-/// Runs the bench; returns the report (DESIGN §9 keys).
+/// Runs the bench; returns the report (docs/design.md §9 keys).
 pub fn run(options: &BenchOptions) -> Result<Value, String> {
     let config = RobotConfig::hrp4c_defaults().map_err(|e| e.to_string())?;
     let rounds = options.rounds.max(1);

@@ -1,5 +1,5 @@
 //! The `stack` command of the HRP-4 stack: `stack run` launches and supervises the processes
-//! (DESIGN §9); `stack validate` checks a scenario without starting anything; `stack log` is the
+//! (docs/design.md §9); `stack validate` checks a scenario without starting anything; `stack log` is the
 //! MCAP logger process that `stack run --log` starts.
 
 #![warn(missing_docs)]

@@ -1,11 +1,11 @@
-//! The run summary of DESIGN §9, merged from what each child process reports.
+//! The run summary of docs/design.md §9, merged from what each child process reports.
 
 use serde_json::{json, Map, Value};
 
 use robot_model::scenario::Scenario;
 
 /// Distance in x and y within which the final base must be of the final stance midpoint for
-/// `goal_reached` [m] (DESIGN §9).
+/// `goal_reached` [m] (docs/design.md §9).
 pub const GOAL_TOLERANCE_M: f64 = 0.05;
 
 /// What the supervisor itself observed.

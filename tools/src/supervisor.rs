@@ -94,7 +94,7 @@ pub struct RunOptions {
 /// Outcome of a run.
 #[derive(Debug, Clone)]
 pub struct RunOutcome {
-    /// The summary (DESIGN §9).
+    /// The summary (docs/design.md §9).
     pub summary: Value,
     /// Whether every process ended as it should (no unexpected death, no timeout, no signal).
     pub clean: bool,

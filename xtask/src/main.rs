@@ -1,7 +1,7 @@
 //! Project tasks, run as `cargo xtask <task>` (the cargo-xtask convention): one command each for
 //! what a fresh machine needs.
 //!
-//! * `setup`: fetch MuJoCo when missing (DESIGN §7): the PyPI wheel `mujoco==3.17.0` ships
+//! * `setup`: fetch MuJoCo when missing (docs/design.md §7): the PyPI wheel `mujoco==3.17.0` ships
 //!   `libmujoco.so.3.17.0` and its headers; it is downloaded with pip and extracted into the
 //!   git-ignored `third_party/mujoco/` (`lib/`, `include/`), which `.cargo/config.toml` points
 //!   `MUJOCO_DYNAMIC_LINK_DIR` at. Every other task runs it first.

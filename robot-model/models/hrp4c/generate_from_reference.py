@@ -9,7 +9,7 @@ file, and repeated in the generated file). What this script changes, and why:
 
 * Meshes are replaced by primitive shapes (boxes, cylinders, a sphere) sized from the joint
   offsets, so the model loads and simulates without any mesh file.
-* Face and hand joints are made fixed (DESIGN §8): 30 actuated joints remain.
+* Face and hand joints are made fixed (docs/design.md §8): 30 actuated joints remain.
 * Inertias that are not positive definite or break the triangle inequality (MuJoCo refuses them)
   are repaired: their principal moments are raised to at least 1e-6 kg m^2 and then, where one
   exceeds the sum of the other two, the two smaller ones are raised to half the largest. The
