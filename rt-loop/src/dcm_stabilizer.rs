@@ -300,3 +300,53 @@ impl DcmStabilizer {
         last.stage_ns = [t1 - t0, t2 - t1, t3 - t2, t4 - t3].map(|ns| ns.min(u64::from(u32::MAX)) as u32);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::SensorFrame;
+
+    /// The control model's chest pitch relative to its start after 1 s of cycles with the robot
+    /// standing still in half-sitting (a synthetic frame: upright, half the weight on each
+    /// foot), following a standing reference sample whose `torso_pitch` is `pitch`.
+    fn chest_pitch_after_one_second(pitch: f64) -> f64 {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let q = config.half_sitting_posture(&model);
+        let mut frame = SensorFrame::zeroed();
+        frame.joint_count = q.len() as u32;
+        frame.q[..q.len()].copy_from_slice(&q);
+        frame.imu.linear_acceleration = [0.0, 0.0, GRAVITY];
+        for f in [LEFT, RIGHT] {
+            frame.foot_wrench[f].force = [0.0, 0.0, 0.5 * model.total_mass * GRAVITY];
+        }
+        let mut estimate = AnchorEstimate::new(&model, &config);
+        estimate.update(&model, &frame);
+        let mut stabilizer = DcmStabilizer::new(&model, &config, &estimate, &q).unwrap();
+        let start = stabilizer.ik.current(&model).3;
+        let mut sample = PreviewSample::zeroed();
+        let c = estimate.com;
+        sample.com = c.into();
+        sample.dcm = c.into();
+        sample.zmp = [c.x, c.y, 0.0];
+        sample.omega = (GRAVITY / c.z).sqrt();
+        sample.lambda = sample.omega * sample.omega;
+        sample.torso_pitch = pitch;
+        let mut command = q.clone();
+        for _ in 0..200 {
+            estimate.update(&model, &frame);
+            let reference = Reference { sample: Some(&sample), feet: None };
+            stabilizer.process(&model, &config.stabilizer, &estimate, &reference, 0.005, &mut command);
+        }
+        let chest = stabilizer.ik.current(&model).3;
+        (start.inverse() * chest).euler_angles().1
+    }
+
+    #[test]
+    fn a_plans_torso_pitch_pitches_the_chest_forward_about_the_lateral_axis() {
+        let none = chest_pitch_after_one_second(0.0);
+        let pitched = chest_pitch_after_one_second(0.2);
+        assert!(none.abs() < 0.01, "the standing chest stays: {none}");
+        assert!((pitched - 0.2).abs() < 0.05, "the chest follows the plan's 0.2 rad: {pitched}");
+    }
+}
