@@ -1,5 +1,6 @@
-//! Floating-base estimate for a robot standing on flat ground: base roll and pitch from the IMU,
-//! yaw zero, and the base placed so that the midpoint of the sole centres is at the world origin
+//! Floating-base estimate for a robot standing on flat ground: base roll and pitch estimated from
+//! the IMU's gyro and accelerometer ([`crate::attitude_estimator`]; no attitude sensor is read, on
+//! the robot or in simulation), yaw zero, and the base placed so that the midpoint of the sole centres is at the world origin
 //! on the ground (the initial-stance frame of docs/design.md §9). From it: the CoM by forward kinematics,
 //! its velocity by filtered differentiation, the DCM, the sole poses, and the measured ZMP from the
 //! two ankle force/torque sensors (a foot counts when it carries more than
@@ -12,6 +13,7 @@ use robot_model::scenario::CONTROL_PERIOD_S;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, LEFT, RIGHT};
 
+use crate::attitude_estimator::{AttitudeEstimator, AttitudeParams};
 use crate::support_area::{self, SupportArea};
 use crate::wrench_distribution::{zmp_of, Foot, WorldWrench};
 
@@ -55,6 +57,15 @@ pub struct AnchorEstimate {
     anchor: Option<([Isometry3<f64>; 2], f64)>,
     /// Frame of the initial stance ([`AnchorEstimate::set_standing_frame`]).
     standing_frame: Isometry3<f64>,
+    /// Attitude of the IMU (taken as the base's) from its gyro and accelerometer.
+    attitude: AttitudeEstimator,
+    /// Its parameters.
+    pub attitude_params: AttitudeParams,
+    /// Estimated base roll and pitch [rad].
+    pub tilt: [f64; 2],
+    /// The CoM acceleration the reference expects, world [m/s^2]
+    /// ([`AnchorEstimate::set_expected_acceleration`]).
+    expected_acceleration: Vector3<f64>,
 }
 
 impl AnchorEstimate {
@@ -82,6 +93,10 @@ impl AnchorEstimate {
             zmp: Vector3::zeros(),
             anchor: None,
             standing_frame: Isometry3::identity(),
+            attitude: AttitudeEstimator::new(),
+            attitude_params: AttitudeParams::default(),
+            tilt: [0.0; 2],
+            expected_acceleration: Vector3::zeros(),
         }
     }
 
@@ -91,6 +106,12 @@ impl AnchorEstimate {
     /// without a plan.
     pub fn set_standing_frame(&mut self, frame: Isometry3<f64>) {
         self.standing_frame = frame;
+    }
+
+    /// The CoM acceleration of the reference (the walking pattern's), which the attitude filter
+    /// takes as the IMU's own when it reads the accelerometer.
+    pub fn set_expected_acceleration(&mut self, acceleration: Vector3<f64>) {
+        self.expected_acceleration = acceleration;
     }
 
     /// Anchors the next updates on the soles (docs/design.md §5 step 2): the base is placed so that the
@@ -103,9 +124,20 @@ impl AnchorEstimate {
 
     /// Updates the estimate from a sensor frame. Allocation-free.
     pub fn update(&mut self, model: &Model, frame: &SensorFrame) {
-        let [w, x, y, z] = frame.imu.orientation;
-        let imu = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        // The IMU's known acceleration: the walking pattern's CoM acceleration (the waist moves
+        // with the CoM to first order), in the filter's world, which differs from the estimate's by
+        // a yaw (the filter's yaw is the gyro's integral).
+        let yaw = self.attitude.orientation.euler_angles().2 - self.base.rotation.euler_angles().2;
+        let acceleration = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw) * self.expected_acceleration;
+        let imu = self.attitude.update(
+            &self.attitude_params,
+            &Vector3::from(frame.imu.angular_velocity),
+            &Vector3::from(frame.imu.linear_acceleration),
+            &acceleration,
+            CONTROL_PERIOD_S,
+        );
         let (roll, pitch, _) = imu.euler_angles();
+        self.tilt = [roll, pitch];
         let tilt = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
         let n = model.joint_count();
         let upright = Isometry3::from_parts(Translation3::identity(), tilt);

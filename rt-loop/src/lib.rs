@@ -9,6 +9,7 @@
 #![deny(clippy::disallowed_types)]
 
 pub mod anchor_estimate;
+pub mod attitude_estimator;
 pub mod contact_switching;
 pub mod controller;
 pub mod dcm_feedback;

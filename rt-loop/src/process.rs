@@ -476,6 +476,10 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             reference.held = true;
         }
         reference_sample_before = reference.sample;
+        // The attitude filter takes the reference's CoM acceleration as the IMU's (next cycle).
+        estimate.set_expected_acceleration(
+            reference.sample.map_or(nalgebra::Vector3::zeros(), |s| nalgebra::Vector3::from(s.com_acceleration)),
+        );
         let t_reference = clock::monotonic_ns();
 
         // 4-7. Control (rejected frames: hold the last command).
@@ -633,6 +637,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             }
             t.frame_offset = state.offset.into();
         }
+        t.base_tilt = estimate.tilt;
         match stabilizer.as_ref() {
             Some(stab) => {
                 t.zmp_desired = stab.last.zmp_desired.into();

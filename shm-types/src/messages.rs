@@ -66,7 +66,10 @@ pub struct Wrench {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 pub struct Imu {
-    /// Orientation of the IMU frame in the world, quaternion `[w, x, y, z]`.
+    /// Orientation of the IMU frame in the world, quaternion `[w, x, y, z]`, from an attitude
+    /// sensor where the hardware has one; `[0, 0, 0, 0]` where it does not. The rt-loop does not
+    /// use it: it estimates the attitude from the gyro and accelerometer (docs/design.md §5 step
+    /// 2), and the simulation publishes none.
     pub orientation: [f64; 4],
     /// Angular velocity in the IMU frame [rad/s].
     pub angular_velocity: [f64; 3],
@@ -486,6 +489,8 @@ pub struct Telemetry {
     pub sole_target: [[f64; 3]; 2],
     /// Walking: control-model frame minus world at the feet on the ground [m].
     pub frame_offset: [f64; 3],
+    /// Estimated base roll and pitch (the attitude estimator's) [rad].
+    pub base_tilt: [f64; 2],
     /// Foot wrenches given by the distribution, in the sole frames at the sole centres,
     /// `[LEFT, RIGHT]` (zero without stabilizer).
     pub foot_wrench_desired: [Wrench; 2],
@@ -559,6 +564,7 @@ impl Telemetry {
             step: 0,
             sole_target: [[0.0; 3]; 2],
             frame_offset: [0.0; 3],
+            base_tilt: [0.0; 2],
             foot_wrench_desired: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
             foot_rotation_offset: [[0.0; 2]; 2],
             foot_height_offset: [0.0; 2],

@@ -114,6 +114,7 @@ pub fn telemetry_schema() -> Vec<u8> {
             ("step", integer()),
             ("sole_target", array_of(vec_n(3), 2)),
             ("frame_offset", vec_n(3)),
+            ("base_tilt", vec_n(2)),
             ("foot_wrench_desired", array_of(wrench_schema(), 2)),
             ("foot_rotation_offset", array_of(vec_n(2), 2)),
             ("foot_height_offset", vec_n(2)),
@@ -194,6 +195,7 @@ pub fn telemetry_json(t: &Telemetry) -> Value {
         "step": t.step,
         "sole_target": t.sole_target,
         "frame_offset": t.frame_offset,
+        "base_tilt": t.base_tilt,
         "stabilizer_ns": {
             "dcm_feedback": t.stabilizer_ns[0],
             "distribution": t.stabilizer_ns[1],
