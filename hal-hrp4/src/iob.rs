@@ -342,8 +342,15 @@ impl Backend for IobBackend {
         frame.imu.angular_velocity = v;
         self.read3(self.api.read_accelerometer, self.imu, &mut v);
         frame.imu.linear_acceleration = v;
-        self.read3(self.api.read_attitude_sensor, self.imu, &mut v);
-        frame.imu.orientation = quaternion_of_rpy(v);
+        // The attitude sensor is optional (the header allows FALSE, "not supported"; hrpsys does
+        // not read it) and the rt-loop estimates the attitude from the gyro and accelerometer: a
+        // FALSE is "no attitude" (zeros), not a faulty frame.
+        // SAFETY: iob.h: 3 doubles.
+        frame.imu.orientation = if unsafe { (self.api.read_attitude_sensor)(self.imu, v.as_mut_ptr()) } == TRUE {
+            quaternion_of_rpy(v)
+        } else {
+            [0.0; 4]
+        };
     }
 
     fn write_command(&mut self, q: &[f64]) {

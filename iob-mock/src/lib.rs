@@ -10,6 +10,8 @@
 //! Set-up through the environment (read at `open_iob`):
 //! * `HRP4_IOB_MOCK_JOINTS`: number of joints (default 30);
 //! * `HRP4_IOB_MOCK_INITIAL`: comma-separated initial angles [rad] by iob id (default 0);
+//! * `HRP4_IOB_MOCK_NO_ATTITUDE`: when set, `read_attitude_sensor` returns FALSE ("not
+//!   supported"), as hrpsys's reference library does;
 //! * `HRP4_IOB_MOCK_TRACE`: a JSON file written at `close_iob` with the calls in order
 //!   (repeats collapsed), the power/servo state, the last command and the largest command step.
 //!
@@ -297,6 +299,10 @@ pub unsafe extern "C" fn read_accelerometer(id: c_int, accels: *mut f64) -> c_in
 
 #[no_mangle]
 pub unsafe extern "C" fn read_attitude_sensor(id: c_int, att: *mut f64) -> c_int {
+    // As hrpsys's reference library: "not supported" when asked.
+    if std::env::var_os("HRP4_IOB_MOCK_NO_ATTITUDE").is_some() {
+        return FALSE;
+    }
     // SAFETY: forwarded caller contract.
     unsafe { read_vector("read_attitude_sensor", id, att, [0.0; 3], 1e-5) }
 }

@@ -63,6 +63,8 @@ pub struct AnchorEstimate {
     pub attitude_params: AttitudeParams,
     /// Estimated base roll and pitch [rad].
     pub tilt: [f64; 2],
+    /// Robot time of the last frame used [ns].
+    last_stamp_ns: Option<u64>,
     /// The CoM acceleration the reference expects, world [m/s^2]
     /// ([`AnchorEstimate::set_expected_acceleration`]).
     expected_acceleration: Vector3<f64>,
@@ -97,6 +99,7 @@ impl AnchorEstimate {
             attitude_params: AttitudeParams::default(),
             tilt: [0.0; 2],
             expected_acceleration: Vector3::zeros(),
+            last_stamp_ns: None,
         }
     }
 
@@ -122,8 +125,17 @@ impl AnchorEstimate {
         self.anchor = Some((feet, left_weight.clamp(0.0, 1.0)));
     }
 
-    /// Updates the estimate from a sensor frame. Allocation-free.
+    /// Updates the estimate from a sensor frame. Allocation-free. The time since the previous
+    /// frame used is the frames' robot time (frames rejected or lost in between make it several
+    /// periods), so that neither the gyro's integral nor the CoM velocity assumes one period.
     pub fn update(&mut self, model: &Model, frame: &SensorFrame) {
+        let dt = match self.last_stamp_ns {
+            Some(last) if frame.header.stamp_ns > last => {
+                ((frame.header.stamp_ns - last) as f64 * 1e-9).clamp(0.5 * CONTROL_PERIOD_S, 0.1)
+            }
+            _ => CONTROL_PERIOD_S,
+        };
+        self.last_stamp_ns = Some(frame.header.stamp_ns);
         // The IMU's known acceleration: the walking pattern's CoM acceleration (the waist moves
         // with the CoM to first order), in the filter's world, which differs from the estimate's by
         // a yaw (the filter's yaw is the gyro's integral).
@@ -134,7 +146,7 @@ impl AnchorEstimate {
             &Vector3::from(frame.imu.angular_velocity),
             &Vector3::from(frame.imu.linear_acceleration),
             &acceleration,
-            CONTROL_PERIOD_S,
+            dt,
         );
         let (roll, pitch, _) = imu.euler_angles();
         self.tilt = [roll, pitch];
@@ -176,9 +188,9 @@ impl AnchorEstimate {
         self.base = offset * Isometry3::from_parts(Translation3::identity(), tilt);
         let com = (offset * nalgebra::Point3::from(self.data.com)).coords;
         if self.initialised {
-            let raw = (com - self.com) / CONTROL_PERIOD_S;
+            let raw = (com - self.com) / dt;
             let tau = 1.0 / (2.0 * std::f64::consts::PI * COM_VELOCITY_CUTOFF_HZ);
-            let alpha = CONTROL_PERIOD_S / (CONTROL_PERIOD_S + tau);
+            let alpha = dt / (dt + tau);
             self.com_velocity += alpha * (raw - self.com_velocity);
         }
         self.com = com;

@@ -54,6 +54,8 @@ impl Default for AttitudeParams {
 pub struct AttitudeEstimator {
     /// Orientation of the IMU frame in the world.
     pub orientation: UnitQuaternion<f64>,
+    /// The previous sample's gyro reading (the rate at the start of the period) [rad/s].
+    previous_gyro: Option<Vector3<f64>>,
 }
 
 impl Default for AttitudeEstimator {
@@ -65,7 +67,10 @@ impl Default for AttitudeEstimator {
 impl AttitudeEstimator {
     /// A filter starting upright.
     pub const fn new() -> Self {
-        Self { orientation: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)) }
+        Self {
+            orientation: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
+            previous_gyro: None,
+        }
     }
 
     /// One sample: `gyro` [rad/s] and `specific_force` [m/s^2] in the IMU frame, `acceleration`
@@ -82,8 +87,13 @@ impl AttitudeEstimator {
         let norm = specific_force.norm();
         let target = acceleration + Vector3::new(0.0, 0.0, GRAVITY);
         let time_constant = params.time_constant_s;
-        // Propagate over the period with the gyro, then correct with this sample's specific force.
-        self.orientation *= UnitQuaternion::from_scaled_axis(gyro * dt);
+        // Propagate over the period with the gyro (the mean of the rates at its ends: the end rate
+        // alone leads a rotation that speeds up by half a period's rate change per period), then
+        // correct with this sample's specific force.
+        // The first sample starts the integral.
+        if let Some(previous) = self.previous_gyro.replace(*gyro) {
+            self.orientation *= UnitQuaternion::from_scaled_axis(0.5 * (previous + gyro) * dt);
+        }
         if norm > 1e-6 && target.norm() > 1e-6 {
             let measured = self.orientation * (specific_force / norm);
             let axis = measured.cross(&target.normalize());
@@ -136,18 +146,24 @@ mod tests {
         let params = AttitudeParams::default();
         let mut truth = UnitQuaternion::identity();
         let mut f = AttitudeEstimator::new();
-        let rate = Vector3::new(0.3, -0.2, 0.5);
+        // A smoothly varying body rate, integrated finely for the truth; the filter sees it every
+        // period, with a swaying acceleration it is told about (as the rt-loop's reference).
+        let rate = |t: f64| Vector3::new(0.3 * (2.0 * t).cos(), -0.2 * (3.0 * t).sin(), 0.5 * (1.5 * t).cos());
         let mut worst: f64 = 0.0;
         for k in 0..400 {
-            // A swaying acceleration the filter is told about (as the rt-loop's LIPM estimate).
             let t = k as f64 * DT;
+            if k > 0 {
+                for m in 0..100 {
+                    let s = t - DT + (m as f64 + 0.5) * DT / 100.0;
+                    truth *= UnitQuaternion::from_scaled_axis(rate(s) * DT / 100.0);
+                }
+            }
             let a = Vector3::new(1.5 * (3.0 * t).sin(), 0.8 * (2.0 * t).cos(), 0.0);
-            let w = if k < 200 { rate } else { -rate };
-            truth *= UnitQuaternion::from_scaled_axis(w * DT);
-            f.update(&params, &w, &reading(&truth, &a), &a, DT);
+            f.update(&params, &rate(t), &reading(&truth, &a), &a, DT);
             worst = worst.max(tilt_error(&f.orientation, &truth));
         }
-        assert!(worst < 1e-6, "{worst}");
+        // The trapezoidal rule's error over 2 s of these rates.
+        assert!(worst < 2e-5, "{worst}");
     }
 
     #[test]

@@ -93,6 +93,11 @@ struct IobRun {
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
+    run_on_mock_with(test, extra, initial, &[])
+}
+
+/// [`run_on_mock`] with more of the mock's environment (`env`).
+fn run_on_mock_with(test: &str, extra: &str, initial: &[f64], env: &[(&str, &str)]) -> IobRun {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = temp_dir(test);
     let domain = domain(test);
@@ -112,6 +117,7 @@ fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
         .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
         .env("HRP4_IOB_MOCK_INITIAL", initial)
         .env("HRP4_IOB_MOCK_TRACE", &trace_path)
+        .envs(env.iter().copied())
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr).to_string();
@@ -264,4 +270,19 @@ fn on_the_robot_a_plan_is_refused_when_its_initial_stance_is_not_where_the_robot
     let text = format!("{}{:?}", String::from_utf8_lossy(&run.output.stderr), faults(&run.summary));
     assert!(!text.contains("does not stand"), "{text}");
     assert!(run.summary["cycles"].as_u64().unwrap_or(0) > 0, "{text}");
+}
+
+#[test]
+fn a_library_without_an_attitude_sensor_runs_on_the_estimated_attitude() {
+    // hrpsys's reference library answers read_attitude_sensor with FALSE ("not supported"): the
+    // frames carry no orientation and are not faulty (the rt-loop estimates the attitude from the
+    // gyro and accelerometer and never reads it); before, the HAL made them NaN and the rt-loop
+    // rejected every one.
+    let run = run_on_mock_with("iob_no_attitude", "", &half_sitting_angles(), &[("HRP4_IOB_MOCK_NO_ATTITUDE", "1")]);
+    let stderr = String::from_utf8_lossy(&run.output.stderr);
+    assert!(run.output.status.success(), "{stderr}");
+    let rt = &run.summary["processes"]["rt_loop"];
+    assert_eq!(rt["rejected_frames"].as_u64(), Some(0), "{rt}");
+    assert!(rt.get("safe_mode_at_s").expect("the rt-loop reports it").is_null(), "{rt}");
+    assert!(!faults(&run.summary).iter().any(|f| f.contains("safe mode")), "{:?}", faults(&run.summary));
 }
