@@ -105,6 +105,7 @@ pub struct MujocoSim {
     ft_sites: [usize; 2],
     gyro_adr: usize,
     acc_adr: usize,
+    quat_adr: usize,
     com_adr: usize,
     com_vel_adr: usize,
     substeps: u32,
@@ -193,8 +194,8 @@ impl MujocoSim {
         let sensor = |name: &str| -> Result<usize, SimError> {
             Ok(mj.sensor_adr()[id(MjtObjBase::mjOBJ_SENSOR, name, "sensor")?] as usize)
         };
-        let (gyro_adr, acc_adr, com_adr, com_vel_adr) =
-            (sensor("imu_gyro")?, sensor("imu_acc")?, sensor("com")?, sensor("com_vel")?);
+        let (gyro_adr, acc_adr, quat_adr, com_adr, com_vel_adr) =
+            (sensor("imu_gyro")?, sensor("imu_acc")?, sensor("imu_quat")?, sensor("com")?, sensor("com_vel")?);
         let mut pushes = Vec::with_capacity(options.pushes.len());
         for p in &options.pushes {
             let link = model.link(&p.link).ok_or_else(|| SimError::UnknownLink(p.link.clone()))?;
@@ -236,6 +237,7 @@ impl MujocoSim {
             ft_sites,
             gyro_adr,
             acc_adr,
+            quat_adr,
             com_adr,
             com_vel_adr,
             substeps,
@@ -411,10 +413,9 @@ impl Backend for MujocoSim {
         let s = self.data.sensordata();
         frame.imu.angular_velocity = [s[self.gyro_adr], s[self.gyro_adr + 1], s[self.gyro_adr + 2]];
         frame.imu.linear_acceleration = [s[self.acc_adr], s[self.acc_adr + 1], s[self.acc_adr + 2]];
-        // No attitude sensor is simulated: the stack estimates the attitude from the gyro and the
-        // accelerometer, as on the robot (docs/design.md §5 step 2); MuJoCo's exact orientation
-        // stays in the ground truth.
-        frame.imu.orientation = [0.0; 4];
+        // The attitude sensor: MuJoCo's orientation of the IMU site (`[sensors]
+        // no_attitude_sensor` removes it, as on hrpsys-based robots).
+        frame.imu.orientation = [s[self.quat_adr], s[self.quat_adr + 1], s[self.quat_adr + 2], s[self.quat_adr + 3]];
     }
 
     fn write_command(&mut self, q: &[f64]) {

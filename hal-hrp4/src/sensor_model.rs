@@ -97,6 +97,9 @@ impl SensorModel {
             frame.imu.angular_velocity[k] += p.imu_gyro_bias[k] + p.imu_gyro_noise_std * rng.normal();
             frame.imu.linear_acceleration[k] += p.imu_acc_bias[k] + p.imu_acc_noise_std * rng.normal();
         }
+        if p.no_attitude_sensor {
+            frame.imu.orientation = [0.0; 4];
+        }
         let dropped = p.dropout_probability > 0.0 && rng.uniform() < p.dropout_probability;
         // Latency: deliver the measurement of `latency_cycles` ago (the oldest available at start).
         let latency = (p.latency_cycles as usize).min(MAX_LATENCY_CYCLES);

@@ -207,6 +207,10 @@ pub struct Sensors {
     /// Constant offset of every encoder [rad] (this project's addition).
     #[serde(default)]
     pub encoder_bias: f64,
+    /// The simulated IMU has no attitude output (as on hrpsys-based robots): the rt-loop then
+    /// controls on the attitude it estimates from the gyro and accelerometer (this project's key).
+    #[serde(default)]
+    pub no_attitude_sensor: bool,
 }
 
 /// `[faults]`: injected faults, times in seconds of simulated time.

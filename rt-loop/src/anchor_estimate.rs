@@ -148,8 +148,21 @@ impl AnchorEstimate {
             &acceleration,
             dt,
         );
-        let (roll, pitch, _) = imu.euler_angles();
-        self.tilt = [roll, pitch];
+        let (roll, pitch) = {
+            let (r, p, _) = imu.euler_angles();
+            self.tilt = [r, p];
+            // An attitude sensor's orientation where the HAL gives one (a unit quaternion); the
+            // estimate where it does not (zeros: the robot's iob without one, or the simulation
+            // with `no_attitude_sensor`).
+            let [w, x, y, z] = frame.imu.orientation;
+            let q = nalgebra::Quaternion::new(w, x, y, z);
+            if (q.norm() - 1.0).abs() < 1e-3 {
+                let (r, p, _) = UnitQuaternion::from_quaternion(q).euler_angles();
+                (r, p)
+            } else {
+                (r, p)
+            }
+        };
         let tilt = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
         let n = model.joint_count();
         let upright = Isometry3::from_parts(Translation3::identity(), tilt);

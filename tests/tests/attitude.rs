@@ -1,8 +1,9 @@
-//! The attitude estimated from the IMU's gyro and accelerometer, end to end (issue 16): the
-//! simulation hands the rt-loop no orientation (every published frame's `imu.orientation` is zero),
-//! the rt-loop's estimated base roll and pitch are compared with the simulation's ground truth
-//! standing, walking and climbing, and those runs still stand, walk and climb. Lockstep, noisy
-//! sensors, the real processes, the MCAP log read back.
+//! The attitude estimated from the IMU's gyro and accelerometer, end to end (issue 16): with
+//! `[sensors] no_attitude_sensor = true` the simulation hands the rt-loop no orientation (every
+//! published frame's `imu.orientation` is zero) and the rt-loop controls on its estimate; the
+//! estimated base roll and pitch are compared with the simulation's ground truth standing, walking
+//! and climbing, and those runs still stand, walk and climb. Lockstep, noisy sensors, the real
+//! processes, the MCAP log read back.
 
 use serde_json::Value;
 use stack_tests::*;
@@ -24,7 +25,12 @@ fn tilt_error(scenario: &str, test: &str) -> (Value, f64, f64) {
     let dir = temp_dir(test);
     let domain = domain(test);
     let mcap = dir.join("run.mcap");
-    let path = repo_root().join("scenarios").join(scenario);
+    let text = std::fs::read_to_string(repo_root().join("scenarios").join(scenario)).unwrap();
+    let plans = repo_root().join("plans").display().to_string();
+    let text = text
+        .replace("\"../../plans", &format!("\"{plans}"))
+        .replace("[sensors]", "[sensors]\nno_attitude_sensor = true");
+    let path = write_scenario(&dir, "s", &text);
     let out = stack_command(&path, &dir.join("summary.json"), &domain).arg("--log").arg(&mcap).output().unwrap();
     assert!(out.status.success(), "{scenario}: {}", String::from_utf8_lossy(&out.stderr));
     let s = read_summary(&dir.join("summary.json")).unwrap();
@@ -61,6 +67,7 @@ fn standing_the_estimated_tilt_is_within_a_tenth_of_a_degree_of_the_truth() {
     let (s, rms, max) = tilt_error("stand_dcm_noise.toml", "att_stand");
     assert_eq!(s["fell"], false);
     assert!(rms < 0.1 && max < 0.3, "standing: {rms:.3} deg RMS, {max:.3} deg max");
+    eprintln!("standing: tilt error {rms:.3} deg RMS, {max:.3} deg max");
 }
 
 #[test]
