@@ -244,6 +244,17 @@ impl AnchorEstimate {
     }
 }
 
+/// A frame of `model` standing still in its half-sitting posture, upright, no load on the feet,
+/// and that posture (for tests).
+#[cfg(test)]
+pub(crate) fn half_sitting_frame(model: &Model, config: &RobotConfig) -> (SensorFrame, Vec<f64>) {
+    let q = config.half_sitting_posture(model);
+    let mut frame = SensorFrame::zeroed();
+    frame.joint_count = q.len() as u32;
+    frame.q[..q.len()].copy_from_slice(&q);
+    (frame, q)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -252,10 +263,7 @@ mod tests {
     fn the_half_sitting_com_is_above_the_feet_at_about_the_hrp4_height() {
         let config = RobotConfig::hrp4c_defaults().unwrap();
         let model = config.load_model().unwrap();
-        let mut frame = SensorFrame::zeroed();
-        let q = config.half_sitting_posture(&model);
-        frame.joint_count = q.len() as u32;
-        frame.q[..q.len()].copy_from_slice(&q);
+        let (frame, _) = half_sitting_frame(&model, &config);
         let mut est = AnchorEstimate::new(&model, &config);
         est.update(&model, &frame);
         assert!(est.com.x.abs() < 0.05 && est.com.y.abs() < 0.01, "com {:?}", est.com);
@@ -267,10 +275,7 @@ mod tests {
         // Known forces at known points under the soles: the ZMP is their weighted mean.
         let config = RobotConfig::hrp4c_defaults().unwrap();
         let model = config.load_model().unwrap();
-        let q = config.half_sitting_posture(&model);
-        let mut frame = SensorFrame::zeroed();
-        frame.joint_count = q.len() as u32;
-        frame.q[..q.len()].copy_from_slice(&q);
+        let (mut frame, q) = half_sitting_frame(&model, &config);
         let mut est = AnchorEstimate::new(&model, &config);
         est.update(&model, &frame);
         let cops = [Vector3::new(0.03, 0.0, 0.0), Vector3::new(-0.02, 0.01, 0.0)];

@@ -304,7 +304,6 @@ impl DcmStabilizer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shm_types::SensorFrame;
 
     /// The control model's chest pitch relative to its start after 1 s of cycles with the robot
     /// standing still in half-sitting (a synthetic frame: upright, half the weight on each
@@ -312,10 +311,7 @@ mod tests {
     fn chest_pitch_after_one_second(pitch: f64) -> f64 {
         let config = RobotConfig::hrp4c_defaults().unwrap();
         let model = config.load_model().unwrap();
-        let q = config.half_sitting_posture(&model);
-        let mut frame = SensorFrame::zeroed();
-        frame.joint_count = q.len() as u32;
-        frame.q[..q.len()].copy_from_slice(&q);
+        let (mut frame, q) = crate::anchor_estimate::half_sitting_frame(&model, &config);
         frame.imu.linear_acceleration = [0.0, 0.0, GRAVITY];
         for f in [LEFT, RIGHT] {
             frame.foot_wrench[f].force = [0.0, 0.0, 0.5 * model.total_mass * GRAVITY];
