@@ -14,6 +14,13 @@ static ALLOCATOR: rt_support::CountingAllocator = rt_support::CountingAllocator;
 #[test]
 fn steady_state_shared_memory_traffic_makes_no_system_heap_call_with_the_pool() {
     let domain = Domain::new(&format!("alloc_probe_{}", std::process::id())).unwrap();
+    probe(&domain);
+    // Nothing of the run is left behind: its node and ports are gone, then the domain's segment.
+    assert!(domain.remove_global_segment_if_unused(), "the domain's global segment was in use");
+    assert!(domain.leftover_files().is_empty(), "{:?}", domain.leftover_files());
+}
+
+fn probe(domain: &Domain) {
     let node = domain.node("probe").unwrap();
     let sensors = services::sensors(&node).unwrap();
     let sensor_pub = sensors.publisher_builder().create().unwrap();
