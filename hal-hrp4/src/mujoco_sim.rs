@@ -137,21 +137,13 @@ pub fn standing_root_pose(model: &Model, config: &RobotConfig, q: &[f64], stance
     Isometry3::from_parts(Translation3::from(t), UnitQuaternion::identity())
 }
 
-/// Height of the lower sole of a standing posture [m].
-fn ground_under(model: &Model, config: &RobotConfig, p: &StandingPosture) -> f64 {
-    let mut data = Data::new(model);
-    kinematics::forward_kinematics(model, &mut data, &p.base, &p.q);
-    let sole = |name: &str| data.link_poses[model.link(name).expect("checked")].translation.z;
-    sole(&config.feet.left_sole).min(sole(&config.feet.right_sole))
-}
-
 impl MujocoSim {
     /// Builds the simulation of `model` with `config` and `options`.
     pub fn new(model: &Model, config: &RobotConfig, options: &SimOptions) -> Result<Self, SimError> {
         let (q0, root_pose, ground) = match &options.posture {
             Some(p) => {
                 let lift = Translation3::new(0.0, 0.0, START_CLEARANCE);
-                (p.q.clone(), lift * p.base, ground_under(model, config, p))
+                (p.q.clone(), lift * p.base, p.ground)
             }
             None => {
                 let q0 = config.half_sitting_posture(model);

@@ -202,6 +202,8 @@ pub struct StandingPosture {
     pub base: Isometry3<f64>,
     /// Joint angles, model order [rad].
     pub q: Vec<f64>,
+    /// Height of the ground the soles stand on (the stance's) [m].
+    pub ground: f64,
 }
 
 /// Sole poses with the base at the identity.
@@ -295,7 +297,7 @@ pub fn standing_posture(model: &Model, config: &RobotConfig, stance: &Stance) ->
             }
         }
     }
-    Ok(StandingPosture { base, q })
+    Ok(StandingPosture { base, q, ground: frame.translation.z })
 }
 
 #[cfg(test)]
@@ -345,6 +347,7 @@ mod tests {
                 let dp = (soles[f].translation.vector - s.soles[f].translation.vector).norm();
                 let dr = soles[f].rotation.angle_to(&s.soles[f].rotation);
                 assert!(dp < 1e-8 && dr < 1e-8, "width {width}, turn {turn}, foot {f}: {dp} m, {dr} rad");
+                assert!((soles[f].translation.z - p.ground).abs() < 1e-8, "the soles stand on `ground`");
             }
             assert!((s.width() - width).abs() < 1e-12);
             // The base faces the stance's yaw and keeps its height above the soles.

@@ -1,7 +1,8 @@
-//! Floating-base estimate for a robot standing on flat ground: base roll and pitch estimated from
-//! the IMU's gyro and accelerometer ([`crate::attitude_estimator`]; no attitude sensor is read, on
-//! the robot or in simulation), yaw zero, and the base placed so that the midpoint of the sole centres is at the world origin
-//! on the ground (the initial-stance frame of docs/design.md §9). From it: the CoM by forward kinematics,
+//! Floating-base estimate for a robot standing on flat ground: base roll and pitch from the IMU's
+//! attitude output where the HAL gives one, else estimated from its gyro and accelerometer
+//! ([`crate::attitude_estimator`], which always runs: [`AnchorEstimate::tilt`]), yaw zero, and
+//! the base placed so that the midpoint of the sole centres is at the origin of the initial-stance
+//! frame on the ground (docs/design.md §9). From it: the CoM by forward kinematics,
 //! its velocity by filtered differentiation, the DCM, the sole poses, and the measured ZMP from the
 //! two ankle force/torque sensors (a foot counts when it carries more than
 //! [`CONTACT_FORCE_THRESHOLD`]). The stabilizer's observer extends it with the support-foot anchor
@@ -148,20 +149,18 @@ impl AnchorEstimate {
             &acceleration,
             dt,
         );
-        let (roll, pitch) = {
-            let (r, p, _) = imu.euler_angles();
-            self.tilt = [r, p];
-            // An attitude sensor's orientation where the HAL gives one (a unit quaternion); the
-            // estimate where it does not (zeros: the robot's iob without one, or the simulation
-            // with `no_attitude_sensor`).
-            let [w, x, y, z] = frame.imu.orientation;
-            let q = nalgebra::Quaternion::new(w, x, y, z);
-            if (q.norm() - 1.0).abs() < 1e-3 {
-                let (r, p, _) = UnitQuaternion::from_quaternion(q).euler_angles();
-                (r, p)
-            } else {
-                (r, p)
-            }
+        let (roll, pitch, _) = imu.euler_angles();
+        self.tilt = [roll, pitch];
+        // An attitude sensor's orientation where the HAL gives one (a unit quaternion); the
+        // estimate where it does not (zeros: the robot's iob without one, or the simulation with
+        // `no_attitude_sensor`).
+        let [w, x, y, z] = frame.imu.orientation;
+        let sensed = nalgebra::Quaternion::new(w, x, y, z);
+        let (roll, pitch) = if (sensed.norm() - 1.0).abs() < 1e-3 {
+            let (r, p, _) = UnitQuaternion::from_quaternion(sensed).euler_angles();
+            (r, p)
+        } else {
+            (roll, pitch)
         };
         let tilt = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
         let n = model.joint_count();
