@@ -8,13 +8,12 @@
 //! * The robot collides with the scene only, never with itself (contype/conaffinity); the feet's
 //!   contact is compliant (solref/solimp) with friction.
 //! * The scene: a floor plane, optional stairs (docs/design.md §9 geometry) and extra boxes.
-//! * The model error of the scenario (mass scale, CoM offset) is applied here, to the simulated
-//!   robot only.
+//! * The model error of the scenario (mass scale, CoM offset, servo stiffness and damping) and its
+//!   ground (friction, floor tilt) are applied here, to the simulated robot only.
 
 use std::fmt::Write as _;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use robot_model::config::SimulationConfig;
 use robot_model::model::{JointKind, ShapeKind};
 use robot_model::scenario::{Scene, SceneKind};
 use robot_model::{Model, RobotConfig};
@@ -25,20 +24,7 @@ const FOOT_CONAFFINITY: u32 = 1;
 const SCENE_CONTYPE: u32 = 1;
 const SCENE_CONAFFINITY: u32 = 2;
 
-/// Model error applied to the simulated robot only.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ModelError {
-    /// Scale of every link mass and inertia.
-    pub mass_scale: f64,
-    /// Offset of the whole-body CoM [m], applied by moving the root link's CoM.
-    pub com_offset: [f64; 3],
-}
-
-impl Default for ModelError {
-    fn default() -> Self {
-        Self { mass_scale: 1.0, com_offset: [0.0; 3] }
-    }
-}
+pub use robot_model::scenario::ModelError;
 
 /// Everything the MJCF is generated from.
 #[derive(Debug, Clone)]
@@ -106,6 +92,7 @@ pub fn generate(spec: &SimSpec<'_>, root_pose: &Isometry3<f64>) -> String {
             children[p].push(i);
         }
     }
+    let friction = spec.scene.and_then(|s| s.friction).unwrap_or(sim.friction);
     let mut xml = String::new();
     let gravity = if spec.gravity { "0 0 -9.81" } else { "0 0 0" };
     let _ = writeln!(xml, "<mujoco model=\"{}\">", model.name);
@@ -117,20 +104,23 @@ pub fn generate(spec: &SimSpec<'_>, root_pose: &Isometry3<f64>) -> String {
     );
     let _ = writeln!(xml, "  <worldbody>");
     if spec.floor {
+        let tilt = floor_rotation(spec.scene);
         let _ = writeln!(
             xml,
-            "    <geom name=\"floor\" type=\"plane\" size=\"0 0 1\" contype=\"{SCENE_CONTYPE}\" conaffinity=\"{SCENE_CONAFFINITY}\" friction=\"{} 0.005 0.0001\"/>",
-            sim.friction
+            "    <geom name=\"floor\" type=\"plane\" size=\"0 0 1\" quat=\"{}\" contype=\"{SCENE_CONTYPE}\" conaffinity=\"{SCENE_CONAFFINITY}\" friction=\"{friction} 0.005 0.0001\"/>",
+            quat(&tilt)
         );
     }
     if let Some(scene) = spec.scene {
-        write_scene(&mut xml, scene, sim);
+        write_scene(&mut xml, scene, friction);
     }
     write_body(&mut xml, spec, &children, &feet, 0, root_pose, 2);
     let _ = writeln!(xml, "  </worldbody>");
     let _ = writeln!(xml, "  <actuator>");
     for joint in &model.joints {
         let (kp, kv) = sim.servo_gains(&joint.name);
+        let scale = spec.model_error.servo_stiffness_scale;
+        let (kp, kv) = (kp * scale, kv * scale.sqrt() * spec.model_error.servo_damping_scale);
         let effort = if joint.effort.is_finite() { joint.effort } else { sim.default_torque_limit };
         let _ = writeln!(
             xml,
@@ -154,8 +144,14 @@ pub fn generate(spec: &SimSpec<'_>, root_pose: &Isometry3<f64>) -> String {
     xml
 }
 
-fn write_scene(xml: &mut String, scene: &Scene, sim: &SimulationConfig) {
-    let friction = sim.friction;
+/// Rotation of the floor plane about the world origin: the scene's `ground_tilt` (roll, then
+/// pitch); identity without a scene.
+pub fn floor_rotation(scene: Option<&Scene>) -> UnitQuaternion<f64> {
+    let [roll, pitch] = scene.map_or([0.0; 2], |s| s.ground_tilt);
+    UnitQuaternion::from_euler_angles(roll, pitch, 0.0)
+}
+
+fn write_scene(xml: &mut String, scene: &Scene, friction: f64) {
     if scene.kind == SceneKind::Stairs {
         for k in 1..=scene.steps {
             let x0 = scene.start_x + f64::from(k - 1) * scene.tread;
@@ -260,7 +256,7 @@ fn write_body(
         let contact = if is_foot {
             format!(
                 "contype=\"{FOOT_CONTYPE}\" conaffinity=\"{FOOT_CONAFFINITY}\" condim=\"3\" friction=\"{} 0.005 0.0001\" solref=\"{} {}\" solimp=\"{} {} {}\"",
-                sim.friction,
+                spec.scene.and_then(|s| s.friction).unwrap_or(sim.friction),
                 sim.foot_solref[0],
                 sim.foot_solref[1],
                 sim.foot_solimp[0],

@@ -151,6 +151,17 @@ impl MujocoSim {
                 (q0, root_pose, options.stance.z)
             }
         };
+        // On a tilted floor the robot starts standing on it: its standing pose turned with the
+        // floor about the point of the floor below the base.
+        let tilt = mjcf::floor_rotation(options.scene.as_ref());
+        let root_pose = if tilt.angle() > 0.0 {
+            let normal = tilt * Vector3::z();
+            let t = root_pose.translation.vector;
+            let below = Vector3::new(t.x, t.y, ground - (normal.x * t.x + normal.y * t.y) / normal.z);
+            Translation3::from(below) * tilt * Translation3::from(-Vector3::new(t.x, t.y, ground)) * root_pose
+        } else {
+            root_pose
+        };
         let spec = SimSpec {
             model,
             config,
@@ -588,6 +599,8 @@ mod tests {
             landing: 0.6,
             width: 1.0,
             boxes: Vec::new(),
+            friction: None,
+            ground_tilt: [0.0; 2],
         };
         for k in 1..=3u32 {
             let stance =
@@ -625,6 +638,8 @@ mod tests {
             landing: 0.6,
             width: 1.0,
             boxes: vec![obstacle],
+            friction: None,
+            ground_tilt: [0.0; 2],
         };
         let mut sim =
             MujocoSim::new(&model, &config, &SimOptions { scene: Some(scene), ..Default::default() }).unwrap();
@@ -649,5 +664,58 @@ mod tests {
             sim.data.qpos().to_vec()
         };
         assert_eq!(run(), run());
+    }
+
+    #[test]
+    fn on_a_tilted_floor_the_robot_starts_standing_on_it() {
+        let (model, config) = robot();
+        let pitch = 2f64.to_radians();
+        let scene = Scene {
+            kind: SceneKind::Flat,
+            rise: 0.0,
+            tread: 0.0,
+            steps: 0,
+            start_x: 0.0,
+            landing: 0.6,
+            width: 1.0,
+            boxes: Vec::new(),
+            friction: None,
+            ground_tilt: [0.0, pitch],
+        };
+        let stance = Vector3::new(0.3, 0.0, 0.0);
+        let mut sim =
+            MujocoSim::new(&model, &config, &SimOptions { scene: Some(scene), stance, ..Default::default() }).unwrap();
+        let q0 = config.half_sitting_posture(&model);
+        hold(&mut sim, &q0, 0.5);
+        for f in [LEFT, RIGHT] {
+            let (force, _, touching) = sim.foot_contact_wrench(f);
+            assert!(touching && force.norm() > 100.0, "foot {f} carries {force:?}");
+            // The plane pitched by `pitch` about y: z = -x tan(pitch).
+            let name = if f == LEFT { &config.feet.left_sole } else { &config.feet.right_sole };
+            let site = sim.data.model().name_to_id(MjtObjBase::mjOBJ_SITE, &mjcf::site_name(name)).unwrap();
+            let p = sim.data.site_xpos()[site];
+            assert!((p[2] + p[0] * pitch.tan()).abs() < 0.003, "foot {f} at {p:?}, off the plane");
+        }
+        let base = sim.base_pose();
+        let (_, measured_pitch, _) = base.rotation.euler_angles();
+        assert!((measured_pitch - pitch).abs() < 0.01, "base pitch {measured_pitch}");
+        assert!(sim.fall_time_ns().is_none());
+    }
+
+    #[test]
+    fn stiffer_servos_deflect_less_under_the_same_load() {
+        let (model, config) = robot();
+        let q0 = config.half_sitting_posture(&model);
+        let knee = model.joints.iter().position(|j| j.name == "L_KNEE_P").unwrap();
+        let deflection = |scale: f64| {
+            let model_error = ModelError { servo_stiffness_scale: scale, ..Default::default() };
+            let mut sim = MujocoSim::new(&model, &config, &SimOptions { model_error, ..Default::default() }).unwrap();
+            hold(&mut sim, &q0, 1.0);
+            (sim.data.qpos()[sim.joint_qpos[knee]] - q0[knee]).abs()
+        };
+        let (soft, stiff) = (deflection(1.0), deflection(10.0));
+        assert!(soft > 1e-4, "the knee carries load: {soft} rad");
+        let ratio = soft / stiff;
+        assert!((7.0..13.0).contains(&ratio), "deflection {soft} vs {stiff}: ratio {ratio}");
     }
 }

@@ -23,7 +23,6 @@ use shm_types::{HalStatus, JointCommand, SensorFrame};
 
 use crate::backend::Backend;
 use crate::iob::{IobBackend, IobError, IobOptions};
-use crate::mjcf::ModelError;
 use crate::mujoco_sim::{MujocoSim, SimError, SimOptions};
 use crate::safety_filter::{SafetyFilter, Staleness, Verdict};
 use crate::sensor_model::SensorModel;
@@ -308,11 +307,7 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     let sim_options = SimOptions {
         posture,
         scene: scenario.scene.clone(),
-        model_error: scenario
-            .model_error
-            .as_ref()
-            .map(|m| ModelError { mass_scale: m.mass_scale, com_offset: m.com_offset })
-            .unwrap_or_default(),
+        model_error: scenario.model_error.unwrap_or_default(),
         pushes: scenario.push.clone(),
         ..Default::default()
     };

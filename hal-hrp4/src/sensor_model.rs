@@ -65,6 +65,8 @@ pub struct SensorModel {
     rng: Pcg32,
     history: Box<[SensorFrame; MAX_LATENCY_CYCLES + 1]>,
     written: usize,
+    /// Frames measured, for the drift of the biases.
+    frames: u64,
 }
 
 impl SensorModel {
@@ -75,6 +77,7 @@ impl SensorModel {
             rng: Pcg32::new(seed),
             history: Box::new([SensorFrame::zeroed(); MAX_LATENCY_CYCLES + 1]),
             written: 0,
+            frames: 0,
         }
     }
 
@@ -83,27 +86,34 @@ impl SensorModel {
     pub fn apply(&mut self, frame: &mut SensorFrame) -> bool {
         let p = &self.params;
         let rng = &mut self.rng;
+        // Run time of this measurement, for the biases' drift.
+        let t = self.frames as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+        self.frames += 1;
         let n = (frame.joint_count as usize).min(MAX_JOINTS);
         for q in &mut frame.q[..n] {
             *q += p.encoder_bias + p.encoder_noise_std * rng.normal();
         }
         for w in &mut frame.foot_wrench {
             for k in 0..3 {
-                w.force[k] += p.ft_bias[k] + p.ft_noise_std * rng.normal();
-                w.torque[k] += p.ft_bias[3 + k] + p.ft_noise_std * rng.normal();
+                w.force[k] += p.ft_bias[k] + p.ft_bias_rate[k] * t + p.ft_noise_std * rng.normal();
+                w.torque[k] += p.ft_bias[3 + k] + p.ft_bias_rate[3 + k] * t + p.ft_noise_std * rng.normal();
             }
         }
         for k in 0..3 {
-            frame.imu.angular_velocity[k] += p.imu_gyro_bias[k] + p.imu_gyro_noise_std * rng.normal();
+            frame.imu.angular_velocity[k] +=
+                p.imu_gyro_bias[k] + p.imu_gyro_bias_rate[k] * t + p.imu_gyro_noise_std * rng.normal();
             frame.imu.linear_acceleration[k] += p.imu_acc_bias[k] + p.imu_acc_noise_std * rng.normal();
         }
         if p.no_attitude_sensor {
             frame.imu.orientation = [0.0; 4];
         }
-        let dropped = p.dropout_probability > 0.0 && rng.uniform() < p.dropout_probability;
-        // Latency: deliver the measurement of `latency_cycles` ago (the oldest available at start).
+        let mut dropped = p.dropout_probability > 0.0 && rng.uniform() < p.dropout_probability;
+        // Latency: deliver the measurement of `latency_cycles` ago; the first `latency_cycles`
+        // periods have none yet and deliver nothing (repeating the first one would be a frozen
+        // stream to the rt-loop's watchdog).
         let latency = (p.latency_cycles as usize).min(MAX_LATENCY_CYCLES);
         if latency > 0 {
+            dropped |= self.written < latency;
             let header = frame.header;
             let slot = self.written % (MAX_LATENCY_CYCLES + 1);
             self.history[slot] = *frame;
@@ -144,11 +154,14 @@ mod tests {
             f.joint_count = 1;
             f.q[0] = k as f64;
             f.header.seq = k;
-            assert!(m.apply(&mut f));
+            let delivered = m.apply(&mut f);
+            assert_eq!(delivered, k >= 3, "nothing measured yet in the first 3 periods");
             assert_eq!(f.header.seq, k, "the header is the HAL's");
-            out.push(f.q[0]);
+            if delivered {
+                out.push(f.q[0]);
+            }
         }
-        assert_eq!(out, vec![0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(out, vec![0.0, 1.0, 2.0, 3.0, 4.0]);
     }
 
     #[test]
@@ -168,5 +181,24 @@ mod tests {
         m.apply(&mut f);
         assert_eq!(f.foot_wrench[0].force[2], 5.0);
         assert!(f.q[0] != 0.0 && f.q[0].abs() < 0.1);
+    }
+
+    #[test]
+    fn the_biases_drift_at_their_rate() {
+        let params = Sensors {
+            ft_bias_rate: [0.0, 0.0, 2.0, 0.0, 0.0, 0.0],
+            imu_gyro_bias_rate: [0.0, 0.001, 0.0],
+            ..Default::default()
+        };
+        let mut m = SensorModel::new(&params, 3);
+        let mut last = SensorFrame::zeroed();
+        for _ in 0..=1000 {
+            last = SensorFrame::zeroed();
+            m.apply(&mut last);
+        }
+        // Frame 1000 is measured 5 s into the run.
+        assert!((last.foot_wrench[1].force[2] - 10.0).abs() < 1e-9, "{}", last.foot_wrench[1].force[2]);
+        assert!((last.imu.angular_velocity[1] - 0.005).abs() < 1e-12);
+        assert_eq!(last.foot_wrench[1].force[0], 0.0);
     }
 }

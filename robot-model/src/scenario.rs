@@ -96,7 +96,8 @@ pub enum SceneKind {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
-    /// Flat ground or stairs.
+    /// Flat ground or stairs (default flat).
+    #[serde(default = "default_scene_kind")]
     pub kind: SceneKind,
     /// Step rise [m].
     #[serde(default)]
@@ -116,10 +117,21 @@ pub struct Scene {
     /// Width of the steps, centred on y = 0 [m].
     #[serde(default = "default_width")]
     pub width: f64,
-    /// Extra boxes (`[[scene.box]]`).
+    /// Extra boxes (`[[scene.box]]`): obstacles, or an unseen step of the ground (a box the
+    /// plan does not know about).
     #[serde(default, rename = "box")]
     pub boxes: Vec<SceneBox>,
+    /// Friction coefficient of the ground and the soles; default the robot configuration's
+    /// `[simulation] friction` (this project's key).
+    pub friction: Option<f64>,
+    /// Tilt of the floor plane `[roll, pitch]` about the world origin [rad], at most 3 degrees
+    /// each; the robot starts standing on it, the stairs and boxes stay level (this project's key).
+    #[serde(default)]
+    pub ground_tilt: [f64; 2],
 }
+
+/// Largest ground tilt a scene may have, about each axis [rad] (3 degrees).
+pub const MAX_GROUND_TILT_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 
 /// One `[[scene.box]]`: an extra box in the scene.
 #[derive(Debug, Clone, Deserialize)]
@@ -132,6 +144,10 @@ pub struct SceneBox {
     /// Rotation about z [rad].
     #[serde(default)]
     pub yaw: f64,
+}
+
+fn default_scene_kind() -> SceneKind {
+    SceneKind::Flat
 }
 
 fn default_landing() -> f64 {
@@ -157,7 +173,7 @@ pub struct Push {
 }
 
 /// `[model_error]`: applied to the simulated robot only.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelError {
     /// Scale of every link mass.
@@ -166,6 +182,19 @@ pub struct ModelError {
     /// Offset of the CoM [m].
     #[serde(default)]
     pub com_offset: [f64; 3],
+    /// Scale of every servo's stiffness `kp`; the damping `kv` is scaled by its square root, so
+    /// that the servos keep their damping ratio (this project's key).
+    #[serde(default = "one")]
+    pub servo_stiffness_scale: f64,
+    /// Further scale of every servo's damping `kv` (this project's key).
+    #[serde(default = "one")]
+    pub servo_damping_scale: f64,
+}
+
+impl Default for ModelError {
+    fn default() -> Self {
+        Self { mass_scale: 1.0, com_offset: [0.0; 3], servo_stiffness_scale: 1.0, servo_damping_scale: 1.0 }
+    }
 }
 
 fn one() -> f64 {
@@ -204,6 +233,13 @@ pub struct Sensors {
     /// Constant accelerometer bias [m/s^2] (this project's addition).
     #[serde(default)]
     pub imu_acc_bias: [f64; 3],
+    /// Drift of both force/torque sensors' bias, `[fx, fy, fz, tx, ty, tz]` per second of run
+    /// time [N/s, N m/s] (this project's addition).
+    #[serde(default)]
+    pub ft_bias_rate: [f64; 6],
+    /// Drift of the gyro bias [rad/s per s] (this project's addition).
+    #[serde(default)]
+    pub imu_gyro_bias_rate: [f64; 3],
     /// Constant offset of every encoder [rad] (this project's addition).
     #[serde(default)]
     pub encoder_bias: f64,
@@ -412,6 +448,19 @@ impl Scenario {
             check_range(file, "scene.start_x", scene.start_x, -10.0, 10.0, "m")?;
             check_range(file, "scene.landing", scene.landing, 0.0, 10.0, "m")?;
             check_range(file, "scene.width", scene.width, 0.3, 10.0, "m")?;
+            if let Some(mu) = scene.friction {
+                check_range(file, "scene.friction", mu, 0.1, 2.0, "")?;
+            }
+            for (k, t) in scene.ground_tilt.iter().enumerate() {
+                check_range(
+                    file,
+                    &format!("scene.ground_tilt[{k}]"),
+                    *t,
+                    -MAX_GROUND_TILT_RAD,
+                    MAX_GROUND_TILT_RAD,
+                    "rad",
+                )?;
+            }
             for (i, b) in scene.boxes.iter().enumerate() {
                 for k in 0..3 {
                     check_range(file, &format!("scene.box[{i}].center[{k}]"), b.center[k], -50.0, 50.0, "m")?;
@@ -439,6 +488,8 @@ impl Scenario {
             for (k, c) in m.com_offset.iter().enumerate() {
                 check_range(file, &format!("model_error.com_offset[{k}]"), *c, -0.1, 0.1, "m")?;
             }
+            check_range(file, "model_error.servo_stiffness_scale", m.servo_stiffness_scale, 0.5, 20.0, "")?;
+            check_range(file, "model_error.servo_damping_scale", m.servo_damping_scale, 0.25, 20.0, "")?;
         }
         if let Some(s) = &self.sensors {
             check_range(file, "sensors.ft_noise_std", s.ft_noise_std, 0.0, 50.0, "N, N m")?;
@@ -455,6 +506,19 @@ impl Scenario {
                 check_range(file, &format!("sensors.imu_acc_bias[{k}]"), s.imu_acc_bias[k], -2.0, 2.0, "m/s^2")?;
             }
             check_range(file, "sensors.encoder_bias", s.encoder_bias, -0.1, 0.1, "rad")?;
+            for k in 0..6 {
+                check_range(file, &format!("sensors.ft_bias_rate[{k}]"), s.ft_bias_rate[k], -10.0, 10.0, "N/s, N m/s")?;
+            }
+            for k in 0..3 {
+                check_range(
+                    file,
+                    &format!("sensors.imu_gyro_bias_rate[{k}]"),
+                    s.imu_gyro_bias_rate[k],
+                    -0.01,
+                    0.01,
+                    "rad/s per s",
+                )?;
+            }
         }
         let f = &self.faults;
         for (key, t) in [
@@ -704,5 +768,26 @@ mod tests {
                 Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"{g}\"\n"), "s.toml").unwrap();
             assert!(s.check_supported().is_ok(), "{g}");
         }
+    }
+
+    #[test]
+    fn the_robustness_keys_are_range_checked_with_their_key() {
+        let base = "name = \"s\"\nduration = 1.0\nmode = \"lockstep\"\n";
+        for (section, key) in [
+            ("[model_error]\nservo_stiffness_scale = 25.0\n", "model_error.servo_stiffness_scale"),
+            ("[model_error]\nservo_damping_scale = 0.1\n", "model_error.servo_damping_scale"),
+            ("[scene]\nfriction = 0.05\n", "scene.friction"),
+            ("[scene]\nground_tilt = [0.0, 0.06]\n", "scene.ground_tilt[1]"),
+            ("[sensors]\nft_bias_rate = [0.0, 0.0, 11.0, 0.0, 0.0, 0.0]\n", "sensors.ft_bias_rate[2]"),
+            ("[sensors]\nimu_gyro_bias_rate = [0.02, 0.0, 0.0]\n", "sensors.imu_gyro_bias_rate[0]"),
+        ] {
+            let e = Scenario::from_str(&format!("{base}{section}"), "s.toml").unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+        }
+        // In range: a flat scene (the default kind) with friction and a 2 degree tilt.
+        let s = Scenario::from_str(&format!("{base}[scene]\nfriction = 0.5\nground_tilt = [0.0, 0.035]\n"), "s.toml")
+            .unwrap();
+        let scene = s.scene.unwrap();
+        assert_eq!((scene.kind, scene.friction, scene.ground_tilt), (SceneKind::Flat, Some(0.5), [0.0, 0.035]));
     }
 }

@@ -669,8 +669,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             let margin = area.signed_distance(&nalgebra::Vector2::new(estimate.zmp.x, estimate.zmp.y));
             t.zmp_support_margin = margin;
             t.zmp_saturated = u32::from(margin < support_area::SATURATION_MARGIN_M);
-            stats.contact_cycles += 1;
-            stats.zmp_saturated_cycles += u64::from(t.zmp_saturated);
+            stats.record_zmp_margin(margin, t.zmp_saturated != 0);
         }
         if let Some(stab) = stabilizer.as_ref() {
             let l = &stab.last;
@@ -915,6 +914,7 @@ fn finish(
             "dcm_error_cycles": stats.dcm_error_cycles,
             "zmp_saturation_ratio": stats.zmp_saturation_ratio(),
             "zmp_saturation_margin_m": support_area::SATURATION_MARGIN_M,
+            "zmp_margin_min_m": stats.zmp_margin_min,
             "previews_received": stats.previews_received,
             "walking": walking,
             "preview_age_max_cycles": stats.preview_age_max_cycles,

@@ -91,6 +91,9 @@ pub struct RunStats {
     pub contact_cycles: u64,
     /// Of those, cycles whose measured ZMP was saturated (see `support_area`).
     pub zmp_saturated_cycles: u64,
+    /// Smallest signed distance of the measured ZMP to the support area's edge [m] (negative:
+    /// outside), `None` without contact.
+    pub zmp_margin_min: Option<f64>,
     /// Faults observed, one line each (written outside the loop's hot path, once per fault).
     pub faults: Vec<String>,
 }
@@ -143,6 +146,13 @@ impl RunStats {
     /// RMS of the DCM error [m], `None` without a reference.
     pub fn dcm_error_rms(&self) -> Option<f64> {
         (self.dcm_error_cycles > 0).then(|| (self.dcm_error_sq_sum / self.dcm_error_cycles as f64).sqrt())
+    }
+
+    /// Counts one contact cycle's ZMP margin [m] (signed distance to the support edge).
+    pub fn record_zmp_margin(&mut self, margin: f64, saturated: bool) {
+        self.contact_cycles += 1;
+        self.zmp_saturated_cycles += u64::from(saturated);
+        self.zmp_margin_min = Some(self.zmp_margin_min.map_or(margin, |m| m.min(margin)));
     }
 
     /// Fraction of the contact cycles with the measured ZMP saturated, `None` without contact.

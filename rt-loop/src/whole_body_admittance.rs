@@ -26,6 +26,17 @@ use nalgebra::{Vector2, Vector3};
 
 pub use robot_model::stabilizer::AdmittanceParams as Params;
 
+/// Largest per-cycle gain `g` for which the delayed integral loop `e[k+1] = e[k] - g e[k-d]`
+/// converges: `2 sin(pi / (2 (2d + 1)))` (2 without delay, 1 with one cycle, 0.618 with two, 0.445
+/// with three). Each admittance loop is of this form: the force-difference loop's `g` is
+/// `A_dfz k dt` on legs of vertical stiffness `k` [N/m], the CoP loop's `A_cop k_rot dt` on an
+/// ankle-and-sole rotational stiffness `k_rot` [N m/rad], and `d` is the sensor latency plus the
+/// servo's lag, in cycles (docs/robustness.md).
+pub fn max_stable_loop_gain(delay_cycles: u32) -> f64 {
+    let d = f64::from(delay_cycles);
+    2.0 * (std::f64::consts::PI / (2.0 * (2.0 * d + 1.0))).sin()
+}
+
 /// Foot wrench components the admittance uses, in the sole frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FootWrench {
@@ -280,5 +291,47 @@ mod tests {
             previous = adm.com_offset.x;
         }
         assert!(adm.com_offset.x.abs() < 1e-6);
+    }
+
+    /// The delayed loop `e[k+1] = e[k] - g e[k-d]` run for `cycles` from `e = 1`; the largest
+    /// |e| of the last 100 cycles.
+    fn delayed_loop(g: f64, d: usize, cycles: usize) -> f64 {
+        let mut e = vec![1.0; d + 1];
+        for _ in 0..cycles {
+            let next = e[e.len() - 1] - g * e[e.len() - 1 - d];
+            e.push(next);
+        }
+        e[e.len() - 100..].iter().fold(0.0, |m: f64, v| m.max(v.abs()))
+    }
+
+    #[test]
+    fn the_delayed_loop_converges_below_its_gain_bound_and_diverges_above_it() {
+        for d in 0..=4u32 {
+            let bound = max_stable_loop_gain(d);
+            let below = delayed_loop(0.95 * bound, d as usize, 4000);
+            let above = delayed_loop(1.05 * bound, d as usize, 4000);
+            assert!(below < 1e-2, "d {d}: g {} converges ({below})", 0.95 * bound);
+            assert!(above > 1.0, "d {d}: g {} diverges ({above})", 1.05 * bound);
+        }
+        // The figures quoted in docs/robustness.md.
+        assert!((max_stable_loop_gain(1) - 1.0).abs() < 1e-12);
+        assert!((max_stable_loop_gain(2) - 0.618).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_soft_legs_transfer_admittance_is_past_the_bound_with_one_cycle_of_latency() {
+        // The worst corner the sweep found for the force-difference loop: the walking transfer's
+        // 3e-3 m/(N s) on legs of 1e5 N/m (the simulated ones' order) has g = 1.5, stable without
+        // latency (bound 2) and not with one cycle (bound 1): the 10 Hz force oscillation of the
+        // double supports at latency 1.
+        let params = Params::hrp4_defaults();
+        let g = params.dfz_transfer_admittance * 1e5 * DT;
+        assert!(g < max_stable_loop_gain(0) && g > max_stable_loop_gain(1), "g {g}");
+        assert!(delayed_loop(g, 1, 2000) > 1.0 && delayed_loop(g, 0, 2000) < 1e-2);
+        // And no one admittance serves the whole stiffness range: the standing 1e-4 on legs 20
+        // times as stiff (2e6 N/m, if the legs' stiffness scales with the servos') has g = 1.0,
+        // past the two-cycle bound 0.618.
+        let stiff = params.dfz_admittance * 2e6 * DT;
+        assert!(stiff > max_stable_loop_gain(2), "g {stiff}");
     }
 }

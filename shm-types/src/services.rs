@@ -19,6 +19,9 @@
 //! // A second publisher on the same service is refused.
 //! assert!(sensors.publisher_builder().create().is_err());
 //! # drop(publisher);
+//! # drop(sensors);
+//! # drop(node);
+//! # assert!(domain.remove_global_segment_if_unused());
 //! # Ok(())
 //! # }
 //! ```
@@ -343,29 +346,41 @@ mod tests {
     #[test]
     fn a_second_command_publisher_fails_to_attach() {
         let domain = Domain::new(&format!("unit_cmd_{}", std::process::id())).unwrap();
-        let node_a = domain.node("rt_loop").unwrap();
-        let node_b = domain.node("rogue").unwrap();
-        let service_a = commands(&node_a).unwrap();
-        let _first = service_a.publisher_builder().create().unwrap();
-        let service_b = commands(&node_b).unwrap();
-        let second = service_b.publisher_builder().create();
-        assert!(second.is_err(), "a second command publisher must be refused");
+        {
+            let node_a = domain.node("rt_loop").unwrap();
+            let node_b = domain.node("rogue").unwrap();
+            let service_a = commands(&node_a).unwrap();
+            let _first = service_a.publisher_builder().create().unwrap();
+            let service_b = commands(&node_b).unwrap();
+            let second = service_b.publisher_builder().create();
+            assert!(second.is_err(), "a second command publisher must be refused");
+        }
+        assert_nothing_left(&domain);
+    }
+
+    /// Removes the domain's global segment and checks that no file of it is left.
+    fn assert_nothing_left(domain: &Domain) {
+        assert!(domain.remove_global_segment_if_unused(), "the domain's global segment was in use");
+        assert!(domain.leftover_files().is_empty(), "{:?}", domain.leftover_files());
     }
 
     #[test]
     fn a_sensor_frame_crosses_shared_memory_unchanged() {
         let domain = Domain::new(&format!("unit_sens_{}", std::process::id())).unwrap();
-        let node = domain.node("t").unwrap();
-        let service = sensors(&node).unwrap();
-        let publisher = service.publisher_builder().create().unwrap();
-        let subscriber = service.subscriber_builder().create().unwrap();
-        let mut frame = crate::SensorFrame::zeroed();
-        frame.header.seq = 42;
-        frame.joint_count = 2;
-        frame.q[1] = 0.5;
-        let sample = publisher.loan_uninit().unwrap().write_payload(frame);
-        sample.send().unwrap();
-        let received = subscriber.receive().unwrap().expect("one sample");
-        assert_eq!(*received, frame);
+        {
+            let node = domain.node("t").unwrap();
+            let service = sensors(&node).unwrap();
+            let publisher = service.publisher_builder().create().unwrap();
+            let subscriber = service.subscriber_builder().create().unwrap();
+            let mut frame = crate::SensorFrame::zeroed();
+            frame.header.seq = 42;
+            frame.joint_count = 2;
+            frame.q[1] = 0.5;
+            let sample = publisher.loan_uninit().unwrap().write_payload(frame);
+            sample.send().unwrap();
+            let received = subscriber.receive().unwrap().expect("one sample");
+            assert_eq!(*received, frame);
+        }
+        assert_nothing_left(&domain);
     }
 }

@@ -75,7 +75,9 @@ fn hash_of(test: &str, seed: u64) -> String {
     let (output, summary) = run_stack(&scenario, &dir, &domain);
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
     let s = summary.unwrap();
-    assert!(s["processes"]["hal"]["frames_dropped"].as_u64().unwrap() > 0, "dropouts happened");
+    // One frame is not delivered for the latency (none measured a period before the first); the
+    // rest are dropouts.
+    assert!(s["processes"]["hal"]["frames_dropped"].as_u64().unwrap() > 1, "dropouts happened");
     s["processes"]["hal"]["sensor_stream_hash"].as_str().unwrap().to_string()
 }
 

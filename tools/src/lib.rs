@@ -12,4 +12,5 @@ pub mod poles;
 pub mod push_search;
 pub mod summary;
 pub mod supervisor;
+pub mod sweep;
 pub mod vhip_push;

@@ -88,6 +88,32 @@ enum Cmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Run a scenario over the product of a grid's axes (every run a full stack run in its own
+    /// domain, `--jobs` at once), and write every run's summary, a JSON, CSV and markdown table
+    /// and the success map (SVG) into `--out` (docs/robustness.md).
+    #[command(args_conflicts_with_subcommands = true)]
+    Sweep {
+        #[command(subcommand)]
+        command: Option<SweepCmd>,
+        /// Base scenario (TOML); may be left out when the grid has a `scenario` axis.
+        base: Option<PathBuf>,
+        /// Grid file (TOML): the axes and blocks of the sweep.
+        #[arg(long)]
+        grid: Option<PathBuf>,
+        /// Runs at once.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+        /// Output directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write one command per run into this file instead of running them (for GNU parallel
+        /// or a job array), then gather with `stack sweep merge`.
+        #[arg(long)]
+        emit_jobs: Option<PathBuf>,
+        /// Exit with status 3 unless every run reaches its goal (1 when a run made no summary).
+        #[arg(long)]
+        strict: bool,
+    },
     /// Closed-loop poles of the balance laws: LIP tracking with gains (kp, kv), or the VHIP
     /// pole-placement law for a given k.
     Poles {
@@ -156,6 +182,44 @@ enum PlanCmd {
         #[arg(long)]
         robot: Option<PathBuf>,
     },
+}
+
+#[derive(Debug, Subcommand)]
+enum SweepCmd {
+    /// Build the reports of sweep directories whose runs were made elsewhere (`--emit-jobs`).
+    Merge {
+        /// Sweep directories (each with its `sweep.json` and `runs/`).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Write the reports here (default: the first directory).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Exit with status 3 unless every run reaches its goal.
+        #[arg(long)]
+        strict: bool,
+    },
+}
+
+/// Prints a sweep's totals; the exit status: 1 when a run made no summary, else 3 when `strict`
+/// and a run missed its goal.
+fn sweep_done(totals: &Value, out: &std::path::Path, strict: bool) -> ExitCode {
+    println!(
+        "sweep: {} runs: {} reached the goal, {} missed it standing, {} fell, {} failed to run; reports in {}",
+        show(&totals["runs"]),
+        show(&totals["goal"]),
+        show(&totals["missed"]),
+        show(&totals["fell"]),
+        show(&totals["error"]),
+        out.display()
+    );
+    if totals["error"] != 0 {
+        eprintln!("error: sweep: some runs made no summary (their runs/ID.log say why)");
+        ExitCode::FAILURE
+    } else if strict && totals["goal"] != totals["runs"] {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -279,6 +343,39 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("error: bench: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Sweep { command: Some(SweepCmd::Merge { dirs, out, strict }), .. } => {
+            let out = out.unwrap_or_else(|| dirs[0].clone());
+            match tools::sweep::report(&dirs, &out) {
+                Ok(totals) => sweep_done(&totals, &out, strict),
+                Err(e) => {
+                    eprintln!("error: sweep merge: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Cmd::Sweep { command: None, base, grid, jobs, out, emit_jobs, strict } => {
+            let (Some(grid), Some(out)) = (grid, out) else {
+                eprintln!("error: sweep: --grid GRID.toml and --out DIR are needed");
+                return ExitCode::from(2);
+            };
+            let options =
+                tools::sweep::SweepOptions { base, grid, jobs, out: out.clone(), emit_jobs: emit_jobs.clone() };
+            match tools::sweep::run(&options) {
+                Ok(totals) if emit_jobs.is_some() => {
+                    println!("{totals}");
+                    ExitCode::SUCCESS
+                }
+                Ok(totals) => sweep_done(&totals, &out, strict),
+                Err(e @ tools::sweep::SweepError::Config(_)) => {
+                    eprintln!("error: sweep: {e}");
+                    ExitCode::from(2)
+                }
+                Err(e) => {
+                    eprintln!("error: sweep: {e}");
                     ExitCode::FAILURE
                 }
             }

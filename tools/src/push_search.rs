@@ -87,22 +87,7 @@ impl std::error::Error for PushSearchError {}
 /// The base scenario as a table, with relative paths made absolute.
 fn base_table(path: &Path) -> Result<toml::Table, PushSearchError> {
     supervisor::validate(path).map_err(|e| PushSearchError::Invalid(e.to_string()))?;
-    let text =
-        std::fs::read_to_string(path).map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?;
-    let mut table: toml::Table =
-        toml::from_str(&text).map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?;
-    let dir = std::fs::canonicalize(path)
-        .map_err(|e| PushSearchError::Invalid(format!("{}: {e}", path.display())))?
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default();
-    for key in ["robot", "plan"] {
-        if let Some(toml::Value::String(p)) = table.get(key) {
-            let absolute = dir.join(p).display().to_string();
-            table.insert(key.into(), toml::Value::String(absolute));
-        }
-    }
-    Ok(table)
+    crate::sweep::scenario_table(path).map_err(|e| PushSearchError::Invalid(e.to_string()))
 }
 
 /// One trial: whether the robot survives `impulse` [N s].

@@ -91,6 +91,8 @@ pub fn build(
         "dcm_error_rms_m": get(rt, "dcm_error_rms_m"),
         "dcm_error_max_m": get(rt, "dcm_error_max_m"),
         "zmp_saturation_ratio": get(rt, "zmp_saturation_ratio"),
+        // Smallest distance of the measured ZMP to the support edge (negative: outside).
+        "zmp_margin_min_m": get(rt, "zmp_margin_min_m"),
         "cycle_compute_us": compute,
         "preview_age_max_cycles": get(rt, "preview_age_max_cycles"),
         "heap_allocations_in_loop": get(rt, "heap_allocations_in_loop"),
