@@ -118,6 +118,17 @@ pub struct MujocoSim {
     body_contacts: BodyContacts,
     time_ns: u64,
     total_mass: f64,
+    /// Means over the last period's substeps of each foot's contact wrench (force, moment about
+    /// the world origin) and of the gyro and accelerometer: the sensors' anti-aliasing filter.
+    period_mean: Option<PeriodMean>,
+}
+
+/// Sensor readings averaged over one control period's substeps.
+#[derive(Debug, Clone, Copy, Default)]
+struct PeriodMean {
+    wrench: [(Vector3<f64>, Vector3<f64>); 2],
+    gyro: Vector3<f64>,
+    acc: Vector3<f64>,
 }
 
 impl fmt::Debug for MujocoSim {
@@ -250,6 +261,7 @@ impl MujocoSim {
             nominal_base_height,
             base_reference_height: ground,
             fall_time_ns: None,
+            period_mean: None,
             body_contacts: BodyContacts::default(),
             time_ns: 0,
             total_mass,
@@ -405,7 +417,13 @@ impl Backend for MujocoSim {
             }
         }
         for f in [LEFT, RIGHT] {
-            let (force, moment, _) = self.foot_contact_wrench(f);
+            let (force, moment) = match &self.period_mean {
+                Some(mean) => mean.wrench[f],
+                None => {
+                    let (force, moment, _) = self.foot_contact_wrench(f);
+                    (force, moment)
+                }
+            };
             let sensor = self.site_pose(self.ft_sites[f]);
             let o = sensor.translation.vector;
             // Moment about the sensor origin, then both in the sensor frame.
@@ -416,6 +434,10 @@ impl Backend for MujocoSim {
         let s = self.data.sensordata();
         frame.imu.angular_velocity = [s[self.gyro_adr], s[self.gyro_adr + 1], s[self.gyro_adr + 2]];
         frame.imu.linear_acceleration = [s[self.acc_adr], s[self.acc_adr + 1], s[self.acc_adr + 2]];
+        if let Some(mean) = &self.period_mean {
+            frame.imu.angular_velocity = mean.gyro.into();
+            frame.imu.linear_acceleration = mean.acc.into();
+        }
         // The attitude sensor: MuJoCo's orientation of the IMU site (`[sensors]
         // no_attitude_sensor` removes it, as on hrpsys-based robots).
         frame.imu.orientation = [s[self.quat_adr], s[self.quat_adr + 1], s[self.quat_adr + 2], s[self.quat_adr + 3]];
@@ -433,6 +455,11 @@ impl Backend for MujocoSim {
 
     fn step(&mut self) {
         let dt_ns = CONTROL_PERIOD_NS / u64::from(self.substeps);
+        // The force/torque sensors and the IMU report the mean of the period (a real sensor's
+        // anti-aliasing filter): the instantaneous value at the period's end aliases the
+        // chatter of stiff servos on a stiff contact into a steady error.
+        let mut mean = PeriodMean::default();
+        let weight = 1.0 / f64::from(self.substeps);
         for _ in 0..self.substeps {
             while let Some(&(apply_ns, target)) = self.pending.front() {
                 if apply_ns > self.time_ns {
@@ -447,7 +474,17 @@ impl Backend for MujocoSim {
             self.apply_pushes(self.time_ns);
             self.data.step();
             self.time_ns += dt_ns;
+            // The step's contacts, forces and sensors are those of the state it started from.
+            for f in [LEFT, RIGHT] {
+                let (force, moment, _) = self.foot_contact_wrench(f);
+                mean.wrench[f].0 += force * weight;
+                mean.wrench[f].1 += moment * weight;
+            }
+            let s = self.data.sensordata();
+            mean.gyro += Vector3::new(s[self.gyro_adr], s[self.gyro_adr + 1], s[self.gyro_adr + 2]) * weight;
+            mean.acc += Vector3::new(s[self.acc_adr], s[self.acc_adr + 1], s[self.acc_adr + 2]) * weight;
         }
+        self.period_mean = Some(mean);
         // Sensors, sites and contacts of the state reached.
         self.data.forward();
         self.update_fall();

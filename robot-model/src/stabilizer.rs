@@ -96,13 +96,12 @@ pub struct AdmittanceParams {
     /// Force-difference admittance `A_dfz` [m/(N s)] (lipm_walking_controller's HRP-4 value).
     pub dfz_admittance: f64,
     /// Force-difference admittance while the reference moves the weight from one foot to the
-    /// other (a walking double support) [m/(N s)]. 3e-3 for the simulated legs: at 1e-4 the 0.2 s
-    /// double supports did not move the weight, a lifting foot still carried 90-270 N, which
-    /// pushed the DCM out over the support's outer edge (the staircase and the lateral walk
-    /// fell); 2e-3 to 8e-3 climb and walk them all. Standing, 3e-3 costs 10 % of the lateral push
-    /// limit (18.4 -> 16.6 N s), hence two values. The loop's rate is the admittance times the
-    /// legs' stiffness and must stay below 2 / 5 ms: on legs stiffer than the simulated ones,
-    /// lower it (the robot's scenario starts from 1e-4).
+    /// other (a walking double support, or a swing foot held down until unloaded) [m/(N s)].
+    /// 6e-4, chosen with `stack sweep` (docs/robustness.md): the loop's gain per cycle is the
+    /// admittance times the legs' stiffness times 5 ms and must stay below the delayed loop's
+    /// bound (1 with one cycle of latency, 0.62 with two); the former 3e-3 passed only on the
+    /// soft simulated servos without latency. The weight the slower loop has not moved by the end
+    /// of the double support is left to the lift-off gate (docs/walking.md).
     pub dfz_transfer_admittance: f64,
     /// Vertical drift compensation frequency [1/s].
     pub vdc_frequency: f64,
@@ -131,7 +130,7 @@ impl AdmittanceParams {
             max_foot_rotation: 0.2,
             force_difference: true,
             dfz_admittance: 1e-4,
-            dfz_transfer_admittance: 3e-3,
+            dfz_transfer_admittance: 6e-4,
             vdc_frequency: 1.0,
             max_foot_height: 0.04,
             com_admittance: false,

@@ -28,13 +28,17 @@ pub struct Params {
     pub early_window: f64,
     /// Longest wait past the planned end [s].
     pub max_late: f64,
+    /// Longest the swing foot is held on the ground at the start of a single support while it
+    /// still carries weight [s]: it lifts once unloaded (below `liftoff_force`), or after this.
+    pub max_liftoff_delay: f64,
     /// Descent speed below the planned landing while late [m/s].
     pub descent_speed: f64,
 }
 
 impl Params {
     /// Thresholds for a robot of `mass` [kg]: touchdown at 10 % of its weight, liftoff below 5 %,
-    /// 2 periods, a 0.15 s landing window, 0.15 s of late descent at 5 cm/s.
+    /// 2 periods, a 0.15 s landing window, 0.3 s of late descent at 5 cm/s, a loaded foot held
+    /// down for at most 0.1 s.
     pub fn for_mass(mass: f64) -> Self {
         let weight = mass * robot_model::pendulum::GRAVITY;
         Self {
@@ -42,7 +46,8 @@ impl Params {
             liftoff_force: 0.05 * weight,
             confirm_cycles: 2,
             early_window: 0.15,
-            max_late: 0.15,
+            max_late: 0.3,
+            max_liftoff_delay: 0.1,
             descent_speed: 0.05,
         }
     }
@@ -89,12 +94,19 @@ pub struct SwingMonitor {
     state: State,
     streak: u32,
     late_since: Option<f64>,
+    /// Time of the first update (the single support's start).
+    started: Option<f64>,
 }
 
 impl SwingMonitor {
     /// A swing planned to land at `planned_end` [s]; the foot is still on the ground.
     pub fn new(params: Params, planned_end: f64) -> Self {
-        Self { params, planned_end, state: State::Lifting, streak: 0, late_since: None }
+        Self { params, planned_end, state: State::Lifting, streak: 0, late_since: None, started: None }
+    }
+
+    /// Whether the foot has left the ground (or was let go after `max_liftoff_delay`).
+    pub fn lifted(&self) -> bool {
+        self.state != State::Lifting
     }
 
     /// Whether the swing is over (landed or missed).
@@ -119,8 +131,9 @@ impl SwingMonitor {
         match self.state {
             State::Done => Event::None,
             State::Lifting => {
+                let started = *self.started.get_or_insert(t);
                 self.streak = if fz < p.liftoff_force { self.streak + 1 } else { 0 };
-                if self.streak >= p.confirm_cycles {
+                if self.streak >= p.confirm_cycles || t - started >= p.max_liftoff_delay {
                     self.state = State::Swinging;
                     self.streak = 0;
                     return Event::Liftoff;
@@ -241,8 +254,9 @@ mod tests {
     fn no_contact_by_the_late_limit_is_a_missed_touchdown() {
         let (e, t, _, deepest) = run(profile(5.0));
         assert_eq!(e, Event::TouchdownMissed);
-        assert!(t > 1.15 - 1e-9 && t < 1.15 + DT + 1e-9, "given up 0.15 s after the planned end: {t}");
-        assert!((deepest - 0.05 * 0.15).abs() < 1e-9);
+        let late = Params::for_mass(40.0).max_late;
+        assert!(t > 1.0 + late - 1e-9 && t < 1.0 + late + DT + 1e-9, "given up {late} s after the planned end: {t}");
+        assert!((deepest - 0.05 * late).abs() < 1e-9);
     }
 
     #[test]

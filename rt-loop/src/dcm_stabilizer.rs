@@ -209,7 +209,8 @@ impl DcmStabilizer {
         let previous = std::mem::replace(&mut self.previous_left_foot_ratio, walking.map(|w| w.left_foot_ratio));
         let transfer = contact[LEFT]
             && contact[RIGHT]
-            && previous.zip(walking).is_some_and(|(p, w)| (w.left_foot_ratio - p).abs() > 1e-9);
+            && (walking.is_some_and(|w| w.holding_liftoff)
+                || previous.zip(walking).is_some_and(|(p, w)| (w.left_foot_ratio - p).abs() > 1e-9));
         let dist = match (contact[LEFT], contact[RIGHT]) {
             (true, false) => self.distribution.single_support(&params.distribution, &desired, &feet[LEFT], LEFT),
             (false, true) => self.distribution.single_support(&params.distribution, &desired, &feet[RIGHT], RIGHT),

@@ -44,6 +44,9 @@ pub struct FootState {
     /// Control-model frame minus world at the feet on the ground [m]: added to the world
     /// targets (CoM, swing foot) to get the control model's.
     pub offset: Vector3<f64>,
+    /// A single support has begun but its swing foot, still loaded, is held on the ground until
+    /// it is unloaded ([`Params::max_liftoff_delay`]): the weight is still moving.
+    pub holding_liftoff: bool,
 }
 
 impl FootState {
@@ -70,8 +73,8 @@ struct Swinging {
 pub struct FootstepFollower {
     params: Params,
     swing: Option<Swinging>,
-    /// Landed feet: control-model target at touchdown, measured position.
-    landed: [Option<(Isometry3<f64>, Vector3<f64>)>; 2],
+    /// Landed feet: control-model target at touchdown, measured pose.
+    landed: [Option<(Isometry3<f64>, Isometry3<f64>)>; 2],
     last: Option<FootState>,
     /// Touchdowns of planned swings.
     pub steps_completed: u32,
@@ -108,10 +111,13 @@ impl FootstepFollower {
         }
     }
 
-    /// Where a landed foot is in the world: measured horizontally, at its target's height (the
-    /// ground is where the plan says).
-    fn landing(target: &Isometry3<f64>, measured: &Vector3<f64>) -> Vector3<f64> {
-        Vector3::new(measured.x, measured.y, target.translation.z)
+    /// Where a landed foot is in the world: measured horizontally, at the plan's height and
+    /// orientation of its landing (the ground is where the plan says; neither the control model's offset nor a late
+    /// descent below the planned landing moves it, else the observer's ground would sink by them
+    /// at every late step).
+    fn landing(planned: &Isometry3<f64>, measured: &Isometry3<f64>) -> Isometry3<f64> {
+        let m = measured.translation.vector;
+        Isometry3::from_parts(Translation3::new(m.x, m.y, planned.translation.z), planned.rotation)
     }
 
     /// The state of the last update.
@@ -127,7 +133,7 @@ impl FootstepFollower {
         t: f64,
         sample: &PreviewSample,
         fz: [f64; 2],
-        measured: [Vector3<f64>; 2],
+        measured: [Isometry3<f64>; 2],
     ) -> Option<FootState> {
         if !sample.has_sole_targets() {
             return None;
@@ -137,10 +143,11 @@ impl FootstepFollower {
             return self.last;
         }
         let phase = ContactPhase::from_raw(sample.phase).unwrap_or(ContactPhase::DoubleSupport);
-        let mut targets = [
+        let planned = [
             pose(sample.sole_position[LEFT], sample.sole_pitch[LEFT], sample.sole_yaw[LEFT]),
             pose(sample.sole_position[RIGHT], sample.sole_pitch[RIGHT], sample.sole_yaw[RIGHT]),
         ];
+        let mut targets = planned;
         let mut contact = match phase {
             ContactPhase::DoubleSupport => [true, true],
             ContactPhase::LeftSupport => [true, false],
@@ -163,14 +170,32 @@ impl FootstepFollower {
         // while a foot swings).
         let offset = self.last.map_or(Vector3::zeros(), |last| {
             let w = last.anchor_weight_left();
-            let at = |f: usize| self.landed[f].map_or(Vector3::zeros(), |(c, m)| c.translation.vector - m);
+            // Horizontal only: heights are the plan's in both frames (a late descent below the
+            // planned landing must not lower every later target).
+            let at = |f: usize| {
+                self.landed[f].map_or(Vector3::zeros(), |(c, m)| {
+                    let d = c.translation.vector - m.translation.vector;
+                    Vector3::new(d.x, d.y, 0.0)
+                })
+            };
             at(LEFT) * w + at(RIGHT) * (1.0 - w)
         });
         let mut touched_down = None;
+        let mut holding_liftoff = false;
         if let Some(s) = self.swing.as_mut() {
             targets[s.foot].translation.vector += offset;
             let f = s.foot;
-            if !s.monitor.done() {
+            if !s.monitor.lifted() {
+                // Lift-off gate: a foot that still carries weight stays where it was, in
+                // contact, while the force-difference control unloads it.
+                let _ = s.monitor.update(t, fz[f]);
+                if !s.monitor.lifted() && fz[f] >= self.params.liftoff_force {
+                    if let Some(last) = self.last {
+                        targets[f] = last.targets[f];
+                    }
+                    holding_liftoff = true;
+                }
+            } else if !s.monitor.done() {
                 // Late: keep descending below the planned landing.
                 let descent = s.monitor.extra_descent(t);
                 targets[f].translation.vector.z -= descent;
@@ -186,24 +211,24 @@ impl FootstepFollower {
                 }
                 if let Event::Touchdown { .. } | Event::LateTouchdown { .. } = event {
                     self.steps_completed += 1;
-                    let position = Self::landing(&targets[f], &measured[f]);
+                    let position = Self::landing(&planned[f], &measured[f]);
                     self.landed[f] = Some((targets[f], position));
-                    let mut error = measured[f] - (targets[f].translation.vector - offset);
+                    let mut error = measured[f].translation.vector - (targets[f].translation.vector - offset);
                     error.z = 0.0;
                     touched_down = Some((f, error));
                 }
             }
-            // In contact once landed; not before, whatever the preview says.
-            contact[f] = s.monitor.done() && self.missed_at.is_none();
+            // In contact once landed (or while held down); not before, whatever the preview says.
+            contact[f] = (s.monitor.done() || holding_liftoff) && self.missed_at.is_none();
             if s.monitor.done() && phase == ContactPhase::DoubleSupport {
                 self.swing = None;
             }
         }
         let mut anchors = targets;
         for f in [LEFT, RIGHT] {
-            if let Some((target, position)) = self.landed[f] {
+            if let Some((target, landed)) = self.landed[f] {
                 targets[f] = target;
-                anchors[f].translation.vector = position;
+                anchors[f] = landed;
             }
         }
         if !contact[LEFT] && !contact[RIGHT] {
@@ -213,8 +238,15 @@ impl FootstepFollower {
                 _ => [true, false],
             };
         }
-        let state =
-            FootState { targets, contact, left_foot_ratio: sample.left_foot_ratio, touched_down, anchors, offset };
+        let state = FootState {
+            targets,
+            contact,
+            left_foot_ratio: sample.left_foot_ratio,
+            touched_down,
+            anchors,
+            offset,
+            holding_liftoff,
+        };
         self.last = Some(state);
         Some(state)
     }
@@ -226,7 +258,10 @@ mod tests {
 
     const DT: f64 = 0.005;
     /// Measured soles for the tests that do not look at them.
-    const ORIGIN: [Vector3<f64>; 2] = [Vector3::new(0.0, 0.0, 0.0); 2];
+    #[allow(non_snake_case)]
+    fn ORIGIN() -> [Isometry3<f64>; 2] {
+        [Isometry3::identity(); 2]
+    }
 
     fn sample(phase: ContactPhase, step: u32, remaining: f64, right_z: f64) -> PreviewSample {
         let mut s = PreviewSample::zeroed();
@@ -251,7 +286,7 @@ mod tests {
         let mut f = follower();
         let mut t = 0.0;
         for _ in 0..4 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [WEIGHT, 0.0], ORIGIN);
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [WEIGHT, 0.0], ORIGIN());
             t += DT;
         }
         (f, t)
@@ -259,7 +294,7 @@ mod tests {
 
     #[test]
     fn the_standing_pattern_is_not_followed() {
-        assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN).is_none());
+        assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN()).is_none());
     }
 
     #[test]
@@ -270,16 +305,18 @@ mod tests {
         let mut t = 0.0;
         while t < 0.8 - 1e-9 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05);
-            let state = f.update(t, &s, [weight, 0.0], ORIGIN).unwrap();
+            let state = f.update(t, &s, [weight, 0.0], ORIGIN()).unwrap();
             assert_eq!(state.contact, [true, false], "t={t}");
             assert_eq!(state.anchor_weight_left(), 1.0);
             t += DT;
         }
-        let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN).unwrap();
+        let state =
+            f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN()).unwrap();
         assert_eq!(f.steps_completed, 0, "one loaded period is not a touchdown");
         assert_eq!(state.contact, [true, false]);
         t += DT;
-        let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN).unwrap();
+        let state =
+            f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN()).unwrap();
         assert_eq!(f.steps_completed, 1);
         assert_eq!(state.contact, [true, true]);
         assert_eq!(f.late_touchdowns, 1, "landed 1 period after the planned end");
@@ -293,8 +330,12 @@ mod tests {
         let mut t = 0.7;
         let mut last = None;
         for _ in 0..3 {
-            last =
-                f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02), [weight * 0.7, weight * 0.3], ORIGIN);
+            last = f.update(
+                t,
+                &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02),
+                [weight * 0.7, weight * 0.3],
+                ORIGIN(),
+            );
             t += DT;
         }
         let state = last.unwrap();
@@ -303,7 +344,7 @@ mod tests {
         assert_eq!(state.contact, [true, true]);
         // The plan goes on lowering the foot: the target stays where it landed.
         let state = f
-            .update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.005), [weight * 0.7, weight * 0.3], ORIGIN)
+            .update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.005), [weight * 0.7, weight * 0.3], ORIGIN())
             .unwrap();
         assert!((state.targets[RIGHT].translation.z - 0.02).abs() < 1e-12);
     }
@@ -315,7 +356,8 @@ mod tests {
         let mut t = 0.8;
         let mut lowest: f64 = 1.0;
         while t < 1.2 {
-            let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight, 0.0], ORIGIN).unwrap();
+            let state =
+                f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight, 0.0], ORIGIN()).unwrap();
             assert_eq!(state.contact, [true, false], "the foot is not down: not a support");
             lowest = lowest.min(state.targets[RIGHT].translation.z);
             t += DT;
@@ -330,7 +372,7 @@ mod tests {
         let (mut f, _) = lifted_off();
         let weight = WEIGHT;
         // The right foot lands 1 cm further forward than its target (x = 0.2).
-        let measured = [Vector3::new(0.0, 0.07, 0.0), Vector3::new(0.21, -0.07, 0.0)];
+        let measured = [Isometry3::translation(0.0, 0.07, 0.0), Isometry3::translation(0.21, -0.07, 0.0)];
         let mut t = 0.79;
         let mut state = None;
         for _ in 0..3 {
@@ -351,5 +393,49 @@ mod tests {
         let state = f.update(t + DT, &s, [0.0, weight], measured).unwrap();
         assert!((state.offset.x + 0.01).abs() < 1e-12, "{:?}", state.offset);
         assert!((state.targets[LEFT].translation.x - 0.39).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_loaded_swing_foot_is_held_down_until_unloaded_then_lifts() {
+        let mut f = follower();
+        let mut t = 0.0;
+        // The single support begins with 40 % of the weight still on the right foot.
+        for k in 0..6 {
+            let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.01 * f64::from(k));
+            let state = f.update(t, &s, [0.6 * WEIGHT, 0.4 * WEIGHT], ORIGIN()).unwrap();
+            assert_eq!(state.contact, [true, true], "held in contact at t={t}");
+            assert!(state.holding_liftoff);
+            assert_eq!(state.targets[RIGHT].translation.z, 0.0, "held on the ground, not lifted to the preview's");
+            t += DT;
+        }
+        // Unloaded: confirmed over two periods, then it follows the preview's swing.
+        let mut state = None;
+        for _ in 0..3 {
+            let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05);
+            state = f.update(t, &s, [WEIGHT, 0.0], ORIGIN());
+            t += DT;
+        }
+        let state = state.unwrap();
+        assert_eq!(state.contact, [true, false]);
+        assert!(!state.holding_liftoff);
+        assert!((state.targets[RIGHT].translation.z - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_foot_that_stays_loaded_is_let_go_after_the_longest_delay() {
+        let mut f = follower();
+        let delay = Params::for_mass(40.0).max_liftoff_delay;
+        let mut t = 0.0;
+        let mut released_at = None;
+        while t < 0.3 {
+            let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02);
+            let state = f.update(t, &s, [0.7 * WEIGHT, 0.3 * WEIGHT], ORIGIN()).unwrap();
+            if !state.holding_liftoff && released_at.is_none() {
+                released_at = Some(t);
+            }
+            t += DT;
+        }
+        let released = released_at.expect("released");
+        assert!((released - delay).abs() <= DT + 1e-9, "released at {released} s, delay {delay} s");
     }
 }

@@ -216,7 +216,7 @@ mod tests {
         let params = Params { cop_damping: false, com_admittance: false, ..Params::hrp4_defaults() };
         // The loop's rate is the admittance times k; per 5 ms cycle the error is multiplied by
         // 1 - admittance k DT. Legs of the simulated ones' order (1e5 N/m: 0.95 standing with
-        // 1e-4, -0.5 in a transfer with 3e-3) and a quarter of that stiffness.
+        // 1e-4, 0.7 in a transfer with 6e-4) and a quarter of that stiffness.
         for k in [2.5e4, 1e5] {
             for transfer in [false, true] {
                 let (dfz, h) = force_difference_loop(&params, k, transfer, 4000);
@@ -224,10 +224,18 @@ mod tests {
                 assert!((h[0] + h[1]).abs() < 1e-6, "k {k}: mean height kept at zero");
             }
         }
-        // The transfer's admittance is the faster: after 10 cycles on the soft legs.
-        let (slow, _) = force_difference_loop(&params, 2.5e4, false, 10);
-        let (fast, _) = force_difference_loop(&params, 2.5e4, true, 10);
-        assert!((fast - -40.0).abs() < 0.1 * (slow - -40.0).abs(), "transfer {fast}, standing {slow}");
+        // The transfer's admittance is the faster: after 10 cycles on the soft legs each error
+        // has been multiplied by (1 - A k DT)^10.
+        let k = 2.5e4;
+        let (slow, _) = force_difference_loop(&params, k, false, 10);
+        let (fast, _) = force_difference_loop(&params, k, true, 10);
+        let expected =
+            ((1.0 - params.dfz_transfer_admittance * k * DT) / (1.0 - params.dfz_admittance * k * DT)).powi(10);
+        let ratio = (fast - -40.0) / (slow - -40.0);
+        assert!(
+            ratio < 1.0 && (ratio - expected).abs() < 1e-9,
+            "transfer {fast}, standing {slow}: {ratio} vs {expected}"
+        );
     }
 
     #[test]
@@ -319,19 +327,17 @@ mod tests {
     }
 
     #[test]
-    fn the_soft_legs_transfer_admittance_is_past_the_bound_with_one_cycle_of_latency() {
-        // The worst corner the sweep found for the force-difference loop: the walking transfer's
-        // 3e-3 m/(N s) on legs of 1e5 N/m (the simulated ones' order) has g = 1.5, stable without
-        // latency (bound 2) and not with one cycle (bound 1): the 10 Hz force oscillation of the
-        // double supports at latency 1.
-        let params = Params::hrp4_defaults();
-        let g = params.dfz_transfer_admittance * 1e5 * DT;
-        assert!(g < max_stable_loop_gain(0) && g > max_stable_loop_gain(1), "g {g}");
-        assert!(delayed_loop(g, 1, 2000) > 1.0 && delayed_loop(g, 0, 2000) < 1e-2);
-        // And no one admittance serves the whole stiffness range: the standing 1e-4 on legs 20
-        // times as stiff (2e6 N/m, if the legs' stiffness scales with the servos') has g = 1.0,
-        // past the two-cycle bound 0.618.
-        let stiff = params.dfz_admittance * 2e6 * DT;
-        assert!(stiff > max_stable_loop_gain(2), "g {stiff}");
+    fn the_former_transfer_admittance_was_past_the_bound_with_one_cycle_of_latency_and_the_default_is_not() {
+        // The worst corner the sweep found for the force-difference loop: the former walking
+        // transfer admittance, 3e-3 m/(N s), on legs of 1e5 N/m (the simulated ones' order) has
+        // g = 1.5, stable without latency (bound 2) and not with one cycle (bound 1): the 10 Hz
+        // force oscillation of the double supports at latency 1.
+        let former = 3e-3 * 1e5 * DT;
+        assert!(former < max_stable_loop_gain(0) && former > max_stable_loop_gain(1), "g {former}");
+        assert!(delayed_loop(former, 1, 2000) > 1.0 && delayed_loop(former, 0, 2000) < 1e-2);
+        // The default keeps a margin of 2 on the same legs with two cycles of latency.
+        let g = Params::hrp4_defaults().dfz_transfer_admittance * 1e5 * DT;
+        assert!(2.0 * g < max_stable_loop_gain(2), "g {g}");
+        assert!(delayed_loop(g, 2, 2000) < 1e-2);
     }
 }
