@@ -755,4 +755,38 @@ mod tests {
         let ratio = soft / stiff;
         assert!((7.0..13.0).contains(&ratio), "deflection {soft} vs {stiff}: ratio {ratio}");
     }
+
+    #[test]
+    fn the_force_sensors_report_the_periods_mean_contact_force() {
+        // Over one period the robot's momentum changes by the impulse of gravity, the push and the
+        // contact forces: a sensor reporting the period's mean contact force satisfies that
+        // balance frame by frame, also while a push makes the contact forces change within the
+        // period (a sample at the period's end does not).
+        let (model, config) = robot();
+        let push = Push { t: 1.0, force: [0.0, 150.0, 0.0], duration: 0.2, link: "BODY".into() };
+        let model_error = ModelError { servo_stiffness_scale: 20.0, ..Default::default() };
+        let options = SimOptions { model_error, pushes: vec![push.clone()], ..Default::default() };
+        let mut sim = MujocoSim::new(&model, &config, &options).unwrap();
+        let q0 = config.half_sitting_posture(&model);
+        hold(&mut sim, &q0, 0.9);
+        let mut frame = SensorFrame::zeroed();
+        let mut worst = 0.0f64;
+        for _ in 0..80 {
+            let before = sim.linear_momentum();
+            let t0 = sim.time_ns() as f64 * 1e-9;
+            hold(&mut sim, &q0, 0.005);
+            let rate = (sim.linear_momentum() - before) / 0.005;
+            let pushing = t0 >= push.t - 1e-9 && t0 < push.t + push.duration - 1e-9;
+            let external = Vector3::new(0.0, if pushing { push.force[1] } else { 0.0 }, 0.0);
+            sim.read_sensors(&mut frame);
+            let mut contact = Vector3::zeros();
+            for f in [LEFT, RIGHT] {
+                let sensor = sim.site_pose(sim.ft_sites[f]);
+                contact += sensor.rotation * Vector3::from(frame.foot_wrench[f].force);
+            }
+            // Horizontal balance (the vertical one carries the feet's own weight below the sensors).
+            worst = worst.max((contact.y - (rate.y - external.y)).abs());
+        }
+        assert!(worst < 0.5, "lateral contact force off the momentum balance by {worst:.3} N");
+    }
 }

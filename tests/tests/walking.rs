@@ -149,7 +149,7 @@ fn foot_guided_control_walks_the_lateral_and_turning_plan_to_the_goal() {
 
 #[test]
 fn a_lateral_push_in_single_support_is_survived_and_every_step_completed() {
-    // 5 N s leftwards on the right foot's single support (push-limit: 6.25 N s survived).
+    // 5 N s leftwards on the right foot's single support (push-limit: 6.75 N s survived).
     let s = run_walk("walk_lateral_push.toml", "walk_push");
     assert_eq!(s["fell"], false, "{:?}", faults(&s));
     assert_eq!(s["steps_completed"], 11);
