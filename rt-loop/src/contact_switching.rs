@@ -33,12 +33,16 @@ pub struct Params {
     pub max_liftoff_delay: f64,
     /// Descent speed below the planned landing while late [m/s].
     pub descent_speed: f64,
+    /// Fastest the swing foot's target moves horizontally [m/s]: a preview that jumps (a walk
+    /// resumed after a halt, re-timed) is followed at this speed, not in one period.
+    pub max_swing_speed: f64,
 }
 
 impl Params {
     /// Thresholds for a robot of `mass` [kg]: touchdown at 10 % of its weight, liftoff below 5 %,
     /// 2 periods, a 0.15 s landing window, 0.3 s of late descent at 5 cm/s, a loaded foot held
-    /// down for at most 0.1 s.
+    /// down for at most 0.1 s, swing targets followed at up to 1.2 m/s (the 2 m walk's swings
+    /// peak at about 0.95 m/s).
     pub fn for_mass(mass: f64) -> Self {
         let weight = mass * robot_model::pendulum::GRAVITY;
         Self {
@@ -49,6 +53,7 @@ impl Params {
             max_late: 0.3,
             max_liftoff_delay: 0.1,
             descent_speed: 0.05,
+            max_swing_speed: 1.2,
         }
     }
 }

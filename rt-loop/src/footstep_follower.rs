@@ -189,13 +189,28 @@ impl FootstepFollower {
                 // Lift-off gate: a foot that still carries weight stays where it was, in
                 // contact, while the force-difference control unloads it.
                 let _ = s.monitor.update(t, fz[f]);
-                if !s.monitor.lifted() && fz[f] >= self.params.liftoff_force {
+                // Only a foot that was a support the cycle before is held (not a foot resuming a
+                // swing in the air).
+                let was_support = self.last.is_some_and(|last| last.contact[f]);
+                if !s.monitor.lifted() && was_support && fz[f] >= self.params.liftoff_force {
                     if let Some(last) = self.last {
                         targets[f] = last.targets[f];
                     }
                     holding_liftoff = true;
                 }
             } else if !s.monitor.done() {
+                // Followed at a bounded speed (a resumed, re-timed preview may jump ahead).
+                if let Some(last) = self.last {
+                    let from = last.targets[f].translation.vector;
+                    let to = &mut targets[f].translation.vector;
+                    let step = Vector3::new(to.x - from.x, to.y - from.y, 0.0);
+                    let most = self.params.max_swing_speed * robot_model::scenario::CONTROL_PERIOD_S;
+                    if step.norm() > most {
+                        let limited = from + step * (most / step.norm());
+                        to.x = limited.x;
+                        to.y = limited.y;
+                    }
+                }
                 // Late: keep descending below the planned landing.
                 let descent = s.monitor.extra_descent(t);
                 targets[f].translation.vector.z -= descent;
@@ -398,8 +413,10 @@ mod tests {
     #[test]
     fn a_loaded_swing_foot_is_held_down_until_unloaded_then_lifts() {
         let mut f = follower();
-        let mut t = 0.0;
-        // The single support begins with 40 % of the weight still on the right foot.
+        // A double support on both feet, then the single support begins with 40 % of the weight
+        // still on the right foot.
+        f.update(0.0, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [0.5 * WEIGHT; 2], ORIGIN());
+        let mut t = DT;
         for k in 0..6 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.01 * f64::from(k));
             let state = f.update(t, &s, [0.6 * WEIGHT, 0.4 * WEIGHT], ORIGIN()).unwrap();
@@ -422,10 +439,23 @@ mod tests {
     }
 
     #[test]
+    fn a_swing_foot_resuming_in_the_air_is_not_held_down() {
+        // A single support whose swing foot was not a support the cycle before (a walk resumed
+        // after a halt with the foot in the air) lifts at once, whatever the force reads.
+        let mut f = follower();
+        let s = sample(ContactPhase::LeftSupport, 1, 0.4, 0.03);
+        let state = f.update(0.0, &s, [0.7 * WEIGHT, 0.3 * WEIGHT], ORIGIN()).unwrap();
+        assert!(!state.holding_liftoff);
+        assert_eq!(state.contact, [true, false]);
+    }
+
+    #[test]
     fn a_foot_that_stays_loaded_is_let_go_after_the_longest_delay() {
         let mut f = follower();
         let delay = Params::for_mass(40.0).max_liftoff_delay;
-        let mut t = 0.0;
+        f.update(0.0, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [0.5 * WEIGHT; 2], ORIGIN());
+        let start = DT;
+        let mut t = start;
         let mut released_at = None;
         while t < 0.3 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02);
@@ -436,6 +466,24 @@ mod tests {
             t += DT;
         }
         let released = released_at.expect("released");
-        assert!((released - delay).abs() <= DT + 1e-9, "released at {released} s, delay {delay} s");
+        assert!((released - start - delay).abs() <= DT + 1e-9, "released at {released} s, delay {delay} s");
+    }
+
+    #[test]
+    fn a_swing_target_that_jumps_is_followed_at_the_bounded_speed() {
+        let (mut f, mut t) = lifted_off();
+        let most = Params::for_mass(40.0).max_swing_speed * DT;
+        let before = f.last().unwrap().targets[RIGHT].translation.x;
+        // The preview now puts the swing foot 0.2 m further (a resumed, re-timed walk).
+        let mut s = sample(ContactPhase::LeftSupport, 1, 0.4, 0.05);
+        s.sole_position[RIGHT][0] = before + 0.2;
+        let mut xs = Vec::new();
+        for _ in 0..40 {
+            xs.push(f.update(t, &s, [WEIGHT, 0.0], ORIGIN()).unwrap().targets[RIGHT].translation.x);
+            t += DT;
+        }
+        assert!((xs[0] - (before + most)).abs() < 1e-12, "one bounded step: {} from {before}", xs[0]);
+        assert!(xs.windows(2).all(|w| w[1] - w[0] <= most + 1e-12));
+        assert!((xs[39] - (before + 0.2)).abs() < 1e-12, "reached: {}", xs[39]);
     }
 }
