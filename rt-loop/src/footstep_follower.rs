@@ -73,8 +73,8 @@ struct Swinging {
 pub struct FootstepFollower {
     params: Params,
     swing: Option<Swinging>,
-    /// Landed feet: control-model target at touchdown, measured pose.
-    landed: [Option<(Isometry3<f64>, Isometry3<f64>)>; 2],
+    /// Landed feet: control-model target at touchdown, measured position.
+    landed: [Option<(Isometry3<f64>, Vector3<f64>)>; 2],
     last: Option<FootState>,
     /// Touchdowns of planned swings.
     pub steps_completed: u32,
@@ -111,13 +111,12 @@ impl FootstepFollower {
         }
     }
 
-    /// Where a landed foot is in the world: measured horizontally, at the plan's height and
-    /// orientation of its landing (the ground is where the plan says; neither the control model's offset nor a late
+    /// Where a landed foot is in the world: measured horizontally, at the plan's height of its
+    /// landing (the ground is where the plan says; neither the control model's offset nor a late
     /// descent below the planned landing moves it, else the observer's ground would sink by them
     /// at every late step).
-    fn landing(planned: &Isometry3<f64>, measured: &Isometry3<f64>) -> Isometry3<f64> {
-        let m = measured.translation.vector;
-        Isometry3::from_parts(Translation3::new(m.x, m.y, planned.translation.z), planned.rotation)
+    fn landing(planned: &Isometry3<f64>, measured: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::new(measured.x, measured.y, planned.translation.z)
     }
 
     /// The state of the last update.
@@ -133,7 +132,7 @@ impl FootstepFollower {
         t: f64,
         sample: &PreviewSample,
         fz: [f64; 2],
-        measured: [Isometry3<f64>; 2],
+        measured: [Vector3<f64>; 2],
     ) -> Option<FootState> {
         if !sample.has_sole_targets() {
             return None;
@@ -174,7 +173,7 @@ impl FootstepFollower {
             // planned landing must not lower every later target).
             let at = |f: usize| {
                 self.landed[f].map_or(Vector3::zeros(), |(c, m)| {
-                    let d = c.translation.vector - m.translation.vector;
+                    let d = c.translation.vector - m;
                     Vector3::new(d.x, d.y, 0.0)
                 })
             };
@@ -228,7 +227,7 @@ impl FootstepFollower {
                     self.steps_completed += 1;
                     let position = Self::landing(&planned[f], &measured[f]);
                     self.landed[f] = Some((targets[f], position));
-                    let mut error = measured[f].translation.vector - (targets[f].translation.vector - offset);
+                    let mut error = measured[f] - (targets[f].translation.vector - offset);
                     error.z = 0.0;
                     touched_down = Some((f, error));
                 }
@@ -241,9 +240,9 @@ impl FootstepFollower {
         }
         let mut anchors = targets;
         for f in [LEFT, RIGHT] {
-            if let Some((target, landed)) = self.landed[f] {
+            if let Some((target, position)) = self.landed[f] {
                 targets[f] = target;
-                anchors[f] = landed;
+                anchors[f].translation.vector = position;
             }
         }
         if !contact[LEFT] && !contact[RIGHT] {
@@ -273,10 +272,7 @@ mod tests {
 
     const DT: f64 = 0.005;
     /// Measured soles for the tests that do not look at them.
-    #[allow(non_snake_case)]
-    fn ORIGIN() -> [Isometry3<f64>; 2] {
-        [Isometry3::identity(); 2]
-    }
+    const ORIGIN: [Vector3<f64>; 2] = [Vector3::new(0.0, 0.0, 0.0); 2];
 
     fn sample(phase: ContactPhase, step: u32, remaining: f64, right_z: f64) -> PreviewSample {
         let mut s = PreviewSample::zeroed();
@@ -301,7 +297,7 @@ mod tests {
         let mut f = follower();
         let mut t = 0.0;
         for _ in 0..4 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [WEIGHT, 0.0], ORIGIN());
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05), [WEIGHT, 0.0], ORIGIN);
             t += DT;
         }
         (f, t)
@@ -309,7 +305,7 @@ mod tests {
 
     #[test]
     fn the_standing_pattern_is_not_followed() {
-        assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN()).is_none());
+        assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN).is_none());
     }
 
     #[test]
@@ -320,18 +316,16 @@ mod tests {
         let mut t = 0.0;
         while t < 0.8 - 1e-9 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05);
-            let state = f.update(t, &s, [weight, 0.0], ORIGIN()).unwrap();
+            let state = f.update(t, &s, [weight, 0.0], ORIGIN).unwrap();
             assert_eq!(state.contact, [true, false], "t={t}");
             assert_eq!(state.anchor_weight_left(), 1.0);
             t += DT;
         }
-        let state =
-            f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN()).unwrap();
+        let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN).unwrap();
         assert_eq!(f.steps_completed, 0, "one loaded period is not a touchdown");
         assert_eq!(state.contact, [true, false]);
         t += DT;
-        let state =
-            f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN()).unwrap();
+        let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight / 2.0; 2], ORIGIN).unwrap();
         assert_eq!(f.steps_completed, 1);
         assert_eq!(state.contact, [true, true]);
         assert_eq!(f.late_touchdowns, 1, "landed 1 period after the planned end");
@@ -345,12 +339,8 @@ mod tests {
         let mut t = 0.7;
         let mut last = None;
         for _ in 0..3 {
-            last = f.update(
-                t,
-                &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02),
-                [weight * 0.7, weight * 0.3],
-                ORIGIN(),
-            );
+            last =
+                f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02), [weight * 0.7, weight * 0.3], ORIGIN);
             t += DT;
         }
         let state = last.unwrap();
@@ -359,7 +349,7 @@ mod tests {
         assert_eq!(state.contact, [true, true]);
         // The plan goes on lowering the foot: the target stays where it landed.
         let state = f
-            .update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.005), [weight * 0.7, weight * 0.3], ORIGIN())
+            .update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.005), [weight * 0.7, weight * 0.3], ORIGIN)
             .unwrap();
         assert!((state.targets[RIGHT].translation.z - 0.02).abs() < 1e-12);
     }
@@ -371,8 +361,7 @@ mod tests {
         let mut t = 0.8;
         let mut lowest: f64 = 1.0;
         while t < 1.2 {
-            let state =
-                f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight, 0.0], ORIGIN()).unwrap();
+            let state = f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [weight, 0.0], ORIGIN).unwrap();
             assert_eq!(state.contact, [true, false], "the foot is not down: not a support");
             lowest = lowest.min(state.targets[RIGHT].translation.z);
             t += DT;
@@ -387,7 +376,7 @@ mod tests {
         let (mut f, _) = lifted_off();
         let weight = WEIGHT;
         // The right foot lands 1 cm further forward than its target (x = 0.2).
-        let measured = [Isometry3::translation(0.0, 0.07, 0.0), Isometry3::translation(0.21, -0.07, 0.0)];
+        let measured = [Vector3::new(0.0, 0.07, 0.0), Vector3::new(0.21, -0.07, 0.0)];
         let mut t = 0.79;
         let mut state = None;
         for _ in 0..3 {
@@ -415,11 +404,11 @@ mod tests {
         let mut f = follower();
         // A double support on both feet, then the single support begins with 40 % of the weight
         // still on the right foot.
-        f.update(0.0, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [0.5 * WEIGHT; 2], ORIGIN());
+        f.update(0.0, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [0.5 * WEIGHT; 2], ORIGIN);
         let mut t = DT;
         for k in 0..6 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.01 * f64::from(k));
-            let state = f.update(t, &s, [0.6 * WEIGHT, 0.4 * WEIGHT], ORIGIN()).unwrap();
+            let state = f.update(t, &s, [0.6 * WEIGHT, 0.4 * WEIGHT], ORIGIN).unwrap();
             assert_eq!(state.contact, [true, true], "held in contact at t={t}");
             assert!(state.holding_liftoff);
             assert_eq!(state.targets[RIGHT].translation.z, 0.0, "held on the ground, not lifted to the preview's");
@@ -429,7 +418,7 @@ mod tests {
         let mut state = None;
         for _ in 0..3 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.05);
-            state = f.update(t, &s, [WEIGHT, 0.0], ORIGIN());
+            state = f.update(t, &s, [WEIGHT, 0.0], ORIGIN);
             t += DT;
         }
         let state = state.unwrap();
@@ -444,7 +433,7 @@ mod tests {
         // after a halt with the foot in the air) lifts at once, whatever the force reads.
         let mut f = follower();
         let s = sample(ContactPhase::LeftSupport, 1, 0.4, 0.03);
-        let state = f.update(0.0, &s, [0.7 * WEIGHT, 0.3 * WEIGHT], ORIGIN()).unwrap();
+        let state = f.update(0.0, &s, [0.7 * WEIGHT, 0.3 * WEIGHT], ORIGIN).unwrap();
         assert!(!state.holding_liftoff);
         assert_eq!(state.contact, [true, false]);
     }
@@ -453,13 +442,13 @@ mod tests {
     fn a_foot_that_stays_loaded_is_let_go_after_the_longest_delay() {
         let mut f = follower();
         let delay = Params::for_mass(40.0).max_liftoff_delay;
-        f.update(0.0, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [0.5 * WEIGHT; 2], ORIGIN());
+        f.update(0.0, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [0.5 * WEIGHT; 2], ORIGIN);
         let start = DT;
         let mut t = start;
         let mut released_at = None;
         while t < 0.3 {
             let s = sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02);
-            let state = f.update(t, &s, [0.7 * WEIGHT, 0.3 * WEIGHT], ORIGIN()).unwrap();
+            let state = f.update(t, &s, [0.7 * WEIGHT, 0.3 * WEIGHT], ORIGIN).unwrap();
             if !state.holding_liftoff && released_at.is_none() {
                 released_at = Some(t);
             }
@@ -479,7 +468,7 @@ mod tests {
         s.sole_position[RIGHT][0] = before + 0.2;
         let mut xs = Vec::new();
         for _ in 0..40 {
-            xs.push(f.update(t, &s, [WEIGHT, 0.0], ORIGIN()).unwrap().targets[RIGHT].translation.x);
+            xs.push(f.update(t, &s, [WEIGHT, 0.0], ORIGIN).unwrap().targets[RIGHT].translation.x);
             t += DT;
         }
         assert!((xs[0] - (before + most)).abs() < 1e-12, "one bounded step: {} from {before}", xs[0]);

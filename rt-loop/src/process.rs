@@ -454,7 +454,10 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 foot_state = f.last().copied();
             } else {
                 let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-                let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
+                let measured = [
+                    estimate.feet[shm_types::LEFT].pose.translation.vector,
+                    estimate.feet[shm_types::RIGHT].pose.translation.vector,
+                ];
                 foot_state = f.update(t, sample, estimate.foot_force_z, measured);
                 if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
                     stats.record_landing_error(error.x, error.y);
