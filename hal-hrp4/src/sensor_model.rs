@@ -64,9 +64,8 @@ pub struct SensorModel {
     params: Sensors,
     rng: Pcg32,
     history: Box<[SensorFrame; MAX_LATENCY_CYCLES + 1]>,
-    written: usize,
-    /// Frames measured, for the drift of the biases.
-    frames: u64,
+    /// Frames measured so far: the latency's history slot and the biases' drift time.
+    measured: usize,
 }
 
 impl SensorModel {
@@ -76,8 +75,7 @@ impl SensorModel {
             params: params.clone(),
             rng: Pcg32::new(seed),
             history: Box::new([SensorFrame::zeroed(); MAX_LATENCY_CYCLES + 1]),
-            written: 0,
-            frames: 0,
+            measured: 0,
         }
     }
 
@@ -87,8 +85,9 @@ impl SensorModel {
         let p = &self.params;
         let rng = &mut self.rng;
         // Run time of this measurement, for the biases' drift.
-        let t = self.frames as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-        self.frames += 1;
+        let index = self.measured;
+        self.measured += 1;
+        let t = index as f64 * robot_model::scenario::CONTROL_PERIOD_S;
         let n = (frame.joint_count as usize).min(MAX_JOINTS);
         for q in &mut frame.q[..n] {
             *q += p.encoder_bias + p.encoder_noise_std * rng.normal();
@@ -113,14 +112,11 @@ impl SensorModel {
         // stream to the rt-loop's watchdog).
         let latency = (p.latency_cycles as usize).min(MAX_LATENCY_CYCLES);
         if latency > 0 {
-            dropped |= self.written < latency;
+            dropped |= index < latency;
             let header = frame.header;
-            let slot = self.written % (MAX_LATENCY_CYCLES + 1);
-            self.history[slot] = *frame;
-            let delayed = self.written.saturating_sub(latency) % (MAX_LATENCY_CYCLES + 1);
-            *frame = self.history[delayed];
+            self.history[index % (MAX_LATENCY_CYCLES + 1)] = *frame;
+            *frame = self.history[index.saturating_sub(latency) % (MAX_LATENCY_CYCLES + 1)];
             frame.header = header;
-            self.written += 1;
         }
         !dropped
     }
