@@ -394,9 +394,9 @@ fn execute(manifest: &Value, out: &Path, jobs: usize) {
                     let err = log.try_clone()?;
                     Command::new(words[0]).args(&words[1..]).stdin(Stdio::null()).stdout(log).stderr(err).status()
                 });
-                let fell = read_json(&summary).is_none_or(|s| s["goal_reached"] != Value::Bool(true));
-                let failed = failed_count.fetch_add(usize::from(fell || status.is_err()), Ordering::Relaxed)
-                    + usize::from(fell || status.is_err());
+                let missed_goal = read_json(&summary).is_none_or(|s| s["goal_reached"] != Value::Bool(true));
+                let failed = failed_count.fetch_add(usize::from(missed_goal || status.is_err()), Ordering::Relaxed)
+                    + usize::from(missed_goal || status.is_err());
                 let done = done_count.fetch_add(1, Ordering::Relaxed) + 1;
                 let width = 30;
                 let filled = done * width / runs.len().max(1);
@@ -577,15 +577,24 @@ pub fn report(dirs: &[PathBuf], out: &Path) -> Result<Value, SweepError> {
     Ok(totals)
 }
 
-fn csv(rows: &[Row]) -> String {
-    let mut keys: Vec<String> = Vec::new();
-    for r in rows {
-        for (k, _) in &r.values {
-            if !keys.contains(k) {
-                keys.push(k.clone());
-            }
+/// The items in the order they first appear, each once.
+fn first_seen<T: PartialEq>(items: impl IntoIterator<Item = T>) -> Vec<T> {
+    let mut seen = Vec::new();
+    for item in items {
+        if !seen.contains(&item) {
+            seen.push(item);
         }
     }
+    seen
+}
+
+/// Every axis of the runs, in the order they first appear.
+fn axis_keys(rows: &[Row]) -> Vec<&str> {
+    first_seen(rows.iter().flat_map(|r| r.values.iter().map(|(k, _)| k.as_str())))
+}
+
+fn csv(rows: &[Row]) -> String {
+    let keys = axis_keys(rows);
     let quote =
         |s: &str| if s.contains([',', '"']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() };
     let mut text = String::from("id,block");
@@ -629,24 +638,11 @@ fn markdown(rows: &[Row], descriptions: &[String]) -> String {
     let all: Vec<&Row> = rows.iter().collect();
     let _ = writeln!(md, "Goal reached (every step, standing, within 5 cm of the goal): **{}**\n", rate(&all));
     // Success by the value of each axis.
-    let mut keys: Vec<String> = Vec::new();
-    for r in rows {
-        for (k, _) in &r.values {
-            if !keys.contains(k) {
-                keys.push(k.clone());
-            }
-        }
-    }
+    let keys = axis_keys(rows);
     md.push_str("| axis | value | goal reached | fell | worst DCM error standing [cm] | smallest ZMP margin standing [cm] |\n|---|---|---|---|---|---|\n");
-    for k in &keys {
-        let mut values: Vec<&str> = Vec::new();
-        for r in rows {
-            if let Some((_, v)) = r.values.iter().find(|(key, _)| key == k) {
-                if !values.contains(&v.as_str()) {
-                    values.push(v);
-                }
-            }
-        }
+    for k in keys {
+        let values =
+            first_seen(rows.iter().filter_map(|r| r.values.iter().find(|(key, _)| key == k).map(|(_, v)| v.as_str())));
         for v in values {
             let sel: Vec<&Row> =
                 rows.iter().filter(|r| r.values.iter().any(|(key, val)| key == k && val == v)).collect();
@@ -701,12 +697,7 @@ fn svg(rows: &[Row]) -> String {
     const CELL_W: usize = 44;
     const CELL_H: usize = 18;
     const LABEL_W: usize = 520;
-    let mut blocks: Vec<&str> = Vec::new();
-    for r in rows {
-        if !blocks.contains(&r.block.as_str()) {
-            blocks.push(&r.block);
-        }
-    }
+    let blocks = first_seen(rows.iter().map(|r| r.block.as_str()));
     let mut body = String::new();
     let mut y = 30;
     let mut width = 600;
@@ -721,17 +712,11 @@ fn svg(rows: &[Row]) -> String {
                 .collect::<Vec<_>>()
                 .join(" ")
         };
-        let mut row_keys: Vec<String> = Vec::new();
-        let mut col_keys: Vec<String> = Vec::new();
-        for r in &sel {
-            let (rk, ck) = (key_of(r, 0..split), key_of(r, split..n));
-            if !row_keys.contains(&rk) {
-                row_keys.push(rk);
-            }
-            if !col_keys.contains(&ck) {
-                col_keys.push(ck);
-            }
-        }
+        // Each run's row and column label, computed once.
+        let cells: Vec<(&Row, String, String)> =
+            sel.iter().map(|r| (*r, key_of(r, 0..split), key_of(r, split..n))).collect();
+        let row_keys = first_seen(cells.iter().map(|(_, rk, _)| rk));
+        let col_keys = first_seen(cells.iter().map(|(_, _, ck)| ck));
         let goal = sel.iter().filter(|r| r.outcome == Outcome::Goal).count();
         let _ = writeln!(
             body,
@@ -759,8 +744,8 @@ fn svg(rows: &[Row]) -> String {
                 ry + 12,
                 escape(rk)
             );
-            for r in sel.iter().filter(|r| key_of(r, 0..split) == *rk) {
-                let c = col_keys.iter().position(|k| *k == key_of(r, split..n)).unwrap_or(0);
+            for (r, _, ck) in cells.iter().filter(|(_, key, _)| key == *rk) {
+                let c = col_keys.iter().position(|k| *k == ck).unwrap_or(0);
                 let x = LABEL_W + c * CELL_W;
                 let text = match r.outcome {
                     Outcome::Fell => format!("f{}", fmt_opt(r.number("fall_time_s"), 1.0, 1)),
