@@ -515,6 +515,22 @@ mod tests {
     use robot_model::pendulum::GRAVITY;
     use robot_model::scenario::{SceneBox, SceneKind};
 
+    /// Flat ground with the scenario format's defaults (landing 0.6 m, width 1 m).
+    fn flat_scene() -> Scene {
+        Scene {
+            kind: SceneKind::Flat,
+            rise: 0.0,
+            tread: 0.0,
+            steps: 0,
+            start_x: 0.0,
+            landing: 0.6,
+            width: 1.0,
+            boxes: Vec::new(),
+            friction: None,
+            ground_tilt: [0.0; 2],
+        }
+    }
+
     fn robot() -> (Model, RobotConfig) {
         let config = RobotConfig::hrp4c_defaults().unwrap();
         let model = config.load_model().unwrap();
@@ -627,18 +643,7 @@ mod tests {
     #[test]
     fn a_foot_placed_on_tread_k_is_in_contact_at_height_k_times_rise() {
         let (model, config) = robot();
-        let scene = Scene {
-            kind: SceneKind::Stairs,
-            rise: 0.185,
-            tread: 0.24,
-            steps: 3,
-            start_x: 0.3,
-            landing: 0.6,
-            width: 1.0,
-            boxes: Vec::new(),
-            friction: None,
-            ground_tilt: [0.0; 2],
-        };
+        let scene = Scene { kind: SceneKind::Stairs, rise: 0.185, tread: 0.24, steps: 3, start_x: 0.3, ..flat_scene() };
         for k in 1..=3u32 {
             let stance =
                 Vector3::new(scene.start_x + (f64::from(k) - 0.5) * scene.tread, 0.0, f64::from(k) * scene.rise);
@@ -666,18 +671,7 @@ mod tests {
         // A box against the front of the left shin (half-sitting: knee at x = 0.10, z = 0.41,
         // ankle at x = -0.02, z = 0.09; the shin's 4.5 cm cylinder reaches x = 0.106 at z = 0.3).
         let obstacle = SceneBox { center: [0.11, 0.0685, 0.30], size: [0.04, 0.04, 0.04], yaw: 0.0 };
-        let scene = Scene {
-            kind: SceneKind::Flat,
-            rise: 0.0,
-            tread: 0.0,
-            steps: 0,
-            start_x: 0.0,
-            landing: 0.6,
-            width: 1.0,
-            boxes: vec![obstacle],
-            friction: None,
-            ground_tilt: [0.0; 2],
-        };
+        let scene = Scene { boxes: vec![obstacle], ..flat_scene() };
         let mut sim =
             MujocoSim::new(&model, &config, &SimOptions { scene: Some(scene), ..Default::default() }).unwrap();
         hold(&mut sim, &q0, 1.0);
@@ -707,18 +701,7 @@ mod tests {
     fn on_a_tilted_floor_the_robot_starts_standing_on_it() {
         let (model, config) = robot();
         let pitch = 2f64.to_radians();
-        let scene = Scene {
-            kind: SceneKind::Flat,
-            rise: 0.0,
-            tread: 0.0,
-            steps: 0,
-            start_x: 0.0,
-            landing: 0.6,
-            width: 1.0,
-            boxes: Vec::new(),
-            friction: None,
-            ground_tilt: [0.0, pitch],
-        };
+        let scene = Scene { ground_tilt: [0.0, pitch], ..flat_scene() };
         let stance = Vector3::new(0.3, 0.0, 0.0);
         let mut sim =
             MujocoSim::new(&model, &config, &SimOptions { scene: Some(scene), stance, ..Default::default() }).unwrap();
