@@ -65,6 +65,13 @@ pub fn actuator_name(joint: &str) -> String {
     format!("servo_{joint}")
 }
 
+impl SimSpec<'_> {
+    /// Friction coefficient of the ground and the soles: the scene's, else the configuration's.
+    pub fn friction(&self) -> f64 {
+        self.scene.and_then(|s| s.friction).unwrap_or(self.config.simulation.friction)
+    }
+}
+
 /// The links whose shapes are the feet: the links of the sole frames, or their parents when the
 /// sole frames are massless frames without shapes.
 pub fn foot_links(model: &Model, config: &RobotConfig) -> [usize; 2] {
@@ -92,7 +99,7 @@ pub fn generate(spec: &SimSpec<'_>, root_pose: &Isometry3<f64>) -> String {
             children[p].push(i);
         }
     }
-    let friction = spec.scene.and_then(|s| s.friction).unwrap_or(sim.friction);
+    let friction = spec.friction();
     let mut xml = String::new();
     let gravity = if spec.gravity { "0 0 -9.81" } else { "0 0 0" };
     let _ = writeln!(xml, "<mujoco model=\"{}\">", model.name);
@@ -256,7 +263,7 @@ fn write_body(
         let contact = if is_foot {
             format!(
                 "contype=\"{FOOT_CONTYPE}\" conaffinity=\"{FOOT_CONAFFINITY}\" condim=\"3\" friction=\"{} 0.005 0.0001\" solref=\"{} {}\" solimp=\"{} {} {}\"",
-                spec.scene.and_then(|s| s.friction).unwrap_or(sim.friction),
+                spec.friction(),
                 sim.foot_solref[0],
                 sim.foot_solref[1],
                 sim.foot_solimp[0],
