@@ -1,8 +1,15 @@
 //! Floating-base estimate for a robot standing on flat ground: base roll and pitch from the IMU's
 //! attitude output where the HAL gives one, else estimated from its gyro and accelerometer
-//! ([`crate::attitude_estimator`], which always runs: [`AnchorEstimate::tilt`]), yaw zero, and
-//! the base placed so that the midpoint of the sole centres is at the origin of the initial-stance
-//! frame on the ground (docs/design.md §9). From it: the CoM by forward kinematics,
+//! ([`crate::attitude_estimator`], which always runs: [`AnchorEstimate::tilt`]), the yaw from the
+//! heading observer (below), and the base placed so that the midpoint of the sole centres is at
+//! the origin of the initial-stance frame on the ground (docs/design.md §9).
+//!
+//! Heading observer: the base's yaw follows the IMU's yaw increments (the attitude sensor's
+//! where there is one, else the gyro's integral) and is pulled towards the yaw that puts the
+//! anchored soles at their anchored yaw with the time constant [`HEADING_TIME_CONSTANT_S`]. A
+//! turn the joints do not explain (a support foot slipping in yaw) is therefore seen at once and
+//! carried into the next landing's anchor (the follower anchors a landed foot at its observed
+//! yaw), while the gyro's slow drift is removed by the soles. From it: the CoM by forward kinematics,
 //! its velocity by filtered differentiation, the DCM, the sole poses, and the measured ZMP from the
 //! two ankle force/torque sensors (a foot counts when it carries more than
 //! [`CONTACT_FORCE_THRESHOLD`]). The stabilizer's observer extends it with the support-foot anchor
@@ -11,6 +18,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use robot_model::pendulum::GRAVITY;
 use robot_model::scenario::CONTROL_PERIOD_S;
+use robot_model::stance::wrap_angle as wrap;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, LEFT, RIGHT};
 
@@ -69,7 +77,22 @@ pub struct AnchorEstimate {
     /// The CoM acceleration the reference expects, world [m/s^2]
     /// ([`AnchorEstimate::set_expected_acceleration`]).
     expected_acceleration: Vector3<f64>,
+    /// Heading observer: the base's yaw in the world [rad] (the IMU's yaw increments, pulled
+    /// towards the anchored soles' yaw with [`AnchorEstimate::heading_time_constant_s`]).
+    heading: Option<f64>,
+    /// The IMU's yaw of the last frame used [rad] (its own frame: only increments count).
+    imu_yaw: Option<f64>,
+    /// Time constant of the heading's correction towards the soles' [s]
+    /// ([`HEADING_TIME_CONSTANT_S`]).
+    pub heading_time_constant_s: f64,
 }
+
+/// Default time constant of the heading observer [s]: the gyro's yaw is trusted below
+/// `1 / (2 pi tau)`, the anchored soles' above. A foot that slips in yaw (an impact on stiff
+/// servos turns the whole robot about its support foot by up to 3 degrees) is seen by the gyro at
+/// once and kept until the next landing anchors the turned foot; a constant gyro bias `b` leaves
+/// a heading error `b tau` (0.001 rad/s: 0.6 degrees). docs/robustness.md.
+pub const HEADING_TIME_CONSTANT_S: f64 = 10.0;
 
 impl AnchorEstimate {
     /// An estimate for `model` with the sole frames of `config`.
@@ -101,6 +124,9 @@ impl AnchorEstimate {
             tilt: [0.0; 2],
             expected_acceleration: Vector3::zeros(),
             last_stamp_ns: None,
+            heading: None,
+            imu_yaw: None,
+            heading_time_constant_s: HEADING_TIME_CONSTANT_S,
         }
     }
 
@@ -124,6 +150,20 @@ impl AnchorEstimate {
     /// or 1 in single support: the foot in the air does not count); the yaw likewise.
     pub fn set_anchor(&mut self, feet: [Isometry3<f64>; 2], left_weight: f64) {
         self.anchor = Some((feet, left_weight.clamp(0.0, 1.0)));
+    }
+
+    /// One step of the heading observer: the IMU turned by `turned` [rad] since the last frame,
+    /// the soles on the ground put the base at yaw `soles` [rad]. Returns the base's yaw.
+    fn observe_heading(&mut self, soles: f64, turned: f64, dt: f64) -> f64 {
+        let heading = match self.heading {
+            None => soles,
+            Some(h) => {
+                let h = h + turned;
+                wrap(h + (dt / self.heading_time_constant_s).min(1.0) * wrap(soles - h))
+            }
+        };
+        self.heading = Some(heading);
+        heading
     }
 
     /// Updates the estimate from a sensor frame. Allocation-free. The time since the previous
@@ -156,12 +196,13 @@ impl AnchorEstimate {
         // `no_attitude_sensor`).
         let [w, x, y, z] = frame.imu.orientation;
         let sensed = nalgebra::Quaternion::new(w, x, y, z);
-        let (roll, pitch) = if (sensed.norm() - 1.0).abs() < 1e-3 {
-            let (r, p, _) = UnitQuaternion::from_quaternion(sensed).euler_angles();
-            (r, p)
+        let (roll, pitch, imu_yaw) = if (sensed.norm() - 1.0).abs() < 1e-3 {
+            UnitQuaternion::from_quaternion(sensed).euler_angles()
         } else {
-            (roll, pitch)
+            (roll, pitch, imu.euler_angles().2)
         };
+        let turned = self.imu_yaw.map_or(0.0, |last| wrap(imu_yaw - last));
+        self.imu_yaw = Some(imu_yaw);
         let tilt = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
         let n = model.joint_count();
         let upright = Isometry3::from_parts(Translation3::identity(), tilt);
@@ -172,22 +213,26 @@ impl AnchorEstimate {
                 let l = self.data.link_poses[self.soles[0]].translation.vector;
                 let r = self.data.link_poses[self.soles[1]].translation.vector;
                 let mid = (l + r) / 2.0;
-                self.standing_frame
+                let frame = self.standing_frame
                     * Isometry3::from_parts(
                         Translation3::new(-mid.x, -mid.y, -l.z.min(r.z)),
                         UnitQuaternion::identity(),
-                    )
+                    );
+                self.observe_heading(frame.rotation.euler_angles().2, turned, dt);
+                frame
             }
             Some((feet, left_weight)) => {
                 let weights = [left_weight, 1.0 - left_weight];
+                // The base yaw that puts the soles on the ground at their anchored yaw.
                 let mut yaw = 0.0;
                 for f in [LEFT, RIGHT] {
                     let measured = self.data.link_poses[self.soles[f]].rotation.euler_angles().2;
                     let target = feet[f].rotation.euler_angles().2;
-                    let mut d = target - measured;
-                    d -= std::f64::consts::TAU * (d / std::f64::consts::TAU).round();
-                    yaw += weights[f] * d;
+                    yaw += weights[f] * wrap(target - measured);
                 }
+                // The heading observer's instead: the soles' yaw corrects the gyro's slowly, and
+                // a support foot that slipped turns the estimate with it.
+                let yaw = self.observe_heading(yaw, turned, dt);
                 let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
                 let mut shift = Vector3::zeros();
                 for f in [LEFT, RIGHT] {
@@ -300,5 +345,40 @@ mod tests {
             est.zmp
         );
         assert!(est.contact[LEFT] && est.contact[RIGHT]);
+    }
+
+    #[test]
+    fn a_turn_the_joints_do_not_explain_is_the_robots_and_fades_to_the_soles_with_the_time_constant() {
+        // Standing still on anchored soles, the IMU turns by 0.05 rad with the joints unchanged
+        // (the robot turned on its feet: a slip). The estimate turns with it at once, and then
+        // back to the anchored soles' yaw as exp(-t / tau).
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let (mut frame, _) = half_sitting_frame(&model, &config);
+        frame.imu.orientation = [1.0, 0.0, 0.0, 0.0];
+        frame.imu.linear_acceleration = [0.0, 0.0, GRAVITY];
+        let mut est = AnchorEstimate::new(&model, &config);
+        let step = |est: &mut AnchorEstimate, frame: &mut SensorFrame| {
+            frame.header.stamp_ns += 5_000_000;
+            est.update(&model, frame);
+        };
+        step(&mut est, &mut frame);
+        est.set_anchor([est.feet[LEFT].pose, est.feet[RIGHT].pose], 0.5);
+        step(&mut est, &mut frame);
+        let yaw = |est: &AnchorEstimate| est.base.rotation.euler_angles().2;
+        assert!(yaw(&est).abs() < 1e-9, "on the anchors: {}", yaw(&est));
+        let turn = 0.05_f64;
+        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, turn);
+        frame.imu.orientation = [q.w, q.i, q.j, q.k];
+        step(&mut est, &mut frame);
+        let first = yaw(&est);
+        assert!((first - turn * (1.0 - CONTROL_PERIOD_S / HEADING_TIME_CONSTANT_S)).abs() < 1e-9, "turned: {first}");
+        let sole = est.feet[LEFT].pose.rotation.euler_angles().2;
+        assert!((sole - first).abs() < 1e-3, "the soles turned with the robot: {sole}");
+        for _ in 0..399 {
+            step(&mut est, &mut frame);
+        }
+        let expected = turn * (1.0 - CONTROL_PERIOD_S / HEADING_TIME_CONSTANT_S).powi(400);
+        assert!((yaw(&est) - expected).abs() < 1e-6, "{} after 2 s, expected {expected}", yaw(&est));
     }
 }

@@ -268,11 +268,13 @@ impl DcmStabilizer {
                 * sole.inverse();
             feet_targets[swing] = tilt * feet_targets[swing];
         }
-        // The control model's frame differs from the world by the servo errors of the steps so far.
-        let frame_offset = walking.map_or(Vector3::zeros(), |w| Vector3::new(w.offset.x, w.offset.y, 0.0));
+        // The control model's frame differs from the world by the servo errors and slips of the
+        // steps so far (a yaw and a horizontal translation).
+        let frame_offset = walking.map_or(Isometry3::identity(), |w| w.offset);
+        let com_offset = Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0);
         let mut targets = Targets {
-            com: com_ref + frame_offset + Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0),
-            com_velocity: reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
+            com: (frame_offset * nalgebra::Point3::from(com_ref + com_offset)).coords,
+            com_velocity: frame_offset.rotation * reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
             feet: feet_targets,
             pelvis: yaw * self.nominal_pelvis,
             chest,

@@ -16,13 +16,19 @@
 //!   anchors on where each foot *was measured* to land (real odometry, so placement errors do
 //!   not pile up in the estimate). The control model (the IK, whose joint angles are the
 //!   command) lags the measured robot by its servo errors: a landed foot keeps the target it had
-//!   at touchdown, and every other target (swing foot, CoM) is shifted by the offset between the
-//!   two frames at the feet on the ground ([`FootState::offset`]), so that the real robot goes
-//!   where the plan says although position servos under load do not reach their commands.
+//!   at touchdown, and every other target (swing foot, CoM) is moved by the rigid offset between
+//!   the two frames at the feet on the ground ([`FootState::offset`]: a horizontal translation
+//!   and a yaw), so that the real robot goes where the plan says although position servos under
+//!   load do not reach their commands and a support foot may slip (the landing yaw is the
+//!   observer's, whose heading the IMU keeps: `anchor_estimate`).
+//! * The two feet's offsets differ (each foot's servo errors and slips), so the swing foot,
+//!   mapped with the support foot's, would jump at lift-off by their difference: the swing starts
+//!   from where its target was and that difference fades out smoothly by the planned landing.
 //!
 //! Allocation-free.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use robot_model::stance::wrap_angle;
 use shm_types::{ContactPhase, PreviewSample, LEFT, RIGHT};
 
 use crate::contact_switching::{Event, Params, SwingMonitor};
@@ -41,9 +47,10 @@ pub struct FootState {
     pub touched_down: Option<(usize, Vector3<f64>)>,
     /// Where the observer anchors each sole (world): measured landing positions.
     pub anchors: [Isometry3<f64>; 2],
-    /// Control-model frame minus world at the feet on the ground [m]: added to the world
-    /// targets (CoM, swing foot) to get the control model's.
-    pub offset: Vector3<f64>,
+    /// Control-model frame from the world at the feet on the ground: a yaw about the vertical
+    /// and a horizontal translation, applied to the world targets (CoM, swing foot) to get the
+    /// control model's.
+    pub offset: Isometry3<f64>,
     /// A single support has begun but its swing foot, still loaded, is held on the ground until
     /// it is unloaded ([`Params::max_liftoff_delay`]): the weight is still moving.
     pub holding_liftoff: bool,
@@ -66,6 +73,26 @@ struct Swinging {
     foot: usize,
     step: u32,
     monitor: SwingMonitor,
+    /// Planned end of the swing [s].
+    end: f64,
+    /// From the first cycle in the air: its time [s], and the horizontal translation [m] and yaw
+    /// [rad] from the mapped preview target to where the foot's target was ([`Swinging::blend`]).
+    blend: Option<(f64, Vector3<f64>, f64)>,
+}
+
+impl Swinging {
+    /// The swing target continuous at lift-off: the foot leaves from where its target was, and
+    /// the difference to the preview's target mapped into the control model (the two feet's
+    /// offsets differ by their servo errors and slips, so a swing foot mapped with the support
+    /// foot's offset would jump by their difference) fades out smoothly by the planned landing.
+    fn blend(&self, t: f64, target: &mut Isometry3<f64>) {
+        if let Some((start, shift, yaw)) = self.blend {
+            let u = ((t - start) / (self.end - start).max(robot_model::scenario::CONTROL_PERIOD_S)).clamp(0.0, 1.0);
+            let fade = 1.0 - u * u * (3.0 - 2.0 * u);
+            target.translation.vector += shift * fade;
+            target.rotation = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw * fade) * target.rotation;
+        }
+    }
 }
 
 /// The follower's state across cycles.
@@ -73,8 +100,8 @@ struct Swinging {
 pub struct FootstepFollower {
     params: Params,
     swing: Option<Swinging>,
-    /// Landed feet: control-model target at touchdown, measured position.
-    landed: [Option<(Isometry3<f64>, Vector3<f64>)>; 2],
+    /// Landed feet: control-model target at touchdown, measured pose in the world.
+    landed: [Option<(Isometry3<f64>, Isometry3<f64>)>; 2],
     last: Option<FootState>,
     /// Touchdowns of planned swings.
     pub steps_completed: u32,
@@ -111,12 +138,39 @@ impl FootstepFollower {
         }
     }
 
-    /// Where a landed foot is in the world: measured horizontally, at the plan's height of its
-    /// landing (the ground is where the plan says; neither the control model's offset nor a late
-    /// descent below the planned landing moves it, else the observer's ground would sink by them
-    /// at every late step).
-    fn landing(planned: &Isometry3<f64>, measured: &Vector3<f64>) -> Vector3<f64> {
-        Vector3::new(measured.x, measured.y, planned.translation.z)
+    /// Where a landed foot is in the world: measured horizontally and in yaw, at the plan's
+    /// height and pitch of its landing (the ground is where the plan says; neither the control
+    /// model's offset nor a late descent below the planned landing moves it, else the observer's
+    /// ground would sink by them at every late step).
+    fn landing(planned: &Isometry3<f64>, measured: &Isometry3<f64>) -> Isometry3<f64> {
+        let (_, pitch, _) = planned.rotation.euler_angles();
+        let (_, _, yaw) = measured.rotation.euler_angles();
+        let p = measured.translation.vector;
+        pose([p.x, p.y, planned.translation.z], pitch, yaw)
+    }
+
+    /// The rigid offset (a yaw and a horizontal translation) that takes the world poses of the
+    /// landed feet to their control-model targets, weighted `left_weight` for the left foot:
+    /// identity for a foot not landed.
+    fn offset(&self, left_weight: f64) -> Isometry3<f64> {
+        let weights = [left_weight, 1.0 - left_weight];
+        let mut yaw = 0.0;
+        for f in [LEFT, RIGHT] {
+            if let Some((c, m)) = self.landed[f] {
+                yaw += weights[f] * wrap_angle(c.rotation.euler_angles().2 - m.rotation.euler_angles().2);
+            }
+        }
+        let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+        let mut shift = Vector3::zeros();
+        for f in [LEFT, RIGHT] {
+            if let Some((c, m)) = self.landed[f] {
+                shift += weights[f] * (c.translation.vector - rz * m.translation.vector);
+            }
+        }
+        // Horizontal only: heights are the plan's in both frames (a late descent below the
+        // planned landing must not lower every later target).
+        shift.z = 0.0;
+        Isometry3::from_parts(Translation3::from(shift), rz)
     }
 
     /// The state of the last update.
@@ -125,14 +179,14 @@ impl FootstepFollower {
     }
 
     /// One cycle at time `t` [s] with a walking preview sample, the feet's measured normal
-    /// forces `fz` [N] and the measured sole positions (the observer's, through the support
-    /// foot). `None` when the sample has no sole targets (not walking).
+    /// forces `fz` [N] and the measured sole poses (the observer's, through the support foot and
+    /// the heading). `None` when the sample has no sole targets (not walking).
     pub fn update(
         &mut self,
         t: f64,
         sample: &PreviewSample,
         fz: [f64; 2],
-        measured: [Vector3<f64>; 2],
+        measured: [Isometry3<f64>; 2],
     ) -> Option<FootState> {
         if !sample.has_sole_targets() {
             return None;
@@ -161,29 +215,34 @@ impl FootstepFollower {
         if let Some(foot) = swing_foot {
             if self.swing.is_none_or(|s| s.step != sample.step) && self.missed_at.is_none() {
                 let end = t + sample.phase_remaining;
-                self.swing = Some(Swinging { foot, step: sample.step, monitor: SwingMonitor::new(self.params, end) });
+                self.swing = Some(Swinging {
+                    foot,
+                    step: sample.step,
+                    monitor: SwingMonitor::new(self.params, end),
+                    end,
+                    blend: None,
+                });
                 self.landed[foot] = None;
             }
         }
         // Frame offset at the feet on the ground (those of the last cycle: they do not change
         // while a foot swings).
-        let offset = self.last.map_or(Vector3::zeros(), |last| {
-            let w = last.anchor_weight_left();
-            // Horizontal only: heights are the plan's in both frames (a late descent below the
-            // planned landing must not lower every later target).
-            let at = |f: usize| {
-                self.landed[f].map_or(Vector3::zeros(), |(c, m)| {
-                    let d = c.translation.vector - m;
-                    Vector3::new(d.x, d.y, 0.0)
-                })
-            };
-            at(LEFT) * w + at(RIGHT) * (1.0 - w)
-        });
+        let offset = self.last.map_or(Isometry3::identity(), |last| self.offset(last.anchor_weight_left()));
         let mut touched_down = None;
         let mut holding_liftoff = false;
         if let Some(s) = self.swing.as_mut() {
-            targets[s.foot].translation.vector += offset;
+            targets[s.foot] = offset * targets[s.foot];
             let f = s.foot;
+            if s.blend.is_none() {
+                if let Some(last) = self.last {
+                    let (from, to) = (last.targets[f], targets[f]);
+                    let mut shift = from.translation.vector - to.translation.vector;
+                    shift.z = 0.0;
+                    let yaw = wrap_angle(from.rotation.euler_angles().2 - to.rotation.euler_angles().2);
+                    s.blend = Some((t, shift, yaw));
+                }
+            }
+            s.blend(t, &mut targets[f]);
             if !s.monitor.lifted() {
                 // Lift-off gate: a foot that still carries weight stays where it was, in
                 // contact, while the force-difference control unloads it.
@@ -227,7 +286,7 @@ impl FootstepFollower {
                     self.steps_completed += 1;
                     let position = Self::landing(&planned[f], &measured[f]);
                     self.landed[f] = Some((targets[f], position));
-                    let mut error = measured[f] - (targets[f].translation.vector - offset);
+                    let mut error = measured[f].translation.vector - (offset.inverse() * targets[f]).translation.vector;
                     error.z = 0.0;
                     touched_down = Some((f, error));
                 }
@@ -240,9 +299,9 @@ impl FootstepFollower {
         }
         let mut anchors = targets;
         for f in [LEFT, RIGHT] {
-            if let Some((target, position)) = self.landed[f] {
+            if let Some((target, landing)) = self.landed[f] {
                 targets[f] = target;
-                anchors[f].translation.vector = position;
+                anchors[f] = landing;
             }
         }
         if !contact[LEFT] && !contact[RIGHT] {
@@ -272,7 +331,10 @@ mod tests {
 
     const DT: f64 = 0.005;
     /// Measured soles for the tests that do not look at them.
-    const ORIGIN: [Vector3<f64>; 2] = [Vector3::new(0.0, 0.0, 0.0); 2];
+    const ORIGIN: [Isometry3<f64>; 2] = [Isometry3::from_parts(
+        nalgebra::Translation { vector: Vector3::new(0.0, 0.0, 0.0) },
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
+    ); 2];
 
     fn sample(phase: ContactPhase, step: u32, remaining: f64, right_z: f64) -> PreviewSample {
         let mut s = PreviewSample::zeroed();
@@ -376,7 +438,7 @@ mod tests {
         let (mut f, _) = lifted_off();
         let weight = WEIGHT;
         // The right foot lands 1 cm further forward than its target (x = 0.2).
-        let measured = [Vector3::new(0.0, 0.07, 0.0), Vector3::new(0.21, -0.07, 0.0)];
+        let measured = [pose([0.0, 0.07, 0.0], 0.0, 0.0), pose([0.21, -0.07, 0.0], 0.0, 0.0)];
         let mut t = 0.79;
         let mut state = None;
         for _ in 0..3 {
@@ -393,9 +455,13 @@ mod tests {
         let mut s = sample(ContactPhase::RightSupport, 2, 0.8, 0.0);
         s.sole_position[LEFT] = [0.4, 0.07, 0.05];
         s.left_foot_ratio = 0.0;
-        f.update(t, &s, [0.0, weight], measured);
-        let state = f.update(t + DT, &s, [0.0, weight], measured).unwrap();
-        assert!((state.offset.x + 0.01).abs() < 1e-12, "{:?}", state.offset);
+        // (At the planned landing, 0.8 s on: the swing leaves from where the foot was.)
+        let mut state = None;
+        for k in 0..=160 {
+            state = f.update(t + f64::from(k) * DT, &s, [0.0, weight], measured);
+        }
+        let state = state.unwrap();
+        assert!((state.offset.translation.x + 0.01).abs() < 1e-12, "{:?}", state.offset);
         assert!((state.targets[LEFT].translation.x - 0.39).abs() < 1e-12);
     }
 
@@ -474,5 +540,95 @@ mod tests {
         assert!((xs[0] - (before + most)).abs() < 1e-12, "one bounded step: {} from {before}", xs[0]);
         assert!(xs.windows(2).all(|w| w[1] - w[0] <= most + 1e-12));
         assert!((xs[39] - (before + 0.2)).abs() < 1e-12, "reached: {}", xs[39]);
+    }
+
+    #[test]
+    fn a_foot_measured_turned_turns_the_next_swing_target_about_it() {
+        // The right foot lands 1 cm ahead of its target and turned by -0.05 rad (the robot
+        // slipped in yaw): the left foot's next target, in the control model, is where the plan
+        // puts it relative to where the right foot really is.
+        let (mut f, _) = lifted_off();
+        let measured = [pose([0.0, 0.07, 0.0], 0.0, 0.0), pose([0.21, -0.07, 0.0], 0.0, -0.05)];
+        let mut t = 0.79;
+        for _ in 0..3 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [WEIGHT / 2.0; 2], measured);
+            t += DT;
+        }
+        assert_eq!(f.steps_completed, 1);
+        let mut s = sample(ContactPhase::RightSupport, 2, 0.8, 0.0);
+        s.sole_position[LEFT] = [0.4, 0.07, 0.05];
+        s.sole_yaw[LEFT] = 0.1;
+        s.left_foot_ratio = 0.0;
+        // At the planned landing, 0.8 s on (the swing leaves from where the foot was).
+        let mut state = None;
+        for k in 0..=160 {
+            state = f.update(t + f64::from(k) * DT, &s, [0.0, WEIGHT], measured);
+        }
+        let state = state.unwrap();
+        assert!((state.anchors[RIGHT].rotation.euler_angles().2 + 0.05).abs() < 1e-12, "anchored at the measured yaw");
+        let planned_left = pose([0.4, 0.07, 0.05], 0.0, 0.1);
+        // The left target relative to the right foot's control-model target, against the
+        // planned left sole relative to the measured right sole.
+        let control = state.targets[RIGHT].inverse() * state.targets[LEFT];
+        let world = measured[RIGHT].inverse() * planned_left;
+        assert!((control.translation.vector - world.translation.vector).norm() < 1e-12, "{control:?} vs {world:?}");
+        assert!(control.rotation.angle_to(&world.rotation) < 1e-12);
+    }
+
+    #[test]
+    fn a_swing_leaves_from_where_its_foot_was_and_ends_on_the_mapped_target() {
+        // The left foot landed 1 cm to the right of and turned 0.04 rad from its target; the
+        // right foot lands on its target: their offsets differ. The left foot's next swing
+        // starts at its held target (no jump) and ends where the right foot's offset maps the
+        // preview's landing.
+        let mut f = follower();
+        let mut s = sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0);
+        s.sole_position[RIGHT] = [0.0, -0.07, 0.0];
+        // Step 1: the left foot swings and lands measured off its target.
+        let mut t = 0.0;
+        let mut swing = sample(ContactPhase::RightSupport, 1, 0.8, 0.05);
+        swing.sole_position[RIGHT] = [0.0, -0.07, 0.0];
+        swing.sole_position[LEFT] = [0.2, 0.07, 0.0];
+        swing.left_foot_ratio = 0.0;
+        let off = [pose([0.2, 0.06, 0.0], 0.0, 0.04), pose([0.0, -0.07, 0.0], 0.0, 0.0)];
+        while t < 0.8 {
+            swing.phase_remaining = 0.8 - t;
+            let fz = if t < 0.75 { [0.0, WEIGHT] } else { [WEIGHT / 2.0; 2] };
+            f.update(t, &swing, fz, off);
+            t += DT;
+        }
+        assert_eq!(f.steps_completed, 1);
+        // Double support, then the right foot swings (the left carries): no jump of the right.
+        s.left_foot_ratio = 1.0;
+        s.sole_position[LEFT] = [0.2, 0.07, 0.0];
+        let held = f.update(t, &s, [WEIGHT, 0.0], off).unwrap().targets[RIGHT];
+        t += DT;
+        let end = t + 0.8;
+        let mut right = sample(ContactPhase::LeftSupport, 2, 0.8, 0.0);
+        right.sole_position[LEFT] = [0.2, 0.07, 0.0];
+        right.left_foot_ratio = 1.0;
+        let mut first = None;
+        let mut last = None;
+        while t < end - 1e-9 {
+            right.phase_remaining = end - t;
+            // The preview's swing: from (0, -0.07) to (0.4, -0.07), 5 cm up mid-way.
+            let u = 1.0 - (end - t) / 0.8;
+            right.sole_position[RIGHT] = [0.4 * u, -0.07, 0.05 * (std::f64::consts::PI * u).sin()];
+            let state = f.update(t, &right, [WEIGHT, 0.0], off).unwrap();
+            first.get_or_insert(state.targets[RIGHT]);
+            last = Some(state);
+            t += DT;
+        }
+        let first = first.unwrap();
+        let jump = (first.translation.vector - held.translation.vector).xy().norm();
+        assert!(jump < 0.4 * 1.2 * DT + 1e-9, "left from its held target: {jump} m");
+        assert!(first.rotation.angle_to(&held.rotation) < 0.005, "and its held yaw");
+        // At the planned landing: the preview's landing mapped by the left foot's offset.
+        let state = last.unwrap();
+        let mapped = state.offset * pose(right.sole_position[RIGHT], 0.0, 0.0);
+        let end_error = (state.targets[RIGHT].translation.vector - mapped.translation.vector).xy().norm();
+        assert!(end_error < 0.002, "ends on the mapped target: {end_error} m");
+        assert!(state.targets[RIGHT].rotation.angle_to(&mapped.rotation) < 0.002);
+        assert!(state.offset.rotation.angle() > 0.03, "the offsets differ by the left foot's turn");
     }
 }

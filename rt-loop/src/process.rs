@@ -454,10 +454,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 foot_state = f.last().copied();
             } else {
                 let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-                let measured = [
-                    estimate.feet[shm_types::LEFT].pose.translation.vector,
-                    estimate.feet[shm_types::RIGHT].pose.translation.vector,
-                ];
+                let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
                 foot_state = f.update(t, sample, estimate.foot_force_z, measured);
                 if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
                     stats.record_landing_error(error.x, error.y);
@@ -635,7 +632,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 t.foot_support[f] = u32::from(state.contact[f]);
                 t.sole_target[f] = state.targets[f].translation.vector.into();
             }
-            t.frame_offset = state.offset.into();
+            let o = &state.offset;
+            t.frame_offset = [o.translation.x, o.translation.y, o.rotation.euler_angles().2];
         }
         t.base_tilt = estimate.tilt;
         match stabilizer.as_ref() {

@@ -487,7 +487,8 @@ pub struct Telemetry {
     /// Walking: the sole targets given to the IK (control-model frame), `[LEFT, RIGHT]` [m]
     /// (zero when standing).
     pub sole_target: [[f64; 3]; 2],
-    /// Walking: control-model frame minus world at the feet on the ground [m].
+    /// Walking: the control-model frame from the world at the feet on the ground: horizontal
+    /// translation [m] and yaw [rad], `[x, y, yaw]`.
     pub frame_offset: [f64; 3],
     /// Estimated base roll and pitch (the attitude estimator's) [rad].
     pub base_tilt: [f64; 2],
