@@ -178,6 +178,22 @@ impl FootstepFollower {
         self.last.as_ref()
     }
 
+    /// Anchors a landed `foot` at height `z` [m] (a halt's landing: the ground is the
+    /// foothold's, not the height of the arc where the foot touched down).
+    pub fn set_landed_height(&mut self, foot: usize, z: f64) {
+        if let Some((_, landing)) = self.landed[foot].as_mut() {
+            landing.translation.z = z;
+            if let Some(last) = self.last.as_mut() {
+                last.anchors[foot].translation.z = z;
+            }
+        }
+    }
+
+    /// The swing in the air (lifted, not landed): its foot and the preview's step index.
+    pub fn swing_in_air(&self) -> Option<(usize, u32)> {
+        self.swing.filter(|s| s.monitor.lifted() && !s.monitor.done()).map(|s| (s.foot, s.step))
+    }
+
     /// One cycle at time `t` [s] with a walking preview sample, the feet's measured normal
     /// forces `fz` [N] and the measured sole poses (the observer's, through the support foot and
     /// the heading). `None` when the sample has no sole targets (not walking).
@@ -322,6 +338,83 @@ impl FootstepFollower {
         };
         self.last = Some(state);
         Some(state)
+    }
+}
+
+/// A halt in a single support puts the swing foot down. When the walking preview runs out with
+/// the swing foot in the air, the DCM may already be on its way to the next foothold (at a
+/// single support's start 9 to 10 cm ahead of the support sole's centre, beyond its toe), so
+/// that resting on the support foot alone cannot stop the robot; and a foot held just above the
+/// ground where it lifted touches it as the robot sways. The swing goes on from the last preview
+/// sample to a foothold of the plan (the step's landing, or its takeoff), in the time the
+/// preview had left for it (at least [`HaltLanding::MIN_DURATION_S`]), and the follower lands it
+/// as any other (its late descent and touchdown detection included); the robot then rests on
+/// both feet.
+#[derive(Debug, Clone, Copy)]
+pub struct HaltLanding {
+    /// The last preview sample.
+    last: PreviewSample,
+    foot: usize,
+    start: f64,
+    end: f64,
+    /// The plan's foothold (world).
+    landing: Isometry3<f64>,
+}
+
+impl HaltLanding {
+    /// Share of the single support within which a swing foot counts as just lifted.
+    pub const JUST_LIFTED: f64 = 0.25;
+    /// Margin inside the support sole within which a DCM counts as captured by it [m].
+    pub const CAPTURE_MARGIN_M: f64 = 0.02;
+
+    /// Whether resting on `support` alone can stop the robot: its DCM `dcm` (world) lies on the
+    /// sole, [`HaltLanding::CAPTURE_MARGIN_M`] inside its edges.
+    pub fn captures(support: &crate::wrench_distribution::Foot, dcm: &Vector3<f64>) -> bool {
+        let p = support.pose.inverse_transform_point(&nalgebra::Point3::from(*dcm));
+        let m = Self::CAPTURE_MARGIN_M;
+        p.x > support.x[0] + m && p.x < support.x[1] - m && p.y > support.y[0] + m && p.y < support.y[1] - m
+    }
+
+    /// The swinging foot.
+    pub fn foot(&self) -> usize {
+        self.foot
+    }
+
+    /// Height of the foothold [m].
+    pub fn ground_height(&self) -> f64 {
+        self.landing.translation.z
+    }
+
+    /// Shortest time given to the rest of the swing [s].
+    pub const MIN_DURATION_S: f64 = 0.25;
+    /// Height of the arc added to the straight path from the swing's last target to the
+    /// foothold [m] (a foot that had just lifted clears the ground on its way).
+    pub const ARC_HEIGHT_M: f64 = 0.03;
+
+    /// The rest of the swing of `foot` from the last preview sample `last` at time `t` [s] onto
+    /// `landing`.
+    pub fn new(last: &PreviewSample, foot: usize, landing: Isometry3<f64>, t: f64) -> Self {
+        let end = t + last.phase_remaining.max(Self::MIN_DURATION_S);
+        Self { last: *last, foot, start: t, end, landing }
+    }
+
+    /// The preview sample at time `t` [s]: the last one with the swing foot's target moved on
+    /// (smoothstep horizontally and in yaw, with an arc), the phase's remaining time counting down.
+    pub fn sample(&self, t: f64) -> PreviewSample {
+        let u = ((t - self.start) / (self.end - self.start)).clamp(0.0, 1.0);
+        let smooth = u * u * (3.0 - 2.0 * u);
+        let mut s = self.last;
+        let f = self.foot;
+        let from = Vector3::from(self.last.sole_position[f]);
+        let to = self.landing.translation.vector;
+        let mut p = from + (to - from) * smooth;
+        p.z += Self::ARC_HEIGHT_M * 4.0 * u * (1.0 - u);
+        s.sole_position[f] = p.into();
+        let yaw = self.landing.rotation.euler_angles().2;
+        s.sole_yaw[f] = self.last.sole_yaw[f] + wrap_angle(yaw - self.last.sole_yaw[f]) * smooth;
+        s.sole_pitch[f] = self.last.sole_pitch[f] * (1.0 - smooth);
+        s.phase_remaining = self.end - t;
+        s
     }
 }
 
@@ -630,5 +723,42 @@ mod tests {
         assert!(end_error < 0.002, "ends on the mapped target: {end_error} m");
         assert!(state.targets[RIGHT].rotation.angle_to(&mapped.rotation) < 0.002);
         assert!(state.offset.rotation.angle() > 0.03, "the offsets differ by the left foot's turn");
+    }
+
+    #[test]
+    fn a_halt_landing_continues_the_swing_from_the_last_sample_onto_the_foothold() {
+        let mut last = sample(ContactPhase::LeftSupport, 1, 0.6, 0.01);
+        last.sole_yaw[RIGHT] = 0.02;
+        let landing = pose([0.3, -0.08, 0.0], 0.0, 0.1);
+        let h = HaltLanding::new(&last, RIGHT, landing, 2.0);
+        let start = h.sample(2.0);
+        assert_eq!(start.sole_position[RIGHT], last.sole_position[RIGHT], "continuous with the last sample");
+        assert!((start.sole_yaw[RIGHT] - 0.02).abs() < 1e-12);
+        assert!((start.phase_remaining - 0.6).abs() < 1e-12);
+        let mid = h.sample(2.3);
+        assert!(mid.sole_position[RIGHT][2] > 0.01 + 0.5 * HaltLanding::ARC_HEIGHT_M, "clears the ground mid-way");
+        let end = h.sample(2.6);
+        let p = Vector3::from(end.sole_position[RIGHT]);
+        assert!((p - landing.translation.vector).norm() < 1e-12, "on the foothold: {p:?}");
+        assert!((end.sole_yaw[RIGHT] - 0.1).abs() < 1e-12);
+        assert_eq!(end.sole_position[LEFT], last.sole_position[LEFT], "the support foot stays");
+        // A halt at the very end of the swing still gets the shortest duration.
+        last.phase_remaining = 0.01;
+        let late = HaltLanding::new(&last, RIGHT, landing, 2.0);
+        assert!((late.sample(2.0).phase_remaining - HaltLanding::MIN_DURATION_S).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_support_sole_captures_a_dcm_on_it_with_the_margin_and_not_beyond() {
+        let support = crate::wrench_distribution::Foot {
+            pose: pose([1.0, 0.1, 0.0], 0.0, 0.0),
+            x: [-0.08, 0.08],
+            y: [-0.03, 0.05],
+        };
+        assert!(HaltLanding::captures(&support, &Vector3::new(1.0, 0.1, 0.8)));
+        assert!(HaltLanding::captures(&support, &Vector3::new(1.05, 0.12, 0.8)));
+        assert!(!HaltLanding::captures(&support, &Vector3::new(1.07, 0.1, 0.8)), "within 2 cm of the toe");
+        assert!(!HaltLanding::captures(&support, &Vector3::new(1.1, 0.1, 0.8)), "9-10 cm ahead: beyond the toe");
+        assert!(!HaltLanding::captures(&support, &Vector3::new(1.0, 0.14, 0.8)), "beside the sole");
     }
 }

@@ -22,7 +22,7 @@ use shm_types::{
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Controller, CycleInput};
-use crate::footstep_follower::FootstepFollower;
+use crate::footstep_follower::{FootstepFollower, HaltLanding};
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
@@ -250,6 +250,18 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     };
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
+    // Each step's takeoff and landing footholds (world) and single-support duration [s], for a
+    // halt in a single support to put its swing foot down.
+    let footholds: Vec<(nalgebra::Isometry3<f64>, nalgebra::Isometry3<f64>, f64)> =
+        plan.as_ref().map_or_else(Vec::new, |plan| {
+            plan.steps()
+                .iter()
+                .map(|step| {
+                    (plan.contacts[step.contact - 2].pose(), plan.contacts[step.contact].pose(), step.single_support)
+                })
+                .collect()
+        });
+    let mut halt_landing: Option<HaltLanding> = None;
     let mut follower =
         plan.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
     let mut walking_stop: Option<PreviewSample> = None;
@@ -425,7 +437,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     && follower.as_ref().and_then(FootstepFollower::last).is_some_and(|state| {
                         (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight)
                     });
-                if at_rest {
+                // A halt that finished its step stands where the re-timed walk (which resumes
+                // mid-swing) does not know: it stays halted.
+                if at_rest && halt_landing.is_none() {
                     walking_stop = None;
                     halted = None;
                     paused_cycles = start - pattern;
@@ -447,10 +461,41 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 walking_stop = Some(resting(sample, state));
                 preview_ran_out_at.get_or_insert(cycle);
                 halted = Some((cycle - paused_cycles, cycle));
+                // A swing in the air is put down when resting on the support foot alone could
+                // fail: onto its landing foothold when that foot cannot capture the DCM, back
+                // onto its takeoff foothold when it has just lifted (held a few millimetres up,
+                // it touches the ground as the robot sways); otherwise it is held where it is.
+                let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+                halt_landing = f.swing_in_air().and_then(|(foot, step)| {
+                    let &(takeoff, landing, single_support) = footholds.get((step as usize).checked_sub(1)?)?;
+                    let foothold = if !HaltLanding::captures(&estimate.feet[1 - foot], &estimate.dcm) {
+                        landing
+                    } else if sample.phase_remaining > (1.0 - HaltLanding::JUST_LIFTED) * single_support {
+                        takeoff
+                    } else {
+                        return None;
+                    };
+                    Some(HaltLanding::new(sample, foot, foothold, t))
+                });
             }
         }
         if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
-            if watchdog.safe_mode || walking_stop.is_some() || !valid {
+            let finishing = halt_landing.filter(|_| walking_stop.is_some() && !watchdog.safe_mode && valid);
+            if let Some(landing) = finishing {
+                // Halted in the air: the swing lands on its foothold, then the robot rests on
+                // both feet.
+                let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+                let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
+                let swing = landing.sample(t);
+                foot_state = f.update(t, &swing, estimate.foot_force_z, measured);
+                if foot_state.is_some_and(|s| s.touched_down.is_some_and(|(foot, _)| foot == landing.foot())) {
+                    f.set_landed_height(landing.foot(), landing.ground_height());
+                    foot_state = f.last().copied();
+                }
+                if let Some(state) = foot_state.as_ref() {
+                    walking_stop = Some(resting(&swing, state));
+                }
+            } else if watchdog.safe_mode || walking_stop.is_some() || !valid {
                 foot_state = f.last().copied();
             } else {
                 let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
@@ -740,6 +785,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         stats.faults.push(match stats.walking_resumed_at_s {
             Some(r) => format!(
                 "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped at rest over the support, resumed at t={r:.3} s"
+            ),
+            None if halt_landing.is_some() => format!(
+                "rt-loop: the walking preview ran out at t={t:.3} s in a single support; the swing foot was put down on a foothold and the robot stopped on both feet (not resumed)"
             ),
             None if resume_refused => format!(
                 "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped over the support, not resumed (the robot was not at rest on its support when the worker answered again)"

@@ -31,12 +31,12 @@ fn run(name: &str, test: &str) -> Value {
 
 #[test]
 fn the_2m_walk_onto_an_unseen_1cm_step_with_sensor_latency_completes_every_step() {
-    // Every step, no fall, no body contact; the goal is missed sideways today (about 5 cm with
-    // the LMPC since swing targets are bounded at 1.2 m/s; the matrix has foot-guided and VHIP
-    // reaching it: docs/robustness.md), which this test does not hide: it asserts what holds.
+    // Every step, no fall, no body contact, the goal reached (it was missed 5 cm sideways
+    // before the heading was observed: docs/robustness.md).
     let s = run("walk_unseen_step.toml", "robust_walk_step");
     assert_eq!(s["fell"], false, "{:?}", faults(&s));
     assert_eq!(s["steps_completed"], 11, "{:?}", faults(&s));
+    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
     assert!(f(&s["final_base_position"][0]) > 1.9, "walked 2 m: {}", s["final_base_position"]);
     assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
 }
@@ -55,9 +55,10 @@ fn the_staircase_with_an_unseen_1cm_higher_landing_and_sensor_latency_is_climbed
 
 #[test]
 fn the_robot_configuration_climbs_every_step_on_servos_20_times_stiffer_with_two_cycles_of_latency() {
-    // Every step and no fall; the goal itself is missed today (the walk ends about 12 cm
-    // sideways of it, the heading is not observed, and a knee brushes a nosing near the top:
-    // docs/robustness.md), which this test does not hide: it asserts what holds.
+    // Every step and no fall; the goal itself is missed today (the walk ends about 6 cm
+    // sideways of it, 12 cm before the heading was observed: the creeping support foot's
+    // position is not; and a knee brushes a nosing near the top: docs/robustness.md), which this
+    // test does not hide: it asserts what holds.
     let s = run("stairs_stiff_servos_latency.toml", "robust_stairs_stiff");
     assert_eq!(s["fell"], false, "{:?}", faults(&s));
     assert_eq!(s["steps_completed"], 10, "{:?}", faults(&s));
@@ -68,10 +69,42 @@ fn the_robot_configuration_climbs_every_step_on_servos_20_times_stiffer_with_two
 
 #[test]
 fn the_2m_walk_on_a_floor_rolled_by_2_degrees_with_sensor_latency_completes_every_step() {
-    // Every step and no fall; the goal is missed sideways (about 14 cm: the heading drifts
-    // unobserved on the slope, docs/robustness.md).
+    // Every step, no fall, the goal reached (it was missed 14 cm sideways before the heading was
+    // observed: docs/robustness.md).
     let s = run("walk_tilted_ground.toml", "robust_walk_tilt");
     assert_eq!(s["fell"], false, "{:?}", faults(&s));
     assert_eq!(s["steps_completed"], 11, "{:?}", faults(&s));
+    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
     assert!(f(&s["final_base_position"][0]) > 1.9, "walked 2 m: {}", s["final_base_position"]);
+}
+
+#[test]
+fn a_walk_halted_at_three_instants_of_its_single_supports_ends_standing() {
+    // The pattern worker killed and not restarted: the walking preview runs out about 2 s later,
+    // at 5.5, 6.7 and 7.4 s (the start, the start and the end of a single support; the kill lands
+    // on a cycle that varies, by up to a replanning period). Each of these fell while halted
+    // with the VHIP in one of the two measurements of `sweeps/halts.toml` made before a halt put
+    // the swing foot down (docs/walking.md); every run must end standing, the walk stopped.
+    let base = std::fs::read_to_string(repo_root().join("scenarios/walking/walk_forward_lmpc.toml")).unwrap();
+    let plan = repo_root().join("plans/walk_forward_2m.toml");
+    for (k, kill) in [3.5, 4.75, 5.5].into_iter().enumerate() {
+        let test = format!("robust_halt{k}");
+        let dir = temp_dir(&test);
+        let text = base
+            .replace("generator = \"lmpc\"", "generator = \"vhip\"")
+            .replace("\"../../plans/walk_forward_2m.toml\"", &format!("{:?}", plan.display().to_string()))
+            + &format!("\n[faults]\nkill_worker_at = {kill}\nworker_restart_after = 15.9\n");
+        assert!(text.contains("generator = \"vhip\"") && text.contains("kill_worker_at"), "{text}");
+        let scenario = dir.join("halt.toml");
+        std::fs::write(&scenario, text).unwrap();
+        let domain = domain(&test);
+        let output = stack_command(&scenario, &dir.join("summary.json"), &domain).output().expect("run stack");
+        assert!(output.status.success(), "kill at {kill}: {}", String::from_utf8_lossy(&output.stderr));
+        let s = read_summary(&dir.join("summary.json")).expect("summary written");
+        assert_no_resources_left(&domain);
+        let stopped = &s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"];
+        assert!(f(stopped) > kill + 1.5, "kill at {kill}: the preview ran out and the walk stopped: {stopped}");
+        assert_eq!(s["fell"], false, "kill at {kill}: stood while halted: {:?}", faults(&s));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
