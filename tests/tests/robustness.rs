@@ -56,9 +56,9 @@ fn the_staircase_with_an_unseen_1cm_higher_landing_and_sensor_latency_is_climbed
 #[test]
 fn the_robot_configuration_climbs_every_step_on_servos_20_times_stiffer_with_two_cycles_of_latency() {
     // Every step and no fall; the goal itself is missed today (the walk ends about 6 cm
-    // sideways of it, 12 cm before the heading was observed: the creeping support foot's
-    // position is not; and a knee brushes a nosing near the top: docs/robustness.md), which this
-    // test does not hide: it asserts what holds.
+    // sideways of it, 12 cm before the heading was observed, for a cause not established; and a
+    // knee brushes a nosing near the top: docs/robustness.md), which this test does not hide: it
+    // asserts what holds.
     let s = run("stairs_stiff_servos_latency.toml", "robust_stairs_stiff");
     assert_eq!(s["fell"], false, "{:?}", faults(&s));
     assert_eq!(s["steps_completed"], 10, "{:?}", faults(&s));
