@@ -88,7 +88,7 @@ impl Swinging {
     fn blend(&self, t: f64, target: &mut Isometry3<f64>) {
         if let Some((start, shift, yaw)) = self.blend {
             let u = ((t - start) / (self.end - start).max(robot_model::scenario::CONTROL_PERIOD_S)).clamp(0.0, 1.0);
-            let fade = 1.0 - u * u * (3.0 - 2.0 * u);
+            let fade = 1.0 - smoothstep(u);
             target.translation.vector += shift * fade;
             target.rotation = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw * fade) * target.rotation;
         }
@@ -113,6 +113,11 @@ pub struct FootstepFollower {
     pub scuffs: u32,
     /// Time of a missed touchdown [s], after which walking stopped.
     pub missed_at: Option<f64>,
+}
+
+/// `3 u^2 - 2 u^3`: from 0 at `u = 0` to 1 at `u = 1`, with zero slope at both ends.
+fn smoothstep(u: f64) -> f64 {
+    u * u * (3.0 - 2.0 * u)
 }
 
 fn pose(position: [f64; 3], pitch: f64, yaw: f64) -> Isometry3<f64> {
@@ -366,6 +371,11 @@ impl HaltLanding {
     pub const JUST_LIFTED: f64 = 0.25;
     /// Margin inside the support sole within which a DCM counts as captured by it [m].
     pub const CAPTURE_MARGIN_M: f64 = 0.02;
+    /// Shortest time given to the rest of the swing [s].
+    pub const MIN_DURATION_S: f64 = 0.25;
+    /// Height of the arc added to the straight path from the swing's last target to the
+    /// foothold [m] (a foot that had just lifted clears the ground on its way).
+    pub const ARC_HEIGHT_M: f64 = 0.03;
 
     /// Whether resting on `support` alone can stop the robot: its DCM `dcm` (world) lies on the
     /// sole, [`HaltLanding::CAPTURE_MARGIN_M`] inside its edges.
@@ -385,12 +395,6 @@ impl HaltLanding {
         self.landing.translation.z
     }
 
-    /// Shortest time given to the rest of the swing [s].
-    pub const MIN_DURATION_S: f64 = 0.25;
-    /// Height of the arc added to the straight path from the swing's last target to the
-    /// foothold [m] (a foot that had just lifted clears the ground on its way).
-    pub const ARC_HEIGHT_M: f64 = 0.03;
-
     /// The rest of the swing of `foot` from the last preview sample `last` at time `t` [s] onto
     /// `landing`.
     pub fn new(last: &PreviewSample, foot: usize, landing: Isometry3<f64>, t: f64) -> Self {
@@ -402,7 +406,7 @@ impl HaltLanding {
     /// (smoothstep horizontally and in yaw, with an arc), the phase's remaining time counting down.
     pub fn sample(&self, t: f64) -> PreviewSample {
         let u = ((t - self.start) / (self.end - self.start)).clamp(0.0, 1.0);
-        let smooth = u * u * (3.0 - 2.0 * u);
+        let smooth = smoothstep(u);
         let mut s = self.last;
         let f = self.foot;
         let from = Vector3::from(self.last.sole_position[f]);

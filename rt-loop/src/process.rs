@@ -453,6 +453,10 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         // targets; a missed touchdown, or a preview that runs out, stops walking at rest over the
         // support (the foot state frozen).
         let mut foot_state = None;
+        // Pattern time, and the soles as the observer measures them (through the support foot and
+        // the heading).
+        let pattern_t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+        let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
         if let (Some(f), true, None) = (follower.as_ref(), reference.held, walking_stop) {
             // The walking preview ran out (worker dead or late): the robot comes to rest over the
             // feet it stands on, as they were (a swing foot stays where it is), and stays so
@@ -465,7 +469,6 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 // fail: onto its landing foothold when that foot cannot capture the DCM, back
                 // onto its takeoff foothold when it has just lifted (held a few millimetres up,
                 // it touches the ground as the robot sways); otherwise it is held where it is.
-                let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
                 halt_landing = f.swing_in_air().and_then(|(foot, step)| {
                     let &(takeoff, landing, single_support) = footholds.get((step as usize).checked_sub(1)?)?;
                     let foothold = if !HaltLanding::captures(&estimate.feet[1 - foot], &estimate.dcm) {
@@ -475,19 +478,18 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     } else {
                         return None;
                     };
-                    Some(HaltLanding::new(sample, foot, foothold, t))
+                    Some(HaltLanding::new(sample, foot, foothold, pattern_t))
                 });
             }
         }
         if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
-            let finishing = halt_landing.filter(|_| walking_stop.is_some() && !watchdog.safe_mode && valid);
+            // (A halt landing is only made when walking stops, and such a halt never resumes.)
+            let finishing = halt_landing.filter(|_| !watchdog.safe_mode && valid);
             if let Some(landing) = finishing {
                 // Halted in the air: the swing lands on its foothold, then the robot rests on
                 // both feet.
-                let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-                let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
-                let swing = landing.sample(t);
-                foot_state = f.update(t, &swing, estimate.foot_force_z, measured);
+                let swing = landing.sample(pattern_t);
+                foot_state = f.update(pattern_t, &swing, estimate.foot_force_z, measured);
                 if foot_state.is_some_and(|s| s.touched_down.is_some_and(|(foot, _)| foot == landing.foot())) {
                     f.set_landed_height(landing.foot(), landing.ground_height());
                     foot_state = f.last().copied();
@@ -498,9 +500,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             } else if watchdog.safe_mode || walking_stop.is_some() || !valid {
                 foot_state = f.last().copied();
             } else {
-                let t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-                let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
-                foot_state = f.update(t, sample, estimate.foot_force_z, measured);
+                foot_state = f.update(pattern_t, sample, estimate.foot_force_z, measured);
                 if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
                     stats.record_landing_error(error.x, error.y);
                 }

@@ -19,10 +19,15 @@ fn run(name: &str, test: &str) -> Value {
         !text.lines().any(|l| l.trim_start().starts_with("[tuning")),
         "{name}: the robot configuration's defaults, no per-scenario tuning"
     );
-    let dir = temp_dir(test);
+    run_scenario(&scenario, &temp_dir(test), test)
+}
+
+/// A full stack run of `scenario`, its summary in `dir`, in the test's own domain: it ends
+/// cleanly, allocation-free in the loop, leaving no shared-memory resource behind.
+fn run_scenario(scenario: &Path, dir: &Path, test: &str) -> Value {
     let domain = domain(test);
-    let output = stack_command(Path::new(&scenario), &dir.join("summary.json"), &domain).output().expect("run stack");
-    assert!(output.status.success(), "{name}: {}", String::from_utf8_lossy(&output.stderr));
+    let output = stack_command(scenario, &dir.join("summary.json"), &domain).output().expect("run stack");
+    assert!(output.status.success(), "{}: {}", scenario.display(), String::from_utf8_lossy(&output.stderr));
     let s = read_summary(&dir.join("summary.json")).expect("summary written");
     assert_eq!(s["heap_allocations_in_loop"], 0);
     assert_no_resources_left(&domain);
@@ -97,11 +102,7 @@ fn a_walk_halted_at_three_instants_of_its_single_supports_ends_standing() {
         assert!(text.contains("generator = \"vhip\"") && text.contains("kill_worker_at"), "{text}");
         let scenario = dir.join("halt.toml");
         std::fs::write(&scenario, text).unwrap();
-        let domain = domain(&test);
-        let output = stack_command(&scenario, &dir.join("summary.json"), &domain).output().expect("run stack");
-        assert!(output.status.success(), "kill at {kill}: {}", String::from_utf8_lossy(&output.stderr));
-        let s = read_summary(&dir.join("summary.json")).expect("summary written");
-        assert_no_resources_left(&domain);
+        let s = run_scenario(&scenario, &dir, &test);
         let stopped = &s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"];
         assert!(f(stopped) > kill + 1.5, "kill at {kill}: the preview ran out and the walk stopped: {stopped}");
         assert_eq!(s["fell"], false, "kill at {kill}: stood while halted: {:?}", faults(&s));
