@@ -197,32 +197,55 @@ impl Default for IkParams {
 #[serde(default, deny_unknown_fields)]
 pub struct VhipParams {
     /// Pole-placement gain `k` (> 1): the closed-loop poles are `(1 - k)` times the open-loop
-    /// divergent ones (`lambda/omega` for the DCM, `2 omega` for omega). `k = 1 + kp / omega`
-    /// matches the 3D DCM feedback's `kp`.
+    /// divergent ones of the DCM (`lambda/omega`) and `(1 - k) omega` for omega, as in the DCM
+    /// seminar (docs/stabilizers.md). `k = 1 + kp / omega` matches the 3D DCM feedback's `kp`.
     pub k: f64,
     /// Smallest `lambda`, as a fraction of the reference `omega^2` (the normal force's floor).
     pub lambda_min_ratio: f64,
-    /// Largest `lambda`, as a multiple of the reference `omega^2`.
+    /// Largest `lambda`, as a multiple of the reference `omega^2`. omega is bounded by the square
+    /// roots of the two lambda bounds.
     pub lambda_max_ratio: f64,
-    /// DCM height bounds about the reference DCM height [m] (the legs' reach).
-    pub dcm_height_margin: f64,
+    /// The DCM height the law may predict, `[below, above]` the reference DCM height [m] (the
+    /// legs' reach; `below` <= 0 <= `above`).
+    pub dcm_height_range: [f64; 2],
+    /// How far ahead the DCM height is predicted for its bounds [s]: the bound then contains
+    /// the rate of the DCM, hence `lambda`, and limits how hard the law pushes up.
+    pub dcm_height_lookahead: f64,
+    /// Weights of the DCM pole-placement residual rows `[x, y, z]`, the residual expressed in
+    /// metres (the DCM error whose placed rate it is). A light vertical row lets the law trade a
+    /// vertical DCM error for lateral capture: the height strategy.
+    pub w_dcm: [f64; 3],
+    /// Weight of the omega pole-placement residual, expressed in 1/s (the omega error whose
+    /// placed rate it is).
+    pub w_omega: f64,
     /// Weight of the slack on the DCM height bounds.
     pub w_slack: f64,
-    /// Regularization of the inputs.
+    /// Realise the law's vertical CoM acceleration on the robot by moving the CoM height target
+    /// (else the CoM height target stays the reference's and only the ZMP is realised).
+    pub height_strategy: bool,
+    /// Regularization of the inputs. Small: the vertical DCM row is light, and a regularization
+    /// of lambda comparable to it would shift the vertical pole (1e-12 shifts it by ~1e-9).
     pub w_input: f64,
 }
 
 impl VhipParams {
-    /// Defaults: `k` matching kp = 5 at omega = 3.5, lambda within [0.1, 2] omega^2, DCM height
-    /// within 10 cm of the reference.
+    /// Defaults: `k` matching kp = 5 at omega = 3.5, lambda within [0.1, 2] omega^2, the DCM
+    /// height predicted 45 ms ahead within 5 cm of the reference (what HRP-4's knees give from
+    /// half-sitting), the DCM rows weighted alike and the height strategy off: on the robot it
+    /// loses the VHIP staircase (docs/stabilizers.md). The pendulum's law (`stack vhip-push`)
+    /// weighs the vertical row 1e-3.
     pub fn hrp4_defaults() -> Self {
         Self {
             k: 2.4,
             lambda_min_ratio: 0.1,
             lambda_max_ratio: 2.0,
-            dcm_height_margin: 0.1,
+            dcm_height_range: [-0.05, 0.05],
+            dcm_height_lookahead: 0.045,
+            w_dcm: [1.0, 1.0, 1.0],
+            w_omega: 1.0,
             w_slack: 1e3,
-            w_input: 1e-6,
+            height_strategy: false,
+            w_input: 1e-12,
         }
     }
 }
@@ -319,9 +342,29 @@ impl StabilizerConfig {
         check_range(file, &key("vhip.k"), v.k, 1.0001, 20.0, "(> 1: convergent poles)")?;
         check_range(file, &key("vhip.lambda_min_ratio"), v.lambda_min_ratio, 0.0, 1.0, "of omega^2")?;
         check_range(file, &key("vhip.lambda_max_ratio"), v.lambda_max_ratio, 1.0, 10.0, "of omega^2")?;
-        check_range(file, &key("vhip.dcm_height_margin"), v.dcm_height_margin, 0.0, 0.5, "m")?;
+        check_range(
+            file,
+            &key("vhip.dcm_height_range[0]"),
+            v.dcm_height_range[0],
+            -0.5,
+            0.0,
+            "m (below the reference)",
+        )?;
+        check_range(
+            file,
+            &key("vhip.dcm_height_range[1]"),
+            v.dcm_height_range[1],
+            0.0,
+            0.5,
+            "m (above the reference)",
+        )?;
+        check_range(file, &key("vhip.dcm_height_lookahead"), v.dcm_height_lookahead, 0.0, 0.5, "s")?;
+        for (i, w) in v.w_dcm.iter().enumerate() {
+            check_range(file, &key(&format!("vhip.w_dcm[{i}]")), *w, 1e-9, 1e6, "")?;
+        }
+        check_range(file, &key("vhip.w_omega"), v.w_omega, 1e-9, 1e9, "")?;
         check_range(file, &key("vhip.w_slack"), v.w_slack, 1e-3, 1e9, "")?;
-        check_range(file, &key("vhip.w_input"), v.w_input, 1e-12, 1.0, "")?;
+        check_range(file, &key("vhip.w_input"), v.w_input, 1e-15, 1.0, "")?;
         Ok(())
     }
 
@@ -424,6 +467,11 @@ mod tests {
             ("[dcm]\nkp = \"five\"\n", "tuning.dcm.kp"),
             ("[dcm]\nkp = 500.0\n", "tuning.dcm.kp"),
             ("[admittance]\ncom_admittance_gain = [1.0]\n", "tuning.admittance.com_admittance_gain"),
+            ("[vhip]\ndcm_height_range = [0.1, 0.2]\n", "tuning.vhip.dcm_height_range[0]"),
+            ("[vhip]\ndcm_height_range = [-0.3, 0.7]\n", "tuning.vhip.dcm_height_range[1]"),
+            ("[vhip]\ndcm_height_lookahead = -0.01\n", "tuning.vhip.dcm_height_lookahead"),
+            ("[vhip]\nw_dcm = [1.0, 1.0, 0.0]\n", "tuning.vhip.w_dcm[2]"),
+            ("[vhip]\ndcm_height_margin = 0.1\n", "tuning.vhip.dcm_height_margin"),
         ] {
             let t: toml::Table = toml::from_str(text).unwrap();
             let e = base.with_overrides(&t, "s.toml", "tuning").unwrap_err();

@@ -82,6 +82,8 @@ pub struct DcmStabilizer {
     law: Law,
     feedback: DcmFeedback,
     pole_placement: PolePlacement,
+    /// The 4D law's CoM height offset (zero under the 3D law).
+    height: vhip_stabilizer::HeightTarget,
     distribution: WrenchDistribution,
     admittance: WholeBodyAdmittance,
     ik: WholeBodyIk,
@@ -126,6 +128,7 @@ impl DcmStabilizer {
             law,
             feedback: DcmFeedback::new(),
             pole_placement: PolePlacement::new(),
+            height: vhip_stabilizer::HeightTarget::default(),
             distribution: WrenchDistribution::new(),
             admittance: WholeBodyAdmittance::new(),
             ik,
@@ -181,7 +184,12 @@ impl DcmStabilizer {
                     .support
                     .unwrap_or_else(|| support_area::from_soles(&estimate.feet, [true; 2]).expect("two soles"));
                 let support = Support::from_vertices(hull.vertices());
-                let reference = vhip_stabilizer::Reference { dcm: dcm_ref, omega, zmp: zmp_ref, lambda: omega * omega };
+                // The 4D DCM of the reference: its vertical DCM from the CoM's vertical velocity,
+                // its lambda the pattern's (the VHIP generator's differs from omega^2 on stairs).
+                let (com_velocity_ref, lambda) =
+                    reference.map_or((Vector3::zeros(), omega * omega), |s| (Vector3::from(s.com_velocity), s.lambda));
+                let dcm = Vector3::new(dcm_ref.x, dcm_ref.y, com_ref.z + com_velocity_ref.z / omega);
+                let reference = vhip_stabilizer::Reference { dcm, omega, zmp: zmp_ref, lambda };
                 let out = self.pole_placement.solve(
                     &params.vhip,
                     &reference,
@@ -190,6 +198,10 @@ impl DcmStabilizer {
                     &support,
                 );
                 let force = (estimate.com - out.zmp) * (self.mass * out.lambda);
+                if params.vhip.height_strategy {
+                    let range = params.vhip.dcm_height_range;
+                    self.height.update(force.z / self.mass - GRAVITY, com_acc.z, range, dt);
+                }
                 let error = out.dcm - dcm_ref;
                 dcm_feedback::Output {
                     zmp: out.zmp,
@@ -271,7 +283,7 @@ impl DcmStabilizer {
         // The control model's frame differs from the world by the servo errors and slips of the
         // steps so far (a yaw and a horizontal translation).
         let frame_offset = walking.map_or(Isometry3::identity(), |w| w.offset);
-        let com_offset = Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, 0.0);
+        let com_offset = Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, self.height.offset);
         let mut targets = Targets {
             com: (frame_offset * nalgebra::Point3::from(com_ref + com_offset)).coords,
             com_velocity: frame_offset.rotation * reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),

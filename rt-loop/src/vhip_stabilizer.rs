@@ -15,16 +15,23 @@
 //! least-squares pole placement:
 //!
 //! ```text
-//! minimise  |A dx + B du - (1 - k) diag(lambda_d/omega_d I3, 2 omega_d) dx|^2 + w_s s^2 + w_u |du|^2
+//! minimise  |W (A dx + B du - P dx)|^2 + w_s s^2 + w_u |v|^2,   P = (1 - k) diag(lambda_d/omega_d I3, omega_d)
 //! s.t.      z_d + d_z in the support polygon,   lambda_min <= lambda_d + d_lambda <= lambda_max,
-//!           h_min - s <= xi_d,z + d_xi_z <= h_max + s,   s >= 0
+//!           sqrt(lambda_min) <= omega_d + d_omega <= sqrt(lambda_max),
+//!           h_min - s <= xi_z + T (A dx + B du)_z <= h_max + s,   s >= 0
 //! ```
 //!
-//! over `(d_omega, d_z_x, d_z_y, d_lambda, s)` (the ZMP stays on the contact plane). Without
-//! active constraints the closed loop has the poles `(1 - k) lambda_d / omega_d` (three times)
-//! and `(1 - k) 2 omega_d`, convergent for `k > 1`. Solved by [`crate::dense_qp`]
-//! (allocation-free), cross-checked against Clarabel in the tests. The desired contact force is
-//! `f = m lambda (c - z)`.
+//! over `v = (d_omega, d_z_x, d_z_y, d_lambda, s)` (the ZMP stays on the contact plane). `W`
+//! expresses each residual row in its state's unit (the DCM rows divided by `lambda_d/omega_d`,
+//! metres; the omega row by `omega_d`, 1/s) and weighs it (`w_dcm`, `w_omega`): the vertical DCM
+//! row is light, so that when the ZMP saturates the law gives up vertical DCM tracking for lateral
+//! capture and raises lambda (the height strategy). The height bound acts on the DCM height
+//! predicted `T` ahead (`dcm_height_lookahead`), which through the rate contains `d_lambda` and so
+//! limits how hard lambda may rise. Without active constraints the residual vanishes whatever the
+//! weights, and the closed loop has the poles `(1 - k) lambda_d / omega_d` (three times) and
+//! `(1 - k) omega_d`, convergent for `k > 1`. Derivation: docs/stabilizers.md. Solved by
+//! [`crate::dense_qp`] (allocation-free), cross-checked against Clarabel in the tests. The
+//! desired contact force is `f = m lambda (c - z)`.
 //!
 //! References: S. Caron, "Biped stabilization by linear feedback of the variable-height inverted
 //! pendulum model", ICRA 2020; the seminar's slides (../shared/seeds); J. Englsberger et al.,
@@ -40,8 +47,8 @@ pub use robot_model::stabilizer::VhipParams as Params;
 pub const MAX_EDGES: usize = 8;
 /// Variables: d_omega, d_z_x, d_z_y, d_lambda, slack.
 const N: usize = 5;
-/// Constraints: polygon edges, lambda bounds (2), height bounds (2), slack >= 0.
-const M: usize = MAX_EDGES + 5;
+/// Constraints: polygon edges, lambda bounds (2), omega bounds (2), height bounds (2), slack >= 0.
+const M: usize = MAX_EDGES + 7;
 
 /// Gravity vector [m/s^2].
 fn gravity() -> Vector3<f64> {
@@ -85,6 +92,14 @@ pub fn linearize(r: &Reference) -> (Matrix4<f64>, Matrix4<f64>) {
     a[(3, 3)] = 2.0 * w;
     b[(3, 3)] = -1.0;
     (a, b)
+}
+
+/// The closed-loop rates the law places, `(1 - k)` times `(lambda/omega, lambda/omega,
+/// lambda/omega, omega)` of the reference: the DCM rows at `(1 - k)` times their open-loop
+/// divergence, omega at `(1 - k) omega` (the seminar's choice, not `(1 - k) 2 omega`).
+pub fn placed_poles(k: f64, r: &Reference) -> Vector4<f64> {
+    let dcm = r.lambda / r.omega;
+    Vector4::new(dcm, dcm, dcm, r.omega) * (1.0 - k)
 }
 
 /// The right-hand side of the 4D DCM dynamics.
@@ -194,11 +209,7 @@ impl PolePlacement {
     ) -> (QpProblem<N, M>, SVector<f64, N>) {
         let (a, b) = linearize(r);
         let (w, l) = (r.omega, r.lambda);
-        let target = {
-            let mut d = Matrix4::from_diagonal(&Vector4::new(l / w, l / w, l / w, 2.0 * w));
-            d *= 1.0 - params.k;
-            d
-        };
+        let target = Matrix4::from_diagonal(&placed_poles(params.k, r));
         // dx = x0 + T v, v = (d_omega, d_z_x, d_z_y, d_lambda, s): d_xi = xi0 - xi_d - cdot/w^2 d_omega.
         let xi0 = com + com_velocity / w - r.dcm;
         let x0 = Vector4::new(xi0.x, xi0.y, xi0.z, 0.0);
@@ -212,14 +223,29 @@ impl PolePlacement {
         u[(0, 1)] = 1.0;
         u[(1, 2)] = 1.0;
         u[(3, 3)] = 1.0;
-        // Residual r = (A - target) dx + B du = J v + r0.
-        let j = (a - target) * t + b * u;
-        let r0 = (a - target) * x0;
+        // The linearized rate of the 4D DCM, rate = R v + rate0, and the pole-placement
+        // residual, rate - target dx = J v + r0.
+        let rate_v = a * t + b * u;
+        let rate0 = a * x0;
+        let j = rate_v - target * t;
+        let r0 = rate0 - target * x0;
+        // Each residual row in the unit of its state (metres for the DCM rows, 1/s for omega):
+        // divided by the open-loop rate of that state, then weighted.
+        let scale = Vector4::new(
+            params.w_dcm[0].sqrt() * w / l,
+            params.w_dcm[1].sqrt() * w / l,
+            params.w_dcm[2].sqrt() * w / l,
+            params.w_omega.sqrt() / w,
+        );
+        let (mut j, mut r0) = (j, r0);
+        for i in 0..4 {
+            j.row_mut(i).scale_mut(scale[i]);
+            r0[i] *= scale[i];
+        }
         let mut h = j.transpose() * j;
-        for i in 1..4 {
+        for i in 0..4 {
             h[(i, i)] += params.w_input;
         }
-        h[(0, 0)] += params.w_input;
         h[(4, 4)] += params.w_slack;
         let h = h * 2.0;
         let g = j.transpose() * r0 * 2.0;
@@ -241,24 +267,53 @@ impl PolePlacement {
         d[k] = lmax - l;
         c[(k + 1, 3)] = -1.0;
         d[k + 1] = l - lmin;
-        // Height: h_min - s <= xi_d,z + xi0_z + t_z d_omega <= h_max + s.
-        let (hmin, hmax) = (r.dcm.z - params.dcm_height_margin, r.dcm.z + params.dcm_height_margin);
-        let xi_z = r.dcm.z + xi0.z;
-        c[(k + 2, 0)] = t[(2, 0)];
-        c[(k + 2, 4)] = -1.0;
-        d[k + 2] = hmax - xi_z;
-        c[(k + 3, 0)] = -t[(2, 0)];
-        c[(k + 3, 4)] = -1.0;
-        d[k + 3] = xi_z - hmin;
+        // omega within the square roots of the lambda bounds (omega^2 = lambda at rest).
+        c[(k + 2, 0)] = 1.0;
+        d[k + 2] = lmax.sqrt() - w;
+        c[(k + 3, 0)] = -1.0;
+        d[k + 3] = w - lmin.sqrt();
+        // The DCM height predicted `lookahead` ahead, xi_z + lookahead * rate_z = p0 + P v:
+        // h_min - s <= p0 + P v <= h_max + s. Through the rate it contains d_lambda.
+        let lookahead = params.dcm_height_lookahead;
+        let p_v = t.row(2) + rate_v.row(2) * lookahead;
+        let p0 = r.dcm.z + xi0.z + rate0[2] * lookahead;
+        let (hmin, hmax) = (r.dcm.z + params.dcm_height_range[0], r.dcm.z + params.dcm_height_range[1]);
+        for i in 0..N {
+            c[(k + 4, i)] = p_v[i];
+            c[(k + 5, i)] = -p_v[i];
+        }
         c[(k + 4, 4)] = -1.0;
+        d[k + 4] = hmax - p0;
+        c[(k + 5, 4)] = -1.0;
+        d[k + 5] = p0 - hmin;
+        c[(k + 6, 4)] = -1.0;
         // Feasible start: the ZMP at the support centre, lambda clamped, omega unchanged, slack
         // covering the height bounds.
         let mut x0v = SVector::<f64, N>::zeros();
         x0v[1] = support.centre.x - r.zmp.x;
         x0v[2] = support.centre.y - r.zmp.y;
         x0v[3] = l.clamp(lmin, lmax) - l;
-        x0v[4] = (xi_z - hmax).max(hmin - xi_z).max(0.0) + 1e-9;
+        let predicted = p0 + (p_v * x0v)[0];
+        x0v[4] = (predicted - hmax).max(hmin - predicted).max(0.0) + 1e-9;
         (QpProblem { h, g, c, d }, x0v)
+    }
+
+    /// The DCM height predicted [`Params::dcm_height_lookahead`] ahead by the linearized
+    /// dynamics for the solution `v` of [`Self::problem`] (what its height rows bound).
+    pub fn predicted_dcm_height(
+        params: &Params,
+        r: &Reference,
+        com: &Vector3<f64>,
+        com_velocity: &Vector3<f64>,
+        out: &Output,
+    ) -> f64 {
+        let (a, b) = linearize(r);
+        let w = r.omega;
+        let d_omega = out.omega - r.omega;
+        let d_xi = (com + com_velocity / w - r.dcm) - com_velocity / (w * w) * d_omega;
+        let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, d_omega);
+        let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
+        r.dcm.z + d_xi.z + params.dcm_height_lookahead * (a * dx + b * du)[2]
     }
 
     /// One solve. Allocation-free.
@@ -282,6 +337,31 @@ impl PolePlacement {
             slack: v[4],
             status: result.status,
             iterations: result.iterations,
+        }
+    }
+}
+
+/// The CoM height a position-controlled robot is commanded to realise the law's vertical
+/// acceleration `lambda (c - z)_z - g`: the difference from the reference's vertical acceleration,
+/// integrated twice into an offset of the CoM height target, kept within `range` (the offset's
+/// rate zeroed at a bound).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct HeightTarget {
+    /// Offset of the CoM height target from the reference [m].
+    pub offset: f64,
+    /// Its rate [m/s].
+    pub rate: f64,
+}
+
+impl HeightTarget {
+    /// One step of `dt` with the law's vertical CoM acceleration `acceleration` and the
+    /// reference's `reference_acceleration` [m/s^2].
+    pub fn update(&mut self, acceleration: f64, reference_acceleration: f64, range: [f64; 2], dt: f64) {
+        self.rate += (acceleration - reference_acceleration) * dt;
+        self.offset += self.rate * dt;
+        if self.offset < range[0] || self.offset > range[1] {
+            self.offset = self.offset.clamp(range[0], range[1]);
+            self.rate = 0.0;
         }
     }
 }
@@ -342,27 +422,29 @@ mod tests {
 
     #[test]
     fn without_active_constraints_the_closed_loop_has_the_placed_poles() {
-        let params = Params::hrp4_defaults();
-        let r = standing();
-        let support = Support::rectangle(Vector2::zeros(), Vector2::new(0.2, 0.2));
-        let (a, b) = linearize(&r);
-        let mut pp = PolePlacement::new();
-        let mut rng = Lcg(3);
-        for _ in 0..20 {
-            let com = Vector3::new(0.005 * rng.next(), 0.005 * rng.next(), 0.8 + 0.005 * rng.next());
-            let cd = Vector3::new(0.01 * rng.next(), 0.01 * rng.next(), 0.01 * rng.next());
-            let out = pp.solve(&params, &r, &com, &cd, &support);
-            assert_eq!(out.status, QpStatus::Optimal);
-            assert!(out.slack < 1e-9);
-            // The linearized error dynamics with the chosen omega and inputs.
-            let d_omega = out.omega - r.omega;
-            let d_xi = (com + cd / r.omega - r.dcm) - cd / (r.omega * r.omega) * d_omega;
-            let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, d_omega);
-            let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
-            let rate = a * dx + b * du;
-            let w = r.omega;
-            let target = Vector4::new(w, w, w, 2.0 * w).component_mul(&dx) * (1.0 - params.k);
-            assert!((rate - target).norm() < 1e-6 * (1.0 + target.norm()), "{rate:?} vs {target:?}");
+        // Whatever the row weights: the robot's (alike) and the height strategy's (vertical light).
+        let defaults = Params::hrp4_defaults();
+        for params in [defaults, Params { w_dcm: [1.0, 1.0, 1e-3], ..defaults }] {
+            let r = standing();
+            let support = Support::rectangle(Vector2::zeros(), Vector2::new(0.2, 0.2));
+            let (a, b) = linearize(&r);
+            let mut pp = PolePlacement::new();
+            let mut rng = Lcg(3);
+            for _ in 0..20 {
+                let com = Vector3::new(0.005 * rng.next(), 0.005 * rng.next(), 0.8 + 0.005 * rng.next());
+                let cd = Vector3::new(0.01 * rng.next(), 0.01 * rng.next(), 0.01 * rng.next());
+                let out = pp.solve(&params, &r, &com, &cd, &support);
+                assert_eq!(out.status, QpStatus::Optimal);
+                assert!(out.slack < 1e-9);
+                // The linearized error dynamics with the chosen omega and inputs.
+                let d_omega = out.omega - r.omega;
+                let d_xi = (com + cd / r.omega - r.dcm) - cd / (r.omega * r.omega) * d_omega;
+                let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, d_omega);
+                let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
+                let rate = a * dx + b * du;
+                let target = placed_poles(params.k, &r).component_mul(&dx);
+                assert!((rate - target).norm() < 1e-6 * (1.0 + target.norm()), "{rate:?} vs {target:?}");
+            }
         }
     }
 
@@ -383,6 +465,78 @@ mod tests {
         assert!(out.lambda >= lmin - 1e-9 && out.lambda <= lmax + 1e-9);
         assert!(out.omega > r.omega, "omega raised: {} vs {}", out.omega, r.omega);
         assert!(out.dcm.y < 0.18 / r.omega, "the 4D DCM {} is nearer than the 3D one", out.dcm.y);
+    }
+
+    #[test]
+    fn the_predicted_height_rows_match_finite_differences_of_the_pendulum_dynamics() {
+        // The rows bound xi_z + T xi_dot_z. Computed here from the definition xi = c + cdot / omega
+        // and the nonlinear rate `dynamics`, differentiated numerically in each variable: the
+        // rows' coefficients are that derivative (the linearization's), d_lambda's included.
+        let params = Params { w_dcm: [1.0, 1.0, 1e-3], ..Params::hrp4_defaults() };
+        let (k, t) = (MAX_EDGES, params.dcm_height_lookahead);
+        let mut rng = Lcg(11);
+        for case in 0..20 {
+            let r = Reference::standing(&Vector3::new(0.01 * rng.next(), 0.01 * rng.next(), 0.8), &Vector3::zeros());
+            let com = r.dcm + Vector3::new(1e-4 * rng.next(), 1e-4 * rng.next(), 1e-4 * rng.next());
+            let cd = Vector3::new(0.2 * rng.next(), 0.2 * rng.next(), 0.05 * rng.next());
+            let support = Support::rectangle(Vector2::zeros(), Vector2::new(0.1, 0.05));
+            let (problem, _) = PolePlacement::problem(&params, &r, &com, &cd, &support);
+            let predicted = |v: &SVector<f64, N>| {
+                let omega = r.omega + v[0];
+                let xi = com + cd / omega;
+                let z = r.zmp + Vector3::new(v[1], v[2], 0.0);
+                xi.z + t * dynamics(&xi, omega, &z, r.lambda + v[3]).0.z
+            };
+            let h = 1e-6;
+            for i in 0..4 {
+                let e = SVector::<f64, N>::ith(i, h);
+                let fd = (predicted(&e) - predicted(&-e)) / (2.0 * h);
+                let (upper, lower) = (problem.c[(k + 4, i)], problem.c[(k + 5, i)]);
+                assert!((upper - fd).abs() < 1e-3 * (1.0 + fd.abs()), "case {case}, variable {i}: {upper} vs {fd}");
+                assert_eq!(lower, -upper, "case {case}: the lower bound is the same row negated");
+            }
+            // The lambda column: the look-ahead makes it T (xi_z - z_z) / omega, not zero.
+            assert!(problem.c[(k + 4, 3)] > 0.5 * t * 0.8 / r.omega, "case {case}: {}", problem.c[(k + 4, 3)]);
+            // The bounds: h_max - p0 and p0 - h_min, with p0 the prediction at v = 0.
+            let p0 = predicted(&SVector::zeros());
+            let hmax = r.dcm.z + params.dcm_height_range[1];
+            assert!(
+                (problem.d[k + 4] - (hmax - p0)).abs() < 1e-6,
+                "case {case}: {} vs {}",
+                problem.d[k + 4],
+                hmax - p0
+            );
+        }
+    }
+
+    #[test]
+    fn a_saturated_zmp_raises_lambda_within_the_predicted_height_bound() {
+        // A lateral push whose capture point is beyond the edge: the ZMP saturates and the light
+        // vertical row lets the law raise lambda (the height strategy), as far as the predicted
+        // DCM height allows. With the vertical row weighted like the others, lambda hardly moves.
+        // The height range of a pendulum's legs (the public VHIP example's [0.5, 1.0] m).
+        let params = Params { dcm_height_range: [-0.3, 0.2], w_dcm: [1.0, 1.0, 1e-3], ..Params::hrp4_defaults() };
+        let r = standing();
+        let support = Support::rectangle(Vector2::zeros(), Vector2::new(0.1, 0.05));
+        let (com, cd) = (Vector3::new(0.0, 0.0, 0.8), Vector3::new(0.0, 0.18, 0.0));
+        let out = PolePlacement::new().solve(&params, &r, &com, &cd, &support);
+        assert_eq!(out.status, QpStatus::Optimal);
+        assert!((out.zmp.y - 0.05).abs() < 1e-9, "the ZMP on the edge: {}", out.zmp.y);
+        assert!(out.lambda > 1.5 * r.lambda, "lambda {} vs reference {}", out.lambda, r.lambda);
+        let predicted = PolePlacement::predicted_dcm_height(&params, &r, &com, &cd, &out);
+        assert!(predicted <= r.dcm.z + params.dcm_height_range[1] + out.slack + 1e-9, "{predicted}");
+        let omega_max = (params.lambda_max_ratio * r.lambda).sqrt();
+        assert!(out.omega <= omega_max + 1e-9, "omega {} within sqrt(lambda_max) {omega_max}", out.omega);
+        let uniform = Params { w_dcm: [1.0; 3], ..params };
+        let flat = PolePlacement::new().solve(&uniform, &r, &com, &cd, &support);
+        assert!(flat.lambda < 1.1 * r.lambda, "uniform weights: lambda {}", flat.lambda);
+        // Rising already, the DCM near its upper bound: the look-ahead sees what lambda would
+        // add to the height and holds it back; without it, lambda saturates.
+        let cd = Vector3::new(0.0, 0.18, 0.6);
+        let (ahead, blind) = (params, Params { dcm_height_lookahead: 0.0, ..params });
+        let ahead = PolePlacement::new().solve(&ahead, &r, &com, &cd, &support);
+        let blind = PolePlacement::new().solve(&blind, &r, &com, &cd, &support);
+        assert!(blind.lambda > ahead.lambda + 1.0, "no look-ahead: lambda {} vs {}", blind.lambda, ahead.lambda);
     }
 
     #[test]
@@ -418,6 +572,27 @@ mod tests {
             let rel = (fa - fc).abs() / (fc.abs().max(1e-3));
             assert!(rel <= 1e-6 || (fa - fc).abs() <= 1e-10, "case {case}: {fa} vs Clarabel {fc} (rel {rel:e})");
         }
+    }
+
+    #[test]
+    fn the_height_target_integrates_the_acceleration_twice_and_stops_at_its_bounds() {
+        // 2 m/s^2 above the reference's for 0.1 s: offset a t^2 / 2 = 1 cm (semi-implicit Euler
+        // at 1 ms: a t (t + dt) / 2), rate a t = 0.2 m/s; then held at the 5 cm bound, at rest.
+        let mut h = HeightTarget::default();
+        let dt = 1e-3;
+        for _ in 0..100 {
+            h.update(3.0, 1.0, [-0.05, 0.05], dt);
+        }
+        assert!((h.offset - 2.0 * 0.1 * (0.1 + dt) / 2.0).abs() < 1e-12, "{}", h.offset);
+        assert!((h.rate - 0.2).abs() < 1e-12, "{}", h.rate);
+        for _ in 0..1000 {
+            h.update(3.0, 1.0, [-0.05, 0.05], dt);
+        }
+        assert_eq!((h.offset, h.rate), (0.05, 0.0));
+        // The reference's own acceleration is not added twice: equal accelerations hold it.
+        let mut h = HeightTarget::default();
+        h.update(-9.0, -9.0, [-0.05, 0.05], dt);
+        assert_eq!((h.offset, h.rate), (0.0, 0.0));
     }
 
     #[test]

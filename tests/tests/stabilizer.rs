@@ -88,7 +88,7 @@ fn push_limit(scenario: &str, direction: &str, low: f64, high: f64) -> Value {
 #[test]
 fn the_dcm_stabilizer_survives_pushes_just_below_its_measured_limits() {
     // Limits measured with `stack push-limit` (0.1 s at the waist, t = 1 s; README): forward
-    // 15.9 N s, left 18.4 N s. Floors just below them.
+    // 16.1 N s, left 18.4 N s (0.16 N s resolution, 2026-12-15). Floors just below them.
     for (direction, floor) in [("forward", 15.0), ("left", 17.5)] {
         let r = push_limit("push_recovery_dcm.toml", direction, floor, 30.0);
         let survived = f(&r["largest_survived_ns"]);
@@ -120,9 +120,40 @@ fn the_vhip_stabilizer_stands_with_noise_and_survives_pushes_below_its_limits() 
     assert_eq!(s["stabilizer"], "vhip");
     let rms = f(&s["dcm_error_rms_m"]);
     assert!(rms < 0.005, "DCM error RMS {rms} m");
-    // Measured with `stack push-limit`: forward 16.2 N s, left 18.4 N s.
+    // Measured with `stack push-limit` (0.16 N s resolution, 2026-12-15): forward 16.1 N s, left
+    // 18.4 N s, as the DCM stabilizer.
     for (direction, floor) in [("forward", 15.5), ("left", 17.5)] {
         let r = push_limit("push_recovery_vhip.toml", direction, floor, 30.0);
         assert!(f(&r["largest_survived_ns"]) >= floor, "{direction}: {}", r["largest_survived_ns"]);
     }
+}
+
+#[test]
+fn standing_the_height_strategy_survives_a_forward_push_the_3d_law_does_not() {
+    // 16.6 N s forward at the waist: the DCM stabilizer's limit is 16.1 N s; the 4D law with the
+    // height strategy (the CoM height target moved by its vertical acceleration, the vertical
+    // DCM row light) survives up to 16.9 N s (push-limit, 2026-12-15). [tuning] reason: the
+    // height strategy is not the robot's default (it loses the VHIP staircase,
+    // docs/stabilizers.md); this is what it does standing.
+    let dir = temp_dir("height_strategy_push");
+    let push = "[[push]]\nt = 1.0\nforce = [166.0, 0.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n";
+    let sensors = "[sensors]\nft_noise_std = 2.0\nimu_gyro_noise_std = 0.005\nimu_acc_noise_std = 0.05\nencoder_noise_std = 0.0001\n";
+    let base = |name: &str, stabilizer: &str| {
+        format!("name = \"{name}\"\nduration = 5.0\nmode = \"lockstep\"\nseed = 11\nstabilizer = \"{stabilizer}\"\n\n{sensors}\n{push}")
+    };
+    let dcm = write_scenario(&dir, "dcm", &base("push-dcm", "dcm"));
+    let vhip = write_scenario(
+        &dir,
+        "vhip",
+        &(base("push-vhip-height", "vhip") + "\n[tuning.vhip]\nheight_strategy = true\nw_dcm = [1.0, 1.0, 1e-3]\n"),
+    );
+    for sub in ["dcm", "vhip"] {
+        std::fs::create_dir_all(dir.join(sub)).expect("a run directory");
+    }
+    let (_, s) = run_stack(&dcm, &dir.join("dcm"), &domain("hs_dcm"));
+    assert_eq!(s.expect("a summary")["fell"], true, "the 3D law falls at 16.6 N s");
+    let (_, s) = run_stack(&vhip, &dir.join("vhip"), &domain("hs_vhip"));
+    let s = s.expect("a summary");
+    assert_eq!(s["fell"], false, "the height strategy survives 16.6 N s: {s}");
+    assert_eq!(s["stabilizer"], "vhip");
 }

@@ -121,8 +121,13 @@ enum Cmd {
         system: PolesCmd,
     },
     /// The pendulum-level VHIP push test: 3D DCM (VRP) against 4D DCM pole placement on a 38 kg
-    /// pendulum pushed sideways by 0.08, 0.12 and 0.18 m/s; figures with --out.
+    /// pendulum pushed sideways (0.08, 0.12 and 0.18 m/s each from rest, the reference example's
+    /// sequence of them, or the largest push each law recovers); figures with --out.
     VhipPush {
+        /// single: each push from rest; protocol: 0.08, 0.12, 0.18 m/s in sequence without reset;
+        /// bisect: the largest push from rest each law recovers.
+        #[arg(long, value_enum, default_value = "single")]
+        mode: tools::vhip_push::Mode,
         /// Pole-placement gain k (both laws); default the robot configuration's.
         #[arg(long)]
         k: Option<f64>,
@@ -435,7 +440,7 @@ fn main() -> ExitCode {
             println!("{}", serde_json::to_string_pretty(&report).expect("a JSON value serialises"));
             ExitCode::SUCCESS
         }
-        Cmd::VhipPush { k, out } => {
+        Cmd::VhipPush { mode, k, out } => {
             let mut params = robot_model::RobotConfig::hrp4c_defaults().map(|c| c.stabilizer.vhip).unwrap_or_default();
             if let Some(k) = k {
                 if !(k > 1.0 && k < 20.0) {
@@ -444,7 +449,7 @@ fn main() -> ExitCode {
                 }
                 params.k = k;
             }
-            match tools::vhip_push::run(&params, out.as_deref()) {
+            match tools::vhip_push::run(&tools::vhip_push::pendulum_params(&params), mode, out.as_deref()) {
                 Ok((report, files)) => {
                     println!("{}", serde_json::to_string_pretty(&report).expect("a JSON value serialises"));
                     for f in files {

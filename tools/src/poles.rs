@@ -6,11 +6,11 @@
 //!   DCM has its own pole `omega (1 - kp)` and the CCM keeps its natural `-omega`).
 //! * VHIP pole placement, linearized at a standing reference: the closed-loop matrix of the
 //!   [`rt_loop::vhip_stabilizer`] law, identified from its responses to small measured
-//!   perturbations, and its eigenvalues against the placed `(1 - k) omega` and `(1 - k) 2 omega`.
+//!   perturbations, and its eigenvalues against the placed `(1 - k) lambda/omega` (three times) and `(1 - k) omega`.
 
 use nalgebra::{DMatrix, Matrix4, Vector2, Vector3, Vector4};
 use robot_model::pendulum::GRAVITY;
-use rt_loop::vhip_stabilizer::{linearize, Params, PolePlacement, Reference, Support};
+use rt_loop::vhip_stabilizer::{linearize, placed_poles, Params, PolePlacement, Reference, Support};
 use serde_json::{json, Value};
 
 /// Roots of `s^2 - trace s + det` as `(re, im)` pairs.
@@ -59,8 +59,8 @@ pub fn vhip(params: &Params, height: f64) -> Value {
     let mut pp = PolePlacement::new();
     let eps = 1e-5;
     let w = r.omega;
-    let diag = Vector4::new(r.lambda / w, r.lambda / w, r.lambda / w, 2.0 * w);
-    let target = Matrix4::from_diagonal(&diag) * (1.0 - params.k);
+    let placed = placed_poles(params.k, &r);
+    let target = Matrix4::from_diagonal(&placed);
     // The law's response to small perturbations of the measured CoM and CoM velocity: the
     // resulting 4D DCM rate against the placed one.
     let mut residual: f64 = 0.0;
@@ -92,8 +92,8 @@ pub fn vhip(params: &Params, height: f64) -> Value {
         "omega": w,
         "lambda": r.lambda,
         "k": params.k,
-        "open_loop_poles": diag.as_slice(),
-        "placed_poles": (diag * (1.0 - params.k)).as_slice(),
+        "open_loop_poles": a.diagonal().as_slice(),
+        "placed_poles": placed.as_slice(),
         "placement_residual_max": residual,
         "poles_realised": residual < 1e-3,
         "fixed_omega_poles": fixed.map(|e| e.iter().map(|e| json!({"re": e.re, "im": e.im})).collect::<Vec<_>>()),
@@ -127,18 +127,19 @@ mod tests {
     }
 
     #[test]
-    fn the_vhip_law_places_its_poles_at_one_minus_k_times_the_open_loop_ones() {
+    fn the_vhip_law_places_its_poles_at_one_minus_k_times_the_dcm_rate_and_omega() {
         let v = vhip(&Params { k: 2.4, ..Params::default() }, 0.8);
         let w = (GRAVITY / 0.8).sqrt();
         let placed: Vec<f64> = v["placed_poles"].as_array().unwrap().iter().map(|p| p.as_f64().unwrap()).collect();
-        assert!((placed[0] + 1.4 * w).abs() < 1e-9 && (placed[3] + 2.8 * w).abs() < 1e-9, "{placed:?}");
+        assert!((placed[0] + 1.4 * w).abs() < 1e-9 && (placed[3] + 1.4 * w).abs() < 1e-9, "{placed:?}");
         // Within 0.1%: the input regularisation w_input shifts them slightly.
         assert!(v["placement_residual_max"].as_f64().unwrap() < 1e-3, "{}", v["placement_residual_max"]);
         assert_eq!(v["stable"], true);
-        // Omega as a state (no DCM adjustment): the horizontal poles are still placed, the
-        // vertical/omega pair is not.
+        // Omega as a state (no DCM adjustment): the horizontal poles and omega's are still placed,
+        // the vertical DCM's is not, and is unstable.
         let fixed: Vec<f64> =
             v["fixed_omega_poles"].as_array().unwrap().iter().map(|p| p["re"].as_f64().unwrap()).collect();
-        assert_eq!(fixed.iter().filter(|p| (**p + 1.4 * w).abs() < 1e-6).count(), 2, "{fixed:?}");
+        assert_eq!(fixed.iter().filter(|p| (**p + 1.4 * w).abs() < 1e-6).count(), 3, "{fixed:?}");
+        assert_eq!(fixed.iter().filter(|p| **p > 0.0).count(), 1, "{fixed:?}");
     }
 }
