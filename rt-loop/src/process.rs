@@ -26,7 +26,7 @@ use crate::footstep_follower::{FootstepFollower, HaltLanding};
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
-use crate::stats::{percentiles_us, RunStats};
+use crate::stats::{percentiles_us, RunStats, STALLS_LISTED};
 use crate::support_area;
 
 /// Cycles before allocation counting starts (first connections, first samples).
@@ -292,6 +292,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut have_frame = true; // the first frame is processed in the first cycle
     let mut last_frame_wall = clock::monotonic_ns();
     let mut miss_window_start = last_frame_wall;
+    // Deadline misses the clock counted while waiting for the current frame (real time).
+    let mut missed_in_wait = 0u64;
     let mut cycle = 0u64;
     let mut watchdog = SensorWatchdog::new(&model, &robot.safety);
     let mut safe_mode_at: Option<f64> = None;
@@ -326,6 +328,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     // fault.
                     if !lockstep && now - miss_window_start > period_ns * 3 / 2 {
                         stats.deadline_misses += 1;
+                        missed_in_wait += 1;
                         miss_window_start = now;
                         watchdog.missing_frames(1);
                     }
@@ -336,6 +339,13 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                 clock::sleep_until_ns(next_deadline);
                 wake_latency = clock::monotonic_ns().saturating_sub(next_deadline);
                 next_deadline += period_ns;
+                // Woken a period or more late (the process was stopped or starved): those
+                // periods are missed, and the clock skips them instead of catching up.
+                if !lockstep && wake_latency >= period_ns {
+                    let skipped = wake_latency / period_ns;
+                    next_deadline += skipped * period_ns;
+                    stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, wake_latency + period_ns, skipped, 0);
+                }
                 // The HAL notifies every frame; this clock does not wait for it, so drain it.
                 let _ = sensor_listener.try_wait(|_| {});
                 while let Ok(Some(sample)) = sensor_subscriber.receive() {
@@ -364,6 +374,14 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             continue;
         }
         have_frame = false;
+        // Real time, HAL clock: the periods since the previous cycle without one are misses (a
+        // stopped or starved loop counts none while it is stopped).
+        if !lockstep && clock_source == Clock::Hal && cycle > 0 {
+            let gap = t_wake - last_frame_wall;
+            let periods = ((gap + period_ns / 2) / period_ns).saturating_sub(1);
+            stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, gap, periods, missed_in_wait);
+        }
+        missed_in_wait = 0;
         last_frame_wall = t_wake;
         miss_window_start = t_wake;
         let hal_to_rt = t_wake.saturating_sub(frame.header.publish_mono_ns);
@@ -742,6 +760,17 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             .faults
             .push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
     }
+    for stall in stats.stalls.iter().take(stats.stall_count as usize) {
+        stats.faults.push(format!(
+            "rt-loop: stalled {} periods ({:.1} ms) before t={:.3} s; counted as deadline misses",
+            stall.periods,
+            stall.ns as f64 * 1e-6,
+            stall.at_s
+        ));
+    }
+    if stats.stall_count > STALLS_LISTED as u64 {
+        stats.faults.push(format!("rt-loop: {} more stalls", stats.stall_count - STALLS_LISTED as u64));
+    }
     if stop == StopReason::SensorTimeout {
         stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
     }
@@ -926,7 +955,7 @@ fn finish(
                 "landing_error_max_m": stats.landing_error_max,
             })
         });
-        let value = json!({
+        let mut value = json!({
             "stop": format!("{stop:?}"),
             "mode": scenario.mode_name(),
             "clock": if scenario.mode == Mode::Lockstep || scenario.rt.clock == Clock::Hal { "hal" } else { "own" },
@@ -971,6 +1000,9 @@ fn finish(
             },
             "faults": stats.faults,
         });
+        // Beside the object literal: one more key there exceeds the macro's recursion limit.
+        value["longest_stall_ms"] = json!(stats.longest_stall_ns as f64 * 1e-6);
+        value["stalls"] = json!(stats.stall_count);
         let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
         rt_support::fs::write_atomically(path, &bytes)
             .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;

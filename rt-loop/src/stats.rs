@@ -4,6 +4,20 @@
 use rt_support::LatencyHistogram;
 use serde_json::{json, Value};
 
+/// How many stalls the faults list one by one (all are counted, the longest kept).
+pub const STALLS_LISTED: usize = 8;
+
+/// A stretch of periods the loop did not run (the process stopped or starved), real time only.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Stall {
+    /// Wall time since the loop started when it resumed [s].
+    pub at_s: f64,
+    /// Periods without a cycle.
+    pub periods: u64,
+    /// Its length [ns].
+    pub ns: u64,
+}
+
 /// Counters and histograms of one run.
 #[derive(Debug, Clone, Default)]
 pub struct RunStats {
@@ -13,6 +27,12 @@ pub struct RunStats {
     /// within 1.5 periods. Lockstep: the cycle's own CPU time past the period (simulated time
     /// waits for the command, so wall-clock overruns caused by preemption do not count).
     pub deadline_misses: u64,
+    /// Stalls of two periods or more (real time), the first [`STALLS_LISTED`].
+    pub stalls: [Stall; STALLS_LISTED],
+    /// Number of stalls.
+    pub stall_count: u64,
+    /// The longest stall or gap between cycles [ns] (real time).
+    pub longest_stall_ns: u64,
     /// Sensor frames never seen (sequence gaps: dropouts, or a loop too slow in real time).
     pub frames_skipped: u64,
     /// Cycles whose compute exceeded the period in wall time (all modes).
@@ -117,6 +137,20 @@ pub fn percentiles_us(h: &LatencyHistogram) -> Value {
 }
 
 impl RunStats {
+    /// The loop ran again `ns` after its previous cycle, `periods` periods without a cycle
+    /// (already counted as deadline misses: `counted`). Adds the misses not counted yet and
+    /// records the stall (two periods or more). Allocation-free.
+    pub fn resumed_after(&mut self, at_s: f64, ns: u64, periods: u64, counted: u64) {
+        self.longest_stall_ns = self.longest_stall_ns.max(ns);
+        self.deadline_misses += periods.saturating_sub(counted);
+        if periods >= 2 {
+            if let Some(slot) = self.stalls.get_mut(self.stall_count as usize) {
+                *slot = Stall { at_s, periods, ns };
+            }
+            self.stall_count += 1;
+        }
+    }
+
     /// A fresh set of statistics (histograms preallocated).
     pub fn new() -> Self {
         Self::default()

@@ -29,12 +29,43 @@ pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
+/// A fresh temporary directory for one test, removed when dropped, unless the test is failing
+/// (then it is kept for inspection, and its path is in the failure's output).
+#[derive(Debug)]
+pub struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TempDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// The prefix of the tests' temporary directories (`cargo xtask test` checks none is left).
+pub const TEMP_PREFIX: &str = "hrp4-e2e-";
+
 /// A fresh temporary directory for one test.
-pub fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("hrp4-e2e-{}-{test}", std::process::id()));
+pub fn temp_dir(test: &str) -> TempDir {
+    let dir = std::env::temp_dir().join(format!("{TEMP_PREFIX}{}-{test}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create temp dir");
-    dir
+    TempDir(dir)
 }
 
 /// A domain name unique to this test process and test.
@@ -87,8 +118,8 @@ pub fn faults(summary: &Value) -> Vec<String> {
 }
 
 /// The faults of a summary without those a stalled host causes: the HAL's stale-command reports
-/// ("hal: no command for N periods", "hal: commands resumed") and the rt-loop's safe mode after
-/// missing frames. In real-time mode on a machine without real-time guarantees (a CI VM), the
+/// ("hal: no command for N periods", "hal: commands resumed"), the rt-loop's stalls and its safe
+/// mode after missing frames. In real-time mode on a machine without real-time guarantees (a CI VM), the
 /// host stalls processes for tens of milliseconds now and then, and both rightly report it;
 /// tests that are not about timing look at the other faults.
 pub fn faults_beside_host_stalls(summary: &Value) -> Vec<String> {
@@ -97,6 +128,8 @@ pub fn faults_beside_host_stalls(summary: &Value) -> Vec<String> {
         .filter(|f| {
             !(f.starts_with("hal: no command for ")
                 || f.starts_with("hal: commands resumed")
+                || f.starts_with("rt-loop: stalled ")
+                || (f.starts_with("rt-loop: ") && f.ends_with(" more stalls"))
                 || (f.starts_with("rt-loop: safe mode") && f.contains("(last: missing frames)")))
         })
         .collect()

@@ -5,9 +5,9 @@
 use serde_json::Value;
 use stack_tests::*;
 
-/// Runs a walk (with a log at the returned path when `log`): the run succeeded, its loop did not
-/// allocate, and it left no iceoryx2 resource behind.
-fn run_checked(scenario: &str, test: &str, log: bool) -> (Value, std::path::PathBuf) {
+/// Runs a walk (with a log at `run.mcap` in the returned directory when `log`): the run
+/// succeeded, its loop did not allocate, and it left no iceoryx2 resource behind.
+fn run_checked(scenario: &str, test: &str, log: bool) -> (Value, TempDir) {
     let dir = temp_dir(test);
     let domain = domain(test);
     let path = repo_root().join("scenarios/walking").join(scenario);
@@ -21,7 +21,7 @@ fn run_checked(scenario: &str, test: &str, log: bool) -> (Value, std::path::Path
     let s = read_summary(&dir.join("summary.json")).expect("summary written");
     assert_eq!(s["heap_allocations_in_loop"], 0, "{scenario}");
     assert_no_resources_left(&domain);
-    (s, mcap)
+    (s, dir)
 }
 
 fn run_walk(scenario: &str, test: &str) -> Value {
@@ -30,8 +30,8 @@ fn run_walk(scenario: &str, test: &str) -> Value {
 
 /// Runs a walk with a log; returns the summary and the ground-truth base height [m] at `t` [s].
 fn run_logged_walk(scenario: &str, test: &str, t: f64) -> (Value, f64) {
-    let (s, mcap) = run_checked(scenario, test, true);
-    let messages = tools::logger::read_json_messages(&mcap).expect("the log is a finalized MCAP file");
+    let (s, dir) = run_checked(scenario, test, true);
+    let messages = tools::logger::read_json_messages(&dir.join("run.mcap")).expect("the log is a finalized MCAP file");
     let truth = messages.get("/ground_truth").expect("ground truth logged");
     let at = truth
         .iter()

@@ -70,6 +70,13 @@ fn write(
     writer.write_to_known_channel(&header, &data).map_err(|e| format!("cannot write MCAP message: {e}"))
 }
 
+/// How often the logger closes its chunk and writes it to the file, in wall time and in control
+/// cycles (0.25 s of simulated time: lockstep runs faster than the clock): the most a SIGKILL
+/// loses.
+pub const CHUNK_PERIOD: Duration = Duration::from_millis(250);
+/// See [`CHUNK_PERIOD`].
+pub const CHUNK_CYCLES: u64 = 50;
+
 /// Runs the logger until SIGINT/SIGTERM; returns its report.
 pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     signals::install_termination_handler();
@@ -107,7 +114,10 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let mut ch_truth = channel(schema::GROUND_TRUTH_TOPIC, "hrp4.GroundTruth", schema::ground_truth_schema())?;
     let mut ch_status = channel(schema::HAL_STATUS_TOPIC, "hrp4.HalStatus", schema::hal_status_schema())?;
 
-    // After a termination request, keep draining until every buffer is empty.
+    // After a termination request, keep draining until every buffer is empty. Every
+    // CHUNK_PERIOD the open chunk is closed and written out, so that a logger killed without
+    // warning loses at most that much (`stack log recover` reads the rest).
+    let mut last_chunk = (std::time::Instant::now(), 0u64);
     loop {
         let stopping = signals::termination_requested();
         let mut received = 0usize;
@@ -133,6 +143,11 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
         }
         if stopping && received == 0 {
             break;
+        }
+        let cycles = ch_telemetry.stats.messages;
+        if last_chunk.0.elapsed() >= CHUNK_PERIOD || cycles >= last_chunk.1 + CHUNK_CYCLES {
+            writer.flush().map_err(|x| format!("cannot write {}: {x}", options.out.display()))?;
+            last_chunk = (std::time::Instant::now(), cycles);
         }
         if received == 0 {
             std::thread::sleep(Duration::from_millis(1));
@@ -173,4 +188,44 @@ pub fn read_json_messages(path: &Path) -> Result<BTreeMap<String, Vec<Value>>, S
         out.entry(message.channel.topic.clone()).or_default().push(value);
     }
     Ok(out)
+}
+
+/// What [`recover`] read from a damaged file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Recovered {
+    /// Messages copied into the new file.
+    pub messages: u64,
+    /// Why reading stopped before the file's end, if it did (a cut record, a missing summary).
+    pub stopped_at: Option<String>,
+}
+
+/// Copies every message of `input` that can be read, in file order, into a new finalized MCAP
+/// `output`: what a logger killed without warning (SIGKILL, power loss) leaves is a file without
+/// its summary and maybe with a cut last chunk; the chunks before the cut are whole.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
+    let bytes = std::fs::read(input).map_err(|e| format!("{}: {e}", input.display()))?;
+    let options = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
+    let stream = mcap::read::MessageStream::new_with_options(&bytes, options)
+        .map_err(|e| format!("{}: not an MCAP file: {e}", input.display()))?;
+    let file = File::create(output).map_err(|e| format!("{}: {e}", output.display()))?;
+    let mut writer = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .library("hrp4-stack (recovered)")
+        .create(BufWriter::new(file))
+        .map_err(|e| format!("{}: {e}", output.display()))?;
+    let mut recovered = Recovered { messages: 0, stopped_at: None };
+    for message in stream {
+        match message {
+            Ok(m) => {
+                writer.write(&m).map_err(|e| format!("{}: {e}", output.display()))?;
+                recovered.messages += 1;
+            }
+            Err(e) => {
+                recovered.stopped_at = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    writer.finish().map_err(|e| format!("cannot finalize {}: {e}", output.display()))?;
+    Ok(recovered)
 }

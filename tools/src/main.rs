@@ -16,7 +16,27 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
+enum LogCmd {
+    /// Copy every readable message of a log whose logger died without finalizing it (SIGKILL,
+    /// power loss) into a finalized MCAP file.
+    Recover {
+        /// The damaged MCAP file.
+        file: PathBuf,
+        /// The repaired file (default: FILE with `.recovered.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 enum Cmd {
+    /// Remove what dead processes left of a domain (iceoryx2 nodes, run directories); `stack
+    /// run` does the same at start. Exit 1 if live nodes remain (a stack is running).
+    Clean {
+        /// iceoryx2 domain.
+        #[arg(long, default_value = shm_types::services::DEFAULT_DOMAIN)]
+        domain: String,
+    },
     /// Start the HAL, the rt-loop and the pattern worker on a scenario, supervise them, and write
     /// the summary.
     Run {
@@ -158,12 +178,14 @@ enum Cmd {
         topic: Option<String>,
     },
     /// The logger process (started by `stack run --log`): write the domain's streams to MCAP
-    /// until SIGINT/SIGTERM.
-    #[command(hide = true)]
+    /// until SIGINT/SIGTERM. `stack log recover FILE` repairs a log whose logger was killed.
+    #[command(args_conflicts_with_subcommands = true)]
     Log {
+        #[command(subcommand)]
+        action: Option<LogCmd>,
         /// MCAP file to write.
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required = true)]
+        out: Option<PathBuf>,
         /// iceoryx2 domain.
         #[arg(long, default_value = shm_types::services::DEFAULT_DOMAIN)]
         domain: String,
@@ -513,7 +535,40 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::Log { out, domain, summary_out } => {
+        Cmd::Log { action: Some(LogCmd::Recover { file, out }), .. } => {
+            let out = out.unwrap_or_else(|| file.with_extension("recovered.mcap"));
+            match tools::logger::recover(&file, &out) {
+                Ok(r) => {
+                    println!("{}: {} messages", out.display(), r.messages);
+                    if let Some(why) = r.stopped_at {
+                        println!("the rest of {} is unreadable: {why}", file.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: log recover: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Clean { domain } => match shm_types::services::Domain::new(&domain) {
+            Ok(d) => {
+                let stale = tools::supervisor::clean_stale(&d, &domain);
+                println!("stack clean: domain {domain:?}: {stale}");
+                let live = d.live_node_count();
+                if live > 0 {
+                    println!("stack clean: {live} live node(s) remain: a stack is running in {domain:?}");
+                    return ExitCode::FAILURE;
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: clean: --domain: {e}");
+                ExitCode::from(2)
+            }
+        },
+        Cmd::Log { action: None, out, domain, summary_out } => {
+            let out = out.expect("clap requires --out without a subcommand");
             match tools::logger::run(&tools::logger::LoggerOptions { domain, out, summary_out }) {
                 Ok(_) => ExitCode::SUCCESS,
                 Err(e) => {

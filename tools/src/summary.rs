@@ -78,6 +78,7 @@ pub fn build(
         "sim_time_s": get(hal, "sim_time_s"),
         "cycles": get(rt, "cycles"),
         "deadline_misses": get(rt, "deadline_misses"),
+        "longest_stall_ms": get(rt, "longest_stall_ms"),
         "fell": fell,
         "fall_time_s": get(hal, "fall_time_s"),
         // Links other than the feet touching the scene before a fall (null without a simulation).

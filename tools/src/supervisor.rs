@@ -190,14 +190,25 @@ impl Launcher {
             c
         };
         let binary = role.binary();
-        let child = command
-            .arg("--domain")
-            .arg(&self.domain)
-            .arg("--summary-out")
-            .arg(&summary_path)
-            .process_group(0)
-            .spawn()
-            .map_err(|e| RunError::Io(format!("cannot start {binary}: {e}")))?;
+        let supervisor = std::process::id() as libc::pid_t;
+        command.arg("--domain").arg(&self.domain).arg("--summary-out").arg(&summary_path).process_group(0);
+        // The child learns of this process's death: SIGTERM from the kernel (each role's
+        // termination path: the HAL ends, the rt-loop stops commanding, the worker exits, the
+        // logger drains and finalizes). A supervisor that died before the request took effect is
+        // caught by the parent check.
+        // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid, _exit).
+        unsafe {
+            command.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                if libc::getppid() != supervisor {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+        let child = command.spawn().map_err(|e| RunError::Io(format!("cannot start {binary}: {e}")))?;
         Ok(Proc { role, child: Some(child), status: None, summary_path })
     }
 }
@@ -232,14 +243,18 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let domain_name = options.domain.clone().unwrap_or_else(|| services::DEFAULT_DOMAIN.to_string());
     let domain = Domain::new(&domain_name)
         .map_err(|e| RunError::Invalid(ConfigError::new("--domain", "domain", e.to_string())))?;
-    let (stale_nodes_removed, _) = domain.remove_stale_resources();
+    let stale = clean_stale(&domain, &domain_name);
+    if stale.nodes + stale.run_dirs > 0 {
+        eprintln!("stack: {stale}");
+    }
+    let stale_nodes_removed = stale.nodes;
     let live = domain.live_node_count();
     if live > 0 {
         return Err(RunError::DomainInUse(domain_name, live));
     }
     signals::install_termination_handler();
 
-    let run_dir = std::env::temp_dir().join(format!("hrp4-stack-{}-{domain_name}", std::process::id()));
+    let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
     std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
     let log = match &options.log {
         Some(path) => {
@@ -513,6 +528,62 @@ fn try_rogue_publisher(node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Servi
         },
         Err(e) => format!("rogue command publisher: the command service could not be opened at t={sim_time:.3} s: {e}"),
     }
+}
+
+/// A run's temporary directory is `RUN_DIR_PREFIX<supervisor pid>-<domain>` in the temp dir.
+const RUN_DIR_PREFIX: &str = "hrp4-stack-";
+
+/// What [`clean_stale`] removed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StaleResources {
+    /// iceoryx2 nodes of dead processes.
+    pub nodes: usize,
+    /// Nodes whose resources could not be removed.
+    pub nodes_failed: usize,
+    /// Run directories of dead supervisors.
+    pub run_dirs: usize,
+}
+
+impl std::fmt::Display for StaleResources {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "removed what dead processes left: {} iceoryx2 node(s), {} run directory(ies)",
+            self.nodes, self.run_dirs
+        )?;
+        if self.nodes_failed > 0 {
+            write!(f, "; {} node(s) could not be removed", self.nodes_failed)?;
+        }
+        Ok(())
+    }
+}
+
+/// Whether a process `pid` exists.
+fn process_alive(pid: libc::pid_t) -> bool {
+    // SAFETY: kill(2) with signal 0 only checks for existence and permission.
+    unsafe { libc::kill(pid, 0) == 0 || *libc::__errno_location() == libc::EPERM }
+}
+
+/// Removes what dead processes left of `domain`: its iceoryx2 nodes and the run directories of
+/// supervisors that are gone (after a SIGKILL or a power loss). Live processes are not touched.
+pub fn clean_stale(domain: &Domain, name: &str) -> StaleResources {
+    let (nodes, nodes_failed) = domain.remove_stale_resources();
+    let mut run_dirs = 0;
+    let suffix = format!("-{name}");
+    if let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) {
+        for entry in entries.flatten() {
+            let file_name = entry.file_name();
+            let Some(rest) = file_name.to_str().and_then(|n| n.strip_prefix(RUN_DIR_PREFIX)) else { continue };
+            let Some(pid) = rest.strip_suffix(&suffix).and_then(|p| p.parse::<libc::pid_t>().ok()) else { continue };
+            if !process_alive(pid) && std::fs::remove_dir_all(entry.path()).is_ok() {
+                run_dirs += 1;
+            }
+        }
+    }
+    if domain.live_node_count() == 0 {
+        domain.remove_global_segment_if_unused();
+    }
+    StaleResources { nodes, nodes_failed, run_dirs }
 }
 
 /// Stops every running child: SIGTERM, then SIGKILL after [`STOP_GRACE`].

@@ -139,10 +139,45 @@ fn demo(scenario: Option<&str>) -> Result<(), String> {
     }
 }
 
+/// What the stack and its tests leave in `/tmp` and `/dev/shm`: the tests' directories
+/// (`hrp4-e2e-*`), the supervisor's run directories (`hrp4-stack-*`), iceoryx2's files
+/// (`/tmp/iceoryx2`) and shared memory.
+fn leftovers() -> std::collections::BTreeSet<std::path::PathBuf> {
+    let mut out = std::collections::BTreeSet::new();
+    let tmp = std::env::temp_dir();
+    let mut scan = |dir: &Path, keep: &dyn Fn(&str) -> bool| {
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for e in entries.flatten() {
+                if keep(&e.file_name().to_string_lossy()) {
+                    out.insert(e.path());
+                }
+            }
+        }
+    };
+    scan(&tmp, &|n| n.starts_with("hrp4-e2e-") || n.starts_with("hrp4-stack-"));
+    scan(Path::new("/dev/shm"), &|_| true);
+    for sub in ["nodes", "services"] {
+        scan(&tmp.join("iceoryx2").join(sub), &|_| true);
+    }
+    out
+}
+
 fn test() -> Result<(), String> {
     build()?;
     setup_python_mcap()?;
-    cargo(&["test", "--release", "--workspace"])
+    let before = leftovers();
+    cargo(&["test", "--release", "--workspace"])?;
+    let left: Vec<_> = leftovers().difference(&before).cloned().collect();
+    if left.is_empty() {
+        eprintln!("xtask: the tests left nothing in /tmp or /dev/shm");
+        Ok(())
+    } else {
+        Err(format!(
+            "the tests left {} file(s) behind: {}",
+            left.len(),
+            left.iter().take(20).map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        ))
+    }
 }
 
 fn main() -> ExitCode {

@@ -1,0 +1,307 @@
+//! Whatever dies, nothing is lost and nothing is left behind (issue 20): real processes over real
+//! shared memory, each of the supervisor, the HAL, the rt-loop, the worker and the logger killed
+//! (SIGKILL) or stopped for 0.3 s (SIGSTOP, then SIGCONT) at seeded random instants of a run, in
+//! lockstep and in real time. After each event: no process of the run is left, the MCAP log is
+//! readable (`stack log recover` where the logger itself was killed) and holds every control cycle
+//! in order up to the event, there is a summary or a clear exit status, the robot is up wherever
+//! the surviving processes can keep it up, and a following run in the same domain starts and
+//! leaves no iceoryx2 resource and no run directory.
+
+use std::path::Path;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use stack_tests::*;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Victim {
+    Supervisor,
+    Hal,
+    RtLoop,
+    Worker,
+    Logger,
+}
+
+impl Victim {
+    const ALL: [Victim; 5] = [Self::Supervisor, Self::Hal, Self::RtLoop, Self::Worker, Self::Logger];
+
+    /// How the process names itself in the faults of the summary, and how to find it by its
+    /// command line.
+    fn name(self) -> &'static str {
+        match self {
+            Self::Supervisor => "stack",
+            Self::Hal => "hal-hrp4",
+            Self::RtLoop => "rt-loop",
+            Self::Worker => "pattern-worker",
+            Self::Logger => "logger",
+        }
+    }
+
+    fn matches(self, args: &[String]) -> bool {
+        let exe = args.first().map(|a| a.rsplit('/').next().unwrap_or(a)).unwrap_or("");
+        match self {
+            Self::Supervisor => exe == "stack" && args.get(1).is_some_and(|a| a == "run"),
+            Self::Logger => exe == "stack" && args.get(1).is_some_and(|a| a == "log"),
+            _ => exe == self.name(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Event {
+    Kill,
+    Stop,
+}
+
+/// The processes whose command line names `--domain domain`: `(pid, arguments)`.
+fn processes_of(domain: &str) -> Vec<(i32, Vec<String>)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let args: Vec<String> =
+            raw.split(|b| *b == 0).filter(|a| !a.is_empty()).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain) {
+            out.push((pid, args));
+        }
+    }
+    out
+}
+
+fn signal(pid: i32, sig: i32) {
+    // SAFETY: kill(2) on a process of this test's run.
+    unsafe { libc::kill(pid, sig) };
+}
+
+/// Waits for `child` up to `limit`; kills it past that (the test then fails on the status).
+fn wait(child: &mut Child, limit: Duration) -> ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("wait for stack") {
+            return status;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            return child.wait().expect("wait for stack");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The telemetry cycle numbers of a log, in file order.
+fn logged_cycles(mcap: &Path) -> Result<Vec<u64>, String> {
+    let messages = tools::logger::read_json_messages(mcap)?;
+    Ok(messages.get("/telemetry").map_or(vec![], |t| t.iter().filter_map(|m| m["cycle"].as_u64()).collect()))
+}
+
+/// The simulated time [s] of the first fault that starts with `prefix` and says `at t=X s`.
+fn fault_time(summary: &Value, prefix: &str) -> Option<f64> {
+    faults(summary).iter().filter(|f| f.starts_with(prefix)).find_map(|f| {
+        let rest = &f[f.find("at t=")? + 5..];
+        rest[..rest.find(' ')?].parse().ok()
+    })
+}
+
+/// A small deterministic generator for the instants.
+struct Lcg(u64);
+
+impl Lcg {
+    /// Uniform in [0, 1).
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// One event in one run; panics with what went wrong.
+fn one(dir: &Path, scenario: &Path, follow_up: &Path, victim: Victim, event: Event, delay: Duration, tag: &str) {
+    let domain = domain(tag);
+    let run = dir.join(tag);
+    std::fs::create_dir_all(&run).expect("a run directory");
+    let (mcap, summary_path) = (run.join("run.mcap"), run.join("summary.json"));
+    let mut child = stack_command(scenario, &summary_path, &domain)
+        .arg("--log")
+        .arg(&mcap)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(run.join("stderr.txt")).expect("stderr file"))
+        .spawn()
+        .expect("spawn stack");
+    std::thread::sleep(delay);
+    let target = if victim == Victim::Supervisor {
+        Some(child.id() as i32)
+    } else {
+        processes_of(&domain).into_iter().find(|(_, args)| victim.matches(args)).map(|(pid, _)| pid)
+    };
+    let Some(pid) = target else { panic!("{tag}: no {} to signal after {delay:?}", victim.name()) };
+    match event {
+        Event::Kill => signal(pid, libc::SIGKILL),
+        Event::Stop => {
+            signal(pid, libc::SIGSTOP);
+            std::thread::sleep(Duration::from_millis(300));
+            signal(pid, libc::SIGCONT);
+        }
+    }
+    let status = wait(&mut child, Duration::from_secs(60));
+    // No process of the run is left (those of a killed supervisor end on their own, at once).
+    let start = Instant::now();
+    while !processes_of(&domain).is_empty() && start.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let orphans = processes_of(&domain);
+    assert!(orphans.is_empty(), "{tag}: processes left: {orphans:?}");
+    let summary = read_summary(&summary_path);
+    // A summary, or a clear exit status.
+    match (victim, event) {
+        (Victim::Supervisor, Event::Kill) => {
+            use std::os::unix::process::ExitStatusExt;
+            assert_eq!(status.signal(), Some(libc::SIGKILL), "{tag}: {status:?}");
+            assert!(summary.is_none(), "{tag}: a killed supervisor writes no summary");
+        }
+        _ => assert!(summary.is_some(), "{tag}: no summary ({status:?})"),
+    }
+    // The log: readable, every cycle in order from the first.
+    let cycles = if (victim, event) == (Victim::Logger, Event::Kill) {
+        let repaired = run.join("recovered.mcap");
+        tools::logger::recover(&mcap, &repaired).unwrap_or_else(|e| panic!("{tag}: recover: {e}"));
+        logged_cycles(&repaired)
+    } else {
+        logged_cycles(&mcap)
+    }
+    .unwrap_or_else(|e| panic!("{tag}: the log is not readable: {e}"));
+    assert!(!cycles.is_empty(), "{tag}: nothing logged");
+    assert!(cycles.iter().enumerate().all(|(i, c)| *c == i as u64), "{tag}: cycles missing or out of order");
+    if let Some(s) = &summary {
+        if (victim, event) == (Victim::Logger, Event::Kill) {
+            // At most 0.5 s (100 cycles) lost: the logger's open chunk (CHUNK_CYCLES) and what it
+            // had not received. The supervisor notices the death up to one poll later, which in
+            // lockstep is tens of cycles: the loss measured here is an upper bound.
+            let t = fault_time(s, "logger died").unwrap_or_else(|| panic!("{tag}: {:?}", faults(s)));
+            let at_kill = (t / 0.005) as u64;
+            let lost = at_kill.saturating_sub(cycles.len() as u64);
+            assert!(lost <= 100, "{tag}: {lost} cycles lost before t={t} s");
+        } else if let Some(run_cycles) = s["cycles"].as_u64() {
+            assert_eq!(cycles.len() as u64, run_cycles, "{tag}: every cycle of the run is in the log");
+        } else {
+            // A killed rt-loop reports nothing: its last cycles before the kill are in the log.
+            let t = fault_time(s, "rt-loop died").unwrap_or_else(|| panic!("{tag}: {:?}", faults(s)));
+            let at_kill = (t / 0.005) as u64;
+            assert!(cycles.len() as u64 + 10 >= at_kill, "{tag}: {} cycles logged, killed at t={t} s", cycles.len());
+        }
+        if event == Event::Kill {
+            let fault = format!("{} ", victim.name());
+            assert!(
+                faults(s).iter().any(|f| f.starts_with(&fault) && f.contains("SIGKILL")),
+                "{tag}: the summary says what died: {:?}",
+                faults(s)
+            );
+        }
+        // Up, wherever what survives can keep it up: all but a dead HAL (the run stops).
+        if !(victim == Victim::Hal && event == Event::Kill) {
+            assert_eq!(s["fell"], false, "{tag}: fell; faults {:?}", faults(s));
+        }
+    }
+    // The next run in the same domain starts, and leaves nothing.
+    let (output, next) = run_stack(follow_up, &run, &domain);
+    assert!(output.status.success(), "{tag}: the following run: {}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(next.expect("a summary")["fell"], false);
+    assert_no_resources_left(&domain);
+    let suffix = format!("-{domain}");
+    let run_dirs: Vec<_> = std::fs::read_dir(std::env::temp_dir())
+        .expect("temp dir")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("hrp4-stack-") && n.ends_with(&suffix))
+        .collect();
+    assert!(run_dirs.is_empty(), "{tag}: run directories left: {run_dirs:?}");
+}
+
+/// Every victim, both events, five seeded instants each.
+fn chaos(mode: &str, duration: f64, delays: (f64, f64), seed: u64) {
+    let dir = temp_dir(&format!("chaos_{mode}"));
+    let scenario = write_scenario(
+        &dir,
+        "run",
+        &format!("name = \"chaos-{mode}\"\nduration = {duration}\nmode = \"{mode}\"\nseed = 3\nstabilizer = \"dcm\"\n"),
+    );
+    let follow_up = write_scenario(
+        &dir,
+        "follow_up",
+        "name = \"follow-up\"\nduration = 0.5\nmode = \"lockstep\"\nseed = 3\nstabilizer = \"none\"\n",
+    );
+    let mut rng = Lcg(seed);
+    let mut injected = 0;
+    for victim in Victim::ALL {
+        for event in [Event::Kill, Event::Stop] {
+            for i in 0..5 {
+                let delay = Duration::from_secs_f64(delays.0 + (delays.1 - delays.0) * rng.next());
+                // Domain names: lower case, at most 40 characters.
+                let tag = format!("{}_{}_{event:?}_{i}", &mode[..4], victim.name().replace('-', "_")).to_lowercase();
+                one(&dir, &scenario, &follow_up, victim, event, delay, &tag);
+                injected += 1;
+            }
+        }
+    }
+    assert_eq!(injected, 50);
+}
+
+#[test]
+fn chaos_in_lockstep_every_process_killed_or_stopped_at_five_instants() {
+    // 40 s simulated take about 2.5 s of wall time: the instants fall within the run.
+    chaos("lockstep", 40.0, (0.3, 1.8), 20);
+}
+
+#[test]
+fn chaos_in_real_time_every_process_killed_or_stopped_at_five_instants() {
+    chaos("realtime", 3.0, (0.4, 2.2), 21);
+}
+
+#[test]
+fn a_stopped_rt_loop_counts_its_stall_as_deadline_misses() {
+    // Real time, 1 s of SIGSTOP: 200 periods without a cycle, counted as misses, the stall in the
+    // faults with its length.
+    let dir = temp_dir("stall");
+    let scenario = write_scenario(
+        &dir,
+        "run",
+        "name = \"stall\"\nduration = 4.0\nmode = \"realtime\"\nseed = 3\nstabilizer = \"dcm\"\n",
+    );
+    let domain = domain("stall");
+    let mut child = stack_command(&scenario, &dir.join("summary.json"), &domain)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn stack");
+    std::thread::sleep(Duration::from_millis(1500));
+    let (pid, _) =
+        processes_of(&domain).into_iter().find(|(_, args)| Victim::RtLoop.matches(args)).expect("the rt-loop runs");
+    signal(pid, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(1));
+    signal(pid, libc::SIGCONT);
+    assert!(wait(&mut child, Duration::from_secs(30)).success());
+    let s = read_summary(&dir.join("summary.json")).expect("a summary");
+    let misses = s["deadline_misses"].as_u64().unwrap();
+    let longest = s["longest_stall_ms"].as_f64().unwrap();
+    assert!(misses >= 190, "deadline misses {misses}");
+    assert!((990.0..1500.0).contains(&longest), "longest stall {longest} ms");
+    assert!(faults(&s).iter().any(|f| f.starts_with("rt-loop: stalled ")), "{:?}", faults(&s));
+    assert_eq!(s["fell"], false);
+    // The cycles run and the misses add up to the run's periods.
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert!(cycles + misses >= 790 && cycles + misses <= 810, "{cycles} cycles + {misses} misses");
+    assert_no_resources_left(&domain);
+}
+
+#[test]
+fn stack_clean_removes_the_run_directory_of_a_dead_supervisor() {
+    // What a power loss leaves: a run directory whose supervisor is gone, for a domain where no
+    // process runs; `stack clean` removes it and says so.
+    let domain = domain("clean");
+    let stale = std::env::temp_dir().join(format!("hrp4-stack-{}-{domain}", i32::MAX - 1));
+    std::fs::create_dir_all(&stale).expect("a stale run directory");
+    let output = Command::new(bin_dir().join("stack")).args(["clean", "--domain", &domain]).output().expect("clean");
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains("1 run directory"), "{text}");
+    assert!(!stale.exists());
+}
