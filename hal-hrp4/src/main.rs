@@ -3,8 +3,13 @@
 use hal_hrp4::process::{self, HalOptions};
 
 fn main() -> std::process::ExitCode {
-    rt_support::child_process::child_main("hal-hrp4", "The HAL process of the HRP-4 stack", |args| {
-        process::run(&HalOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
-            .map(|_| ())
-    })
+    rt_support::child_process::child_main(
+        "hal-hrp4",
+        "The HAL process of the HRP-4 stack",
+        shm_types::services::release_domain,
+        |args| {
+            process::run(&HalOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
+                .map(|_| ())
+        },
+    )
 }

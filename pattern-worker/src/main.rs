@@ -3,8 +3,13 @@
 use pattern_worker::process::{self, WorkerOptions};
 
 fn main() -> std::process::ExitCode {
-    rt_support::child_process::child_main("pattern-worker", "The walking-pattern worker of the HRP-4 stack", |args| {
-        process::run(&WorkerOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
-            .map(|_| ())
-    })
+    rt_support::child_process::child_main(
+        "pattern-worker",
+        "The walking-pattern worker of the HRP-4 stack",
+        shm_types::services::release_domain,
+        |args| {
+            process::run(&WorkerOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
+                .map(|_| ())
+        },
+    )
 }

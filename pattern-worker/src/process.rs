@@ -73,7 +73,6 @@ pub struct WorkerOptions {
 pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
     signals::install_termination_handler();
     let scenario = Scenario::from_file(&options.scenario)?;
-    scenario.check_supported()?;
     let robot = scenario.robot_config()?;
 
     let domain = Domain::new(&options.domain)?;

@@ -4,10 +4,6 @@
 //! same file through [`Scenario::from_file`], so that all of them agree on it. Unknown keys, wrong
 //! types and out-of-range values are refused with the file, the key and the allowed range.
 //!
-//! Keys of docs/design.md §9 whose feature is not built yet would still be parsed and range-checked (the
-//! file format is a contract), and [`Scenario::check_supported`] would refuse them with a message
-//! saying so, rather than silently ignoring them (every key is built in this version).
-//!
 //! # Examples
 //!
 //! ```
@@ -584,13 +580,6 @@ impl Scenario {
         Ok(())
     }
 
-    /// Refuses the keys whose feature this build of the stack does not have yet, so that a
-    /// scenario never runs with part of it silently ignored.
-    pub fn check_supported(&self) -> Result<(), ConfigError> {
-        // Every key of the format is built in this version; new keys join here until they are.
-        Ok(())
-    }
-
     /// The scenario's footstep plan, read relative to the scenario file and checked against the
     /// robot (reach, and an initial stance that is the robot's standing stance centred on the
     /// origin); its errors are wrapped under the key `plan`. `None` without a plan.
@@ -717,7 +706,6 @@ mod tests {
         assert_eq!(s.stabilizer, Stabilizer::None);
         assert_eq!(s.rt.clock, Clock::Hal);
         assert_eq!(s.cycles(), 400);
-        assert!(s.check_supported().is_ok());
     }
 
     #[test]
@@ -759,15 +747,6 @@ mod tests {
     fn a_nan_is_refused() {
         let e = err("name = \"t\"\nduration = nan\nmode = \"lockstep\"\n");
         assert_eq!(e.key, "duration", "{e}");
-    }
-
-    #[test]
-    fn every_generator_with_a_plan_is_supported() {
-        for g in ["lmpc", "foot-guided", "vhip"] {
-            let s =
-                Scenario::from_str(&format!("{BASE}plan = \"walk.toml\"\ngenerator = \"{g}\"\n"), "s.toml").unwrap();
-            assert!(s.check_supported().is_ok(), "{g}");
-        }
     }
 
     #[test]

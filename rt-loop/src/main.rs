@@ -8,8 +8,13 @@ use rt_loop::process::{self, RtLoopOptions};
 static ALLOCATOR: rt_support::CountingAllocator = rt_support::CountingAllocator;
 
 fn main() -> std::process::ExitCode {
-    rt_support::child_process::child_main("rt-loop", "The real-time control process of the HRP-4 stack", |args| {
-        process::run(&RtLoopOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
-            .map(|_| ())
-    })
+    rt_support::child_process::child_main(
+        "rt-loop",
+        "The real-time control process of the HRP-4 stack",
+        shm_types::services::release_domain,
+        |args| {
+            process::run(&RtLoopOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
+                .map(|_| ())
+        },
+    )
 }

@@ -141,7 +141,6 @@ pub fn baseline_loop(cycles: u32, histogram: &mut rt_support::LatencyHistogram) 
 pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     signals::install_termination_handler();
     let scenario = Scenario::from_file(&options.scenario)?;
-    scenario.check_supported()?;
     let robot = scenario.robot_config()?;
     let model: Model = robot.load_model()?;
     let n = model.joint_count();

@@ -1,7 +1,7 @@
 //! The command line every child process of the stack shares (`--scenario`, `--domain`,
 //! `--summary-out`), and its `main`: run, report the error on stderr, exit non-zero.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -20,21 +20,56 @@ pub struct ChildArgs {
     pub summary_out: Option<PathBuf>,
 }
 
+/// The process's parent when it started (the supervisor, for a child of `stack run`).
+pub fn parent() -> i32 {
+    // SAFETY: getppid(2) has no preconditions.
+    unsafe { libc::getppid() }
+}
+
+/// What a child whose supervisor died (`parent()` no longer the one it started with) does on its
+/// way out, since no supervisor will: removes its summary (nobody reads it) and the run directory
+/// holding it once that is empty (the last child to leave removes it), then calls `release`
+/// with the domain (the caller's: removing the domain's stale nodes and, with no node left, its
+/// management segment).
+pub fn leave_orphaned_run(started_under: i32, summary: Option<&Path>, domain: &str, release: fn(&str)) {
+    if parent() == started_under {
+        return;
+    }
+    if let Some(path) = summary {
+        let _ = std::fs::remove_file(path);
+        if let Some(dir) =
+            path.parent().filter(|d| d.file_name().is_some_and(|n| n.to_string_lossy().starts_with(RUN_DIR_PREFIX)))
+        {
+            let _ = std::fs::remove_dir(dir);
+        }
+    }
+    release(domain);
+}
+
+/// The prefix of the supervisor's run directories in the temporary directory.
+pub const RUN_DIR_PREFIX: &str = "hrp4-stack-";
+
 /// Parses the arguments, runs `body`, and turns its error into a message on stderr and exit
-/// code 1. `name` prefixes the message.
+/// code 1. `name` prefixes the message. If the supervisor died meanwhile, cleans up after the run
+/// ([`leave_orphaned_run`] with `release`).
 pub fn child_main<E: std::fmt::Display>(
     name: &'static str,
     about: &'static str,
+    release: fn(&str),
     body: impl FnOnce(ChildArgs) -> Result<(), E>,
 ) -> ExitCode {
     use clap::CommandFactory;
+    let started_under = parent();
     let matches = ChildArgs::command().name(name).about(about).get_matches();
     let args = <ChildArgs as clap::FromArgMatches>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
-    match body(args) {
+    let (summary, domain) = (args.summary_out.clone(), args.domain.clone());
+    let code = match body(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {name}: {e}");
             ExitCode::FAILURE
         }
-    }
+    };
+    leave_orphaned_run(started_under, summary.as_deref(), &domain, release);
+    code
 }

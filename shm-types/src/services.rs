@@ -331,6 +331,15 @@ pub fn ground_truth(node: &Node<ipc::Service>) -> Result<PubSub<GroundTruth>, Se
     open_pubsub(node, GROUND_TRUTH, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
+/// Removes what dead processes left of the domain `name` and, with no node left, its management
+/// segment: what the last process of a run whose supervisor died does on its way out.
+pub fn release_domain(name: &str) {
+    if let Ok(domain) = Domain::new(name) {
+        domain.remove_stale_resources();
+        domain.remove_global_segment_if_unused();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,8 +4,9 @@
 //! lockstep and in real time. After each event: no process of the run is left, the MCAP log is
 //! readable (`stack log recover` where the logger itself was killed) and holds every control cycle
 //! in order up to the event, there is a summary or a clear exit status, the robot is up wherever
-//! the surviving processes can keep it up, and a following run in the same domain starts and
-//! leaves no iceoryx2 resource and no run directory.
+//! the surviving processes can keep it up, nothing of the run is left once a killed supervisor's
+//! children are gone, and a following run in the same domain starts and leaves no iceoryx2
+//! resource and no run directory.
 
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -157,6 +158,8 @@ fn one(dir: &Path, scenario: &Path, follow_up: &Path, victim: Victim, event: Eve
             use std::os::unix::process::ExitStatusExt;
             assert_eq!(status.signal(), Some(libc::SIGKILL), "{tag}: {status:?}");
             assert!(summary.is_none(), "{tag}: a killed supervisor writes no summary");
+            // Its children clean up after it: the last one out leaves nothing of the domain.
+            assert_nothing_left(&domain, tag);
         }
         _ => assert!(summary.is_some(), "{tag}: no summary ({status:?})"),
     }
@@ -205,7 +208,12 @@ fn one(dir: &Path, scenario: &Path, follow_up: &Path, victim: Victim, event: Eve
     let (output, next) = run_stack(follow_up, &run, &domain);
     assert!(output.status.success(), "{tag}: the following run: {}", String::from_utf8_lossy(&output.stderr));
     assert_eq!(next.expect("a summary")["fell"], false);
-    assert_no_resources_left(&domain);
+    assert_nothing_left(&domain, tag);
+}
+
+/// No iceoryx2 resource and no supervisor run directory of `domain` is left.
+fn assert_nothing_left(domain: &str, tag: &str) {
+    assert_no_resources_left(domain);
     let suffix = format!("-{domain}");
     let run_dirs: Vec<_> = std::fs::read_dir(std::env::temp_dir())
         .expect("temp dir")
@@ -247,8 +255,9 @@ fn chaos(mode: &str, duration: f64, delays: (f64, f64), seed: u64) {
 
 #[test]
 fn chaos_in_lockstep_every_process_killed_or_stopped_at_five_instants() {
-    // 40 s simulated take about 2.5 s of wall time: the instants fall within the run.
-    chaos("lockstep", 40.0, (0.3, 1.8), 20);
+    // 80 s simulated take 3.6 to 5 s of wall time: the instants (at most 1.8 s) fall within the
+    // run.
+    chaos("lockstep", 80.0, (0.3, 1.8), 20);
 }
 
 #[test]

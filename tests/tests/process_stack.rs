@@ -42,7 +42,7 @@ fn a_lockstep_stand_answers_every_sensor_frame_with_exactly_one_command() {
     assert_eq!(s["fell"], false);
     assert_eq!(s["goal_reached"], true);
     assert!(faults(&s).is_empty(), "faults: {:?}", faults(&s));
-    assert!(s["logger_dropped"].is_null(), "not logged: null");
+    assert!(s.get("logger_dropped").expect("the summary has the key").is_null(), "not logged: null");
     // Standing still: the DCM stays near the standing reference, the ZMP off the support edge.
     assert!(s["dcm_error_rms_m"].as_f64().unwrap() < 0.01, "{}", s["dcm_error_rms_m"]);
     assert!(s["dcm_error_max_m"].as_f64().unwrap() < 0.03, "{}", s["dcm_error_max_m"]);

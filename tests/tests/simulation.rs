@@ -54,7 +54,7 @@ fn the_half_sitting_posture_stands_ten_seconds_without_a_stabilizer() {
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
     let s = summary.unwrap();
     assert_eq!(s["fell"], false);
-    assert!(s["fall_time_s"].is_null());
+    assert!(s.get("fall_time_s").expect("the summary has the key").is_null());
     let base = s["final_base_position"].as_array().unwrap();
     assert!(base[2].as_f64().unwrap() > 0.7, "still at standing height: {base:?}");
     assert_no_resources_left(&domain);

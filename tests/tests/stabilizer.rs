@@ -89,18 +89,36 @@ fn push_limit(scenario: &str, direction: &str, low: f64, high: f64) -> Value {
 fn the_dcm_stabilizer_survives_pushes_just_below_its_measured_limits() {
     // Limits measured with `stack push-limit` (0.1 s at the waist, t = 1 s; README): forward
     // 16.1 N s, left 18.4 N s (0.16 N s resolution, 2026-12-15). Floors just below them.
+    // The search's report is checked against runs of its own: the limit it names is survived and
+    // the next impulse it names is not, each in a plain `stack run` with that push.
     for (direction, floor) in [("forward", 15.0), ("left", 17.5)] {
         let r = push_limit("push_recovery_dcm.toml", direction, floor, 30.0);
-        let survived = f(&r["largest_survived_ns"]);
-        assert!(survived >= floor, "{direction}: {survived}");
-        let fallen = f(&r["smallest_fallen_ns"]);
-        assert!(fallen > survived && fallen <= survived + 1.0 + 1e-9);
-        for t in r["trials"].as_array().unwrap() {
-            if f(&t["impulse_ns"]) <= survived {
-                assert_eq!(t["survived"], true, "{t}");
-            }
-        }
+        let (survived, fallen) = (f(&r["largest_survived_ns"]), f(&r["smallest_fallen_ns"]));
+        assert!(fallen - survived <= 1.0 + 1e-9, "{direction}: bracket {survived}..{fallen}");
+        assert_eq!(pushed_run("push_recovery_dcm.toml", direction, survived)["fell"], false, "{direction} {survived}");
+        assert_eq!(pushed_run("push_recovery_dcm.toml", direction, fallen)["fell"], true, "{direction} {fallen}");
     }
+}
+
+/// A plain run of a shipped push-recovery scenario with one push of `impulse` [N s] for 0.1 s at
+/// the waist at t = 1 s, as `stack push-limit` applies it; returns the summary.
+fn pushed_run(scenario: &str, direction: &str, impulse: f64) -> Value {
+    let base = std::fs::read_to_string(repo_root().join("scenarios").join(scenario)).expect("the scenario");
+    let force = impulse / 0.1;
+    let vector = match direction {
+        "forward" => [force, 0.0, 0.0],
+        "left" => [0.0, force, 0.0],
+        other => panic!("direction {other}"),
+    };
+    let tag = format!("pushed_{direction}_{}", (impulse * 1000.0).round() as u64);
+    let dir = temp_dir(&tag);
+    let text = format!(
+        "{base}\n[[push]]\nt = 1.0\nforce = [{}, {}, {}]\nduration = 0.1\nlink = \"BODY\"\n",
+        vector[0], vector[1], vector[2]
+    );
+    let path = write_scenario(&dir, "pushed", &text);
+    let (output, s) = run_stack(&path, &dir, &domain(&tag));
+    s.unwrap_or_else(|| panic!("{tag}: no summary: {}", String::from_utf8_lossy(&output.stderr)))
 }
 
 #[test]
@@ -122,9 +140,12 @@ fn the_vhip_stabilizer_stands_with_noise_and_survives_pushes_below_its_limits() 
     assert!(rms < 0.005, "DCM error RMS {rms} m");
     // Measured with `stack push-limit` (0.16 N s resolution, 2026-12-15): forward 16.1 N s, left
     // 18.4 N s, as the DCM stabilizer.
+    // The search fails unless the floor is survived; its limit is then checked by plain runs.
     for (direction, floor) in [("forward", 15.5), ("left", 17.5)] {
         let r = push_limit("push_recovery_vhip.toml", direction, floor, 30.0);
-        assert!(f(&r["largest_survived_ns"]) >= floor, "{direction}: {}", r["largest_survived_ns"]);
+        let (survived, fallen) = (f(&r["largest_survived_ns"]), f(&r["smallest_fallen_ns"]));
+        assert_eq!(pushed_run("push_recovery_vhip.toml", direction, survived)["fell"], false, "{direction} {survived}");
+        assert_eq!(pushed_run("push_recovery_vhip.toml", direction, fallen)["fell"], true, "{direction} {fallen}");
     }
 }
 

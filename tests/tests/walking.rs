@@ -153,7 +153,7 @@ fn a_lateral_push_in_single_support_is_survived_and_every_step_completed() {
     let s = run_walk("walk_lateral_push.toml", "walk_push");
     assert_eq!(s["fell"], false, "{:?}", faults(&s));
     assert_eq!(s["steps_completed"], 11);
-    assert!(s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"].is_null());
+    assert!(s["processes"]["rt_loop"]["walking"].get("walking_stopped_at_s").expect("the walk reports it").is_null());
 }
 
 #[test]

@@ -568,14 +568,23 @@ fn main() -> ExitCode {
             }
         },
         Cmd::Log { action: None, out, domain, summary_out } => {
+            let started_under = rt_support::child_process::parent();
             let out = out.expect("clap requires --out without a subcommand");
-            match tools::logger::run(&tools::logger::LoggerOptions { domain, out, summary_out }) {
+            let options = tools::logger::LoggerOptions { domain, out, summary_out };
+            let code = match tools::logger::run(&options) {
                 Ok(_) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("error: logger: {e}");
                     ExitCode::FAILURE
                 }
-            }
+            };
+            rt_support::child_process::leave_orphaned_run(
+                started_under,
+                options.summary_out.as_deref(),
+                &options.domain,
+                shm_types::services::release_domain,
+            );
+            code
         }
         Cmd::Run { scenario, summary, log, domain } => {
             let options = RunOptions {

@@ -113,7 +113,6 @@ pub fn validate_with_warnings(path: &Path) -> Result<(Scenario, Vec<String>), Co
     let model = robot.load_model().map_err(|e| ConfigError::new(path.display().to_string(), "robot", e.to_string()))?;
     // The plan first (format, reach, stance), so that a plan's errors are its own.
     let warnings = scenario.footstep_plan_with_warnings(&robot, &model)?.map(|(_, w)| w).unwrap_or_default();
-    scenario.check_supported()?;
     scenario.stabilizer_config(&robot)?;
     scenario.iob_setup(&robot, &model)?;
     for (i, push) in scenario.push.iter().enumerate() {
@@ -531,7 +530,7 @@ fn try_rogue_publisher(node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Servi
 }
 
 /// A run's temporary directory is `RUN_DIR_PREFIX<supervisor pid>-<domain>` in the temp dir.
-const RUN_DIR_PREFIX: &str = "hrp4-stack-";
+use rt_support::child_process::RUN_DIR_PREFIX;
 
 /// What [`clean_stale`] removed.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
