@@ -293,7 +293,6 @@ pub struct HalOptions {
 pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     signals::install_termination_handler();
     let scenario = Scenario::from_file(&options.scenario)?;
-    scenario.check_supported()?;
     let robot = scenario.robot_config()?;
     let model = robot.load_model()?;
     // A plan's initial stance is where the robot starts standing (checked with the plan).
@@ -340,6 +339,8 @@ fn serve<B: Backend>(
     backend: &'static str,
 ) -> Result<HalSummary, HalError> {
     let mut sensor_model = scenario.sensors.as_ref().map(|s| SensorModel::new(s, scenario.seed));
+    // The supervisor, and whether the HAL holds the robot after its death.
+    let (started_under, mut orphan_hold) = (rt_support::child_process::parent(), false);
 
     let domain = Domain::new(&options.domain)?;
     let node = domain.node("hal")?;
@@ -409,8 +410,21 @@ fn serve<B: Backend>(
 
     'run: for k in 0..cycles {
         if signals::termination_requested() {
-            summary.interrupted = true;
-            break;
+            // On the robot, the SIGTERM of a dead supervisor (its parent-death signal) does not
+            // drop the robot: the HAL goes on to the end of the run with no commands coming, so
+            // the safety filter holds the last safe posture. A second SIGINT/SIGTERM stops it.
+            if plant.clocks_itself() && !orphan_hold && rt_support::child_process::parent() != started_under {
+                orphan_hold = true;
+                signals::clear_termination_request();
+                summary.faults.push(format!(
+                    "hal: the supervisor died at t={:.3} s; holding the last safe posture to the end of the run \
+                     (SIGINT or SIGTERM to stop)",
+                    k as f64 * CONTROL_PERIOD_S
+                ));
+            } else {
+                summary.interrupted = true;
+                break;
+            }
         }
         let seq = k + 1;
         let t = k as f64 * CONTROL_PERIOD_S;

@@ -31,6 +31,12 @@ pub fn termination_requested() -> bool {
     REQUESTED.load(Ordering::Relaxed)
 }
 
+/// Forgets a termination request, so that the next SIGINT or SIGTERM is seen anew (a process that
+/// decided to go on after the first one).
+pub fn clear_termination_request() {
+    REQUESTED.store(false, Ordering::SeqCst);
+}
+
 /// The last termination signal received, 0 if none.
 pub fn received_signal() -> i32 {
     SIGNAL.load(Ordering::Relaxed)

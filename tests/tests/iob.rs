@@ -286,3 +286,57 @@ fn a_library_without_an_attitude_sensor_runs_on_the_estimated_attitude() {
     assert!(rt.get("safe_mode_at_s").expect("the rt-loop reports it").is_null(), "{rt}");
     assert!(!faults(&run.summary).iter().any(|f| f.contains("safe mode")), "{:?}", faults(&run.summary));
 }
+
+#[test]
+fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
+    // `kill -9` of `stack run` 1 s into a 3 s run on the mock iob: the HAL gets SIGTERM from the
+    // kernel like every child, but on the robot it goes on to the end of the run holding the last
+    // safe posture (no commands come: the rt-loop has stopped), then closes the library; the
+    // others end at once.
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let test = "iob_orphan_hold";
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let map = joint_map().iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
+    let scenario = write_scenario(
+        &dir,
+        test,
+        &format!(
+            "name = \"{test}\"\nduration = 3.0\nmode = \"realtime\"\nstabilizer = \"none\"\nhal = \"iob\"\n\n\
+             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n",
+            mock_library().display().to_string()
+        ),
+    );
+    let trace_path = dir.join("iob_trace.json");
+    let mut child = stack_command(&scenario, &dir.join("summary.json"), &domain)
+        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
+        .env("HRP4_IOB_MOCK_TRACE", &trace_path)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let alive = |name: &str| {
+        std::fs::read_dir("/proc").unwrap().flatten().any(|e| {
+            std::fs::read(e.path().join("cmdline")).is_ok_and(|c| {
+                let args: Vec<String> = c.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+                args.first().is_some_and(|a| a.ends_with(name)) && args.iter().any(|a| a == &domain)
+            })
+        })
+    };
+    assert!(alive("hal-hrp4"), "the HAL holds the robot after the supervisor's death");
+    assert!(!alive("rt-loop") && !alive("pattern-worker"), "the others end");
+    let start = std::time::Instant::now();
+    while alive("hal-hrp4") && start.elapsed() < std::time::Duration::from_secs(5) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(!alive("hal-hrp4"), "the HAL ends with the run");
+    let trace = read_trace(&trace_path).expect("the mock wrote its trace at close_iob");
+    // To the end of the 3 s run (600 periods), not to the kill (200).
+    let frames = trace["frames"].as_u64().unwrap();
+    assert!(frames >= 590, "frames {frames}");
+    assert_no_resources_left(&domain);
+}
