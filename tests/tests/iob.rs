@@ -96,21 +96,27 @@ fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
     run_on_mock_with(test, extra, initial, &[])
 }
 
+/// A real-time scenario of `duration` [s] on the mock iob library (the test's joint map), with
+/// the scenario keys `extra`; written into `dir`.
+fn mock_scenario(dir: &Path, test: &str, duration: f64, extra: &str) -> PathBuf {
+    let map = joint_map().iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
+    write_scenario(
+        dir,
+        test,
+        &format!(
+            "name = \"{test}\"\nduration = {duration:?}\nmode = \"realtime\"\nstabilizer = \"none\"\nhal = \"iob\"\n{extra}\n\
+             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n",
+            mock_library().display().to_string()
+        ),
+    )
+}
+
 /// [`run_on_mock`] with more of the mock's environment (`env`).
 fn run_on_mock_with(test: &str, extra: &str, initial: &[f64], env: &[(&str, &str)]) -> IobRun {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = temp_dir(test);
     let domain = domain(test);
-    let map = joint_map().iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
-    let scenario = write_scenario(
-        &dir,
-        test,
-        &format!(
-            "name = \"{test}\"\nduration = 2.0\nmode = \"realtime\"\nstabilizer = \"none\"\nhal = \"iob\"\n{extra}\n\
-             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n",
-            mock_library().display().to_string()
-        ),
-    );
+    let scenario = mock_scenario(&dir, test, 2.0, extra);
     let trace_path = dir.join("iob_trace.json");
     let initial = initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
     let output = stack_command(&scenario, &dir.join("summary.json"), &domain)
@@ -297,16 +303,7 @@ fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
     let test = "iob_orphan_hold";
     let dir = temp_dir(test);
     let domain = domain(test);
-    let map = joint_map().iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
-    let scenario = write_scenario(
-        &dir,
-        test,
-        &format!(
-            "name = \"{test}\"\nduration = 3.0\nmode = \"realtime\"\nstabilizer = \"none\"\nhal = \"iob\"\n\n\
-             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n",
-            mock_library().display().to_string()
-        ),
-    );
+    let scenario = mock_scenario(&dir, test, 3.0, "");
     let trace_path = dir.join("iob_trace.json");
     let mut child = stack_command(&scenario, &dir.join("summary.json"), &domain)
         .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
