@@ -10,7 +10,7 @@ pub const STALLS_LISTED: usize = 8;
 /// A stretch of periods the loop did not run (the process stopped or starved), real time only.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Stall {
-    /// Wall time since the loop started when it resumed [s].
+    /// Time stamp of the sensor frame the loop resumed on (robot or simulated time) [s].
     pub at_s: f64,
     /// Periods without a cycle.
     pub periods: u64,

@@ -102,6 +102,23 @@ pub fn placed_poles(k: f64, r: &Reference) -> Vector4<f64> {
     Vector4::new(dcm, dcm, dcm, r.omega) * (1.0 - k)
 }
 
+/// The linearized error state `dx = (d_xi, d_omega)` and input `du = (d_z, d_lambda)` (4D, `d_z_z`
+/// zero) of a solution `out` for the measured CoM `com` and velocity `com_velocity`: what the
+/// closed loop's rate `A dx + B du` is evaluated on.
+pub fn error_state(
+    r: &Reference,
+    com: &Vector3<f64>,
+    com_velocity: &Vector3<f64>,
+    out: &Output,
+) -> (Vector4<f64>, Vector4<f64>) {
+    let w = r.omega;
+    let d_omega = out.omega - w;
+    let d_xi = (com + com_velocity / w - r.dcm) - com_velocity / (w * w) * d_omega;
+    let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, d_omega);
+    let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
+    (dx, du)
+}
+
 /// The right-hand side of the 4D DCM dynamics.
 pub fn dynamics(xi: &Vector3<f64>, omega: f64, z: &Vector3<f64>, lambda: f64) -> (Vector3<f64>, f64) {
     ((xi - z) * (lambda / omega) + gravity() / omega, omega * omega - lambda)
@@ -227,8 +244,8 @@ impl PolePlacement {
         // residual, rate - target dx = J v + r0.
         let rate_v = a * t + b * u;
         let rate0 = a * x0;
-        let j = rate_v - target * t;
-        let r0 = rate0 - target * x0;
+        let mut j = rate_v - target * t;
+        let mut r0 = rate0 - target * x0;
         // Each residual row in the unit of its state (metres for the DCM rows, 1/s for omega):
         // divided by the open-loop rate of that state, then weighted.
         let scale = Vector4::new(
@@ -237,7 +254,6 @@ impl PolePlacement {
             params.w_dcm[2].sqrt() * w / l,
             params.w_omega.sqrt() / w,
         );
-        let (mut j, mut r0) = (j, r0);
         for i in 0..4 {
             j.row_mut(i).scale_mut(scale[i]);
             r0[i] *= scale[i];
@@ -308,12 +324,8 @@ impl PolePlacement {
         out: &Output,
     ) -> f64 {
         let (a, b) = linearize(r);
-        let w = r.omega;
-        let d_omega = out.omega - r.omega;
-        let d_xi = (com + com_velocity / w - r.dcm) - com_velocity / (w * w) * d_omega;
-        let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, d_omega);
-        let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
-        r.dcm.z + d_xi.z + params.dcm_height_lookahead * (a * dx + b * du)[2]
+        let (dx, du) = error_state(r, com, com_velocity, out);
+        r.dcm.z + dx.z + params.dcm_height_lookahead * (a * dx + b * du)[2]
     }
 
     /// One solve. Allocation-free.
@@ -437,10 +449,7 @@ mod tests {
                 assert_eq!(out.status, QpStatus::Optimal);
                 assert!(out.slack < 1e-9);
                 // The linearized error dynamics with the chosen omega and inputs.
-                let d_omega = out.omega - r.omega;
-                let d_xi = (com + cd / r.omega - r.dcm) - cd / (r.omega * r.omega) * d_omega;
-                let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, d_omega);
-                let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
+                let (dx, du) = error_state(&r, &com, &cd, &out);
                 let rate = a * dx + b * du;
                 let target = placed_poles(params.k, &r).component_mul(&dx);
                 assert!((rate - target).norm() < 1e-6 * (1.0 + target.norm()), "{rate:?} vs {target:?}");

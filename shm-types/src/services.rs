@@ -180,6 +180,14 @@ impl Domain {
         unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.config).unwrap_or(false) }
     }
 
+    /// Removes what dead processes left of the domain and, with no node left, its management
+    /// segment (the end of a run). Returns the dead nodes found and those not cleaned.
+    pub fn release(&self) -> (usize, usize) {
+        let stale = self.remove_stale_resources();
+        self.remove_global_segment_if_unused();
+        stale
+    }
+
     /// Files of the domain left in shared memory (`/dev/shm`) or in iceoryx2's directory, for
     /// tests and diagnostics.
     pub fn leftover_files(&self) -> Vec<std::path::PathBuf> {
@@ -331,12 +339,11 @@ pub fn ground_truth(node: &Node<ipc::Service>) -> Result<PubSub<GroundTruth>, Se
     open_pubsub(node, GROUND_TRUTH, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
-/// Removes what dead processes left of the domain `name` and, with no node left, its management
-/// segment: what the last process of a run whose supervisor died does on its way out.
+/// [`Domain::release`] of the domain `name`: what the last process of a run whose supervisor
+/// died does on its way out.
 pub fn release_domain(name: &str) {
     if let Ok(domain) = Domain::new(name) {
-        domain.remove_stale_resources();
-        domain.remove_global_segment_if_unused();
+        domain.release();
     }
 }
 

@@ -68,6 +68,21 @@ pub fn temp_dir(test: &str) -> TempDir {
     TempDir(dir)
 }
 
+/// The processes whose command line names `--domain domain`: `(pid, arguments)`.
+pub fn processes_of(domain: &str) -> Vec<(i32, Vec<String>)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let args: Vec<String> =
+            raw.split(|b| *b == 0).filter(|a| !a.is_empty()).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain) {
+            out.push((pid, args));
+        }
+    }
+    out
+}
+
 /// A domain name unique to this test process and test.
 pub fn domain(test: &str) -> String {
     format!("t{}_{test}", std::process::id())

@@ -55,21 +55,6 @@ enum Event {
     Stop,
 }
 
-/// The processes whose command line names `--domain domain`: `(pid, arguments)`.
-fn processes_of(domain: &str) -> Vec<(i32, Vec<String>)> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
-        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else { continue };
-        let args: Vec<String> =
-            raw.split(|b| *b == 0).filter(|a| !a.is_empty()).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain) {
-            out.push((pid, args));
-        }
-    }
-    out
-}
-
 fn signal(pid: i32, sig: i32) {
     // SAFETY: kill(2) on a process of this test's run.
     unsafe { libc::kill(pid, sig) };

@@ -316,14 +316,7 @@ fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
     child.kill().unwrap();
     child.wait().unwrap();
     std::thread::sleep(std::time::Duration::from_millis(500));
-    let alive = |name: &str| {
-        std::fs::read_dir("/proc").unwrap().flatten().any(|e| {
-            std::fs::read(e.path().join("cmdline")).is_ok_and(|c| {
-                let args: Vec<String> = c.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-                args.first().is_some_and(|a| a.ends_with(name)) && args.iter().any(|a| a == &domain)
-            })
-        })
-    };
+    let alive = |name: &str| processes_of(&domain).iter().any(|(_, args)| args[0].ends_with(name));
     assert!(alive("hal-hrp4"), "the HAL holds the robot after the supervisor's death");
     assert!(!alive("rt-loop") && !alive("pattern-worker"), "the others end");
     let start = std::time::Instant::now();

@@ -95,14 +95,19 @@ fn the_dcm_stabilizer_survives_pushes_just_below_its_measured_limits() {
         let r = push_limit("push_recovery_dcm.toml", direction, floor, 30.0);
         let (survived, fallen) = (f(&r["largest_survived_ns"]), f(&r["smallest_fallen_ns"]));
         assert!(fallen - survived <= 1.0 + 1e-9, "{direction}: bracket {survived}..{fallen}");
-        assert_eq!(pushed_run("push_recovery_dcm.toml", direction, survived)["fell"], false, "{direction} {survived}");
-        assert_eq!(pushed_run("push_recovery_dcm.toml", direction, fallen)["fell"], true, "{direction} {fallen}");
+        assert_eq!(
+            pushed_run("push_recovery_dcm.toml", direction, survived, "")["fell"],
+            false,
+            "{direction} {survived}"
+        );
+        assert_eq!(pushed_run("push_recovery_dcm.toml", direction, fallen, "")["fell"], true, "{direction} {fallen}");
     }
 }
 
 /// A plain run of a shipped push-recovery scenario with one push of `impulse` [N s] for 0.1 s at
-/// the waist at t = 1 s, as `stack push-limit` applies it; returns the summary.
-fn pushed_run(scenario: &str, direction: &str, impulse: f64) -> Value {
+/// the waist at t = 1 s, as `stack push-limit` applies it, and the scenario keys `extra`;
+/// returns the summary.
+fn pushed_run(scenario: &str, direction: &str, impulse: f64, extra: &str) -> Value {
     let base = std::fs::read_to_string(repo_root().join("scenarios").join(scenario)).expect("the scenario");
     let force = impulse / 0.1;
     let vector = match direction {
@@ -110,10 +115,12 @@ fn pushed_run(scenario: &str, direction: &str, impulse: f64) -> Value {
         "left" => [0.0, force, 0.0],
         other => panic!("direction {other}"),
     };
-    let tag = format!("pushed_{direction}_{}", (impulse * 1000.0).round() as u64);
+    let stem = scenario.trim_end_matches(".toml").trim_start_matches("push_recovery_");
+    let tuned = if extra.is_empty() { "" } else { "_tuned" };
+    let tag = format!("pushed_{stem}{tuned}_{direction}_{}", (impulse * 1000.0).round() as u64);
     let dir = temp_dir(&tag);
     let text = format!(
-        "{base}\n[[push]]\nt = 1.0\nforce = [{}, {}, {}]\nduration = 0.1\nlink = \"BODY\"\n",
+        "{base}\n[[push]]\nt = 1.0\nforce = [{}, {}, {}]\nduration = 0.1\nlink = \"BODY\"\n{extra}",
         vector[0], vector[1], vector[2]
     );
     let path = write_scenario(&dir, "pushed", &text);
@@ -144,8 +151,12 @@ fn the_vhip_stabilizer_stands_with_noise_and_survives_pushes_below_its_limits() 
     for (direction, floor) in [("forward", 15.5), ("left", 17.5)] {
         let r = push_limit("push_recovery_vhip.toml", direction, floor, 30.0);
         let (survived, fallen) = (f(&r["largest_survived_ns"]), f(&r["smallest_fallen_ns"]));
-        assert_eq!(pushed_run("push_recovery_vhip.toml", direction, survived)["fell"], false, "{direction} {survived}");
-        assert_eq!(pushed_run("push_recovery_vhip.toml", direction, fallen)["fell"], true, "{direction} {fallen}");
+        assert_eq!(
+            pushed_run("push_recovery_vhip.toml", direction, survived, "")["fell"],
+            false,
+            "{direction} {survived}"
+        );
+        assert_eq!(pushed_run("push_recovery_vhip.toml", direction, fallen, "")["fell"], true, "{direction} {fallen}");
     }
 }
 
@@ -156,25 +167,14 @@ fn standing_the_height_strategy_survives_a_forward_push_the_3d_law_does_not() {
     // DCM row light) survives up to 16.9 N s (push-limit, 2026-12-15). [tuning] reason: the
     // height strategy is not the robot's default (it loses the VHIP staircase,
     // docs/stabilizers.md); this is what it does standing.
-    let dir = temp_dir("height_strategy_push");
-    let push = "[[push]]\nt = 1.0\nforce = [166.0, 0.0, 0.0]\nduration = 0.1\nlink = \"BODY\"\n";
-    let sensors = "[sensors]\nft_noise_std = 2.0\nimu_gyro_noise_std = 0.005\nimu_acc_noise_std = 0.05\nencoder_noise_std = 0.0001\n";
-    let base = |name: &str, stabilizer: &str| {
-        format!("name = \"{name}\"\nduration = 5.0\nmode = \"lockstep\"\nseed = 11\nstabilizer = \"{stabilizer}\"\n\n{sensors}\n{push}")
-    };
-    let dcm = write_scenario(&dir, "dcm", &base("push-dcm", "dcm"));
-    let vhip = write_scenario(
-        &dir,
-        "vhip",
-        &(base("push-vhip-height", "vhip") + "\n[tuning.vhip]\nheight_strategy = true\nw_dcm = [1.0, 1.0, 1e-3]\n"),
+    let s = pushed_run("push_recovery_dcm.toml", "forward", 16.6, "");
+    assert_eq!(s["fell"], true, "the 3D law falls at 16.6 N s");
+    let s = pushed_run(
+        "push_recovery_vhip.toml",
+        "forward",
+        16.6,
+        "\n[tuning.vhip]\nheight_strategy = true\nw_dcm = [1.0, 1.0, 1e-3]\n",
     );
-    for sub in ["dcm", "vhip"] {
-        std::fs::create_dir_all(dir.join(sub)).expect("a run directory");
-    }
-    let (_, s) = run_stack(&dcm, &dir.join("dcm"), &domain("hs_dcm"));
-    assert_eq!(s.expect("a summary")["fell"], true, "the 3D law falls at 16.6 N s");
-    let (_, s) = run_stack(&vhip, &dir.join("vhip"), &domain("hs_vhip"));
-    let s = s.expect("a summary");
     assert_eq!(s["fell"], false, "the height strategy survives 16.6 N s: {s}");
     assert_eq!(s["stabilizer"], "vhip");
 }

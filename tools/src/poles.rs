@@ -8,9 +8,9 @@
 //!   [`rt_loop::vhip_stabilizer`] law, identified from its responses to small measured
 //!   perturbations, and its eigenvalues against the placed `(1 - k) lambda/omega` (three times) and `(1 - k) omega`.
 
-use nalgebra::{DMatrix, Matrix4, Vector2, Vector3, Vector4};
+use nalgebra::{DMatrix, Matrix4, Vector2, Vector3};
 use robot_model::pendulum::GRAVITY;
-use rt_loop::vhip_stabilizer::{linearize, placed_poles, Params, PolePlacement, Reference, Support};
+use rt_loop::vhip_stabilizer::{error_state, linearize, placed_poles, Params, PolePlacement, Reference, Support};
 use serde_json::{json, Value};
 
 /// Roots of `s^2 - trace s + det` as `(re, im)` pairs.
@@ -73,9 +73,7 @@ pub fn vhip(params: &Params, height: f64) -> Value {
             cd[i - 3] += eps;
         }
         let out = pp.solve(params, &r, &c, &cd, &support);
-        let d_xi = (c + cd / w - r.dcm) - cd / (w * w) * (out.omega - r.omega);
-        let dx = Vector4::new(d_xi.x, d_xi.y, d_xi.z, out.omega - r.omega);
-        let du = Vector4::new(out.zmp.x - r.zmp.x, out.zmp.y - r.zmp.y, 0.0, out.lambda - r.lambda);
+        let (dx, du) = error_state(&r, &c, &cd, &out);
         residual = residual.max((a * dx + b * du - target * dx).norm() / dx.norm());
     }
     // With omega treated as a measured state instead (no DCM adjustment): least-squares gains over

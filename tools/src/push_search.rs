@@ -156,9 +156,28 @@ pub fn run(options: &PushSearchOptions) -> Result<Value, PushSearchError> {
     result
 }
 
+/// Bisection of `[low, high]` (`holds(low)`, not `holds(high)`) down to `resolution`, `holds`
+/// assumed monotonic: the last bracket `(largest holding, smallest failing)`.
+pub fn bisect<E>(
+    mut low: f64,
+    mut high: f64,
+    resolution: f64,
+    mut holds: impl FnMut(f64) -> Result<bool, E>,
+) -> Result<(f64, f64), E> {
+    while high - low > resolution {
+        let mid = 0.5 * (low + high);
+        if holds(mid)? {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    Ok((low, high))
+}
+
 fn search(options: &PushSearchOptions, base: &toml::Table, dir: &Path) -> Result<Value, PushSearchError> {
     let mut trials = Vec::new();
-    let (mut low, mut high) = (options.low, options.high);
+    let (low, high) = (options.low, options.high);
     let mut index = 0;
     let mut run = |impulse: f64, trials: &mut Vec<Value>| -> Result<bool, PushSearchError> {
         let (survived, record) = trial(options, base, dir, index, impulse)?;
@@ -172,14 +191,7 @@ fn search(options: &PushSearchOptions, base: &toml::Table, dir: &Path) -> Result
     if run(high, &mut trials)? {
         return Err(PushSearchError::NotBracketed(format!("the robot survives --high {high} N s: raise it")));
     }
-    while high - low > options.resolution {
-        let mid = 0.5 * (low + high);
-        if run(mid, &mut trials)? {
-            low = mid;
-        } else {
-            high = mid;
-        }
-    }
+    let (low, high) = bisect(low, high, options.resolution, |impulse| run(impulse, &mut trials))?;
     Ok(json!({
         "scenario": options.scenario.display().to_string(),
         "direction": format!("{:?}", options.direction).to_lowercase(),

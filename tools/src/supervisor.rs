@@ -25,6 +25,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::PortFactory;
 use robot_model::scenario::{Mode, Scenario};
 use robot_model::ConfigError;
+use rt_support::child_process::RUN_DIR_PREFIX;
 use rt_support::signals;
 use serde_json::Value;
 use shm_types::services::{self, Domain};
@@ -253,6 +254,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     }
     signals::install_termination_handler();
 
+    // `RUN_DIR_PREFIX<supervisor pid>-<domain>`: what `clean_stale` looks for.
     let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
     std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
     let log = match &options.log {
@@ -489,8 +491,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     drop(status);
     drop(node);
     // Killed processes leave their nodes behind: remove them, then the domain's counter segment.
-    domain.remove_stale_resources();
-    domain.remove_global_segment_if_unused();
+    domain.release();
 
     let summary_of = |role: Role| procs.iter().find(|p| p.role == role).and_then(|p| read_json(&p.summary_path));
     let hal = summary_of(Role::Hal);
@@ -529,9 +530,6 @@ fn try_rogue_publisher(node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Servi
     }
 }
 
-/// A run's temporary directory is `RUN_DIR_PREFIX<supervisor pid>-<domain>` in the temp dir.
-use rt_support::child_process::RUN_DIR_PREFIX;
-
 /// What [`clean_stale`] removed.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct StaleResources {
@@ -566,7 +564,7 @@ fn process_alive(pid: libc::pid_t) -> bool {
 /// Removes what dead processes left of `domain`: its iceoryx2 nodes and the run directories of
 /// supervisors that are gone (after a SIGKILL or a power loss). Live processes are not touched.
 pub fn clean_stale(domain: &Domain, name: &str) -> StaleResources {
-    let (nodes, nodes_failed) = domain.remove_stale_resources();
+    let (nodes, nodes_failed) = domain.release();
     let mut run_dirs = 0;
     let suffix = format!("-{name}");
     if let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) {
@@ -578,9 +576,6 @@ pub fn clean_stale(domain: &Domain, name: &str) -> StaleResources {
                 run_dirs += 1;
             }
         }
-    }
-    if domain.live_node_count() == 0 {
-        domain.remove_global_segment_if_unused();
     }
     StaleResources { nodes, nodes_failed, run_dirs }
 }

@@ -177,20 +177,14 @@ pub enum Mode {
 /// The largest lateral push from rest that `law` recovers, by bisection (recovery assumed
 /// monotonic in the push; the bracket's ends are checked).
 pub fn largest_recovered(law: Law, params: &Params) -> Result<f64, String> {
-    let (mut low, mut high, resolution) = BISECTION;
+    let (low, high, resolution) = BISECTION;
     let recovers = |push: f64| simulate(law, &[(PUSH_TIME, push)], params).recovered;
     if !recovers(low) || recovers(high) {
         return Err(format!("{}: the bracket [{low}, {high}] m/s does not contain the limit", law.name()));
     }
-    while high - low > resolution {
-        let mid = 0.5 * (low + high);
-        if recovers(mid) {
-            low = mid;
-        } else {
-            high = mid;
-        }
-    }
-    Ok(low)
+    let Ok((largest, _)) =
+        crate::push_search::bisect(low, high, resolution, |push| Ok::<_, std::convert::Infallible>(recovers(push)));
+    Ok(largest)
 }
 
 /// The three figures of a pair of runs.
