@@ -38,6 +38,23 @@ pub trait Backend {
     fn body_contacts(&self) -> Option<&BodyContacts> {
         None
     }
+
+    /// A hardware fault found since the last call (a servo alarm, a joint's power lost, a hot
+    /// driver), one line each, where the backend polls the hardware (the robot).
+    fn take_fault(&mut self) -> Option<String> {
+        None
+    }
+
+    /// Whether a hardware fault was found in this run: the HAL flags its frames
+    /// ([`shm_types::SensorFrame::FLAG_HARDWARE_FAULT`]) and the rt-loop stops walking.
+    fn hardware_fault(&self) -> bool {
+        false
+    }
+
+    /// What the backend found and did at start (the robot's probed features), for the summary.
+    fn report(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// Contacts of links other than the feet with the scene, before a fall.

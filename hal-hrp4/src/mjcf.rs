@@ -142,7 +142,6 @@ pub fn generate(spec: &SimSpec<'_>, root_pose: &Isometry3<f64>) -> String {
     let _ = writeln!(xml, "  <sensor>");
     let _ = writeln!(xml, "    <gyro name=\"imu_gyro\" site=\"{imu}\"/>");
     let _ = writeln!(xml, "    <accelerometer name=\"imu_acc\" site=\"{imu}\"/>");
-    let _ = writeln!(xml, "    <framequat name=\"imu_quat\" objtype=\"site\" objname=\"{imu}\"/>");
     let root = &model.links[0].name;
     let _ = writeln!(xml, "    <subtreecom name=\"com\" body=\"{root}\"/>");
     let _ = writeln!(xml, "    <subtreelinvel name=\"com_vel\" body=\"{root}\"/>");

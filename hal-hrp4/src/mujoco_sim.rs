@@ -105,7 +105,6 @@ pub struct MujocoSim {
     ft_sites: [usize; 2],
     gyro_adr: usize,
     acc_adr: usize,
-    quat_adr: usize,
     com_adr: usize,
     com_vel_adr: usize,
     substeps: u32,
@@ -208,8 +207,8 @@ impl MujocoSim {
         let sensor = |name: &str| -> Result<usize, SimError> {
             Ok(mj.sensor_adr()[id(MjtObjBase::mjOBJ_SENSOR, name, "sensor")?] as usize)
         };
-        let (gyro_adr, acc_adr, quat_adr, com_adr, com_vel_adr) =
-            (sensor("imu_gyro")?, sensor("imu_acc")?, sensor("imu_quat")?, sensor("com")?, sensor("com_vel")?);
+        let (gyro_adr, acc_adr, com_adr, com_vel_adr) =
+            (sensor("imu_gyro")?, sensor("imu_acc")?, sensor("com")?, sensor("com_vel")?);
         let mut pushes = Vec::with_capacity(options.pushes.len());
         for p in &options.pushes {
             let link = model.link(&p.link).ok_or_else(|| SimError::UnknownLink(p.link.clone()))?;
@@ -251,7 +250,6 @@ impl MujocoSim {
             ft_sites,
             gyro_adr,
             acc_adr,
-            quat_adr,
             com_adr,
             com_vel_adr,
             substeps,
@@ -438,9 +436,9 @@ impl Backend for MujocoSim {
             frame.imu.angular_velocity = mean.gyro.into();
             frame.imu.linear_acceleration = mean.acc.into();
         }
-        // The attitude sensor: MuJoCo's orientation of the IMU site (`[sensors]
-        // no_attitude_sensor` removes it, as on hrpsys-based robots).
-        frame.imu.orientation = [s[self.quat_adr], s[self.quat_adr + 1], s[self.quat_adr + 2], s[self.quat_adr + 3]];
+        // No attitude sensor, as on hrpsys-based robots: the rt-loop estimates the attitude from
+        // the gyro and accelerometer, and the simulation's orientation is only in the ground truth.
+        frame.imu.orientation = [0.0; 4];
     }
 
     fn write_command(&mut self, q: &[f64]) {

@@ -22,7 +22,7 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{HalStatus, JointCommand, SensorFrame};
 
 use crate::backend::Backend;
-use crate::iob::{IobBackend, IobError, IobOptions};
+use crate::iob::{Gains, IobBackend, IobError, IobOptions};
 use crate::mujoco_sim::{MujocoSim, SimError, SimOptions};
 use crate::safety_filter::{SafetyFilter, Staleness, Verdict};
 use crate::sensor_model::SensorModel;
@@ -152,6 +152,8 @@ pub struct HalSummary {
     pub interrupted: bool,
     /// Faults observed or injected, one line each.
     pub faults: Vec<String>,
+    /// What the backend probed and did at start (the robot: its features, conventions, gains).
+    pub backend_report: Option<serde_json::Value>,
 }
 
 impl HalSummary {
@@ -180,6 +182,7 @@ impl HalSummary {
             "wall_time_s": self.wall_time_s,
             "interrupted": self.interrupted,
             "faults": self.faults,
+            "iob": self.backend_report,
         })
     }
 }
@@ -312,13 +315,30 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
     };
     match scenario.iob_setup(&robot, &model)? {
         Some(setup) => {
+            let iob = &setup.iob;
+            let period_s = CONTROL_PERIOD_NS as f64 * 1e-9;
             let plant = IobBackend::open(&IobOptions {
                 library: setup.library,
+                joint_names: setup
+                    .joint_of_iob
+                    .iter()
+                    .map(|j| j.map_or(String::new(), |j| model.joints[j].name.clone()))
+                    .collect(),
                 joint_of_iob: setup.joint_of_iob,
                 model_joints: model.joint_count(),
                 force_sensors: robot.iob.force_sensors,
                 imu: robot.iob.imu,
                 period_ns: CONTROL_PERIOD_NS,
+                signal_success: iob.signal_success,
+                jid_all: iob.jid_all,
+                gains: (!iob.pgain.is_empty()).then(|| Gains {
+                    pgain: iob.pgain.clone(),
+                    dgain: iob.dgain.clone(),
+                    ramp_s: iob.gain_ramp_s,
+                }),
+                status_period: ((iob.status_period_s / period_s).round() as u32).max(1),
+                max_driver_temperature: iob.max_driver_temperature,
+                calibration: setup.calibration,
             })?;
             serve(options, &scenario, &robot, &model, plant, "iob")
         }
@@ -394,6 +414,7 @@ fn serve<B: Backend>(
     let mut next_deadline = clock::monotonic_ns();
     let mut last_command_seen = Instant::now();
     let mut watchdog_reported = false;
+    let mut injected_alarm = false;
 
     let apply_command = |cmd: &JointCommand, filter: &mut SafetyFilter, summary: &mut HalSummary, t: f64| {
         let count = (cmd.joint_count as usize).min(shm_types::MAX_JOINTS);
@@ -477,9 +498,18 @@ fn serve<B: Backend>(
 
         let last_frame = k + 1 == cycles;
         frame.header.seq = seq;
-        frame.header.flags = if last_frame { SensorFrame::FLAG_LAST } else { 0 };
         frame.header.stamp_ns = plant.time_ns();
         plant.read_sensors(&mut frame);
+        while let Some(fault) = plant.take_fault() {
+            summary.faults.push(fault);
+        }
+        // A servo alarm of the scenario: the simulation's stand-in for the robot's.
+        if scenario.faults.servo_alarm_at.is_some_and(|at| t >= at) && !injected_alarm {
+            injected_alarm = true;
+            summary.faults.push(format!("hal: servo alarm at t={t:.3} s (injected)"));
+        }
+        frame.header.flags = if last_frame { SensorFrame::FLAG_LAST } else { 0 }
+            | if plant.hardware_fault() || injected_alarm { SensorFrame::FLAG_HARDWARE_FAULT } else { 0 };
         // The last frame is never dropped: the rt-loop must see the end of the run.
         let delivered = sensor_model.as_mut().is_none_or(|m| m.apply(&mut frame)) || last_frame;
         if let Some(fault) = faults.apply(k, &mut frame) {
@@ -591,6 +621,10 @@ fn serve<B: Backend>(
         summary.final_base_position = Some(truth_sample.base_position);
     }
     summary.fall_time_s = plant.fall_time_ns().map(|t| t as f64 * 1e-9);
+    while let Some(fault) = plant.take_fault() {
+        summary.faults.push(fault);
+    }
+    summary.backend_report = plant.report();
     summary.fell = summary.fall_time_s.is_some();
     if let Some(contacts) = plant.body_contacts() {
         summary.body_contact_periods = Some(contacts.periods);

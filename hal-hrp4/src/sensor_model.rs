@@ -103,9 +103,6 @@ impl SensorModel {
                 p.imu_gyro_bias[k] + p.imu_gyro_bias_rate[k] * t + p.imu_gyro_noise_std * rng.normal();
             frame.imu.linear_acceleration[k] += p.imu_acc_bias[k] + p.imu_acc_noise_std * rng.normal();
         }
-        if p.no_attitude_sensor {
-            frame.imu.orientation = [0.0; 4];
-        }
         let mut dropped = p.dropout_probability > 0.0 && rng.uniform() < p.dropout_probability;
         // Latency: deliver the measurement of `latency_cycles` ago; the first `latency_cycles`
         // periods have none yet and deliver nothing (repeating the first one would be a frozen

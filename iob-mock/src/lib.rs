@@ -13,7 +13,19 @@
 //! * `HRP4_IOB_MOCK_NO_ATTITUDE`: when set, `read_attitude_sensor` returns FALSE ("not
 //!   supported"), as hrpsys's reference library does;
 //! * `HRP4_IOB_MOCK_TRACE`: a JSON file written at `close_iob` with the calls in order
-//!   (repeats collapsed), the power/servo state, the last command and the largest command step.
+//!   (repeats collapsed), the power/servo state, the last command and the largest command step,
+//!   and the gains written;
+//! * `HRP4_IOB_MOCK_CONVENTIONS=reference`: the conventions of hrpsys's own reference library
+//!   (`lib/io/iob.cpp` of hrpsys-base) instead of the header's comments: every joint id checked
+//!   (`JID_ALL` refused with `E_ID`), `wait_for_iob_signal` returning 0, 5 substeps (the frame
+//!   counter wrapping at 5), no attitude sensor, and sensor offsets (force/torque a few newtons,
+//!   gyro and accelerometer 0.01 as the reference's);
+//! * `HRP4_IOB_MOCK_ALARM=T:ID:CODE`: from `T` seconds of the mock's clock, joint `ID` reads the
+//!   servo alarm `CODE` (e.g. `16`, over heat);
+//! * `HRP4_IOB_MOCK_GYRO_MOTION=A`: a 1 Hz sway of `A` rad/s on the gyro's x axis (a robot that
+//!   moves during a calibration);
+//! * `HRP4_IOB_MOCK_SUSPENDED`: the feet carry no load (the robot hanging);
+//! * `HRP4_IOB_MOCK_SERVO_ON`: the servos are on at `open_iob` (another controller's).
 //!
 //! Return values follow iob.h: `TRUE` (1), `FALSE` (0), `E_ID` (-1) for a bad id.
 
@@ -31,6 +43,12 @@ const JID_ALL: c_int = -1;
 const FORCE_SENSORS: c_int = 2;
 /// Mass of the mocked robot [kg].
 const MASS: f64 = 39.0;
+/// Substeps of the reference library.
+const REFERENCE_SUBSTEPS: u64 = 5;
+/// Force/torque offsets of the reference mode `[left, right]` [N, N m].
+const REFERENCE_FT_OFFSET: [[f64; 6]; 2] = [[2.0, -1.5, 3.0, 0.05, -0.04, 0.02], [-2.5, 1.0, 4.0, -0.03, 0.06, 0.01]];
+/// Gyro and accelerometer offsets of the reference mode (the reference library's "initial offset").
+const REFERENCE_IMU_OFFSET: f64 = 0.01;
 
 #[derive(Debug, Default)]
 struct Plant {
@@ -48,6 +66,20 @@ struct Plant {
     noise_state: u64,
     calls: Vec<(String, u64)>,
     trace: Option<String>,
+    /// The reference library's conventions.
+    reference: bool,
+    /// Signals waited (each a substep in reference mode).
+    signals: u64,
+    alarm: Option<(f64, usize, c_int)>,
+    gyro_motion: f64,
+    suspended: bool,
+    pgain: Vec<f64>,
+    dgain: Vec<f64>,
+    pgain_writes: u64,
+    /// Whether each joint's P gain only rose after its servo came on (a ramp from zero).
+    pgain_ramped: Vec<bool>,
+    /// P gain of each joint when its servo came on.
+    pgain_at_servo_on: Vec<f64>,
 }
 
 impl Plant {
@@ -67,6 +99,11 @@ impl Plant {
 
     fn joints(&self) -> usize {
         self.actual.len()
+    }
+
+    /// The mock's clock [s]: control periods of 5 ms elapsed.
+    fn time_s(&self) -> f64 {
+        self.frame as f64 * 0.005
     }
 }
 
@@ -107,9 +144,23 @@ pub extern "C" fn open_iob() -> c_int {
     let mut guard = PLANT.lock().unwrap_or_else(|e| e.into_inner());
     let n = env_joints();
     let actual = env_initial(n);
+    let env = |k: &str| std::env::var(k).ok();
+    let alarm = env("HRP4_IOB_MOCK_ALARM").and_then(|v| {
+        let mut it = v.split(':');
+        Some((it.next()?.parse().ok()?, it.next()?.parse().ok()?, it.next()?.parse().ok()?))
+    });
     let mut plant = Plant {
         open: true,
-        servo: vec![false; n],
+        reference: env("HRP4_IOB_MOCK_CONVENTIONS").as_deref() == Some("reference"),
+        alarm,
+        gyro_motion: env("HRP4_IOB_MOCK_GYRO_MOTION").and_then(|v| v.parse().ok()).unwrap_or(0.0),
+        suspended: env("HRP4_IOB_MOCK_SUSPENDED").is_some(),
+        pgain: vec![f64::NAN; n],
+        dgain: vec![f64::NAN; n],
+        pgain_ramped: vec![true; n],
+        pgain_at_servo_on: vec![f64::NAN; n],
+        power: env("HRP4_IOB_MOCK_SERVO_ON").is_some(),
+        servo: vec![env("HRP4_IOB_MOCK_SERVO_ON").is_some(); n],
         command: actual.clone(),
         actual,
         period_ns: 5_000_000,
@@ -138,6 +189,12 @@ pub extern "C" fn close_iob() -> c_int {
             "frames": p.frame,
             "commands_written": p.commands_written,
             "max_command_step": p.max_command_step,
+            "pgain": p.pgain,
+            "dgain": p.dgain,
+            "pgain_writes": p.pgain_writes,
+            "pgain_ramped": p.pgain_ramped,
+            "pgain_at_servo_on": p.pgain_at_servo_on,
+            "signals": p.signals,
             "command": p.command,
             "actual": p.actual,
         });
@@ -250,9 +307,13 @@ pub unsafe extern "C" fn read_force_sensor(id: c_int, forces: *mut f64) -> c_int
             if !(0..FORCE_SENSORS).contains(&id) {
                 return E_ID;
             }
-            let mut w = [0.0, 0.0, 0.5 * MASS * 9.81, 0.0, 0.0, 0.0];
-            for v in &mut w {
+            let load = if p.suspended { 0.0 } else { 0.5 * MASS * 9.81 };
+            let mut w = [0.0, 0.0, load, 0.0, 0.0, 0.0];
+            for (k, v) in w.iter_mut().enumerate() {
                 *v += 0.5 * p.noise();
+                if p.reference {
+                    *v += REFERENCE_FT_OFFSET[id as usize][k];
+                }
             }
             for (k, v) in w.iter().enumerate() {
                 // SAFETY: iob.h: 6 doubles.
@@ -264,7 +325,7 @@ pub unsafe extern "C" fn read_force_sensor(id: c_int, forces: *mut f64) -> c_int
     )
 }
 
-unsafe fn read_vector(name: &str, id: c_int, out: *mut f64, value: [f64; 3], noise: f64) -> c_int {
+unsafe fn read_vector(name: &str, id: c_int, out: *mut f64, value: [f64; 3], noise: f64, offset: bool) -> c_int {
     if out.is_null() {
         return FALSE;
     }
@@ -274,8 +335,14 @@ unsafe fn read_vector(name: &str, id: c_int, out: *mut f64, value: [f64; 3], noi
             if id != 0 {
                 return E_ID;
             }
+            let sway = if name == "read_gyro_sensor" {
+                p.gyro_motion * (2.0 * std::f64::consts::PI * p.time_s()).sin()
+            } else {
+                0.0
+            };
+            let bias = if offset && p.reference { REFERENCE_IMU_OFFSET } else { 0.0 };
             for (k, v) in value.iter().enumerate() {
-                let n = noise * p.noise();
+                let n = noise * p.noise() + bias + if k == 0 { sway } else { 0.0 };
                 // SAFETY: iob.h: 3 doubles.
                 unsafe { *out.add(k) = v + n };
             }
@@ -288,23 +355,23 @@ unsafe fn read_vector(name: &str, id: c_int, out: *mut f64, value: [f64; 3], noi
 #[no_mangle]
 pub unsafe extern "C" fn read_gyro_sensor(id: c_int, rates: *mut f64) -> c_int {
     // SAFETY: forwarded caller contract.
-    unsafe { read_vector("read_gyro_sensor", id, rates, [0.0; 3], 1e-4) }
+    unsafe { read_vector("read_gyro_sensor", id, rates, [0.0; 3], 1e-4, true) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn read_accelerometer(id: c_int, accels: *mut f64) -> c_int {
     // SAFETY: forwarded caller contract.
-    unsafe { read_vector("read_accelerometer", id, accels, [0.0, 0.0, 9.81], 1e-3) }
+    unsafe { read_vector("read_accelerometer", id, accels, [0.0, 0.0, 9.81], 1e-3, true) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn read_attitude_sensor(id: c_int, att: *mut f64) -> c_int {
     // As hrpsys's reference library: "not supported" when asked.
-    if std::env::var_os("HRP4_IOB_MOCK_NO_ATTITUDE").is_some() {
+    if std::env::var_os("HRP4_IOB_MOCK_NO_ATTITUDE").is_some() || with_plant("", |p| p.reference, false) {
         return FALSE;
     }
     // SAFETY: forwarded caller contract.
-    unsafe { read_vector("read_attitude_sensor", id, att, [0.0; 3], 1e-5) }
+    unsafe { read_vector("read_attitude_sensor", id, att, [0.0; 3], 1e-5, false) }
 }
 
 #[no_mangle]
@@ -312,7 +379,7 @@ pub extern "C" fn write_power_command(id: c_int, com: c_int) -> c_int {
     with_plant(
         "write_power_command",
         |p| {
-            if id != JID_ALL && !(0..p.joints() as c_int).contains(&id) {
+            if (p.reference || id != JID_ALL) && !(0..p.joints() as c_int).contains(&id) {
                 return E_ID;
             }
             p.power = com != 0;
@@ -331,9 +398,17 @@ pub extern "C" fn write_servo(id: c_int, com: c_int) -> c_int {
                 return FALSE;
             }
             match id {
-                JID_ALL => p.servo.fill(com != 0),
-                i if (0..p.joints() as c_int).contains(&i) => p.servo[i as usize] = com != 0,
+                JID_ALL if !p.reference => p.servo.fill(com != 0),
+                i if (0..p.joints() as c_int).contains(&i) => {
+                    p.servo[i as usize] = com != 0;
+                    if com != 0 {
+                        p.pgain_at_servo_on[i as usize] = p.pgain[i as usize];
+                    }
+                }
                 _ => return E_ID,
+            }
+            if id == JID_ALL {
+                p.pgain_at_servo_on.clone_from(&p.pgain);
             }
             TRUE
         },
@@ -394,8 +469,16 @@ pub extern "C" fn wait_for_iob_signal() -> c_int {
                 let n = 1e-6 * p.noise();
                 p.actual[j] += n;
             }
-            p.frame += 1;
-            TRUE
+            p.signals += 1;
+            if !p.reference || p.signals.is_multiple_of(REFERENCE_SUBSTEPS) {
+                p.frame += 1;
+            }
+            // hrpsys's reference library returns 0 (its execution context's success).
+            if p.reference {
+                FALSE
+            } else {
+                TRUE
+            }
         },
         FALSE,
     )
@@ -403,5 +486,161 @@ pub extern "C" fn wait_for_iob_signal() -> c_int {
 
 #[no_mangle]
 pub extern "C" fn read_iob_frame() -> c_ulonglong {
-    with_plant("read_iob_frame", |p| p.frame, 0)
+    // The reference library's counter wraps at its substeps.
+    with_plant("read_iob_frame", |p| if p.reference { p.signals % REFERENCE_SUBSTEPS } else { p.frame }, 0)
+}
+
+#[no_mangle]
+pub extern "C" fn number_of_substeps() -> c_int {
+    with_plant("number_of_substeps", |p| if p.reference { REFERENCE_SUBSTEPS as c_int } else { 1 }, 0)
+}
+
+/// A per-joint integer state, `E_ID` for a bad id.
+unsafe fn read_state(name: &str, id: c_int, out: *mut c_int, f: impl FnOnce(&Plant, usize) -> c_int) -> c_int {
+    if out.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        name,
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            // SAFETY: iob.h: one int.
+            unsafe { *out = f(p, id as usize) };
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_servo_state(id: c_int, s: *mut c_int) -> c_int {
+    // SAFETY: forwarded caller contract.
+    unsafe { read_state("read_servo_state", id, s, |p, j| c_int::from(p.servo[j])) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_power_state(id: c_int, s: *mut c_int) -> c_int {
+    // SAFETY: forwarded caller contract.
+    unsafe { read_state("read_power_state", id, s, |p, _| c_int::from(p.power)) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_servo_alarm(id: c_int, a: *mut c_int) -> c_int {
+    // SAFETY: forwarded caller contract.
+    unsafe {
+        read_state("read_servo_alarm", id, a, |p, j| match p.alarm {
+            Some((t, joint, code)) if joint == j && p.time_s() >= t => code,
+            _ => 0,
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_driver_temperature(id: c_int, v: *mut u8) -> c_int {
+    if v.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        "read_driver_temperature",
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            // SAFETY: iob.h: one unsigned char.
+            unsafe { *v = 35 };
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_actual_angle(id: c_int, angle: *mut f64) -> c_int {
+    if angle.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        "read_actual_angle",
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            // SAFETY: iob.h: one double.
+            unsafe { *angle = p.actual[id as usize] };
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn write_command_angle(id: c_int, angle: f64) -> c_int {
+    with_plant(
+        "write_command_angle",
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            p.command[id as usize] = angle;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn read_pgain(id: c_int, gain: *mut f64) -> c_int {
+    if gain.is_null() {
+        return FALSE;
+    }
+    with_plant(
+        "read_pgain",
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            // SAFETY: iob.h: one double.
+            unsafe { *gain = if p.pgain[id as usize].is_nan() { 0.0 } else { p.pgain[id as usize] } };
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn write_pgain(id: c_int, gain: f64) -> c_int {
+    with_plant(
+        "write_pgain",
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            let j = id as usize;
+            // A gain that falls after the servo came on is not a ramp from zero.
+            if p.servo[j] && !p.pgain[j].is_nan() && gain < p.pgain[j] {
+                p.pgain_ramped[j] = false;
+            }
+            p.pgain[j] = gain;
+            p.pgain_writes += 1;
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn write_dgain(id: c_int, gain: f64) -> c_int {
+    with_plant(
+        "write_dgain",
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            p.dgain[id as usize] = gain;
+            TRUE
+        },
+        FALSE,
+    )
 }

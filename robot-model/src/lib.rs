@@ -7,6 +7,7 @@
 
 #![warn(missing_docs)]
 
+pub mod calibration;
 pub mod config;
 pub mod convex_polygon;
 pub mod footstep_plan;

@@ -239,10 +239,6 @@ pub struct Sensors {
     /// Constant offset of every encoder [rad] (this project's addition).
     #[serde(default)]
     pub encoder_bias: f64,
-    /// The simulated IMU has no attitude output (as on hrpsys-based robots): the rt-loop then
-    /// controls on the attitude it estimates from the gyro and accelerometer (this project's key).
-    #[serde(default)]
-    pub no_attitude_sensor: bool,
 }
 
 /// `[faults]`: injected faults, times in seconds of simulated time.
@@ -269,6 +265,9 @@ pub struct Faults {
     /// Simulated time between the worker's death and its restart [s] (default 0: at once;
     /// this project's addition, to let a walking preview run out).
     pub worker_restart_after: Option<f64>,
+    /// The simulated HAL reports a servo alarm from then on, as the robot's HAL does when a
+    /// servo driver raises one (the servos keep working; this project's addition).
+    pub servo_alarm_at: Option<f64>,
 }
 
 /// A checked `[iob]` set-up ([`Scenario::iob_setup`]).
@@ -278,6 +277,10 @@ pub struct IobSetup {
     pub library: PathBuf,
     /// Model joint index of each iob joint id (`None`: not in the model).
     pub joint_of_iob: Vec<Option<usize>>,
+    /// The `[iob]` section as written (conventions, gains, calibration, status polling).
+    pub iob: Iob,
+    /// The calibration file's offsets, where `[iob] calibration` names one.
+    pub calibration: Option<crate::calibration::Calibration>,
 }
 
 impl Faults {
@@ -299,6 +302,46 @@ pub struct Iob {
     /// Model joint name of each iob joint id, in id order (`""`: not in the model); default the
     /// robot configuration's `[iob] joint_map`.
     pub joint_map: Option<Vec<String>>,
+    /// The value of `wait_for_iob_signal` that means the signal arrived: 0 as hrpsys's execution
+    /// context takes it (`ec/hrpEC`: any non-zero return is the error), 1 (TRUE) as iob.h's
+    /// comment says (docs/robot.md).
+    #[serde(default)]
+    pub signal_success: i32,
+    /// Switch power and servos with one `JID_ALL` call instead of joint by joint (hrpsys's
+    /// `robot::power` and `robot::servo` loop over the joints; the reference library refuses
+    /// `JID_ALL`). Only for a library known to take it.
+    #[serde(default)]
+    pub jid_all: bool,
+    /// Target P gains by iob id [N m/rad], ramped from zero at servo-on over `gain_ramp_s` where
+    /// the library supports `write_pgain` (empty: the gains are not written).
+    #[serde(default)]
+    pub pgain: Vec<f64>,
+    /// Target D gains by iob id [N m s/rad] (as `pgain`).
+    #[serde(default)]
+    pub dgain: Vec<f64>,
+    /// Duration of the gain ramp from zero to `pgain`/`dgain` [s] (hrpsys: 5 s).
+    #[serde(default = "default_gain_ramp")]
+    pub gain_ramp_s: f64,
+    /// Period of the servo alarm, power state and driver temperature polling [s].
+    #[serde(default = "default_status_period")]
+    pub status_period_s: f64,
+    /// Driver temperature above which a joint is faulted [deg C].
+    #[serde(default = "default_max_temperature")]
+    pub max_driver_temperature: f64,
+    /// Sensor offsets written by `stack calibrate` (relative to the scenario file, or absolute).
+    pub calibration: Option<PathBuf>,
+}
+
+fn default_gain_ramp() -> f64 {
+    5.0
+}
+
+fn default_status_period() -> f64 {
+    0.1
+}
+
+fn default_max_temperature() -> f64 {
+    80.0
 }
 
 /// `[rt]`: real-time settings of this run (the defaults come from the robot configuration).
@@ -527,6 +570,7 @@ impl Scenario {
             ("faults.out_of_order_sensors_at", f.out_of_order_sensors_at),
             ("faults.rogue_publisher_at", f.rogue_publisher_at),
             ("faults.worker_restart_after", f.worker_restart_after),
+            ("faults.servo_alarm_at", f.servo_alarm_at),
         ] {
             if let Some(t) = t {
                 check_range(file, key, t, 0.0, self.duration, "s (within the duration)")?;
@@ -567,7 +611,12 @@ impl Scenario {
                 ("push", !self.push.is_empty()),
                 ("model_error", self.model_error.is_some()),
                 ("sensors", self.sensors.is_some()),
-                ("faults", self.faults.injects_sensor_faults() || self.faults.kill_hal_at.is_some()),
+                (
+                    "faults",
+                    self.faults.injects_sensor_faults()
+                        || self.faults.kill_hal_at.is_some()
+                        || self.faults.servo_alarm_at.is_some(),
+                ),
             ];
             if let Some((key, _)) = sim_only.iter().find(|(_, set)| *set) {
                 return Err(ConfigError::new(
@@ -629,7 +678,49 @@ impl Scenario {
                 crate::RobotConfig::iob_joint_indices(model, &robot.iob.joint_map, &robot_file, "iob.joint_map")?
             }
         };
-        Ok(Some(IobSetup { library, joint_of_iob: indices }))
+        let n = indices.len();
+        if !matches!(iob.signal_success, 0 | 1) {
+            return Err(ConfigError::new(
+                &file,
+                "iob.signal_success",
+                "must be 0 (hrpsys's execution context) or 1 (iob.h)",
+            ));
+        }
+        for (key, gains) in [("iob.pgain", &iob.pgain), ("iob.dgain", &iob.dgain)] {
+            if !gains.is_empty() && gains.len() != n {
+                return Err(ConfigError::new(
+                    &file,
+                    key,
+                    format!("{} gains for {n} iob joints (one per iob id, or none)", gains.len()),
+                ));
+            }
+            if let Some(i) = gains.iter().position(|g| !(g.is_finite() && *g >= 0.0)) {
+                return Err(ConfigError::new(&file, format!("{key}[{i}]"), "must be finite and >= 0"));
+            }
+        }
+        if iob.pgain.is_empty() != iob.dgain.is_empty() {
+            return Err(ConfigError::new(&file, "iob.dgain", "pgain and dgain are given together or not at all"));
+        }
+        if !(0.0..=60.0).contains(&iob.gain_ramp_s) {
+            return Err(ConfigError::new(&file, "iob.gain_ramp_s", "must be in [0, 60] s"));
+        }
+        if !(CONTROL_PERIOD_S..=5.0).contains(&iob.status_period_s) {
+            return Err(ConfigError::new(&file, "iob.status_period_s", "must be in [0.005, 5] s"));
+        }
+        if !(20.0..=150.0).contains(&iob.max_driver_temperature) {
+            return Err(ConfigError::new(&file, "iob.max_driver_temperature", "must be in [20, 150] deg C"));
+        }
+        let calibration = match &iob.calibration {
+            Some(path) => {
+                let path = self.source.parent().unwrap_or(Path::new(".")).join(path);
+                Some(
+                    crate::calibration::Calibration::from_file(&path)
+                        .map_err(|e| ConfigError::new(&file, "iob.calibration", format!("{}: {e}", path.display())))?,
+                )
+            }
+            None => None,
+        };
+        Ok(Some(IobSetup { library, joint_of_iob: indices, iob: iob.clone(), calibration }))
     }
 
     /// Number of control cycles of the run.

@@ -192,8 +192,8 @@ impl AnchorEstimate {
         let (roll, pitch, _) = imu.euler_angles();
         self.tilt = [roll, pitch];
         // An attitude sensor's orientation where the HAL gives one (a unit quaternion); the
-        // estimate where it does not (zeros: the robot's iob without one, or the simulation with
-        // `no_attitude_sensor`).
+        // estimate where it does not (zeros: the robot's iob without one, and the simulation,
+        // which never gives one).
         let [w, x, y, z] = frame.imu.orientation;
         let sensed = nalgebra::Quaternion::new(w, x, y, z);
         let (roll, pitch, imu_yaw) = if (sensed.norm() - 1.0).abs() < 1e-3 {

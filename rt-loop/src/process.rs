@@ -266,6 +266,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     let mut walking_stop: Option<PreviewSample> = None;
     // Cycle at which the walking preview ran out, and at which walking resumed (first times).
     let mut preview_ran_out_at: Option<u64> = None;
+    // The HAL flagged a hardware fault (servo alarm, power, temperature) at this cycle: walking
+    // stops as when the preview runs out, and never resumes.
+    let mut hardware_fault_at: Option<u64> = None;
     let mut resumed_at: Option<u64> = None;
     // Pattern time is control time less the cycles walking stood halted: while halted by a
     // preview that ran out, pattern time stands still at `halted.0` (the requests ask for it,
@@ -399,6 +402,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         }
         last_seq = frame.header.seq;
         let valid = watchdog.check(&frame).0 == FrameCheck::Valid;
+        if valid && frame.header.flags & SensorFrame::FLAG_HARDWARE_FAULT != 0 {
+            hardware_fault_at.get_or_insert(cycle);
+        }
         if watchdog.safe_mode && safe_mode_at.is_none() {
             // Latched by this frame or by the frames missing before it.
             safe_mode_at = Some(frame.header.stamp_ns as f64 * 1e-9);
@@ -456,7 +462,7 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     });
                 // A halt that finished its step stands where the re-timed walk (which resumes
                 // mid-swing) does not know: it stays halted.
-                if at_rest && halt_landing.is_none() {
+                if at_rest && halt_landing.is_none() && hardware_fault_at.is_none() {
                     walking_stop = None;
                     halted = None;
                     paused_cycles = start - pattern;
@@ -474,7 +480,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         // the heading).
         let pattern_t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
         let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
-        if let (Some(f), true, None) = (follower.as_ref(), reference.held, walking_stop) {
+        if let (Some(f), true, None) = (follower.as_ref(), reference.held || hardware_fault_at.is_some(), walking_stop)
+        {
             // The walking preview ran out (worker dead or late): the robot comes to rest over the
             // feet it stands on, as they were (a swing foot stays where it is), and stays so
             // until a worker answers again.
@@ -698,6 +705,9 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             t.frame_offset = [o.translation.x, o.translation.y, o.rotation.euler_angles().2];
         }
         t.base_tilt = estimate.tilt;
+        if valid {
+            stats.max_base_tilt = stats.max_base_tilt.max(estimate.tilt[0].hypot(estimate.tilt[1]));
+        }
         match stabilizer.as_ref() {
             Some(stab) => {
                 t.zmp_desired = stab.last.zmp_desired.into();
@@ -806,7 +816,15 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         ));
     }
     let dt = robot_model::scenario::CONTROL_PERIOD_S;
-    if let Some(at) = preview_ran_out_at {
+    if let Some(at) = hardware_fault_at {
+        stats.walking_stopped_at_s = preview_ran_out_at.map(|c| c as f64 * dt);
+        stats.faults.push(format!(
+            "rt-loop: the HAL reported a hardware fault at t={:.3} s (its summary names it); walking stopped{}, standing (not resumed)",
+            at as f64 * dt,
+            if halt_landing.is_some() { ", the swing foot put down on a foothold" } else { "" }
+        ));
+    }
+    if let Some(at) = preview_ran_out_at.filter(|_| hardware_fault_at.is_none()) {
         let t = at as f64 * dt;
         stats.walking_stopped_at_s = Some(t);
         stats.walking_resumed_at_s = resumed_at.map(|c| c as f64 * dt);
@@ -1002,6 +1020,7 @@ fn finish(
         // Beside the object literal: one more key there exceeds the macro's recursion limit.
         value["longest_stall_ms"] = json!(stats.longest_stall_ns as f64 * 1e-6);
         value["stalls"] = json!(stats.stall_count);
+        value["max_base_tilt_deg"] = json!(stats.max_base_tilt.to_degrees());
         let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
         rt_support::fs::write_atomically(path, &bytes)
             .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;

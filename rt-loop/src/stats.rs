@@ -33,6 +33,8 @@ pub struct RunStats {
     pub stall_count: u64,
     /// The longest stall or gap between cycles [ns] (real time).
     pub longest_stall_ns: u64,
+    /// Largest estimated base tilt (roll and pitch combined) of the valid frames [rad].
+    pub max_base_tilt: f64,
     /// Sensor frames never seen (sequence gaps: dropouts, or a loop too slow in real time).
     pub frames_skipped: u64,
     /// Cycles whose compute exceeded the period in wall time (all modes).

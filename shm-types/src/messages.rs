@@ -113,6 +113,9 @@ pub struct SensorFrame {
 impl SensorFrame {
     /// Set in `header.flags` on the last frame of a run: the rt-loop answers it and stops.
     pub const FLAG_LAST: u32 = 1;
+    /// Set in `header.flags` on every frame after the HAL found a hardware fault (a servo alarm,
+    /// a joint's power lost, a driver over temperature): the rt-loop stops walking and stands.
+    pub const FLAG_HARDWARE_FAULT: u32 = 2;
 
     /// A frame with every measurement zero (IMU upright).
     pub const fn zeroed() -> Self {

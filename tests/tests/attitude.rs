@@ -1,5 +1,5 @@
-//! The attitude estimated from the IMU's gyro and accelerometer, end to end (issue 16): with
-//! `[sensors] no_attitude_sensor = true` the simulation hands the rt-loop no orientation (every
+//! The attitude estimated from the IMU's gyro and accelerometer, end to end: the simulation
+//! hands the rt-loop no orientation, as hrpsys-based robots have no attitude sensor (every
 //! published frame's `imu.orientation` is zero) and the rt-loop controls on its estimate; the
 //! estimated base roll and pitch are compared with the simulation's ground truth standing, walking
 //! and climbing, and those runs still stand, walk and climb. Lockstep, noisy sensors, the real
@@ -27,9 +27,7 @@ fn tilt_error(scenario: &str, test: &str) -> (Value, f64, f64) {
     let mcap = dir.join("run.mcap");
     let text = std::fs::read_to_string(repo_root().join("scenarios").join(scenario)).unwrap();
     let plans = repo_root().join("plans").display().to_string();
-    let text = text
-        .replace("\"../../plans", &format!("\"{plans}"))
-        .replace("[sensors]", "[sensors]\nno_attitude_sensor = true");
+    let text = text.replace("\"../../plans", &format!("\"{plans}"));
     let path = write_scenario(&dir, "s", &text);
     let out = stack_command(&path, &dir.join("summary.json"), &domain).arg("--log").arg(&mcap).output().unwrap();
     assert!(out.status.success(), "{scenario}: {}", String::from_utf8_lossy(&out.stderr));

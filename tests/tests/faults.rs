@@ -214,3 +214,21 @@ fn a_rogue_command_publisher_is_refused_and_named() {
     r.assert_standing();
     r.assert_log_complete_up_to(4.0);
 }
+
+#[test]
+fn a_servo_alarm_while_walking_stops_the_walk_and_the_robot_stands() {
+    let run = run_fault("servo_alarm_walk");
+    assert!(run.status.success(), "{:#?}", run.faults);
+    assert_eq!(run.summary["fell"], false, "{:#?}", run.faults);
+    assert_eq!(run.summary["sim_time_s"].as_f64(), Some(10.0), "the run went on to its end");
+    run.assert_has("hal: servo alarm at t=4.000 s (injected)");
+    run.assert_has("rt-loop: the HAL reported a hardware fault at t=4.0");
+    let walking = run.rt("walking");
+    let stopped = walking["walking_stopped_at_s"].as_f64().unwrap_or_else(|| panic!("{walking}"));
+    assert!((4.0..4.02).contains(&stopped), "walking stopped at {stopped} s");
+    assert!(walking["walking_resumed_at_s"].is_null(), "{walking}");
+    // Mid-plan: some steps made, not all of them.
+    let (done, planned) = (walking["steps_completed"].as_u64().unwrap(), walking["steps_planned"].as_u64().unwrap());
+    assert!(done >= 2 && done < planned, "{done} of {planned} steps");
+    assert_eq!(run.summary["goal_reached"], false);
+}

@@ -2,6 +2,11 @@
 //! at run time from the scenario's path, its clock driving the HAL), on the workspace's mock iob
 //! library (`iob-mock`, a cdylib with the hrpsys iob C ABI over ideal position servos).
 //!
+//! The mock runs in two modes: the header's conventions (`wait_for_iob_signal` TRUE, `JID_ALL`
+//! taken, one substep, an attitude sensor) and the reference library's (hrpsys-base's
+//! `lib/io/iob.cpp`: ids checked, `wait_for_iob_signal` 0, 5 substeps, no attitude sensor, sensor
+//! offsets); the HAL follows the second by default, the first with `[iob] signal_success = 1`.
+//!
 //! The joint map is deliberately not the identity: the model's joints in reverse order, with an
 //! extra iob joint (id 5) the model does not have. The mock starts at a distinct angle per id,
 //! so a wrong mapping in either direction shows in the commands the mock receives.
@@ -92,37 +97,79 @@ struct IobRun {
 #[allow(clippy::disallowed_types)] // test code, not the rt-loop
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// The mock's conventions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Conventions {
+    /// iob.h's comments, and the `[iob]` keys for them.
+    Header,
+    /// hrpsys's reference library, and the HAL's defaults.
+    Reference,
+}
+
+impl Conventions {
+    fn iob_keys(self) -> &'static str {
+        match self {
+            Self::Header => "signal_success = 1\njid_all = true\n",
+            Self::Reference => "",
+        }
+    }
+
+    fn env(self) -> &'static [(&'static str, &'static str)] {
+        match self {
+            Self::Header => &[],
+            Self::Reference => &[("HRP4_IOB_MOCK_CONVENTIONS", "reference")],
+        }
+    }
+}
+
 fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
     run_on_mock_with(test, extra, initial, &[])
 }
 
 /// A real-time scenario of `duration` [s] on the mock iob library (the test's joint map), with
-/// the scenario keys `extra`; written into `dir`.
-fn mock_scenario(dir: &Path, test: &str, duration: f64, extra: &str) -> PathBuf {
+/// the scenario keys `extra` and the `[iob]` keys `iob`; written into `dir`.
+fn mock_scenario(dir: &Path, test: &str, duration: f64, extra: &str, iob: &str) -> PathBuf {
     let map = joint_map().iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
+    // The mock's plant has no dynamics: no stabilizer unless `extra` names one.
+    let stabilizer = if extra.contains("stabilizer =") { "" } else { "stabilizer = \"none\"\n" };
     write_scenario(
         dir,
         test,
         &format!(
-            "name = \"{test}\"\nduration = {duration:?}\nmode = \"realtime\"\nstabilizer = \"none\"\nhal = \"iob\"\n{extra}\n\
-             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n",
+            "name = \"{test}\"\nduration = {duration:?}\nmode = \"realtime\"\n{stabilizer}hal = \"iob\"\n{extra}\n\
+             [iob]\nlibrary = {:?}\njoint_map = [{map}]\n{iob}",
             mock_library().display().to_string()
         ),
     )
 }
 
-/// [`run_on_mock`] with more of the mock's environment (`env`).
+/// [`run_on_mock`] with more of the mock's environment (`env`), header conventions.
 fn run_on_mock_with(test: &str, extra: &str, initial: &[f64], env: &[(&str, &str)]) -> IobRun {
+    run_in(Conventions::Header, test, 2.0, extra, "", initial, env)
+}
+
+/// A run of `duration` [s] on the mock with `conventions`, the scenario keys `extra`, the
+/// `[iob]` keys `iob`, and more of the mock's environment `env`.
+fn run_in(
+    conventions: Conventions,
+    test: &str,
+    duration: f64,
+    extra: &str,
+    iob: &str,
+    initial: &[f64],
+    env: &[(&str, &str)],
+) -> IobRun {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = temp_dir(test);
     let domain = domain(test);
-    let scenario = mock_scenario(&dir, test, 2.0, extra);
+    let scenario = mock_scenario(&dir, test, duration, extra, &format!("{}{iob}", conventions.iob_keys()));
     let trace_path = dir.join("iob_trace.json");
     let initial = initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
     let output = stack_command(&scenario, &dir.join("summary.json"), &domain)
         .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
         .env("HRP4_IOB_MOCK_INITIAL", initial)
         .env("HRP4_IOB_MOCK_TRACE", &trace_path)
+        .envs(conventions.env().iter().copied())
         .envs(env.iter().copied())
         .output()
         .unwrap();
@@ -154,8 +201,15 @@ fn commands(trace: &Value) -> Vec<f64> {
 
 #[test]
 fn the_iob_backend_runs_the_servo_on_sequence_maps_the_joints_and_holds_the_posture() {
+    for conventions in [Conventions::Header, Conventions::Reference] {
+        servo_on_and_hold(conventions);
+    }
+}
+
+fn servo_on_and_hold(conventions: Conventions) {
     let initial = initial_angles(None);
-    let run = run_on_mock("iob_hold", "", &initial);
+    let test = if conventions == Conventions::Header { "iob_hold" } else { "iob_hold_ref" };
+    let run = run_in(conventions, test, 2.0, "", "", &initial, &[]);
     let stderr = String::from_utf8_lossy(&run.output.stderr);
     assert!(run.output.status.success(), "{stderr}");
     let s = &run.summary;
@@ -196,6 +250,24 @@ fn the_iob_backend_runs_the_servo_on_sequence_maps_the_joints_and_holds_the_post
     assert_eq!(run.trace["power"], true);
     assert!(run.trace["servo"].as_array().unwrap().iter().all(|s| s == true), "servos left on, holding");
     assert!(run.trace["frames"].as_u64().unwrap() >= 400 + 20, "power-on wait plus the run");
+    let features = &s["processes"]["hal"]["iob"]["features"];
+    if conventions == Conventions::Reference {
+        // Five signals a period, each period ending where the (wrapping) frame counter is a
+        // multiple of 5; power and servo joint by joint, each servo after its command was set to
+        // its actual angle (the reference library refuses JID_ALL: a call with it fails the run).
+        assert_eq!(run.trace["signals"].as_u64(), Some(5 * run.trace["frames"].as_u64().unwrap()));
+        assert_eq!(features["substeps"], 5, "{features}");
+        assert_eq!(features["attitude_sensor"], false, "{features}");
+        let per_joint = |name: &str| calls.iter().filter(|(n, _)| n == name).count();
+        assert_eq!(per_joint("write_servo"), initial.len(), "one write_servo per joint: {names:?}");
+        assert_eq!(per_joint("write_command_angle"), initial.len());
+        let power = calls.iter().find(|(n, _)| n == "write_power_command").unwrap();
+        assert_eq!(power.1, initial.len() as u64, "one write_power_command per joint, in a row");
+    } else {
+        assert_eq!(run.trace["signals"], run.trace["frames"]);
+        assert_eq!(features["substeps"], 1, "{features}");
+        assert_eq!(features["attitude_sensor"], true, "{features}");
+    }
 
     // Holding the initial posture through both directions of the map: every iob joint's last
     // command is its initial angle, the extra joint included.
@@ -303,7 +375,7 @@ fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
     let test = "iob_orphan_hold";
     let dir = temp_dir(test);
     let domain = domain(test);
-    let scenario = mock_scenario(&dir, test, 3.0, "");
+    let scenario = mock_scenario(&dir, test, 3.0, "", Conventions::Header.iob_keys());
     let trace_path = dir.join("iob_trace.json");
     let mut child = stack_command(&scenario, &dir.join("summary.json"), &domain)
         .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
@@ -329,4 +401,191 @@ fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
     let frames = trace["frames"].as_u64().unwrap();
     assert!(frames >= 590, "frames {frames}");
     assert_no_resources_left(&domain);
+}
+
+/// 31 gains, one per iob id.
+fn gains(value: f64) -> String {
+    vec![format!("{value:?}"); joint_map().len()].join(", ")
+}
+
+#[test]
+fn servo_on_ramps_the_gains_from_zero_joint_by_joint_as_hrpsys_does() {
+    let initial = initial_angles(None);
+    let iob = format!("pgain = [{}]\ndgain = [{}]\ngain_ramp_s = 1.0\n", gains(400.0), gains(2.0));
+    let run = run_in(Conventions::Reference, "iob_gains", 2.0, "", &iob, &initial, &[]);
+    assert!(run.output.status.success(), "{}", String::from_utf8_lossy(&run.output.stderr));
+    let t = &run.trace;
+    let all = |key: &str, pred: &dyn Fn(&Value) -> bool| t[key].as_array().unwrap().iter().all(pred);
+    assert!(all("pgain_at_servo_on", &|g| g.as_f64() == Some(0.0)), "each servo came on with zero gain: {t}");
+    assert!(all("pgain_ramped", &|r| r == true), "the gains only rose once the servos were on");
+    assert!(all("pgain", &|g| (g.as_f64().unwrap() - 400.0).abs() < 1e-9), "the ramp reached its target: {t}");
+    assert!(all("dgain", &|g| (g.as_f64().unwrap() - 2.0).abs() < 1e-9));
+    // A zero per joint, then 200 ramp steps (1 s of 5 ms) per joint.
+    let writes = t["pgain_writes"].as_u64().unwrap();
+    assert_eq!(writes, 31 * (1 + 200), "{writes}");
+    let report = &run.summary["processes"]["hal"]["iob"];
+    assert_eq!(report["features"]["gains"], true, "{report}");
+    assert_eq!(report["gain_ramp_s"], 1.0, "{report}");
+}
+
+#[test]
+fn servos_already_on_are_refused_before_anything_is_switched() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let test = "iob_servo_on";
+    let dir = temp_dir(test);
+    let domain = domain(test);
+    let scenario = mock_scenario(&dir, test, 1.0, "", "");
+    let trace_path = dir.join("iob_trace.json");
+    let out = stack_command(&scenario, &dir.join("summary.json"), &domain)
+        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
+        .env("HRP4_IOB_MOCK_TRACE", &trace_path)
+        .env("HRP4_IOB_MOCK_CONVENTIONS", "reference")
+        .env("HRP4_IOB_MOCK_SERVO_ON", "1")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("are already on (another controller?); refusing to power on"), "{stderr}");
+    let trace = read_trace(&trace_path).expect("the library was closed");
+    let names: Vec<String> = calls(&trace).into_iter().map(|c| c.0).collect();
+    assert!(!names.iter().any(|n| n == "write_power_command" || n == "write_servo"), "{names:?}");
+    assert_eq!(names.last().map(String::as_str), Some("close_iob"));
+    assert_no_resources_left(&domain);
+}
+
+/// `stack calibrate` on the mock in its reference mode (offsets of the reference library), with
+/// more of the mock's environment; returns the output, the calibration file's path, and its
+/// directory (removed when dropped).
+fn calibrate(test: &str, force_sensors: bool, env: &[(&str, &str)]) -> (std::process::Output, PathBuf, TempDir) {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = temp_dir(test);
+    let scenario = mock_scenario(&dir, test, 1.0, "", "");
+    let file = dir.join("calibration.toml");
+    let mut c = std::process::Command::new(bin_dir().join("stack"));
+    c.arg("calibrate").arg(&scenario).arg("--out").arg(&file).arg("--duration").arg("1");
+    if force_sensors {
+        c.arg("--force-sensors");
+    }
+    let out = c
+        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
+        .env("HRP4_IOB_MOCK_CONVENTIONS", "reference")
+        .envs(env.iter().copied())
+        .output()
+        .unwrap();
+    (out, file, dir)
+}
+
+#[test]
+fn calibration_is_refused_when_the_robot_moves_or_a_foot_is_loaded() {
+    let (out, file, _dir) = calibrate("iob_cal_motion", false, &[("HRP4_IOB_MOCK_GYRO_MOTION", "0.2")]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("calibration refused: the robot moved: the gyro departed"), "{stderr}");
+    assert!(stderr.contains("limit 0.05 rad/s"), "{stderr}");
+    assert!(!file.exists(), "nothing written");
+    // The force sensors are calibrated with the feet free: standing, they carry the weight.
+    let (out, file, _dir) = calibrate("iob_cal_loaded", true, &[]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("the force sensors are calibrated with the feet free"), "{stderr}");
+    assert!(!file.exists());
+}
+
+#[test]
+fn calibrated_offsets_are_measured_and_a_10_s_stand_runs_on_the_estimated_attitude() {
+    let (out, file, _dir) = calibrate("iob_cal", true, &[("HRP4_IOB_MOCK_SUSPENDED", "1")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let c = robot_model::calibration::Calibration::from_file(&file).unwrap();
+    // The reference mode's offsets: 0.01 on the gyro and accelerometer, a few newtons on the
+    // force sensors (the mock's noise is below 1e-3 on the IMU, 0.5 N on the wrenches).
+    for k in 0..3 {
+        assert!((c.gyro_offset[k] - 0.01).abs() < 1e-3, "{c:?}");
+        assert!((c.accel_offset[k] - 0.01).abs() < 1e-3, "{c:?}");
+    }
+    let f = c.force_offset.expect("measured with --force-sensors");
+    for (k, expected) in [2.0, -1.5, 3.0, 0.05, -0.04, 0.02].iter().enumerate() {
+        assert!((f[0][k] - expected).abs() < 0.1, "left {k}: {} vs {expected}", f[0][k]);
+    }
+    assert!((f[1][2] - 4.0).abs() < 0.1, "{f:?}");
+
+    // 10 s standing in real time on the reference library with those offsets: no attitude
+    // sensor, so the rt-loop controls on its estimate, and with the gyro's offset removed the
+    // estimated tilt stays at the gyro noise's (an uncalibrated 0.01 rad/s would tilt it by up to
+    // 0.08 rad over its 8 s time constant).
+    let iob = format!("calibration = {:?}\n", file.display().to_string());
+    let run = run_in(Conventions::Reference, "iob_stand_cal", 10.0, "", &iob, &half_sitting_angles(), &[]);
+    assert!(run.output.status.success(), "{}", String::from_utf8_lossy(&run.output.stderr));
+    let s = &run.summary;
+    assert!(faults_beside_host_stalls(s).is_empty(), "{:?}", faults(s));
+    assert_eq!(s["processes"]["hal"]["frames_sent"].as_u64(), Some(2000));
+    assert_eq!(s["processes"]["rt_loop"]["rejected_frames"].as_u64(), Some(0));
+    let tilt = s["processes"]["rt_loop"]["max_base_tilt_deg"].as_f64().expect("the rt-loop reports its largest tilt");
+    assert!(tilt < 0.5, "largest estimated tilt {tilt} deg");
+    assert!(s["processes"]["hal"]["iob"]["calibration"].is_string(), "{}", s["processes"]["hal"]["iob"]);
+}
+
+#[test]
+fn a_servo_alarm_stops_walking_and_the_robot_stands_with_the_fault_named() {
+    let plan = repo_root().join("plans/walk_forward_2m.toml");
+    let extra = format!("stabilizer = \"dcm\"\nplan = {:?}\n", plan.display().to_string());
+    let run = run_in(
+        Conventions::Reference,
+        "iob_alarm",
+        4.0,
+        &extra,
+        "",
+        &half_sitting_angles(),
+        &[("HRP4_IOB_MOCK_ALARM", "1.5:3:16")],
+    );
+    let f = faults(&run.summary);
+    let alarm = f
+        .iter()
+        .find(|l| l.starts_with("hal: servo alarm 0x0010: over heat on iob joint 3 ("))
+        .unwrap_or_else(|| panic!("{f:?}"));
+    assert!(alarm.contains(joint_map()[3]), "{alarm}");
+    assert!(f.iter().any(|l| l.starts_with("rt-loop: the HAL reported a hardware fault at t=")), "{f:?}");
+    let walking = &run.summary["processes"]["rt_loop"]["walking"];
+    let stopped = walking["walking_stopped_at_s"].as_f64().unwrap_or_else(|| panic!("walking stopped: {walking}"));
+    // The mock's clock started 0.1 s before the run's (the power-on periods).
+    assert!((1.3..1.6).contains(&stopped), "stopped at {stopped} s (alarm at 1.4 s of the run, polled every 0.1 s)");
+    assert!(walking.get("walking_resumed_at_s").is_some_and(Value::is_null), "not resumed: {walking}");
+    // The HAL served the run to its end: the robot stands, holding.
+    assert_eq!(run.summary["processes"]["hal"]["frames_sent"].as_u64(), Some(800));
+}
+
+#[test]
+fn iob_probe_reports_what_each_convention_supports_without_switching_anything() {
+    for (conventions, substeps, signal, attitude) in
+        [(Conventions::Header, 1, "1 (TRUE", true), (Conventions::Reference, 5, "0 (success", false)]
+    {
+        let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+        let dir = temp_dir(&format!("iob_probe_{substeps}"));
+        let trace_path = dir.join("trace.json");
+        let json = dir.join("probe.json");
+        let out = std::process::Command::new(bin_dir().join("stack"))
+            .arg("iob-probe")
+            .arg(mock_library())
+            .arg("--periods")
+            .arg("10")
+            .arg("--json")
+            .arg(&json)
+            .env("HRP4_IOB_MOCK_JOINTS", "31")
+            .env("HRP4_IOB_MOCK_TRACE", &trace_path)
+            .envs(conventions.env().iter().copied())
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let p: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        assert_eq!(p["joints"], 31);
+        assert_eq!(p["substeps"], substeps, "{p}");
+        assert_eq!(p["supported"]["read_attitude_sensor"], attitude, "{p}");
+        assert_eq!(p["signals_waited"], 10 * substeps);
+        let returned = p["wait_for_iob_signal_returned"][0]["value"].as_str().unwrap();
+        assert!(returned.starts_with(signal), "{returned}");
+        let period = p["measured_control_period_ms"].as_f64().unwrap();
+        assert!((4.0..20.0).contains(&period), "{period} ms");
+        let trace = read_trace(&trace_path).unwrap();
+        assert_eq!(trace["power"], false, "power untouched");
+        assert!(trace["servo"].as_array().unwrap().iter().all(|s| s == false), "servos untouched");
+    }
 }

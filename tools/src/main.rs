@@ -30,6 +30,35 @@ enum LogCmd {
 
 #[derive(Debug, Subcommand)]
 enum Cmd {
+    /// Print what an iob library has and supports (counts, optional functions, substeps, what
+    /// `wait_for_iob_signal` returns, the measured period) without switching power or servos on
+    /// (docs/robot.md). Runs `hal-hrp4 iob-probe`.
+    IobProbe {
+        /// The vendor's iob shared library.
+        library: PathBuf,
+        /// Control periods of signals to wait for.
+        #[arg(long, default_value_t = 40)]
+        periods: u32,
+        /// Also write the report as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Average the robot's IMU (and with `--force-sensors` its ankle force sensors, feet free)
+    /// standing still before servo-on, and write the offsets a scenario's `[iob] calibration`
+    /// names; refused when the robot moves (docs/robot.md). Runs `hal-hrp4 iob-calibrate`.
+    Calibrate {
+        /// A scenario with `hal = "iob"`.
+        scenario: PathBuf,
+        /// The calibration file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Averaging time [s].
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Measure the force/torque sensor offsets too (the robot hanging, feet free).
+        #[arg(long)]
+        force_sensors: bool,
+    },
     /// Remove what dead processes left of a domain (iceoryx2 nodes, run directories); `stack
     /// run` does the same at start. Exit 1 if live nodes remain (a stack is running).
     Clean {
@@ -551,6 +580,28 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Cmd::IobProbe { library, periods, json } => {
+            let mut args =
+                vec!["iob-probe".into(), library.into_os_string(), "--periods".into(), periods.to_string().into()];
+            if let Some(json) = json {
+                args.extend(["--json".into(), json.into_os_string()]);
+            }
+            run_hal_command(&args)
+        }
+        Cmd::Calibrate { scenario, out, duration, force_sensors } => {
+            let mut args = vec![
+                "iob-calibrate".into(),
+                scenario.into_os_string(),
+                "--out".into(),
+                out.into_os_string(),
+                "--duration".into(),
+                duration.to_string().into(),
+            ];
+            if force_sensors {
+                args.push("--force-sensors".into());
+            }
+            run_hal_command(&args)
+        }
         Cmd::Clean { domain } => match shm_types::services::Domain::new(&domain) {
             Ok(d) => {
                 let stale = tools::supervisor::clean_stale(&d, &domain);
@@ -636,6 +687,24 @@ fn main() -> ExitCode {
                     ExitCode::FAILURE
                 }
             }
+        }
+    }
+}
+
+/// Runs a robot-path command of the HAL binary next to this one (it owns the hardware) and
+/// passes its exit status on.
+fn run_hal_command(args: &[std::ffi::OsString]) -> ExitCode {
+    let exe = std::env::current_exe().ok().and_then(|e| e.parent().map(|d| d.join("hal-hrp4")));
+    let Some(hal) = exe.filter(|p| p.exists()) else {
+        eprintln!("error: hal-hrp4 is not next to the stack executable (build the workspace)");
+        return ExitCode::FAILURE;
+    };
+    match std::process::Command::new(&hal).args(args).status() {
+        Ok(status) if status.success() => ExitCode::SUCCESS,
+        Ok(_) => ExitCode::FAILURE,
+        Err(e) => {
+            eprintln!("error: {}: {e}", hal.display());
+            ExitCode::FAILURE
         }
     }
 }
