@@ -114,6 +114,14 @@ impl Conventions {
         }
     }
 
+    /// Suffix of the test's directory and domain.
+    fn tag(self) -> &'static str {
+        match self {
+            Self::Header => "hdr",
+            Self::Reference => "ref",
+        }
+    }
+
     fn env(self) -> &'static [(&'static str, &'static str)] {
         match self {
             Self::Header => &[],
@@ -122,8 +130,12 @@ impl Conventions {
     }
 }
 
-fn run_on_mock(test: &str, extra: &str, initial: &[f64]) -> IobRun {
-    run_on_mock_with(test, extra, initial, &[])
+/// Both conventions, each tagged.
+const BOTH: [Conventions; 2] = [Conventions::Header, Conventions::Reference];
+
+/// A 2 s run with `conventions` (the test's name tagged with them).
+fn run_on_mock(conventions: Conventions, test: &str, extra: &str, initial: &[f64]) -> IobRun {
+    run_in(conventions, &format!("{test}_{}", conventions.tag()), 2.0, extra, "", initial, &[])
 }
 
 /// A real-time scenario of `duration` [s] on the mock iob library (the test's joint map), with
@@ -287,7 +299,13 @@ fn on_the_iob_backend_a_joint_beyond_its_limit_is_brought_back_at_the_velocity_l
     let wrist = &model.joints[model.joint("L_WRIST_Y").unwrap()];
     let (upper, velocity) = (wrist.upper, wrist.velocity);
     let initial = initial_angles(Some(upper + 0.1));
-    let run = run_on_mock("iob_limit", "", &initial);
+    for conventions in BOTH {
+        beyond_the_limit(conventions, &initial, upper, velocity);
+    }
+}
+
+fn beyond_the_limit(conventions: Conventions, initial: &[f64], upper: f64, velocity: f64) {
+    let run = run_on_mock(conventions, "iob_limit", "", initial);
     assert!(run.output.status.success(), "{}", String::from_utf8_lossy(&run.output.stderr));
     let id = joint_map().iter().position(|n| *n == "L_WRIST_Y").unwrap();
     let command = commands(&run.trace);
@@ -299,8 +317,14 @@ fn on_the_iob_backend_a_joint_beyond_its_limit_is_brought_back_at_the_velocity_l
 
 #[test]
 fn when_the_rt_loop_dies_the_iob_hal_holds_the_last_safe_posture_and_the_stack_reports_it() {
+    for conventions in BOTH {
+        rt_loop_death(conventions);
+    }
+}
+
+fn rt_loop_death(conventions: Conventions) {
     let initial = initial_angles(None);
-    let run = run_on_mock("iob_rt_death", "[faults]\nkill_rt_loop_at = 1.0\n", &initial);
+    let run = run_on_mock(conventions, "iob_rt_death", "[faults]\nkill_rt_loop_at = 1.0\n", &initial);
     assert_eq!(run.output.status.code(), Some(1), "a controller death is a failed run");
     let f = faults(&run.summary);
     assert!(f.iter().any(|l| l.starts_with("rt-loop died (signal 9")), "{f:?}");
@@ -326,8 +350,19 @@ fn half_sitting_angles() -> Vec<f64> {
 #[test]
 fn on_the_robot_a_plan_is_refused_when_its_initial_stance_is_not_where_the_robot_stands() {
     // The robot stands in its half-sitting stance (0.137 m wide); the plan starts 0.18 m wide.
+    for conventions in BOTH {
+        stance_check(conventions);
+    }
+}
+
+fn stance_check(conventions: Conventions) {
     let plan = repo_root().join("plans/walk_forward_2m_wide.toml");
-    let run = run_on_mock("iob_stance", &format!("plan = {:?}\n", plan.display().to_string()), &half_sitting_angles());
+    let run = run_on_mock(
+        conventions,
+        "iob_stance",
+        &format!("plan = {:?}\n", plan.display().to_string()),
+        &half_sitting_angles(),
+    );
     assert!(!run.output.status.success());
     let text = format!("{}{:?}", String::from_utf8_lossy(&run.output.stderr), faults(&run.summary));
     assert!(text.contains("does not stand in the plan's initial stance"), "{text}");
@@ -343,8 +378,12 @@ fn on_the_robot_a_plan_is_refused_when_its_initial_stance_is_not_where_the_robot
     }
     // The same stance as the robot's is accepted: the rt-loop runs to the end.
     let plan = repo_root().join("plans/walk_forward_2m.toml");
-    let run =
-        run_on_mock("iob_stance_ok", &format!("plan = {:?}\n", plan.display().to_string()), &half_sitting_angles());
+    let run = run_on_mock(
+        conventions,
+        "iob_stance_ok",
+        &format!("plan = {:?}\n", plan.display().to_string()),
+        &half_sitting_angles(),
+    );
     let text = format!("{}{:?}", String::from_utf8_lossy(&run.output.stderr), faults(&run.summary));
     assert!(!text.contains("does not stand"), "{text}");
     assert!(run.summary["cycles"].as_u64().unwrap_or(0) > 0, "{text}");

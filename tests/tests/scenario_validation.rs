@@ -208,3 +208,42 @@ fn a_valid_plan_validates_with_every_generator() {
         assert!(out.status.success(), "{generator}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }
+
+#[test]
+fn bad_iob_conventions_gains_and_calibration_are_refused_with_their_key() {
+    let lib = std::env::current_exe().unwrap(); // an existing file: the keys are checked next
+    let head = format!(
+        "name = \"x\"\nduration = 1.0\nmode = \"realtime\"\nhal = \"iob\"\n[iob]\nlibrary = \"{}\"\n",
+        lib.display()
+    );
+    let gains = |n: usize| vec!["100.0"; n].join(", ");
+    for (test, keys, expected) in [
+        ("iob_signal", "signal_success = 2\n".to_string(), vec!["key `iob.signal_success`", "must be 0"]),
+        (
+            "iob_pgain_len",
+            format!("pgain = [{}]\ndgain = [{}]\n", gains(3), gains(3)),
+            vec!["key `iob.pgain`", "3 gains for 30 iob joints"],
+        ),
+        ("iob_dgain_only", format!("pgain = [{}]\n", gains(30)), vec!["key `iob.dgain`", "together"]),
+        ("iob_ramp", "gain_ramp_s = 100.0\n".to_string(), vec!["key `iob.gain_ramp_s`", "[0, 60] s"]),
+        ("iob_poll", "status_period_s = 0.0\n".to_string(), vec!["key `iob.status_period_s`"]),
+        ("iob_temp", "max_driver_temperature = 500.0\n".to_string(), vec!["key `iob.max_driver_temperature`"]),
+        (
+            "iob_cal",
+            "calibration = \"no_such_calibration.toml\"\n".to_string(),
+            vec!["key `iob.calibration`", "no_such_calibration.toml"],
+        ),
+    ] {
+        refused(test, &format!("{head}{keys}"), &expected);
+    }
+}
+
+#[test]
+fn the_removed_attitude_sensor_key_is_refused() {
+    // The simulation never gives an orientation now: the key is gone, and named when used.
+    refused(
+        "no_attitude_key",
+        "name = \"x\"\nduration = 1.0\nmode = \"lockstep\"\n[sensors]\nno_attitude_sensor = true\n",
+        &["no_attitude_sensor"],
+    );
+}
