@@ -154,6 +154,19 @@ pub struct HalSummary {
     pub faults: Vec<String>,
     /// What the backend probed and did at start (the robot: its features, conventions, gains).
     pub backend_report: Option<serde_json::Value>,
+    /// Messages that could not be published (the loan or the send failed).
+    pub publish_failures: PublishFailures,
+}
+
+/// Messages the HAL could not publish, by service.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PublishFailures {
+    /// Sensor frames (each one a period without a frame for the rt-loop).
+    pub sensors: u64,
+    /// Ground-truth samples (missing from the log).
+    pub ground_truth: u64,
+    /// Status samples.
+    pub status: u64,
 }
 
 impl HalSummary {
@@ -183,6 +196,11 @@ impl HalSummary {
             "interrupted": self.interrupted,
             "faults": self.faults,
             "iob": self.backend_report,
+            "publish_failures": {
+                "sensors": self.publish_failures.sensors,
+                "ground_truth": self.publish_failures.ground_truth,
+                "status": self.publish_failures.status,
+            },
         })
     }
 }
@@ -519,8 +537,8 @@ fn serve<B: Backend>(
         for old in replay {
             let mut old = *old;
             old.header.publish_mono_ns = clock::monotonic_ns();
-            if let Ok(sample) = sensor_publisher.loan_uninit() {
-                let _ = sample.write_payload(old).send();
+            if !services::publish(&sensor_publisher, old) {
+                summary.publish_failures.sensors += 1;
             }
         }
         if !replay.is_empty() {
@@ -533,11 +551,12 @@ fn serve<B: Backend>(
             frame.header.publish_mono_ns = 0;
             summary.sensor_stream_hash = fnv1a(summary.sensor_stream_hash, &frame);
             frame.header.publish_mono_ns = clock::monotonic_ns();
-            if let Ok(sample) = sensor_publisher.loan_uninit() {
-                let _ = sample.write_payload(frame).send();
+            if services::publish(&sensor_publisher, frame) {
+                summary.frames_sent += 1;
+            } else {
+                summary.publish_failures.sensors += 1;
             }
             let _ = sensor_notifier.notify();
-            summary.frames_sent += 1;
         } else {
             summary.frames_dropped += 1;
         }
@@ -574,7 +593,9 @@ fn serve<B: Backend>(
                     // Simulated time stands still in lockstep: the posture is held as it is.
                     filter.hold();
                     hal_status.holding = u32::from(filter.holding());
-                    publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns());
+                    if !publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns()) {
+                        summary.publish_failures.status += 1;
+                    }
                     summary.faults.push(format!(
                         "hal: no command for frame {seq} (t={:.3} s) within {} s; holding the last safe posture",
                         k as f64 * CONTROL_PERIOD_S,
@@ -593,12 +614,14 @@ fn serve<B: Backend>(
             truth_sample.header.seq = seq;
             truth_sample.header.stamp_ns = plant.time_ns();
             truth_sample.header.publish_mono_ns = clock::monotonic_ns();
-            if let Ok(sample) = truth_publisher.loan_uninit() {
-                let _ = sample.write_payload(truth_sample).send();
+            if !services::publish(&truth_publisher, truth_sample) {
+                summary.publish_failures.ground_truth += 1;
             }
         }
         hal_status.holding = u32::from(filter.holding());
-        publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns());
+        if !publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns()) {
+            summary.publish_failures.status += 1;
+        }
     }
 
     if scenario.mode == Mode::Realtime && !summary.interrupted {
@@ -625,6 +648,12 @@ fn serve<B: Backend>(
         summary.faults.push(fault);
     }
     summary.backend_report = plant.report();
+    if summary.publish_failures.sensors > 0 {
+        summary.faults.push(format!(
+            "hal: {} sensor frames could not be published (shared-memory loan or send failed)",
+            summary.publish_failures.sensors
+        ));
+    }
     summary.fell = summary.fall_time_s.is_some();
     if let Some(contacts) = plant.body_contacts() {
         summary.body_contact_periods = Some(contacts.periods);
@@ -633,14 +662,14 @@ fn serve<B: Backend>(
     finish(options, summary)
 }
 
-/// Publishes the HAL's status of frame `seq`.
+/// Publishes the HAL's status of frame `seq`; returns whether it was published.
 fn publish_status(
     publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, HalStatus, ()>,
     status: &mut HalStatus,
     summary: &HalSummary,
     seq: u64,
     time_ns: u64,
-) {
+) -> bool {
     status.header.seq = seq;
     status.header.stamp_ns = time_ns;
     status.header.publish_mono_ns = clock::monotonic_ns();
@@ -648,9 +677,7 @@ fn publish_status(
     status.commands_received = summary.commands_received;
     status.commands_out_of_order = summary.commands_out_of_order;
     status.commands_missed = summary.commands_missed;
-    if let Ok(sample) = publisher.loan_uninit() {
-        let _ = sample.write_payload(*status).send();
-    }
+    services::publish(publisher, *status)
 }
 
 /// FNV-1a over the bytes of a frame, continuing from `hash` (0 starts a new stream).

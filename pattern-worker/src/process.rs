@@ -99,6 +99,8 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
         scenario.footstep_plan(&robot, &model)?.map(|plan| WalkingPattern::new(&plan, &robot, scenario.generator));
     let mut preview = Box::new(Preview::zeroed());
     let mut answered = 0u64;
+    // Previews the loan or the send of which failed (dropped: the rt-loop holds its last one).
+    let mut publish_failures = 0u64;
     let mut solve = LatencyHistogram::new();
     while !signals::termination_requested() {
         let _ = request_listener.timed_wait(|_| {}, Duration::from_millis(100));
@@ -118,9 +120,10 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
         preview.header.seq = answered + 1;
         preview.header.stamp_ns = request.header.stamp_ns;
         preview.header.publish_mono_ns = rt_support::clock::monotonic_ns();
-        if let Ok(sample) = preview_publisher.loan_uninit() {
-            let _ = sample.write_payload(*preview).send();
+        if shm_types::services::publish(&preview_publisher, *preview) {
             answered += 1;
+        } else {
+            publish_failures += 1;
         }
         let _ = preview_notifier.notify();
     }
@@ -136,6 +139,7 @@ pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
             "capture_residual_max": stats.capture_residual_max,
             "resumes": stats.resumes,
             "previews_published": answered,
+            "preview_publish_failures": publish_failures,
             "solve_us_p50": solve.quantile(0.5) as f64 / 1000.0,
             "solve_us_max": solve.max() as f64 / 1000.0,
         });

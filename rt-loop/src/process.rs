@@ -574,8 +574,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
         command.header.flags = if last { JointCommand::FLAG_LAST } else { 0 };
         command.sensor_seq = frame.header.seq;
         command.header.publish_mono_ns = clock::monotonic_ns();
-        if let Ok(sample) = command_publisher.loan_uninit() {
-            let _ = sample.write_payload(command).send();
+        if !services::publish(&command_publisher, command) {
+            stats.publish_failures.commands += 1;
         }
         let _ = command_notifier.notify();
         let t_command = clock::monotonic_ns();
@@ -602,8 +602,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
                     request.phase = ContactPhase::DoubleSupport.raw();
                 }
             }
-            if let Ok(sample) = plan_publisher.loan_uninit() {
-                let _ = sample.write_payload(request).send();
+            if !services::publish(&plan_publisher, request) {
+                stats.publish_failures.plan_requests += 1;
             }
             let _ = plan_notifier.notify();
             if pending_request_cycle.is_none() {
@@ -753,8 +753,8 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
             t.stabilizer_ns = l.stage_ns;
         }
         t.header.publish_mono_ns = clock::monotonic_ns();
-        if let Ok(sample) = telemetry_publisher.loan_uninit() {
-            let _ = sample.write_payload(*t).send();
+        if !services::publish(&telemetry_publisher, *t) {
+            stats.publish_failures.telemetry += 1;
         }
 
         if last {
@@ -779,6 +779,16 @@ pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
     }
     if stats.stall_count > STALLS_LISTED as u64 {
         stats.faults.push(format!("rt-loop: {} more stalls", stats.stall_count - STALLS_LISTED as u64));
+    }
+    let p = stats.publish_failures;
+    for (n, what) in
+        [(p.commands, "joint commands"), (p.plan_requests, "plan requests"), (p.telemetry, "telemetry samples")]
+    {
+        if n > 0 {
+            stats
+                .faults
+                .push(format!("rt-loop: {n} {what} could not be published (shared-memory loan or send failed)"));
+        }
     }
     if stop == StopReason::SensorTimeout {
         stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
@@ -1021,6 +1031,9 @@ fn finish(
         value["longest_stall_ms"] = json!(stats.longest_stall_ns as f64 * 1e-6);
         value["stalls"] = json!(stats.stall_count);
         value["max_base_tilt_deg"] = json!(stats.max_base_tilt.to_degrees());
+        let p = &stats.publish_failures;
+        value["publish_failures"] =
+            json!({"commands": p.commands, "plan_requests": p.plan_requests, "telemetry": p.telemetry});
         let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
         rt_support::fs::write_atomically(path, &bytes)
             .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;

@@ -4,6 +4,17 @@
 use rt_support::LatencyHistogram;
 use serde_json::{json, Value};
 
+/// Messages the rt-loop could not publish, by service.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PublishFailures {
+    /// Joint commands (each one a period the HAL held the previous command).
+    pub commands: u64,
+    /// Plan requests.
+    pub plan_requests: u64,
+    /// Telemetry samples (missing from the log).
+    pub telemetry: u64,
+}
+
 /// How many stalls the faults list one by one (all are counted, the longest kept).
 pub const STALLS_LISTED: usize = 8;
 
@@ -35,6 +46,8 @@ pub struct RunStats {
     pub longest_stall_ns: u64,
     /// Largest estimated base tilt (roll and pitch combined) of the valid frames [rad].
     pub max_base_tilt: f64,
+    /// Messages that could not be published (the loan or the send failed).
+    pub publish_failures: PublishFailures,
     /// Sensor frames never seen (sequence gaps: dropouts, or a loop too slow in real time).
     pub frames_skipped: u64,
     /// Cycles whose compute exceeded the period in wall time (all modes).

@@ -339,6 +339,19 @@ pub fn ground_truth(node: &Node<ipc::Service>) -> Result<PubSub<GroundTruth>, Se
     open_pubsub(node, GROUND_TRUTH, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
+/// Publishes `value` in a sample loaned from `publisher` (written once, in place, into shared
+/// memory); returns whether the loan and the send succeeded. A failure drops the message, so
+/// every caller counts it and reports it in its summary: nothing is lost without a trace.
+pub fn publish<T: fmt::Debug + ZeroCopySend>(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    value: T,
+) -> bool {
+    match publisher.loan_uninit() {
+        Ok(sample) => sample.write_payload(value).send().is_ok(),
+        Err(_) => false,
+    }
+}
+
 /// [`Domain::release`] of the domain `name`: what the last process of a run whose supervisor
 /// died does on its way out.
 pub fn release_domain(name: &str) {

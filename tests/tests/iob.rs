@@ -236,6 +236,12 @@ fn servo_on_and_hold(conventions: Conventions) {
     assert_eq!(hal["commands_rejected"].as_u64(), Some(0));
     let rt = &s["processes"]["rt_loop"];
     assert_eq!(rt["rejected_frames"].as_u64(), Some(0), "the mock's noisy readings pass the watchdog: {rt}");
+    // Nothing was dropped by a failed shared-memory loan or send (the counters exist and are 0).
+    for (p, key) in [(hal, "sensors"), (hal, "ground_truth"), (rt, "commands"), (rt, "telemetry")] {
+        assert_eq!(p["publish_failures"][key].as_u64(), Some(0), "{key}: {}", p["publish_failures"]);
+    }
+    let worker = &s["processes"]["pattern_worker"];
+    assert_eq!(worker["preview_publish_failures"].as_u64(), Some(0), "{worker}");
 
     // The servo-on sequence, in order, each once; then the loop on the library's clock.
     let calls = calls(&run.trace);
