@@ -495,8 +495,8 @@ pub extern "C" fn number_of_substeps() -> c_int {
     with_plant("number_of_substeps", |p| if p.reference { REFERENCE_SUBSTEPS as c_int } else { 1 }, 0)
 }
 
-/// A per-joint integer state, `E_ID` for a bad id.
-unsafe fn read_state(name: &str, id: c_int, out: *mut c_int, f: impl FnOnce(&Plant, usize) -> c_int) -> c_int {
+/// A per-joint reading `f` into `out`, `E_ID` for a bad id.
+unsafe fn read_joint<T>(name: &str, id: c_int, out: *mut T, f: impl FnOnce(&Plant, usize) -> T) -> c_int {
     if out.is_null() {
         return FALSE;
     }
@@ -506,8 +506,23 @@ unsafe fn read_state(name: &str, id: c_int, out: *mut c_int, f: impl FnOnce(&Pla
             if !(0..p.joints() as c_int).contains(&id) {
                 return E_ID;
             }
-            // SAFETY: iob.h: one int.
+            // SAFETY: iob.h: one value of the reading's type.
             unsafe { *out = f(p, id as usize) };
+            TRUE
+        },
+        FALSE,
+    )
+}
+
+/// A per-joint write `f`, `E_ID` for a bad id.
+fn write_joint(name: &str, id: c_int, f: impl FnOnce(&mut Plant, usize)) -> c_int {
+    with_plant(
+        name,
+        |p| {
+            if !(0..p.joints() as c_int).contains(&id) {
+                return E_ID;
+            }
+            f(p, id as usize);
             TRUE
         },
         FALSE,
@@ -517,20 +532,20 @@ unsafe fn read_state(name: &str, id: c_int, out: *mut c_int, f: impl FnOnce(&Pla
 #[no_mangle]
 pub unsafe extern "C" fn read_servo_state(id: c_int, s: *mut c_int) -> c_int {
     // SAFETY: forwarded caller contract.
-    unsafe { read_state("read_servo_state", id, s, |p, j| c_int::from(p.servo[j])) }
+    unsafe { read_joint("read_servo_state", id, s, |p, j| c_int::from(p.servo[j])) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn read_power_state(id: c_int, s: *mut c_int) -> c_int {
     // SAFETY: forwarded caller contract.
-    unsafe { read_state("read_power_state", id, s, |p, _| c_int::from(p.power)) }
+    unsafe { read_joint("read_power_state", id, s, |p, _| c_int::from(p.power)) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn read_servo_alarm(id: c_int, a: *mut c_int) -> c_int {
     // SAFETY: forwarded caller contract.
     unsafe {
-        read_state("read_servo_alarm", id, a, |p, j| match p.alarm {
+        read_joint("read_servo_alarm", id, a, |p, j| match p.alarm {
             Some((t, joint, code)) if joint == j && p.time_s() >= t => code,
             _ => 0,
         })
@@ -539,108 +554,40 @@ pub unsafe extern "C" fn read_servo_alarm(id: c_int, a: *mut c_int) -> c_int {
 
 #[no_mangle]
 pub unsafe extern "C" fn read_driver_temperature(id: c_int, v: *mut u8) -> c_int {
-    if v.is_null() {
-        return FALSE;
-    }
-    with_plant(
-        "read_driver_temperature",
-        |p| {
-            if !(0..p.joints() as c_int).contains(&id) {
-                return E_ID;
-            }
-            // SAFETY: iob.h: one unsigned char.
-            unsafe { *v = 35 };
-            TRUE
-        },
-        FALSE,
-    )
+    // SAFETY: forwarded caller contract.
+    unsafe { read_joint("read_driver_temperature", id, v, |_, _| 35) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn read_actual_angle(id: c_int, angle: *mut f64) -> c_int {
-    if angle.is_null() {
-        return FALSE;
-    }
-    with_plant(
-        "read_actual_angle",
-        |p| {
-            if !(0..p.joints() as c_int).contains(&id) {
-                return E_ID;
-            }
-            // SAFETY: iob.h: one double.
-            unsafe { *angle = p.actual[id as usize] };
-            TRUE
-        },
-        FALSE,
-    )
+    // SAFETY: forwarded caller contract.
+    unsafe { read_joint("read_actual_angle", id, angle, |p, j| p.actual[j]) }
 }
 
 #[no_mangle]
 pub extern "C" fn write_command_angle(id: c_int, angle: f64) -> c_int {
-    with_plant(
-        "write_command_angle",
-        |p| {
-            if !(0..p.joints() as c_int).contains(&id) {
-                return E_ID;
-            }
-            p.command[id as usize] = angle;
-            TRUE
-        },
-        FALSE,
-    )
+    write_joint("write_command_angle", id, |p, j| p.command[j] = angle)
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn read_pgain(id: c_int, gain: *mut f64) -> c_int {
-    if gain.is_null() {
-        return FALSE;
-    }
-    with_plant(
-        "read_pgain",
-        |p| {
-            if !(0..p.joints() as c_int).contains(&id) {
-                return E_ID;
-            }
-            // SAFETY: iob.h: one double.
-            unsafe { *gain = if p.pgain[id as usize].is_nan() { 0.0 } else { p.pgain[id as usize] } };
-            TRUE
-        },
-        FALSE,
-    )
+    // SAFETY: forwarded caller contract.
+    unsafe { read_joint("read_pgain", id, gain, |p, j| if p.pgain[j].is_nan() { 0.0 } else { p.pgain[j] }) }
 }
 
 #[no_mangle]
 pub extern "C" fn write_pgain(id: c_int, gain: f64) -> c_int {
-    with_plant(
-        "write_pgain",
-        |p| {
-            if !(0..p.joints() as c_int).contains(&id) {
-                return E_ID;
-            }
-            let j = id as usize;
-            // A gain that falls after the servo came on is not a ramp from zero.
-            if p.servo[j] && !p.pgain[j].is_nan() && gain < p.pgain[j] {
-                p.pgain_ramped[j] = false;
-            }
-            p.pgain[j] = gain;
-            p.pgain_writes += 1;
-            TRUE
-        },
-        FALSE,
-    )
+    write_joint("write_pgain", id, |p, j| {
+        // A gain that falls after the servo came on is not a ramp from zero.
+        if p.servo[j] && !p.pgain[j].is_nan() && gain < p.pgain[j] {
+            p.pgain_ramped[j] = false;
+        }
+        p.pgain[j] = gain;
+        p.pgain_writes += 1;
+    })
 }
 
 #[no_mangle]
 pub extern "C" fn write_dgain(id: c_int, gain: f64) -> c_int {
-    with_plant(
-        "write_dgain",
-        |p| {
-            if !(0..p.joints() as c_int).contains(&id) {
-                return E_ID;
-            }
-            p.dgain[id as usize] = gain;
-            TRUE
-        },
-        FALSE,
-    )
+    write_joint("write_dgain", id, |p, j| p.dgain[j] = gain)
 }

@@ -32,32 +32,23 @@ enum LogCmd {
 enum Cmd {
     /// Print what an iob library has and supports (counts, optional functions, substeps, what
     /// `wait_for_iob_signal` returns, the measured period) without switching power or servos on
-    /// (docs/robot.md). Runs `hal-hrp4 iob-probe`.
+    /// (docs/robot.md): `stack iob-probe LIBRARY [--periods N] [--json FILE]`, run by
+    /// `hal-hrp4 iob-probe` (its `--help` lists the options).
+    #[command(disable_help_flag = true)]
     IobProbe {
-        /// The vendor's iob shared library.
-        library: PathBuf,
-        /// Control periods of signals to wait for.
-        #[arg(long, default_value_t = 40)]
-        periods: u32,
-        /// Also write the report as JSON here.
-        #[arg(long)]
-        json: Option<PathBuf>,
+        /// The arguments of `hal-hrp4 iob-probe`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
     },
     /// Average the robot's IMU (and with `--force-sensors` its ankle force sensors, feet free)
     /// standing still before servo-on, and write the offsets a scenario's `[iob] calibration`
-    /// names; refused when the robot moves (docs/robot.md). Runs `hal-hrp4 iob-calibrate`.
+    /// names; refused when the robot moves (docs/robot.md): `stack calibrate SCENARIO --out FILE
+    /// [--duration S] [--force-sensors]`, run by `hal-hrp4 iob-calibrate`.
+    #[command(disable_help_flag = true)]
     Calibrate {
-        /// A scenario with `hal = "iob"`.
-        scenario: PathBuf,
-        /// The calibration file to write.
-        #[arg(long)]
-        out: PathBuf,
-        /// Averaging time [s].
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        /// Measure the force/torque sensor offsets too (the robot hanging, feet free).
-        #[arg(long)]
-        force_sensors: bool,
+        /// The arguments of `hal-hrp4 iob-calibrate`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
     },
     /// Remove what dead processes left of a domain (iceoryx2 nodes, run directories); `stack
     /// run` does the same at start. Exit 1 if live nodes remain (a stack is running).
@@ -580,28 +571,8 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::IobProbe { library, periods, json } => {
-            let mut args =
-                vec!["iob-probe".into(), library.into_os_string(), "--periods".into(), periods.to_string().into()];
-            if let Some(json) = json {
-                args.extend(["--json".into(), json.into_os_string()]);
-            }
-            run_hal_command(&args)
-        }
-        Cmd::Calibrate { scenario, out, duration, force_sensors } => {
-            let mut args = vec![
-                "iob-calibrate".into(),
-                scenario.into_os_string(),
-                "--out".into(),
-                out.into_os_string(),
-                "--duration".into(),
-                duration.to_string().into(),
-            ];
-            if force_sensors {
-                args.push("--force-sensors".into());
-            }
-            run_hal_command(&args)
-        }
+        Cmd::IobProbe { args } => run_hal_command("iob-probe", &args),
+        Cmd::Calibrate { args } => run_hal_command("iob-calibrate", &args),
         Cmd::Clean { domain } => match shm_types::services::Domain::new(&domain) {
             Ok(d) => {
                 let stale = tools::supervisor::clean_stale(&d, &domain);
@@ -691,15 +662,15 @@ fn main() -> ExitCode {
     }
 }
 
-/// Runs a robot-path command of the HAL binary next to this one (it owns the hardware) and
-/// passes its exit status on.
-fn run_hal_command(args: &[std::ffi::OsString]) -> ExitCode {
+/// Runs the robot-path command `command` of the HAL binary next to this one (it owns the
+/// hardware) with `args`, and passes its exit status on.
+fn run_hal_command(command: &str, args: &[std::ffi::OsString]) -> ExitCode {
     let exe = std::env::current_exe().ok().and_then(|e| e.parent().map(|d| d.join("hal-hrp4")));
     let Some(hal) = exe.filter(|p| p.exists()) else {
         eprintln!("error: hal-hrp4 is not next to the stack executable (build the workspace)");
         return ExitCode::FAILURE;
     };
-    match std::process::Command::new(&hal).args(args).status() {
+    match std::process::Command::new(&hal).arg(command).args(args).status() {
         Ok(status) if status.success() => ExitCode::SUCCESS,
         Ok(_) => ExitCode::FAILURE,
         Err(e) => {
