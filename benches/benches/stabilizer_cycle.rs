@@ -7,7 +7,7 @@
 //! counts heap allocations inside the timed section (budget 0).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use hal_hrp4::backend::Backend;
+use hal_hrp4::backend::{Backend, SimulationProbe};
 use hal_hrp4::mujoco_sim::{MujocoSim, SimOptions};
 use robot_model::scenario::{Push, CONTROL_PERIOD_S};
 use robot_model::{Model, RobotConfig};

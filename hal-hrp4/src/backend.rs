@@ -1,5 +1,6 @@
-//! The interface every HAL backend implements: the MuJoCo simulation now, the robot's iob library
-//! later, behind the same calls.
+//! The interface every HAL backend implements, the MuJoCo simulation and the robot's iob library
+//! behind the same calls ([`Backend`]: the robot's I/O), and what only a simulation adds
+//! ([`SimulationProbe`]).
 
 use shm_types::{GroundTruth, SensorFrame};
 
@@ -27,18 +28,6 @@ pub trait Backend {
     /// Time of the backend [ns] since start.
     fn time_ns(&self) -> u64;
 
-    /// Fills the ground truth where the backend knows it (simulations); returns whether it did.
-    fn ground_truth(&self, out: &mut GroundTruth) -> bool;
-
-    /// Time of the fall [ns], where the backend detects falls.
-    fn fall_time_ns(&self) -> Option<u64>;
-
-    /// Contacts of the robot's body other than its soles with the scene before any fall (a
-    /// shin on a stair's nosing, a toe on a riser), where the backend sees them (simulations).
-    fn body_contacts(&self) -> Option<&BodyContacts> {
-        None
-    }
-
     /// A hardware fault found since the last call (a servo alarm, a joint's power lost, a hot
     /// driver), one line each, where the backend polls the hardware (the robot).
     fn take_fault(&mut self) -> Option<String> {
@@ -55,6 +44,25 @@ pub trait Backend {
     fn report(&self) -> Option<serde_json::Value> {
         None
     }
+
+    /// What only a simulation knows (its ground truth, falls, body contacts); `None` on the
+    /// robot.
+    fn simulation(&self) -> Option<&dyn SimulationProbe> {
+        None
+    }
+}
+
+/// The view into a simulated robot that a real one does not give.
+pub trait SimulationProbe {
+    /// Fills the ground truth of the current state.
+    fn ground_truth(&self, out: &mut GroundTruth);
+
+    /// Time of the fall [ns], once the robot fell.
+    fn fall_time_ns(&self) -> Option<u64>;
+
+    /// Contacts of the robot's body other than its soles with the scene before any fall (a
+    /// shin on a stair's nosing, a toe on a riser).
+    fn body_contacts(&self) -> &BodyContacts;
 }
 
 /// Contacts of links other than the feet with the scene, before a fall.

@@ -52,7 +52,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use robot_model::calibration::Calibration;
-use shm_types::{GroundTruth, SensorFrame, LEFT, RIGHT};
+use shm_types::{SensorFrame, LEFT, RIGHT};
 
 use crate::backend::Backend;
 
@@ -803,14 +803,6 @@ impl Backend for IobBackend {
 
     fn time_ns(&self) -> u64 {
         self.periods * self.options.period_ns
-    }
-
-    fn ground_truth(&self, _out: &mut GroundTruth) -> bool {
-        false
-    }
-
-    fn fall_time_ns(&self) -> Option<u64> {
-        None
     }
 
     fn take_fault(&mut self) -> Option<String> {

@@ -20,7 +20,7 @@ use robot_model::stance::StandingPosture;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
 
-use crate::backend::{Backend, BodyContacts};
+use crate::backend::{Backend, BodyContacts, SimulationProbe};
 use crate::mjcf::{self, ModelError, SimSpec};
 
 /// Fall criteria of docs/design.md §9.
@@ -493,17 +493,22 @@ impl Backend for MujocoSim {
         self.time_ns
     }
 
-    fn ground_truth(&self, out: &mut shm_types::GroundTruth) -> bool {
+    fn simulation(&self) -> Option<&dyn SimulationProbe> {
+        Some(self)
+    }
+}
+
+impl SimulationProbe for MujocoSim {
+    fn ground_truth(&self, out: &mut shm_types::GroundTruth) {
         self.fill_ground_truth(out);
-        true
     }
 
     fn fall_time_ns(&self) -> Option<u64> {
         self.fall_time_ns
     }
 
-    fn body_contacts(&self) -> Option<&BodyContacts> {
-        Some(&self.body_contacts)
+    fn body_contacts(&self) -> &BodyContacts {
+        &self.body_contacts
     }
 }
 
@@ -665,7 +670,7 @@ mod tests {
         let q0 = config.half_sitting_posture(&model);
         let mut clear = MujocoSim::new(&model, &config, &SimOptions::default()).unwrap();
         hold(&mut clear, &q0, 1.0);
-        assert_eq!(clear.body_contacts(), Some(&BodyContacts::default()));
+        assert_eq!(clear.body_contacts(), &BodyContacts::default());
         // A box against the front of the left shin (half-sitting: knee at x = 0.10, z = 0.41,
         // ankle at x = -0.02, z = 0.09; the shin's 4.5 cm cylinder reaches x = 0.106 at z = 0.3).
         let obstacle = SceneBox { center: [0.11, 0.0685, 0.30], size: [0.04, 0.04, 0.04], yaw: 0.0 };
@@ -673,7 +678,7 @@ mod tests {
         let mut sim =
             MujocoSim::new(&model, &config, &SimOptions { scene: Some(scene), ..Default::default() }).unwrap();
         hold(&mut sim, &q0, 1.0);
-        let contacts = sim.body_contacts().unwrap();
+        let contacts = sim.body_contacts();
         assert!(contacts.periods > 0, "{contacts:?}");
         let (t, link) = contacts.first.as_ref().unwrap();
         assert_eq!(link, "L_KNEE_P_LINK");

@@ -609,7 +609,8 @@ fn serve<B: Backend>(
             plant.step();
         }
 
-        if plant.ground_truth(&mut truth_sample) {
+        if let Some(sim) = plant.simulation() {
+            sim.ground_truth(&mut truth_sample);
             summary.initial_base_position.get_or_insert(truth_sample.base_position);
             truth_sample.header.seq = seq;
             truth_sample.header.stamp_ns = plant.time_ns();
@@ -640,10 +641,14 @@ fn serve<B: Backend>(
     }
     summary.wall_time_s = wall_start.elapsed().as_secs_f64();
     summary.sim_time_s = plant.time_ns() as f64 * 1e-9;
-    if plant.ground_truth(&mut truth_sample) {
+    if let Some(sim) = plant.simulation() {
+        sim.ground_truth(&mut truth_sample);
         summary.final_base_position = Some(truth_sample.base_position);
+        summary.fall_time_s = sim.fall_time_ns().map(|t| t as f64 * 1e-9);
+        let contacts = sim.body_contacts();
+        summary.body_contact_periods = Some(contacts.periods);
+        summary.first_body_contact = contacts.first.as_ref().map(|(t, link)| (*t as f64 * 1e-9, link.clone()));
     }
-    summary.fall_time_s = plant.fall_time_ns().map(|t| t as f64 * 1e-9);
     while let Some(fault) = plant.take_fault() {
         summary.faults.push(fault);
     }
@@ -655,10 +660,6 @@ fn serve<B: Backend>(
         ));
     }
     summary.fell = summary.fall_time_s.is_some();
-    if let Some(contacts) = plant.body_contacts() {
-        summary.body_contact_periods = Some(contacts.periods);
-        summary.first_body_contact = contacts.first.as_ref().map(|(t, link)| (*t as f64 * 1e-9, link.clone()));
-    }
     finish(options, summary)
 }
 
