@@ -20,8 +20,10 @@
 //!   servo alarms, the power state, the driver temperature.
 //!
 //! Servo-on ([`IobBackend::open`]), each step checked, any failure stops before the next:
-//! 1. `open_iob`, then `lock_iob` (exclusive access: another controller holding the lock is an
-//!    error, never shared);
+//! 1. the library sized from the joint map and sensor ids where it takes it
+//!    (`set_number_of_joints` and the sensors', as hrpsys's `robot::init`), `open_iob`, then
+//!    `lock_iob` (exclusive access: another controller holding the lock is an error, never
+//!    shared);
 //! 2. the joint count must equal the joint map's length, the force sensor and IMU ids must
 //!    exist; substeps and the signal period set; the optional functions probed;
 //! 3. servo states read: a servo already on is refused (hrpsys's `robot::power` refuses too);
@@ -76,6 +78,7 @@ type IdCommand = unsafe extern "C" fn(c_int, c_int) -> c_int;
 type SetPeriod = unsafe extern "C" fn(c_long) -> c_int;
 type GetPeriod = unsafe extern "C" fn() -> c_long;
 type ReadFrame = unsafe extern "C" fn() -> c_ulonglong;
+type SetCount = unsafe extern "C" fn(c_int) -> c_int;
 
 /// The iob functions the HAL uses, resolved from the library; `Option`s may be missing from an
 /// older library (absent features).
@@ -112,6 +115,10 @@ struct Api {
     read_pgain: Option<ReadAngle>,
     write_pgain: Option<WriteAngle>,
     write_dgain: Option<WriteAngle>,
+    set_number_of_joints: Option<SetCount>,
+    set_number_of_force_sensors: Option<SetCount>,
+    set_number_of_gyro_sensors: Option<SetCount>,
+    set_number_of_accelerometers: Option<SetCount>,
 }
 
 /// Errors of the iob backend; each names the library.
@@ -393,6 +400,10 @@ fn load(path: &Path) -> Result<(libloading::Library, Api), IobError> {
         read_pgain: optional(l, "read_pgain"),
         write_pgain: optional(l, "write_pgain"),
         write_dgain: optional(l, "write_dgain"),
+        set_number_of_joints: optional(l, "set_number_of_joints"),
+        set_number_of_force_sensors: optional(l, "set_number_of_force_sensors"),
+        set_number_of_gyro_sensors: optional(l, "set_number_of_gyro_sensors"),
+        set_number_of_accelerometers: optional(l, "set_number_of_accelerometers"),
     };
     Ok((library, api))
 }
@@ -401,6 +412,25 @@ fn load(path: &Path) -> Result<(libloading::Library, Api), IobError> {
 // hold number_of_joints() (angles), 6 (force) or 3 (IMU) doubles; ids are checked against the
 // library's counts before use.
 impl Api {
+    /// Sizes the library before `open_iob`, as hrpsys's `robot::init` does from its model
+    /// (`set_number_of_joints`, `..._force_sensors`, `..._gyro_sensors`, `..._accelerometers`,
+    /// where the library has them): a library sized by its client, as hrpsys-base's reference
+    /// library, has no joints before. A library with fixed counts may refuse; the counts are
+    /// checked after `open_iob` either way.
+    fn size(&self, joints: usize, force_sensors: [i32; 2], imu: i32) {
+        let counts = [
+            (self.set_number_of_joints, joints as c_int),
+            (self.set_number_of_force_sensors, force_sensors[LEFT].max(force_sensors[RIGHT]) + 1),
+            (self.set_number_of_gyro_sensors, imu + 1),
+            (self.set_number_of_accelerometers, imu + 1),
+        ];
+        for (f, n) in counts {
+            if let Some(f) = f {
+                unsafe { f(n.max(0)) };
+            }
+        }
+    }
+
     /// `number_of_substeps()`, 1 where the library has no such function.
     fn substeps(&self, path: &Path) -> Result<u32, IobError> {
         let n = self.number_of_substeps.map_or(1, |f| unsafe { f() });
@@ -481,8 +511,9 @@ impl IobBackend {
         let path = options.library.clone();
         let (library, api) = load(&path)?;
         let check = |name: &'static str, ret: c_int| expect_true(&path, name, ret);
-        check("open_iob", unsafe { (api.open_iob)() })?;
         let n = options.joint_of_iob.len();
+        api.size(n, options.force_sensors, options.imu);
+        check("open_iob", unsafe { (api.open_iob)() })?;
         let mut backend = Self {
             api,
             path: path.clone(),
@@ -857,6 +888,7 @@ pub const CALIBRATION_MAX_FOOT_FORCE: f64 = 30.0;
 pub fn calibrate(options: &CalibrationOptions) -> Result<Calibration, IobError> {
     let path = options.library.clone();
     let (library, api) = load(&path)?;
+    api.size(options.joints, options.force_sensors, options.imu);
     expect_true(&path, "open_iob", unsafe { (api.open_iob)() })?;
     let close = |locked: bool| unsafe {
         if locked {
@@ -959,10 +991,14 @@ pub fn calibrate(options: &CalibrationOptions) -> Result<Calibration, IobError> 
 }
 
 /// What `stack iob-probe` prints: the library's counts, the functions it supports, its signal,
-/// without switching anything on.
-pub fn probe(library: &Path, period_ns: u64, signals: u32) -> Result<serde_json::Value, IobError> {
+/// without switching anything on. With `size`, a library sized by its client is first given that
+/// many joints, 2 force sensors and one IMU (as the HAL sizes it from the joint map).
+pub fn probe(library: &Path, period_ns: u64, signals: u32, size: Option<usize>) -> Result<serde_json::Value, IobError> {
     let path = library.to_path_buf();
     let (lib, api) = load(&path)?;
+    if let Some(n) = size {
+        api.size(n, [0, 1], 0);
+    }
     expect_true(&path, "open_iob", unsafe { (api.open_iob)() })?;
     let locked = unsafe { (api.lock_iob)() } == TRUE;
     let count = |f: Option<NoArgs>| f.map(|f| unsafe { f() });
@@ -1001,6 +1037,9 @@ pub fn probe(library: &Path, period_ns: u64, signals: u32) -> Result<serde_json:
             "attitude_sensors": count(api.number_of_attitude_sensors),
             "substeps": features.substeps,
             "number_of_substeps_present": api.number_of_substeps.is_some(),
+            // A library sized by its client (hrpsys's robot::init) reports no joints before;
+            // the HAL sizes it from the joint map.
+            "sized_by_its_client": api.set_number_of_joints.is_some(),
             "supported": {
                 "read_attitude_sensor": features.attitude_sensor,
                 "read_servo_state": features.servo_state,

@@ -22,6 +22,10 @@ enum RobotCommand {
         /// Control periods of signals to wait for.
         #[arg(long, default_value_t = 40)]
         periods: u32,
+        /// Size a library that its client sizes (hrpsys-base's reference library) with this many
+        /// joints, 2 force sensors and one IMU before opening it, as the HAL does.
+        #[arg(long)]
+        joints: Option<usize>,
         /// Also write the report as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -45,8 +49,8 @@ enum RobotCommand {
 
 fn robot_command(command: RobotCommand) -> Result<(), String> {
     match command {
-        RobotCommand::IobProbe { library, periods, json } => {
-            let report = iob::probe(&library, CONTROL_PERIOD_NS, periods.max(1)).map_err(|e| e.to_string())?;
+        RobotCommand::IobProbe { library, periods, joints, json } => {
+            let report = iob::probe(&library, CONTROL_PERIOD_NS, periods.max(1), joints).map_err(|e| e.to_string())?;
             let text = serde_json::to_string_pretty(&report).unwrap_or_default();
             println!("{text}");
             if let Some(path) = json {

@@ -664,6 +664,9 @@ impl Scenario {
         if !library.is_file() {
             return Err(ConfigError::new(&file, "iob.library", format!("{} is not a file", library.display())));
         }
+        // An absolute path: `dlopen` searches the library path, not the working directory, for
+        // a bare file name.
+        let library = library.canonicalize().unwrap_or(library);
         let indices = match &iob.joint_map {
             Some(map) => crate::RobotConfig::iob_joint_indices(model, map, &file, "iob.joint_map")?,
             None => {
