@@ -114,21 +114,22 @@ where
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
     chart.configure_mesh().x_desc(x_label).y_desc(y_label).label_style(("sans-serif", 14)).draw().map_err(err)?;
-    for s in lines {
+    let labelled = legend_entries(lines);
+    for (k, s) in lines.iter().enumerate() {
         let style = ShapeStyle::from(&s.color).stroke_width(2);
-        let color = s.color;
-        if s.dashed {
-            chart
-                .draw_series(DashedLineSeries::new(s.points.iter().copied(), 6, 4, style))
-                .map_err(err)?
-                .label(s.name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        let annotation = if s.dashed {
+            chart.draw_series(DashedLineSeries::new(s.points.iter().copied(), 6, 4, style)).map_err(err)?
         } else {
-            chart
-                .draw_series(LineSeries::new(s.points.iter().copied(), style))
-                .map_err(err)?
-                .label(s.name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            chart.draw_series(LineSeries::new(s.points.iter().copied(), style)).map_err(err)?
+        };
+        // One legend entry per kind, drawn as the series is (a dashed one dashed).
+        if labelled.contains(&k) {
+            let dashed = s.dashed;
+            annotation.label(s.name.clone()).legend(move |(x, y)| {
+                let solid = if dashed { vec![(0, 0), (8, 0)] } else { vec![(0, 0), (20, 0)] };
+                let rest = if dashed { vec![(12, 0), (20, 0)] } else { vec![] };
+                EmptyElement::at((x, y)) + PathElement::new(solid, style) + PathElement::new(rest, style)
+            });
         }
     }
     chart
@@ -139,6 +140,40 @@ where
         .draw()
         .map_err(err)?;
     root.present().map_err(err)
+}
+
+/// The series that get a legend entry: the first of each name (the top view draws one outline
+/// per footstep, named by its foot).
+pub(crate) fn legend_entries(lines: &[Series]) -> Vec<usize> {
+    let mut seen = std::collections::BTreeSet::new();
+    (0..lines.len()).filter(|&k| seen.insert(lines[k].name.as_str())).collect()
+}
+
+/// The ZMP/DCM figure's series: each quantity one hue, desired light and dashed, measured dark
+/// and solid; the support bounds grey and dotted-dashed.
+fn zmp_dcm_series(
+    zmp_desired: Vec<(f64, f64)>,
+    zmp: Vec<(f64, f64)>,
+    dcm_desired: Vec<(f64, f64)>,
+    dcm: Vec<(f64, f64)>,
+    lo: Vec<(f64, f64)>,
+    hi: Vec<(f64, f64)>,
+) -> Vec<Series> {
+    let (blue, red, grey) = (RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(90, 90, 90));
+    vec![
+        series("ZMP desired (dashed)", lighter(blue), zmp_desired, true),
+        series("ZMP measured", blue, zmp, false),
+        series("DCM desired (dashed)", lighter(red), dcm_desired, true),
+        series("DCM measured", red, dcm, false),
+        series("support bounds", grey, lo, true),
+        series("support bounds", grey, hi, true),
+    ]
+}
+
+/// A lighter shade of `c` (the desired series beside their measured ones).
+fn lighter(c: RGBColor) -> RGBColor {
+    let mix = |v: u8| (f64::from(v) + 0.55 * (255.0 - f64::from(v))).round() as u8;
+    RGBColor(mix(c.0), mix(c.1), mix(c.2))
 }
 
 /// Writes `stem.png` and `stem.svg` of a line chart; returns the two paths.
@@ -216,14 +251,7 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
             lo.push((time(t), min));
             hi.push((time(t), max));
         }
-        let lines = vec![
-            series("ZMP desired", RGBColor(31, 119, 180), pick("zmp_desired"), true),
-            series("ZMP measured", RGBColor(31, 119, 180), pick("zmp"), false),
-            series("DCM desired", RGBColor(214, 39, 40), pick("dcm_ref"), true),
-            series("DCM measured", RGBColor(214, 39, 40), pick("dcm"), false),
-            series("support min", RGBColor(90, 90, 90), lo, true),
-            series("support max", RGBColor(90, 90, 90), hi, true),
-        ];
+        let lines = zmp_dcm_series(pick("zmp_desired"), pick("zmp"), pick("dcm_ref"), pick("dcm"), lo, hi);
         files.extend(line_chart(
             out,
             stem,
@@ -376,4 +404,39 @@ pub fn latency_histogram(
     }
     let title = format!("Latency histograms (stack bench), up to {} us", cap_ns / 1000);
     line_chart(out, "latency_histogram", &title, "latency [us]", "samples per 1 us bin", &lines, false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn desired_and_measured_series_differ_in_colour_and_style_and_the_support_bounds_are_one_entry() {
+        let v = || vec![(0.0, 0.0), (1.0, 1.0)];
+        let lines = zmp_dcm_series(v(), v(), v(), v(), v(), v());
+        let entries: Vec<(&str, RGBColor, bool)> = legend_entries(&lines)
+            .into_iter()
+            .map(|k| (lines[k].name.as_str(), lines[k].color, lines[k].dashed))
+            .collect();
+        assert_eq!(entries.len(), 5, "{entries:?}");
+        for (desired, measured) in [(0, 1), (2, 3)] {
+            let (d, m) = (entries[desired], entries[measured]);
+            assert!(d.0.contains("desired") && m.0.contains("measured"), "{d:?} {m:?}");
+            assert_ne!(d.1, m.1, "{} and {} share a colour", d.0, m.0);
+            assert!(d.2 && !m.2, "desired dashed, measured solid");
+        }
+        assert_eq!(entries[4].0, "support bounds");
+    }
+
+    #[test]
+    fn outlines_of_many_footsteps_make_one_legend_entry_per_foot() {
+        let mut lines = Vec::new();
+        for k in 0..10 {
+            let name = if k % 2 == 0 { "left sole" } else { "right sole" };
+            lines.push(series(name, RGBColor(0, 0, 0), vec![(k as f64, 0.0)], false));
+        }
+        lines.push(series("ZMP", RGBColor(1, 1, 1), vec![], false));
+        let names: Vec<&str> = legend_entries(&lines).into_iter().map(|k| lines[k].name.as_str()).collect();
+        assert_eq!(names, ["left sole", "right sole", "ZMP"]);
+    }
 }
