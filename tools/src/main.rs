@@ -643,6 +643,9 @@ fn main() -> ExitCode {
                             show(&s["body_contact_periods"])
                         );
                     }
+                    for line in tools::summary::outcome_lines(s, options.log.as_deref()) {
+                        println!("  {line}");
+                    }
                     if outcome.clean {
                         ExitCode::SUCCESS
                     } else {

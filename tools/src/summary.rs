@@ -107,3 +107,72 @@ pub fn build(
         "processes": processes,
     })
 }
+
+/// What a newcomer wants to know at the end of `stack run`, one line each: the walk's steps and
+/// how far from its goal it ended (or the fall and its time), and where the log is with the
+/// command that draws it.
+pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<String> {
+    let mut lines = Vec::new();
+    let fall = summary["fall_time_s"].as_f64();
+    let walking = &summary["processes"]["rt_loop"]["walking"];
+    let base =
+        summary["final_base_position"].as_array().and_then(|p| Some((p.first()?.as_f64()?, p.get(1)?.as_f64()?)));
+    let goal = walking["goal"].as_array().and_then(|g| Some((g.first()?.as_f64()?, g.get(1)?.as_f64()?)));
+    let fell = fall.map(|t| format!("fell at t={t:.2} s"));
+    if walking.is_object() {
+        let steps = format!("{} of {} steps", summary["steps_completed"], summary["steps_planned"]);
+        let end = match (fell, base, goal) {
+            (Some(fell), _, _) => fell,
+            (None, Some((x, y)), Some((gx, gy))) => {
+                let (dx, dy) = (x - gx, y - gy);
+                let verdict = if summary["goal_reached"] == true { "goal reached" } else { "goal missed" };
+                format!(
+                    "{verdict}: the base ended {:.1} cm from the goal ({:+.1} cm in x, {:+.1} cm in y; tolerance {:.0} cm)",
+                    dx.hypot(dy) * 100.0,
+                    dx * 100.0,
+                    dy * 100.0,
+                    GOAL_TOLERANCE_M * 100.0
+                )
+            }
+            (None, _, _) => "standing at the end (no ground truth to measure the goal)".to_string(),
+        };
+        lines.push(format!("walk: {steps}, {end}"));
+    } else {
+        lines.push(format!("stand: {}", fell.unwrap_or_else(|| "standing at the end".to_string())));
+    }
+    if let Some(log) = log {
+        lines.push(format!(
+            "log: {} (figures: `stack plot {} --out DIR`; Foxglove opens it as it is)",
+            log.display(),
+            log.display()
+        ));
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn walk(fall: Option<f64>, base: [f64; 3], reached: bool) -> Value {
+        json!({
+            "fall_time_s": fall,
+            "final_base_position": base,
+            "steps_completed": 9,
+            "steps_planned": 11,
+            "goal_reached": reached,
+            "processes": {"rt_loop": {"walking": {"goal": [2.0, 0.0, 0.0]}}},
+        })
+    }
+
+    #[test]
+    fn the_outcome_says_steps_and_the_distance_to_the_goal_or_the_fall() {
+        let lines = outcome_lines(&walk(None, [1.97, 0.04, 0.8], true), Some(std::path::Path::new("run.mcap")));
+        assert_eq!(lines[0], "walk: 9 of 11 steps, goal reached: the base ended 5.0 cm from the goal (-3.0 cm in x, +4.0 cm in y; tolerance 5 cm)");
+        assert!(lines[1].starts_with("log: run.mcap (figures: `stack plot run.mcap --out DIR`"), "{}", lines[1]);
+        let lines = outcome_lines(&walk(Some(7.066), [1.0, 0.0, 0.2], false), None);
+        assert_eq!(lines, ["walk: 9 of 11 steps, fell at t=7.07 s"]);
+        let stand = json!({"fall_time_s": null, "processes": {"rt_loop": {}}});
+        assert_eq!(outcome_lines(&stand, None), ["stand: standing at the end"]);
+    }
+}
