@@ -60,6 +60,11 @@ fn a_logged_lockstep_run_holds_every_sample_and_reads_back() {
     }
     let last = telemetry.last().unwrap();
     assert!((last["com"][2].as_f64().unwrap() - 0.78).abs() < 0.05, "a standing CoM height: {}", last["com"]);
+    // The log says which run it is.
+    let run = tools::logger::read_run_metadata(&mcap).expect("the log's run metadata");
+    assert_eq!(run.get("scenario").map(String::as_str), Some("log"), "{run:?}");
+    assert_eq!(run.get("generator").map(String::as_str), Some("standing"), "{run:?}");
+    assert_eq!(run.get("mode").map(String::as_str), Some("lockstep"), "{run:?}");
     assert_no_resources_left(&domain);
 }
 

@@ -30,6 +30,34 @@ pub struct LoggerOptions {
     pub out: PathBuf,
     /// Where to write the logger's report (JSON).
     pub summary_out: Option<PathBuf>,
+    /// The run's scenario, whose name, generator, stabilizer and mode the log records as its
+    /// `run` metadata ([`RUN_METADATA`]).
+    pub scenario: Option<PathBuf>,
+}
+
+/// Name of the MCAP metadata record that describes the run (`scenario`, `file`, `generator`,
+/// `stabilizer`, `mode`).
+pub const RUN_METADATA: &str = "run";
+
+/// The `run` metadata of a scenario file (nothing when it cannot be read: the log goes on).
+fn run_metadata(path: &std::path::Path) -> Option<BTreeMap<String, String>> {
+    let s = robot_model::scenario::Scenario::from_file(path).ok()?;
+    let generator = if s.plan.is_some() { s.generator_name() } else { "standing" };
+    Some(BTreeMap::from([
+        ("scenario".to_string(), s.name.clone()),
+        ("file".to_string(), path.display().to_string()),
+        ("generator".to_string(), generator.to_string()),
+        ("stabilizer".to_string(), s.stabilizer_name().to_string()),
+        ("mode".to_string(), s.mode_name().to_string()),
+    ]))
+}
+
+/// The log's `run` metadata, where it has one.
+pub fn read_run_metadata(mcap: &std::path::Path) -> Option<BTreeMap<String, String>> {
+    let bytes = std::fs::read(mcap).ok()?;
+    let summary = mcap::Summary::read(&bytes).ok()??;
+    let index = summary.metadata_indexes.iter().find(|i| i.name == RUN_METADATA)?;
+    mcap::read::metadata(&bytes, index).ok().map(|m| m.metadata)
 }
 
 /// Per-stream bookkeeping.
@@ -103,6 +131,11 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
         .library("hrp4-stack")
         .create(BufWriter::new(file))
         .map_err(|x| format!("{}: {x}", options.out.display()))?;
+    if let Some(metadata) = options.scenario.as_deref().and_then(run_metadata) {
+        writer
+            .write_metadata(&mcap::records::Metadata { name: RUN_METADATA.to_string(), metadata })
+            .map_err(|x| format!("{}: {x}", options.out.display()))?;
+    }
     let mut channel = |topic: &str, name: &str, schema_data: Vec<u8>| -> Result<Channel, String> {
         let schema_id = writer.add_schema(name, "jsonschema", &schema_data).map_err(|x| x.to_string())?;
         let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|x| x.to_string())?;

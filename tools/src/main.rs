@@ -212,6 +212,9 @@ enum Cmd {
         /// Where to write the logger's report.
         #[arg(long)]
         summary_out: Option<PathBuf>,
+        /// The run's scenario (recorded as the log's `run` metadata).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
     },
 }
 
@@ -589,10 +592,10 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Log { action: None, out, domain, summary_out } => {
+        Cmd::Log { action: None, out, domain, summary_out, scenario } => {
             let started_under = rt_support::child_process::parent();
             let out = out.expect("clap requires --out without a subcommand");
-            let options = tools::logger::LoggerOptions { domain, out, summary_out };
+            let options = tools::logger::LoggerOptions { domain, out, summary_out, scenario };
             let code = match tools::logger::run(&options) {
                 Ok(_) => ExitCode::SUCCESS,
                 Err(e) => {

@@ -142,6 +142,20 @@ where
     root.present().map_err(err)
 }
 
+/// The run's part of a figure's title: `, SCENARIO (generator GEN, stabilizer STAB)` from the
+/// log's metadata, and `, fell at T s` where it fell.
+fn run_caption(run: Option<&BTreeMap<String, String>>, fall: Option<f64>) -> String {
+    let mut caption = String::new();
+    if let Some(run) = run {
+        let get = |k: &str| run.get(k).map_or("?", String::as_str);
+        caption += &format!(" - {} ({}, stabilizer {})", get("scenario"), get("generator"), get("stabilizer"));
+    }
+    if let Some(t) = fall {
+        caption += &format!(", fell at {t:.2} s");
+    }
+    caption
+}
+
 /// The series that get a legend entry: the first of each name (the top view draws one outline
 /// per footstep, named by its foot).
 pub(crate) fn legend_entries(lines: &[Series]) -> Vec<usize> {
@@ -237,6 +251,9 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
     let corners = sole_corners(config);
     let time = |t: &Value| num(&t["time_s"]);
     let mut files = Vec::new();
+    // Every title names the run, and its fall where the simulation saw one.
+    let fall = messages.get(GROUND_TRUTH_TOPIC).and_then(|g| g.iter().find(|m| m["fell"] == true)).map(time);
+    let run = run_caption(crate::logger::read_run_metadata(mcap).as_ref(), fall);
 
     for (axis, k, stem) in [("x (sagittal)", 0usize, "zmp_dcm_sagittal"), ("y (lateral)", 1, "zmp_dcm_lateral")] {
         let pick = |key: &str| telemetry.iter().map(|t| (time(t), vec_at(&t[key], k))).collect::<Vec<_>>();
@@ -255,7 +272,7 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
         files.extend(line_chart(
             out,
             stem,
-            &format!("ZMP and DCM, {axis}"),
+            &format!("ZMP and DCM, {axis}{run}"),
             "time [s]",
             &format!("{} [m]", &axis[..1]),
             &lines,
@@ -293,7 +310,15 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
     let xy = |key: &str| telemetry.iter().map(|t| (vec_at(&t[key], 0), vec_at(&t[key], 1))).collect::<Vec<_>>();
     outlines.push(series("ZMP", RGBColor(31, 119, 180), xy("zmp"), false));
     outlines.push(series("CoM", RGBColor(255, 127, 14), xy("com"), false));
-    files.extend(line_chart(out, "top_view", "Top view: soles, ZMP and CoM", "x [m]", "y [m]", &outlines, true)?);
+    files.extend(line_chart(
+        out,
+        "top_view",
+        &format!("Top view: soles, ZMP and CoM{run}"),
+        "x [m]",
+        "y [m]",
+        &outlines,
+        true,
+    )?);
 
     let forces = vec![
         series(
@@ -309,7 +334,15 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
             false,
         ),
     ];
-    files.extend(line_chart(out, "foot_forces", "Foot normal forces", "time [s]", "f_z [N]", &forces, false)?);
+    files.extend(line_chart(
+        out,
+        "foot_forces",
+        &format!("Foot normal forces{run}"),
+        "time [s]",
+        "f_z [N]",
+        &forces,
+        false,
+    )?);
 
     let mut height = vec![series(
         "estimated",
@@ -325,7 +358,7 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
             true,
         ));
     }
-    files.extend(line_chart(out, "com_height", "CoM height", "time [s]", "z [m]", &height, false)?);
+    files.extend(line_chart(out, "com_height", &format!("CoM height{run}"), "time [s]", "z [m]", &height, false)?);
 
     // Per-stage compute time histograms, as counts per microsecond bin.
     let stages = [
@@ -426,6 +459,17 @@ mod tests {
             assert!(d.2 && !m.2, "desired dashed, measured solid");
         }
         assert_eq!(entries[4].0, "support bounds");
+    }
+
+    #[test]
+    fn titles_name_the_run_and_its_fall() {
+        let run = BTreeMap::from([
+            ("scenario".to_string(), "walk-forward-lmpc".to_string()),
+            ("generator".to_string(), "lmpc".to_string()),
+            ("stabilizer".to_string(), "dcm".to_string()),
+        ]);
+        assert_eq!(run_caption(Some(&run), Some(7.066)), " - walk-forward-lmpc (lmpc, stabilizer dcm), fell at 7.07 s");
+        assert_eq!(run_caption(None, None), "");
     }
 
     #[test]

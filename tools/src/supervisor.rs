@@ -182,7 +182,7 @@ impl Launcher {
             // The logger is this executable's `log` subcommand.
             let exe = std::env::current_exe().map_err(|e| RunError::Io(e.to_string()))?;
             let mut c = Command::new(exe);
-            c.arg("log").arg("--out").arg(self.log.as_ref().expect("a log file"));
+            c.arg("log").arg("--out").arg(self.log.as_ref().expect("a log file")).arg("--scenario").arg(&self.scenario);
             c
         } else {
             let mut c = Command::new(self.bin_dir.join(role.binary()));
