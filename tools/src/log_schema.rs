@@ -340,3 +340,67 @@ pub fn hal_status_json(s: &HalStatus) -> Value {
         "holding": s.holding,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Checks that every field of `value` is declared in `schema` with its type, recursively;
+    /// `path` names the field in the message.
+    fn declared(value: &Value, schema: &Value, path: &str) -> Result<(), String> {
+        let kind = schema["type"].as_str().ok_or_else(|| format!("{path}: no type in the schema"))?;
+        match value {
+            Value::Object(fields) => {
+                if kind != "object" {
+                    return Err(format!("{path}: an object, the schema says {kind}"));
+                }
+                for (k, v) in fields {
+                    let sub = schema["properties"].get(k).ok_or_else(|| format!("{path}.{k}: not in the schema"))?;
+                    declared(v, sub, &format!("{path}.{k}"))?;
+                }
+                Ok(())
+            }
+            Value::Array(items) => {
+                if kind != "array" {
+                    return Err(format!("{path}: an array, the schema says {kind}"));
+                }
+                for (i, v) in items.iter().enumerate() {
+                    declared(v, &schema["items"], &format!("{path}[{i}]"))?;
+                }
+                Ok(())
+            }
+            Value::Number(n) => match kind {
+                "number" => Ok(()),
+                "integer" if n.is_i64() || n.is_u64() => Ok(()),
+                _ => Err(format!("{path}: the number {n}, the schema says {kind}")),
+            },
+            Value::Bool(_) if kind == "boolean" => Ok(()),
+            // Non-finite numbers are written as null: the schema allows a number there.
+            Value::Null if kind == "number" || schema["type"].is_array() => Ok(()),
+            other => Err(format!("{path}: {other}, the schema says {kind}")),
+        }
+    }
+
+    #[test]
+    fn every_field_of_every_logged_message_is_in_its_schema() {
+        let cases: [(&str, Vec<u8>, Value); 5] = [
+            ("telemetry", telemetry_schema(), telemetry_json(&Telemetry::zeroed())),
+            ("sensors", sensors_schema(), sensors_json(&SensorFrame::zeroed())),
+            ("commands", commands_schema(), commands_json(&JointCommand::zeroed())),
+            ("ground truth", ground_truth_schema(), ground_truth_json(&GroundTruth::zeroed())),
+            ("hal status", hal_status_schema(), hal_status_json(&HalStatus::zeroed())),
+        ];
+        for (name, schema, message) in cases {
+            let schema: Value = serde_json::from_slice(&schema).unwrap();
+            declared(&message, &schema, name).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+
+    #[test]
+    fn a_field_missing_from_a_schema_is_found() {
+        let schema = object(&[("a", number())]);
+        assert!(declared(&json!({"a": 1.0}), &schema, "m").is_ok());
+        assert_eq!(declared(&json!({"a": 1.0, "b": 2}), &schema, "m").unwrap_err(), "m.b: not in the schema");
+        assert!(declared(&json!({"a": [1.0]}), &schema, "m").unwrap_err().contains("an array"));
+    }
+}
