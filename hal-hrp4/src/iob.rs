@@ -29,8 +29,8 @@
 //! 3. servo states read: a servo already on is refused (hrpsys's `robot::power` refuses too);
 //! 4. the actual angles are read and written back as the command, so that nothing moves when
 //!    the servos engage;
-//! 5. power on, then [`POWER_ON_SIGNALS`] periods for the drivers to come up, the command
-//!    refreshed to the actual angles each period; the power state checked where supported;
+//! 5. power on, then [`POWER_ON_SIGNALS`] periods for the drivers to come up, the command of
+//!    step 4 written again each period; the power state checked where supported;
 //! 6. servo on joint by joint as `robot::servo` does: gains zero, the command set to the actual
 //!    angle, `write_servo`; then the gains ramp linearly to `[iob] pgain`/`dgain` over
 //!    `gain_ramp_s` while the run goes on (where the library supports gains).
@@ -556,11 +556,17 @@ impl IobBackend {
                 check("write_power_command", unsafe { (api.write_power_command)(j as c_int, ON) })?;
             }
         }
+        // The command written before power-on is refreshed, not re-read: re-reading the actual
+        // angles each period and writing them back would integrate any offset between a
+        // joint's reading and its command (hrpsys-base's reference library reads 0.01 rad above
+        // the command: 0.2 rad over the wait).
         for _ in 0..POWER_ON_SIGNALS {
             if let Some(r) = api.wait_period(substeps, options.signal_success) {
                 return Err(IobError::Signal(path, i64::from(r), options.signal_success));
             }
-            backend.hold_actual_angles()?;
+            expect_true(&path, "write_command_angles", unsafe {
+                (api.write_command_angles)(backend.command.as_ptr())
+            })?;
         }
         if backend.features.power_state {
             let off: Vec<usize> = (0..n).filter(|&j| backend.state(api.read_power_state, j) != Some(ON)).collect();
