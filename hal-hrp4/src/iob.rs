@@ -311,8 +311,7 @@ struct GainRamp {
 
 /// The robot behind its iob library.
 pub struct IobBackend {
-    // The function pointers in `api` point into the library: it is dropped last.
-    api: Api,
+    session: Session,
     path: PathBuf,
     options: IobOptions,
     features: Features,
@@ -331,8 +330,6 @@ pub struct IobBackend {
     faulted: bool,
     /// Per iob joint: a fault already reported (alarm, power, temperature).
     reported: Vec<[bool; 3]>,
-    locked: bool,
-    _library: libloading::Library,
 }
 
 impl fmt::Debug for IobBackend {
@@ -408,6 +405,46 @@ fn load(path: &Path) -> Result<(libloading::Library, Api), IobError> {
     Ok((library, api))
 }
 
+/// An opened iob library: unlocked (when this process locked it) and closed when dropped. The
+/// function pointers of `api` point into the library, which is dropped after the calls.
+struct Session {
+    api: Api,
+    locked: bool,
+    _library: libloading::Library,
+}
+
+impl Session {
+    /// Loads the library, sizes it where its client sizes it (`size`: joints, force sensor ids,
+    /// IMU id; [`Api::size`]) and opens it.
+    fn open(path: &Path, size: Option<(usize, [i32; 2], i32)>) -> Result<Self, IobError> {
+        let (library, api) = load(path)?;
+        if let Some((joints, force_sensors, imu)) = size {
+            api.size(joints, force_sensors, imu);
+        }
+        expect_true(path, "open_iob", unsafe { (api.open_iob)() })?;
+        Ok(Self { api, locked: false, _library: library })
+    }
+
+    /// `lock_iob`: `Ok` when this process now holds the lock (a lock refused is not ours to
+    /// unlock: the drop then only closes).
+    fn lock(&mut self, path: &Path) -> Result<(), IobError> {
+        expect_true(path, "lock_iob", unsafe { (self.api.lock_iob)() })?;
+        self.locked = true;
+        Ok(())
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        unsafe {
+            if self.locked {
+                (self.api.unlock_iob)();
+            }
+            (self.api.close_iob)();
+        }
+    }
+}
+
 // SAFETY (every call below): iob.h functions with their documented signatures; array arguments
 // hold number_of_joints() (angles), 6 (force) or 3 (IMU) doubles; ids are checked against the
 // library's counts before use.
@@ -441,10 +478,18 @@ impl Api {
         }
     }
 
-    /// Whether a per-joint state reader answers TRUE for joint 0.
-    fn answers(&self, f: Option<ReadState>) -> bool {
+    /// A per-joint state (`read_servo_state`, `read_power_state`, `read_servo_alarm`), `None`
+    /// when the library has no such function or the call does not return TRUE.
+    fn state(&self, f: Option<ReadState>, j: usize) -> Option<c_int> {
         let mut v = 0;
-        f.is_some_and(|f| unsafe { f(0, &mut v) } == TRUE)
+        (f.is_some_and(|f| unsafe { f(j as c_int, &mut v) } == TRUE)).then_some(v)
+    }
+
+    /// `set_signal_period` for `substeps` signals a control period of `period_ns`.
+    fn set_period(&self, path: &Path, period_ns: u64, substeps: u32) -> Result<(), IobError> {
+        expect_true(path, "set_signal_period", unsafe {
+            (self.set_signal_period)((period_ns / u64::from(substeps)) as c_long)
+        })
     }
 
     /// Probes the optional functions (none of them changes the robot's state).
@@ -455,9 +500,9 @@ impl Api {
         Ok(Features {
             substeps: self.substeps(path)?,
             attitude_sensor: unsafe { (self.read_attitude_sensor)(imu, v.as_mut_ptr()) } == TRUE,
-            servo_state: self.answers(self.read_servo_state),
-            power_state: self.answers(self.read_power_state),
-            servo_alarm: self.answers(self.read_servo_alarm),
+            servo_state: self.state(self.read_servo_state, 0).is_some(),
+            power_state: self.state(self.read_power_state, 0).is_some(),
+            servo_alarm: self.state(self.read_servo_alarm, 0).is_some(),
             driver_temperature: self.read_driver_temperature.is_some_and(|f| unsafe { f(0, &mut t) } == TRUE),
             gains: self.write_pgain.is_some()
                 && self.write_dgain.is_some()
@@ -509,13 +554,12 @@ impl IobBackend {
     /// Loads the library and runs the servo-on sequence (module documentation).
     pub fn open(options: &IobOptions) -> Result<Self, IobError> {
         let path = options.library.clone();
-        let (library, api) = load(&path)?;
         let check = |name: &'static str, ret: c_int| expect_true(&path, name, ret);
         let n = options.joint_of_iob.len();
-        api.size(n, options.force_sensors, options.imu);
-        check("open_iob", unsafe { (api.open_iob)() })?;
+        let session = Session::open(&path, Some((n, options.force_sensors, options.imu)))?;
+        let api = session.api;
         let mut backend = Self {
-            api,
+            session,
             path: path.clone(),
             options: options.clone(),
             features: Features::default(),
@@ -529,21 +573,15 @@ impl IobBackend {
             faults: Vec::new(),
             faulted: false,
             reported: vec![[false; 3]; n],
-            locked: false,
-            _library: library,
         };
-        // From here on, Drop closes the library on every error path.
-        // A lock refused is not ours to unlock: Drop then closes only.
-        check("lock_iob", unsafe { (api.lock_iob)() })?;
-        backend.locked = true;
+        // From here on, the session closes the library on every error path.
+        backend.session.lock(&path)?;
         api.check_counts(&path, n, options.force_sensors, options.imu)?;
         backend.features = api.features(&path, options.imu)?;
         let substeps = backend.features.substeps;
-        check("set_signal_period", unsafe {
-            (api.set_signal_period)((options.period_ns / u64::from(substeps)) as c_long)
-        })?;
+        api.set_period(&path, options.period_ns, substeps)?;
         if backend.features.servo_state {
-            let on: Vec<usize> = (0..n).filter(|&j| backend.state(api.read_servo_state, j) == Some(ON)).collect();
+            let on: Vec<usize> = (0..n).filter(|&j| api.state(api.read_servo_state, j) == Some(ON)).collect();
             if !on.is_empty() {
                 return Err(IobError::ServoAlreadyOn(path, on));
             }
@@ -569,7 +607,7 @@ impl IobBackend {
             })?;
         }
         if backend.features.power_state {
-            let off: Vec<usize> = (0..n).filter(|&j| backend.state(api.read_power_state, j) != Some(ON)).collect();
+            let off: Vec<usize> = (0..n).filter(|&j| api.state(api.read_power_state, j) != Some(ON)).collect();
             if !off.is_empty() {
                 return Err(IobError::PowerOff(path, off));
             }
@@ -581,7 +619,7 @@ impl IobBackend {
     /// Servo-on as hrpsys's `robot::servo`: per joint, gains zero, command = actual angle, servo
     /// on; then the gain ramp starts.
     fn servo_on(&mut self) -> Result<(), IobError> {
-        let api = self.api;
+        let api = self.session.api;
         let n = self.angles.len();
         let gains = self.options.gains.clone();
         if let (Some(_), Some(wp), Some(wd)) = (&gains, api.write_pgain, api.write_dgain) {
@@ -621,7 +659,9 @@ impl IobBackend {
     /// One period of the gain ramp (hrpsys's `gain_control`): gains at `done / total` of their
     /// targets.
     fn ramp_step(&mut self) {
-        let (Some(ramp), Some(wp), Some(wd)) = (self.ramp.as_mut(), self.api.write_pgain, self.api.write_dgain) else {
+        let (Some(ramp), Some(wp), Some(wd)) =
+            (self.ramp.as_mut(), self.session.api.write_pgain, self.session.api.write_dgain)
+        else {
             return;
         };
         ramp.done += 1;
@@ -635,13 +675,6 @@ impl IobBackend {
         if ramp.done >= ramp.total {
             self.ramp = None;
         }
-    }
-
-    /// A per-joint state (`read_servo_state`, `read_power_state`, `read_servo_alarm`), `None`
-    /// when the call does not return TRUE.
-    fn state(&self, f: Option<ReadState>, j: usize) -> Option<c_int> {
-        let mut v = 0;
-        (f.is_some_and(|f| unsafe { f(j as c_int, &mut v) } == TRUE)).then_some(v)
     }
 
     fn joint_label(&self, j: usize) -> String {
@@ -658,14 +691,14 @@ impl IobBackend {
         for j in 0..self.angles.len() {
             let mut found: [Option<String>; 3] = [None, None, None];
             if self.features.servo_alarm {
-                if let Some(a) = self.state(self.api.read_servo_alarm, j).filter(|&a| a != 0) {
+                if let Some(a) = self.session.api.state(self.session.api.read_servo_alarm, j).filter(|&a| a != 0) {
                     found[0] = Some(format!("servo alarm {}", alarm_names(a)));
                 }
             }
-            if self.features.power_state && self.state(self.api.read_power_state, j) == Some(0) {
+            if self.features.power_state && self.session.api.state(self.session.api.read_power_state, j) == Some(0) {
                 found[1] = Some("power off".to_string());
             }
-            if let (true, Some(f)) = (self.features.driver_temperature, self.api.read_driver_temperature) {
+            if let (true, Some(f)) = (self.features.driver_temperature, self.session.api.read_driver_temperature) {
                 let mut v: c_uchar = 0;
                 if unsafe { f(j as c_int, &mut v) } == TRUE && f64::from(v) > self.options.max_driver_temperature {
                     found[2] = Some(format!(
@@ -687,14 +720,14 @@ impl IobBackend {
     /// Reads the actual angles and writes them as the command.
     fn hold_actual_angles(&mut self) -> Result<(), IobError> {
         expect_true(&self.path, "read_actual_angles", unsafe {
-            (self.api.read_actual_angles)(self.angles.as_mut_ptr())
+            (self.session.api.read_actual_angles)(self.angles.as_mut_ptr())
         })?;
         if self.angles.iter().any(|a| !a.is_finite()) {
             return Err(IobError::NonFiniteAngles(self.path.clone()));
         }
         self.command.copy_from_slice(&self.angles);
         expect_true(&self.path, "write_command_angles", unsafe {
-            (self.api.write_command_angles)(self.command.as_ptr())
+            (self.session.api.write_command_angles)(self.command.as_ptr())
         })
     }
 
@@ -719,17 +752,6 @@ impl IobBackend {
     }
 }
 
-impl Drop for IobBackend {
-    fn drop(&mut self) {
-        unsafe {
-            if self.locked {
-                (self.api.unlock_iob)();
-            }
-            (self.api.close_iob)();
-        }
-    }
-}
-
 /// Quaternion `[w, x, y, z]` of roll-pitch-yaw angles (rotation `Rz(yaw) Ry(pitch) Rx(roll)`).
 fn quaternion_of_rpy(rpy: [f64; 3]) -> [f64; 4] {
     let (sr, cr) = (0.5 * rpy[0]).sin_cos();
@@ -746,7 +768,7 @@ impl Backend for IobBackend {
     fn read_sensors(&mut self, frame: &mut SensorFrame) {
         let n = self.options.model_joints;
         frame.joint_count = n as u32;
-        if unsafe { (self.api.read_actual_angles)(self.angles.as_mut_ptr()) } != TRUE {
+        if unsafe { (self.session.api.read_actual_angles)(self.angles.as_mut_ptr()) } != TRUE {
             self.read_failures += 1;
             self.angles.fill(f64::NAN);
         }
@@ -776,7 +798,8 @@ impl Backend for IobBackend {
         );
         for foot in [LEFT, RIGHT] {
             let mut w = [0.0; 6];
-            if unsafe { (self.api.read_force_sensor)(self.options.force_sensors[foot], w.as_mut_ptr()) } != TRUE {
+            if unsafe { (self.session.api.read_force_sensor)(self.options.force_sensors[foot], w.as_mut_ptr()) } != TRUE
+            {
                 self.read_failures += 1;
                 w = [f64::NAN; 6];
             }
@@ -791,15 +814,15 @@ impl Backend for IobBackend {
         let sub = |v: [f64; 3], o: Option<[f64; 3]>| o.map_or(v, |o| [v[0] - o[0], v[1] - o[1], v[2] - o[2]]);
         let imu = self.options.imu;
         let mut v = [0.0; 3];
-        self.read3(self.api.read_gyro_sensor, imu, &mut v);
+        self.read3(self.session.api.read_gyro_sensor, imu, &mut v);
         frame.imu.angular_velocity = sub(v, gyro_offset);
-        self.read3(self.api.read_accelerometer, imu, &mut v);
+        self.read3(self.session.api.read_accelerometer, imu, &mut v);
         frame.imu.linear_acceleration = sub(v, accel_offset);
         // An attitude sensor found absent at start is not called again: no attitude (zeros),
         // and the rt-loop runs on its estimate; a present one that fails is a faulty frame.
         frame.imu.orientation = if !self.features.attitude_sensor {
             [0.0; 4]
-        } else if unsafe { (self.api.read_attitude_sensor)(imu, v.as_mut_ptr()) } == TRUE {
+        } else if unsafe { (self.session.api.read_attitude_sensor)(imu, v.as_mut_ptr()) } == TRUE {
             quaternion_of_rpy(v)
         } else {
             self.read_failures += 1;
@@ -813,11 +836,11 @@ impl Backend for IobBackend {
                 self.command[id] = q[j];
             }
         }
-        unsafe { (self.api.write_command_angles)(self.command.as_ptr()) };
+        unsafe { (self.session.api.write_command_angles)(self.command.as_ptr()) };
     }
 
     fn step(&mut self) {
-        if self.api.wait_period(self.features.substeps, self.options.signal_success).is_some() {
+        if self.session.api.wait_period(self.features.substeps, self.options.signal_success).is_some() {
             self.signal_failures += 1;
             if self.signal_failures == 1 {
                 let t = self.time_ns() as f64 * 1e-9;
@@ -893,107 +916,89 @@ pub const CALIBRATION_MAX_FOOT_FORCE: f64 = 30.0;
 /// moved, is not level, or a foot carries load.
 pub fn calibrate(options: &CalibrationOptions) -> Result<Calibration, IobError> {
     let path = options.library.clone();
-    let (library, api) = load(&path)?;
-    api.size(options.joints, options.force_sensors, options.imu);
-    expect_true(&path, "open_iob", unsafe { (api.open_iob)() })?;
-    let close = |locked: bool| unsafe {
-        if locked {
-            (api.unlock_iob)();
+    let mut session = Session::open(&path, Some((options.joints, options.force_sensors, options.imu)))?;
+    session.lock(&path)?;
+    let api = session.api;
+    api.check_counts(&path, options.joints, options.force_sensors, options.imu)?;
+    let substeps = api.substeps(&path)?;
+    api.set_period(&path, options.period_ns, substeps)?;
+    let periods = ((options.duration_s * 1e9 / options.period_ns as f64).round() as usize).max(1);
+    let mut gyro = Vec::with_capacity(periods);
+    let mut accel = Vec::with_capacity(periods);
+    let mut force = Vec::with_capacity(periods);
+    for _ in 0..periods {
+        if let Some(r) = api.wait_period(substeps, options.signal_success) {
+            return Err(IobError::Signal(path.clone(), i64::from(r), options.signal_success));
         }
-        (api.close_iob)();
-    };
-    if unsafe { (api.lock_iob)() } != TRUE {
-        close(false);
-        return Err(IobError::Call(path, "lock_iob", 0));
-    }
-    let result = (|| {
-        api.check_counts(&path, options.joints, options.force_sensors, options.imu)?;
-        let substeps = api.substeps(&path)?;
-        expect_true(&path, "set_signal_period", unsafe {
-            (api.set_signal_period)((options.period_ns / u64::from(substeps)) as c_long)
-        })?;
-        let periods = ((options.duration_s * 1e9 / options.period_ns as f64).round() as usize).max(1);
-        let mut gyro = Vec::with_capacity(periods);
-        let mut accel = Vec::with_capacity(periods);
-        let mut force = Vec::with_capacity(periods);
-        for _ in 0..periods {
-            if let Some(r) = api.wait_period(substeps, options.signal_success) {
-                return Err(IobError::Signal(path.clone(), i64::from(r), options.signal_success));
-            }
-            let (mut g, mut a) = ([0.0; 3], [0.0; 3]);
-            expect_true(&path, "read_gyro_sensor", unsafe { (api.read_gyro_sensor)(options.imu, g.as_mut_ptr()) })?;
-            expect_true(&path, "read_accelerometer", unsafe { (api.read_accelerometer)(options.imu, a.as_mut_ptr()) })?;
-            gyro.push(nalgebra::Vector3::from(g));
-            accel.push(nalgebra::Vector3::from(a));
-            if options.force_sensors_free {
-                let mut w = [[0.0; 6]; 2];
-                for foot in [LEFT, RIGHT] {
-                    expect_true(&path, "read_force_sensor", unsafe {
-                        (api.read_force_sensor)(options.force_sensors[foot], w[foot].as_mut_ptr())
-                    })?;
-                }
-                force.push(w);
-            }
-        }
-        let mean = |v: &[nalgebra::Vector3<f64>]| v.iter().sum::<nalgebra::Vector3<f64>>() / v.len() as f64;
-        let (g_mean, a_mean) = (mean(&gyro), mean(&accel));
-        let spread = |v: &[nalgebra::Vector3<f64>], m: &nalgebra::Vector3<f64>| {
-            v.iter().map(|x| (x - m).norm()).fold(0.0, f64::max)
-        };
-        let refuse = |why: String| Err(IobError::Calibration(path.clone(), why));
-        let g_spread = spread(&gyro, &g_mean);
-        if g_spread > CALIBRATION_GYRO_MOTION {
-            return refuse(format!(
-                "the robot moved: the gyro departed {g_spread:.3} rad/s from its mean (limit \
-                 {CALIBRATION_GYRO_MOTION} rad/s); keep the robot still and calibrate again"
-            ));
-        }
-        let a_spread = spread(&accel, &a_mean);
-        if a_spread > CALIBRATION_ACCEL_MOTION {
-            return refuse(format!(
-                "the robot moved: the accelerometer departed {a_spread:.2} m/s^2 from its mean (limit \
-                 {CALIBRATION_ACCEL_MOTION} m/s^2)"
-            ));
-        }
-        let tilt = a_mean.angle(&nalgebra::Vector3::z()).to_degrees();
-        if tilt > CALIBRATION_MAX_TILT_DEG {
-            return refuse(format!(
-                "the waist is not level: the specific force is {tilt:.1} deg from its z axis (limit \
-                 {CALIBRATION_MAX_TILT_DEG} deg; the accelerometer offset takes the waist as level)"
-            ));
-        }
-        let force_offset = if options.force_sensors_free {
-            let mut offset = [[0.0; 6]; 2];
+        let (mut g, mut a) = ([0.0; 3], [0.0; 3]);
+        expect_true(&path, "read_gyro_sensor", unsafe { (api.read_gyro_sensor)(options.imu, g.as_mut_ptr()) })?;
+        expect_true(&path, "read_accelerometer", unsafe { (api.read_accelerometer)(options.imu, a.as_mut_ptr()) })?;
+        gyro.push(nalgebra::Vector3::from(g));
+        accel.push(nalgebra::Vector3::from(a));
+        if options.force_sensors_free {
+            let mut w = [[0.0; 6]; 2];
             for foot in [LEFT, RIGHT] {
-                for k in 0..6 {
-                    offset[foot][k] = force.iter().map(|w| w[foot][k]).sum::<f64>() / force.len() as f64;
-                }
-                let f = nalgebra::Vector3::new(offset[foot][0], offset[foot][1], offset[foot][2]).norm();
-                if f > CALIBRATION_MAX_FOOT_FORCE {
-                    let which = if foot == LEFT { "left" } else { "right" };
-                    return refuse(format!(
-                        "the {which} foot's sensor reads {f:.1} N (limit {CALIBRATION_MAX_FOOT_FORCE} N): the \
-                         force sensors are calibrated with the feet free (the robot hanging)"
-                    ));
-                }
+                expect_true(&path, "read_force_sensor", unsafe {
+                    (api.read_force_sensor)(options.force_sensors[foot], w[foot].as_mut_ptr())
+                })?;
             }
-            Some(offset)
-        } else {
-            None
-        };
-        let gravity = nalgebra::Vector3::new(0.0, 0.0, robot_model::pendulum::GRAVITY);
-        Ok(Calibration {
-            library: path.display().to_string(),
-            measured_at: rt_support::clock::utc_rfc3339(),
-            duration_s: periods as f64 * options.period_ns as f64 * 1e-9,
-            gyro_offset: g_mean.into(),
-            accel_offset: (a_mean - gravity).into(),
-            force_offset,
-        })
-    })();
-    close(true);
-    drop(library);
-    result
+            force.push(w);
+        }
+    }
+    let mean = |v: &[nalgebra::Vector3<f64>]| v.iter().sum::<nalgebra::Vector3<f64>>() / v.len() as f64;
+    let (g_mean, a_mean) = (mean(&gyro), mean(&accel));
+    let spread =
+        |v: &[nalgebra::Vector3<f64>], m: &nalgebra::Vector3<f64>| v.iter().map(|x| (x - m).norm()).fold(0.0, f64::max);
+    let refuse = |why: String| Err(IobError::Calibration(path.clone(), why));
+    let g_spread = spread(&gyro, &g_mean);
+    if g_spread > CALIBRATION_GYRO_MOTION {
+        return refuse(format!(
+            "the robot moved: the gyro departed {g_spread:.3} rad/s from its mean (limit \
+             {CALIBRATION_GYRO_MOTION} rad/s); keep the robot still and calibrate again"
+        ));
+    }
+    let a_spread = spread(&accel, &a_mean);
+    if a_spread > CALIBRATION_ACCEL_MOTION {
+        return refuse(format!(
+            "the robot moved: the accelerometer departed {a_spread:.2} m/s^2 from its mean (limit \
+             {CALIBRATION_ACCEL_MOTION} m/s^2)"
+        ));
+    }
+    let tilt = a_mean.angle(&nalgebra::Vector3::z()).to_degrees();
+    if tilt > CALIBRATION_MAX_TILT_DEG {
+        return refuse(format!(
+            "the waist is not level: the specific force is {tilt:.1} deg from its z axis (limit \
+             {CALIBRATION_MAX_TILT_DEG} deg; the accelerometer offset takes the waist as level)"
+        ));
+    }
+    let force_offset = if options.force_sensors_free {
+        let mut offset = [[0.0; 6]; 2];
+        for foot in [LEFT, RIGHT] {
+            for k in 0..6 {
+                offset[foot][k] = force.iter().map(|w| w[foot][k]).sum::<f64>() / force.len() as f64;
+            }
+            let f = nalgebra::Vector3::new(offset[foot][0], offset[foot][1], offset[foot][2]).norm();
+            if f > CALIBRATION_MAX_FOOT_FORCE {
+                let which = if foot == LEFT { "left" } else { "right" };
+                return refuse(format!(
+                    "the {which} foot's sensor reads {f:.1} N (limit {CALIBRATION_MAX_FOOT_FORCE} N): the \
+                     force sensors are calibrated with the feet free (the robot hanging)"
+                ));
+            }
+        }
+        Some(offset)
+    } else {
+        None
+    };
+    let gravity = nalgebra::Vector3::new(0.0, 0.0, robot_model::pendulum::GRAVITY);
+    Ok(Calibration {
+        library: path.display().to_string(),
+        measured_at: rt_support::clock::utc_rfc3339(),
+        duration_s: periods as f64 * options.period_ns as f64 * 1e-9,
+        gyro_offset: g_mean.into(),
+        accel_offset: (a_mean - gravity).into(),
+        force_offset,
+    })
 }
 
 /// What `stack iob-probe` prints: the library's counts, the functions it supports, its signal,
@@ -1001,80 +1006,64 @@ pub fn calibrate(options: &CalibrationOptions) -> Result<Calibration, IobError> 
 /// many joints, 2 force sensors and one IMU (as the HAL sizes it from the joint map).
 pub fn probe(library: &Path, period_ns: u64, signals: u32, size: Option<usize>) -> Result<serde_json::Value, IobError> {
     let path = library.to_path_buf();
-    let (lib, api) = load(&path)?;
-    if let Some(n) = size {
-        api.size(n, [0, 1], 0);
-    }
-    expect_true(&path, "open_iob", unsafe { (api.open_iob)() })?;
-    let locked = unsafe { (api.lock_iob)() } == TRUE;
+    let mut session = Session::open(&path, size.map(|n| (n, [0, 1], 0)))?;
+    // Another process holding the lock is reported, not an error: nothing is switched.
+    let locked = session.lock(&path).is_ok();
+    let api = session.api;
     let count = |f: Option<NoArgs>| f.map(|f| unsafe { f() });
     let joints = unsafe { (api.number_of_joints)() };
-    let result = (|| {
-        let features = api.features(&path, 0)?;
-        let servos_on: Vec<c_int> = (0..joints.max(0))
-            .filter(|&j| {
-                let mut v = 0;
-                api.read_servo_state.is_some_and(|f| unsafe { f(j, &mut v) } == TRUE && v == ON)
-            })
-            .collect();
-        let period_before = api.get_signal_period.map(|f| unsafe { f() });
-        let set = unsafe { (api.set_signal_period)((period_ns / u64::from(features.substeps)) as c_long) };
-        let mut returns = std::collections::BTreeMap::<c_int, u32>::new();
-        let mut frames = Vec::new();
-        let start = Instant::now();
-        for _ in 0..signals * features.substeps {
-            *returns.entry(unsafe { (api.wait_for_iob_signal)() }).or_default() += 1;
-            frames.push(unsafe { (api.read_iob_frame)() });
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        let monotonic = frames.windows(2).all(|w| w[1] > w[0]);
-        let value = |r: &c_int| match *r {
-            0 => "0 (success for hrpsys's execution context: `[iob] signal_success = 0`)".to_string(),
-            1 => "1 (TRUE, success as iob.h says: `[iob] signal_success = 1`)".to_string(),
-            r => format!("{r} (neither convention)"),
-        };
-        Ok(serde_json::json!({
-            "library": path.display().to_string(),
-            "locked_by_another": !locked,
-            "joints": joints,
-            "force_sensors": unsafe { (api.number_of_force_sensors)() },
-            "gyro_sensors": count(api.number_of_gyro_sensors),
-            "accelerometers": count(api.number_of_accelerometers),
-            "attitude_sensors": count(api.number_of_attitude_sensors),
-            "substeps": features.substeps,
-            "number_of_substeps_present": api.number_of_substeps.is_some(),
-            // A library sized by its client (hrpsys's robot::init) reports no joints before;
-            // the HAL sizes it from the joint map.
-            "sized_by_its_client": api.set_number_of_joints.is_some(),
-            "supported": {
-                "read_attitude_sensor": features.attitude_sensor,
-                "read_servo_state": features.servo_state,
-                "read_power_state": features.power_state,
-                "read_servo_alarm": features.servo_alarm,
-                "read_driver_temperature": features.driver_temperature,
-                "pgain_dgain": features.gains,
-                "read_actual_angle": api.read_actual_angle.is_some(),
-                "write_command_angle": api.write_command_angle.is_some(),
-            },
-            "servos_on": servos_on,
-            "signal_period_ns_before": period_before,
-            "set_signal_period_returned": set,
-            "signal_period_ns": period_ns / u64::from(features.substeps),
-            "signals_waited": signals * features.substeps,
-            "wait_for_iob_signal_returned": returns.iter().map(|(r, n)| serde_json::json!({"value": value(r), "times": n})).collect::<Vec<_>>(),
-            "measured_control_period_ms": elapsed * 1e3 / f64::from(signals.max(1)),
-            "frame_counter": if monotonic { "increasing" } else { "wraps (the HAL counts its own periods)" },
-            "frames_seen": frames.iter().take(12).collect::<Vec<_>>(),
-        }))
-    })();
-    unsafe {
-        if locked {
-            (api.unlock_iob)();
-        }
-        (api.close_iob)();
+    let features = api.features(&path, 0)?;
+    let servos_on: Vec<usize> =
+        (0..joints.max(0) as usize).filter(|&j| api.state(api.read_servo_state, j) == Some(ON)).collect();
+    let period_before = api.get_signal_period.map(|f| unsafe { f() });
+    let set = unsafe { (api.set_signal_period)((period_ns / u64::from(features.substeps)) as c_long) };
+    let mut returns = std::collections::BTreeMap::<c_int, u32>::new();
+    let mut frames = Vec::new();
+    let start = Instant::now();
+    for _ in 0..signals * features.substeps {
+        *returns.entry(unsafe { (api.wait_for_iob_signal)() }).or_default() += 1;
+        frames.push(unsafe { (api.read_iob_frame)() });
     }
-    drop(lib);
-    result
+    let elapsed = start.elapsed().as_secs_f64();
+    let monotonic = frames.windows(2).all(|w| w[1] > w[0]);
+    let value = |r: &c_int| match *r {
+        0 => "0 (success for hrpsys's execution context: `[iob] signal_success = 0`)".to_string(),
+        1 => "1 (TRUE, success as iob.h says: `[iob] signal_success = 1`)".to_string(),
+        r => format!("{r} (neither convention)"),
+    };
+    Ok(serde_json::json!({
+        "library": path.display().to_string(),
+        "locked_by_another": !locked,
+        "joints": joints,
+        "force_sensors": unsafe { (api.number_of_force_sensors)() },
+        "gyro_sensors": count(api.number_of_gyro_sensors),
+        "accelerometers": count(api.number_of_accelerometers),
+        "attitude_sensors": count(api.number_of_attitude_sensors),
+        "substeps": features.substeps,
+        "number_of_substeps_present": api.number_of_substeps.is_some(),
+        // A library sized by its client (hrpsys's robot::init) reports no joints before;
+        // the HAL sizes it from the joint map.
+        "sized_by_its_client": api.set_number_of_joints.is_some(),
+        "supported": {
+            "read_attitude_sensor": features.attitude_sensor,
+            "read_servo_state": features.servo_state,
+            "read_power_state": features.power_state,
+            "read_servo_alarm": features.servo_alarm,
+            "read_driver_temperature": features.driver_temperature,
+            "pgain_dgain": features.gains,
+            "read_actual_angle": api.read_actual_angle.is_some(),
+            "write_command_angle": api.write_command_angle.is_some(),
+        },
+        "servos_on": servos_on,
+        "signal_period_ns_before": period_before,
+        "set_signal_period_returned": set,
+        "signal_period_ns": period_ns / u64::from(features.substeps),
+        "signals_waited": signals * features.substeps,
+        "wait_for_iob_signal_returned": returns.iter().map(|(r, n)| serde_json::json!({"value": value(r), "times": n})).collect::<Vec<_>>(),
+        "measured_control_period_ms": elapsed * 1e3 / f64::from(signals.max(1)),
+        "frame_counter": if monotonic { "increasing" } else { "wraps (the HAL counts its own periods)" },
+        "frames_seen": frames.iter().take(12).collect::<Vec<_>>(),
+    }))
 }
 
 #[cfg(test)]

@@ -67,6 +67,9 @@ pub struct SimOptions {
     pub model_error: ModelError,
     /// Pushes.
     pub pushes: Vec<Push>,
+    /// Time from which the simulated servos report an alarm [s] (`[faults] servo_alarm_at`): a
+    /// hardware fault as the robot's backend reports one; the servos keep working.
+    pub servo_alarm_at: Option<f64>,
     /// Gravity (off only for free-body tests).
     pub gravity: bool,
     /// Floor present (absent only for free-body tests).
@@ -81,6 +84,7 @@ impl Default for SimOptions {
             scene: None,
             model_error: ModelError::default(),
             pushes: Vec::new(),
+            servo_alarm_at: None,
             gravity: true,
             floor: true,
         }
@@ -115,6 +119,8 @@ pub struct MujocoSim {
     base_reference_height: f64,
     fall_time_ns: Option<u64>,
     body_contacts: BodyContacts,
+    /// Time of the scenario's servo alarm [ns], and whether it has been reported.
+    servo_alarm: Option<(u64, bool)>,
     time_ns: u64,
     total_mass: f64,
     /// Means over the last period's substeps of each foot's contact wrench (force, moment about
@@ -261,6 +267,7 @@ impl MujocoSim {
             fall_time_ns: None,
             period_mean: None,
             body_contacts: BodyContacts::default(),
+            servo_alarm: options.servo_alarm_at.map(|t| ((t * 1e9).round() as u64, false)),
             time_ns: 0,
             total_mass,
         })
@@ -491,6 +498,20 @@ impl Backend for MujocoSim {
 
     fn time_ns(&self) -> u64 {
         self.time_ns
+    }
+
+    fn take_fault(&mut self) -> Option<String> {
+        match self.servo_alarm.as_mut() {
+            Some((at, reported)) if !*reported && self.time_ns >= *at => {
+                *reported = true;
+                Some(format!("hal: servo alarm at t={:.3} s (injected)", self.time_ns as f64 * 1e-9))
+            }
+            _ => None,
+        }
+    }
+
+    fn hardware_fault(&self) -> bool {
+        self.servo_alarm.is_some_and(|(_, reported)| reported)
     }
 
     fn simulation(&self) -> Option<&dyn SimulationProbe> {
