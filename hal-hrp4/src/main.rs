@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hal_hrp4::iob::{self, CalibrationOptions};
-use hal_hrp4::process::{self, HalOptions};
+use hal_hrp4::process;
 use robot_model::scenario::{Scenario, CONTROL_PERIOD_NS};
 
 /// The robot path's commands of the HAL.
@@ -112,9 +112,6 @@ fn main() -> ExitCode {
         "hal-hrp4",
         "The HAL process of the HRP-4 stack",
         shm_types::services::release_domain,
-        |args| {
-            process::run(&HalOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
-                .map(|_| ())
-        },
+        |args| process::run(&args).map(|_| ()),
     )
 }

@@ -11,13 +11,12 @@
 //! the backend, so that they reach the rt-loop exactly as corrupted hardware data would.
 
 use std::fmt;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use robot_model::scenario::{Mode, Scenario, CONTROL_PERIOD_NS, CONTROL_PERIOD_S};
 use robot_model::ConfigError;
-use rt_support::{clock, rt_setup, signals};
+use rt_support::{child_process::ChildArgs, clock, rt_setup, signals};
 use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{HalStatus, JointCommand, SensorFrame};
 
@@ -299,19 +298,8 @@ impl FaultInjector {
     }
 }
 
-/// Options of the HAL process.
-#[derive(Debug, Clone)]
-pub struct HalOptions {
-    /// Scenario file.
-    pub scenario: PathBuf,
-    /// iceoryx2 domain.
-    pub domain: String,
-    /// Where to write the summary JSON.
-    pub summary_out: Option<PathBuf>,
-}
-
 /// Runs the HAL until the scenario's duration is over or SIGINT/SIGTERM; writes the summary.
-pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
+pub fn run(options: &ChildArgs) -> Result<HalSummary, HalError> {
     signals::install_termination_handler();
     let scenario = Scenario::from_file(&options.scenario)?;
     let robot = scenario.robot_config()?;
@@ -329,6 +317,7 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
         scene: scenario.scene.clone(),
         model_error: scenario.model_error.unwrap_or_default(),
         pushes: scenario.push.clone(),
+        servo_alarm_at: scenario.faults.servo_alarm_at,
         ..Default::default()
     };
     match scenario.iob_setup(&robot, &model)? {
@@ -369,7 +358,7 @@ pub fn run(options: &HalOptions) -> Result<HalSummary, HalError> {
 
 /// The HAL's loop over one backend.
 fn serve<B: Backend>(
-    options: &HalOptions,
+    options: &ChildArgs,
     scenario: &Scenario,
     robot: &robot_model::RobotConfig,
     model: &robot_model::Model,
@@ -432,7 +421,6 @@ fn serve<B: Backend>(
     let mut next_deadline = clock::monotonic_ns();
     let mut last_command_seen = Instant::now();
     let mut watchdog_reported = false;
-    let mut injected_alarm = false;
 
     let apply_command = |cmd: &JointCommand, filter: &mut SafetyFilter, summary: &mut HalSummary, t: f64| {
         let count = (cmd.joint_count as usize).min(shm_types::MAX_JOINTS);
@@ -521,13 +509,8 @@ fn serve<B: Backend>(
         while let Some(fault) = plant.take_fault() {
             summary.faults.push(fault);
         }
-        // A servo alarm of the scenario: the simulation's stand-in for the robot's.
-        if scenario.faults.servo_alarm_at.is_some_and(|at| t >= at) && !injected_alarm {
-            injected_alarm = true;
-            summary.faults.push(format!("hal: servo alarm at t={t:.3} s (injected)"));
-        }
         frame.header.flags = if last_frame { SensorFrame::FLAG_LAST } else { 0 }
-            | if plant.hardware_fault() || injected_alarm { SensorFrame::FLAG_HARDWARE_FAULT } else { 0 };
+            | if plant.hardware_fault() { SensorFrame::FLAG_HARDWARE_FAULT } else { 0 };
         // The last frame is never dropped: the rt-loop must see the end of the run.
         let delivered = sensor_model.as_mut().is_none_or(|m| m.apply(&mut frame)) || last_frame;
         if let Some(fault) = faults.apply(k, &mut frame) {
@@ -593,9 +576,7 @@ fn serve<B: Backend>(
                     // Simulated time stands still in lockstep: the posture is held as it is.
                     filter.hold();
                     hal_status.holding = u32::from(filter.holding());
-                    if !publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns()) {
-                        summary.publish_failures.status += 1;
-                    }
+                    publish_status(&status_publisher, &mut hal_status, &mut summary, seq, plant.time_ns());
                     summary.faults.push(format!(
                         "hal: no command for frame {seq} (t={:.3} s) within {} s; holding the last safe posture",
                         k as f64 * CONTROL_PERIOD_S,
@@ -620,9 +601,7 @@ fn serve<B: Backend>(
             }
         }
         hal_status.holding = u32::from(filter.holding());
-        if !publish_status(&status_publisher, &mut hal_status, &summary, seq, plant.time_ns()) {
-            summary.publish_failures.status += 1;
-        }
+        publish_status(&status_publisher, &mut hal_status, &mut summary, seq, plant.time_ns());
     }
 
     if scenario.mode == Mode::Realtime && !summary.interrupted {
@@ -663,14 +642,14 @@ fn serve<B: Backend>(
     finish(options, summary)
 }
 
-/// Publishes the HAL's status of frame `seq`; returns whether it was published.
+/// Publishes the HAL's status of frame `seq`; a status that could not be published is counted.
 fn publish_status(
     publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, HalStatus, ()>,
     status: &mut HalStatus,
-    summary: &HalSummary,
+    summary: &mut HalSummary,
     seq: u64,
     time_ns: u64,
-) -> bool {
+) {
     status.header.seq = seq;
     status.header.stamp_ns = time_ns;
     status.header.publish_mono_ns = clock::monotonic_ns();
@@ -678,7 +657,9 @@ fn publish_status(
     status.commands_received = summary.commands_received;
     status.commands_out_of_order = summary.commands_out_of_order;
     status.commands_missed = summary.commands_missed;
-    services::publish(publisher, *status)
+    if !services::publish(publisher, *status) {
+        summary.publish_failures.status += 1;
+    }
 }
 
 /// FNV-1a over the bytes of a frame, continuing from `hash` (0 starts a new stream).
@@ -696,7 +677,7 @@ fn fnv1a(hash: u64, frame: &SensorFrame) -> u64 {
     h
 }
 
-fn finish(options: &HalOptions, summary: HalSummary) -> Result<HalSummary, HalError> {
+fn finish(options: &ChildArgs, summary: HalSummary) -> Result<HalSummary, HalError> {
     if let Some(path) = &options.summary_out {
         let bytes = serde_json::to_vec_pretty(&summary.to_json()).expect("a JSON value serialises");
         rt_support::fs::write_atomically(path, &bytes)

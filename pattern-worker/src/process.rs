@@ -3,12 +3,11 @@
 //! real time.
 
 use std::fmt;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use robot_model::scenario::Scenario;
 use robot_model::ConfigError;
-use rt_support::{rt_setup, signals, LatencyHistogram};
+use rt_support::{child_process::ChildArgs, rt_setup, signals, LatencyHistogram};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{PlanRequest, Preview};
@@ -58,19 +57,8 @@ fn port_err(e: impl fmt::Debug) -> WorkerError {
     WorkerError::Port(format!("{e:?}"))
 }
 
-/// Options of the worker process.
-#[derive(Debug, Clone)]
-pub struct WorkerOptions {
-    /// Scenario file.
-    pub scenario: PathBuf,
-    /// iceoryx2 domain.
-    pub domain: String,
-    /// Where to write the summary JSON.
-    pub summary_out: Option<PathBuf>,
-}
-
 /// Runs the worker until SIGINT/SIGTERM.
-pub fn run(options: &WorkerOptions) -> Result<u64, WorkerError> {
+pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     signals::install_termination_handler();
     let scenario = Scenario::from_file(&options.scenario)?;
     let robot = scenario.robot_config()?;

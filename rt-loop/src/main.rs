@@ -1,6 +1,6 @@
 //! `rt-loop`: the real-time control process. Started by `stack run`; see the crate documentation.
 
-use rt_loop::process::{self, RtLoopOptions};
+use rt_loop::process;
 
 /// Every heap allocation of the process is counted: the loop reports how many happened after
 /// warm-up (`heap_allocations_in_loop`, expected 0).
@@ -12,9 +12,6 @@ fn main() -> std::process::ExitCode {
         "rt-loop",
         "The real-time control process of the HRP-4 stack",
         shm_types::services::release_domain,
-        |args| {
-            process::run(&RtLoopOptions { scenario: args.scenario, domain: args.domain, summary_out: args.summary_out })
-                .map(|_| ())
-        },
+        |args| process::run(&args).map(|_| ()),
     )
 }

@@ -7,13 +7,12 @@
 //! wall time) for the preview whose modelled latency is due, so that the run stays deterministic.
 
 use std::fmt;
-use std::path::PathBuf;
 use std::time::Duration;
 
 use robot_model::scenario::{Clock, Mode, Scenario, CONTROL_PERIOD_NS};
 use robot_model::stance::{self, Stance};
 use robot_model::{ConfigError, Model};
-use rt_support::{alloc_counter, clock, rt_setup, signals};
+use rt_support::{alloc_counter, child_process::ChildArgs, clock, rt_setup, signals};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{
@@ -98,17 +97,6 @@ fn port_err(e: impl fmt::Debug) -> RtLoopError {
     RtLoopError::Port(format!("{e:?}"))
 }
 
-/// Options of the rt-loop process.
-#[derive(Debug, Clone)]
-pub struct RtLoopOptions {
-    /// Scenario file.
-    pub scenario: PathBuf,
-    /// iceoryx2 domain.
-    pub domain: String,
-    /// Where to write the summary JSON.
-    pub summary_out: Option<PathBuf>,
-}
-
 /// Largest DCM error [m] with which a halted walk resumes (at rest over its support).
 const RESUME_DCM_ERROR_M: f64 = 0.02;
 
@@ -138,7 +126,7 @@ pub fn baseline_loop(cycles: u32, histogram: &mut rt_support::LatencyHistogram) 
 }
 
 /// Runs the rt-loop until the HAL's last frame, a signal, or a sensor timeout; writes the summary.
-pub fn run(options: &RtLoopOptions) -> Result<RunStats, RtLoopError> {
+pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     signals::install_termination_handler();
     let scenario = Scenario::from_file(&options.scenario)?;
     let robot = scenario.robot_config()?;
@@ -951,7 +939,7 @@ fn bins(h: &rt_support::LatencyHistogram) -> serde_json::Value {
 }
 
 fn finish(
-    options: &RtLoopOptions,
+    options: &ChildArgs,
     scenario: &Scenario,
     report: &rt_setup::RtSetupReport,
     stats: RunStats,

@@ -160,6 +160,20 @@ fn run_on_mock_with(test: &str, extra: &str, initial: &[f64], env: &[(&str, &str
     run_in(Conventions::Header, test, 2.0, extra, "", initial, env)
 }
 
+/// `command` set up to load the mock with the test's joint count and `conventions`, and to write
+/// its trace to `trace` when given.
+fn on_mock<'a>(
+    command: &'a mut std::process::Command,
+    conventions: Conventions,
+    trace: Option<&Path>,
+) -> &'a mut std::process::Command {
+    command.env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string()).envs(conventions.env().iter().copied());
+    if let Some(trace) = trace {
+        command.env("HRP4_IOB_MOCK_TRACE", trace);
+    }
+    command
+}
+
 /// A run of `duration` [s] on the mock with `conventions`, the scenario keys `extra`, the
 /// `[iob]` keys `iob`, and more of the mock's environment `env`.
 fn run_in(
@@ -177,14 +191,12 @@ fn run_in(
     let scenario = mock_scenario(&dir, test, duration, extra, &format!("{}{iob}", conventions.iob_keys()));
     let trace_path = dir.join("iob_trace.json");
     let initial = initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
-    let output = stack_command(&scenario, &dir.join("summary.json"), &domain)
-        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
-        .env("HRP4_IOB_MOCK_INITIAL", initial)
-        .env("HRP4_IOB_MOCK_TRACE", &trace_path)
-        .envs(conventions.env().iter().copied())
-        .envs(env.iter().copied())
-        .output()
-        .unwrap();
+    let output =
+        on_mock(&mut stack_command(&scenario, &dir.join("summary.json"), &domain), conventions, Some(&trace_path))
+            .env("HRP4_IOB_MOCK_INITIAL", initial)
+            .envs(env.iter().copied())
+            .output()
+            .unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr).to_string();
     assert!(!stderr.contains("panicked"), "{stderr}");
     let summary = read_summary(&dir.join("summary.json")).unwrap_or_else(|| panic!("no summary: {stderr}"));
@@ -422,13 +434,15 @@ fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
     let domain = domain(test);
     let scenario = mock_scenario(&dir, test, 3.0, "", Conventions::Header.iob_keys());
     let trace_path = dir.join("iob_trace.json");
-    let mut child = stack_command(&scenario, &dir.join("summary.json"), &domain)
-        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
-        .env("HRP4_IOB_MOCK_TRACE", &trace_path)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = on_mock(
+        &mut stack_command(&scenario, &dir.join("summary.json"), &domain),
+        Conventions::Header,
+        Some(&trace_path),
+    )
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::null())
+    .spawn()
+    .unwrap();
     std::thread::sleep(std::time::Duration::from_secs(1));
     child.kill().unwrap();
     child.wait().unwrap();
@@ -481,13 +495,14 @@ fn servos_already_on_are_refused_before_anything_is_switched() {
     let domain = domain(test);
     let scenario = mock_scenario(&dir, test, 1.0, "", "");
     let trace_path = dir.join("iob_trace.json");
-    let out = stack_command(&scenario, &dir.join("summary.json"), &domain)
-        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
-        .env("HRP4_IOB_MOCK_TRACE", &trace_path)
-        .env("HRP4_IOB_MOCK_CONVENTIONS", "reference")
-        .env("HRP4_IOB_MOCK_SERVO_ON", "1")
-        .output()
-        .unwrap();
+    let out = on_mock(
+        &mut stack_command(&scenario, &dir.join("summary.json"), &domain),
+        Conventions::Reference,
+        Some(&trace_path),
+    )
+    .env("HRP4_IOB_MOCK_SERVO_ON", "1")
+    .output()
+    .unwrap();
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("are already on (another controller?); refusing to power on"), "{stderr}");
@@ -511,12 +526,7 @@ fn calibrate(test: &str, force_sensors: bool, env: &[(&str, &str)]) -> (std::pro
     if force_sensors {
         c.arg("--force-sensors");
     }
-    let out = c
-        .env("HRP4_IOB_MOCK_JOINTS", joint_map().len().to_string())
-        .env("HRP4_IOB_MOCK_CONVENTIONS", "reference")
-        .envs(env.iter().copied())
-        .output()
-        .unwrap();
+    let out = on_mock(&mut c, Conventions::Reference, None).envs(env.iter().copied()).output().unwrap();
     (out, file, dir)
 }
 
@@ -607,21 +617,12 @@ fn iob_probe_reports_what_each_convention_supports_without_switching_anything() 
         let dir = temp_dir(&format!("iob_probe_{substeps}"));
         let trace_path = dir.join("trace.json");
         let json = dir.join("probe.json");
-        let out = std::process::Command::new(bin_dir().join("stack"))
-            .arg("iob-probe")
-            .arg(mock_library())
-            .arg("--periods")
-            .arg("10")
-            .arg("--json")
-            .arg(&json)
-            .env("HRP4_IOB_MOCK_JOINTS", "31")
-            .env("HRP4_IOB_MOCK_TRACE", &trace_path)
-            .envs(conventions.env().iter().copied())
-            .output()
-            .unwrap();
+        let mut probe = std::process::Command::new(bin_dir().join("stack"));
+        probe.arg("iob-probe").arg(mock_library()).args(["--periods", "10", "--json"]).arg(&json);
+        let out = on_mock(&mut probe, conventions, Some(&trace_path)).output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let p: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-        assert_eq!(p["joints"], 31);
+        assert_eq!(p["joints"], joint_map().len());
         assert_eq!(p["substeps"], substeps, "{p}");
         assert_eq!(p["supported"]["read_attitude_sensor"], attitude, "{p}");
         assert_eq!(p["signals_waited"], 10 * substeps);

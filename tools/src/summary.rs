@@ -49,17 +49,12 @@ pub fn build(
     let walking = get(rt, "walking");
     let count = |key: &str| walking.and_then(|w| w.get(key)).and_then(Value::as_u64).unwrap_or(0);
     let (steps_planned, steps_completed) = (count("steps_planned"), count("steps_completed"));
-    let goal = walking
-        .and_then(|w| w.get("goal"))
-        .and_then(Value::as_array)
-        .map(|g| [g[0].as_f64().unwrap_or(f64::NAN), g[1].as_f64().unwrap_or(f64::NAN)])
-        .unwrap_or([0.0; 2]);
+    let origin = json!([0.0, 0.0]);
+    let goal = walking.and_then(|w| w.get("goal")).unwrap_or(&origin);
     let goal_reached = match (&final_base, fell) {
-        (Some(Value::Array(p)), Some(false)) if p.len() == 3 => {
-            let x = p[0].as_f64().unwrap_or(f64::NAN) - goal[0];
-            let y = p[1].as_f64().unwrap_or(f64::NAN) - goal[1];
+        (Some(base @ Value::Array(p)), Some(false)) if p.len() == 3 => goal_offset(base, goal).is_some_and(|(x, y)| {
             steps_completed == steps_planned && x.abs() <= GOAL_TOLERANCE_M && y.abs() <= GOAL_TOLERANCE_M
-        }
+        }),
         _ => false,
     };
     let compute = get(rt, "cycle_compute_us").map(|c| json!({"p50": c["p50"], "p99": c["p99"], "max": c["max"]}));
@@ -108,6 +103,13 @@ pub fn build(
     })
 }
 
+/// The final base's horizontal offset from the goal `(x, y)` [m], from their JSON arrays.
+fn goal_offset(base: &Value, goal: &Value) -> Option<(f64, f64)> {
+    let xy = |v: &Value| Some((v.get(0)?.as_f64()?, v.get(1)?.as_f64()?));
+    let ((x, y), (gx, gy)) = (xy(base)?, xy(goal)?);
+    Some((x - gx, y - gy))
+}
+
 /// What a newcomer wants to know at the end of `stack run`, one line each: the walk's steps and
 /// how far from its goal it ended (or the fall and its time), and where the log is with the
 /// command that draws it.
@@ -115,16 +117,13 @@ pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<Stri
     let mut lines = Vec::new();
     let fall = summary["fall_time_s"].as_f64();
     let walking = &summary["processes"]["rt_loop"]["walking"];
-    let base =
-        summary["final_base_position"].as_array().and_then(|p| Some((p.first()?.as_f64()?, p.get(1)?.as_f64()?)));
-    let goal = walking["goal"].as_array().and_then(|g| Some((g.first()?.as_f64()?, g.get(1)?.as_f64()?)));
+    let offset = goal_offset(&summary["final_base_position"], &walking["goal"]);
     let fell = fall.map(|t| format!("fell at t={t:.2} s"));
     if walking.is_object() {
         let steps = format!("{} of {} steps", summary["steps_completed"], summary["steps_planned"]);
-        let end = match (fell, base, goal) {
-            (Some(fell), _, _) => fell,
-            (None, Some((x, y)), Some((gx, gy))) => {
-                let (dx, dy) = (x - gx, y - gy);
+        let end = match (fell, offset) {
+            (Some(fell), _) => fell,
+            (None, Some((dx, dy))) => {
                 let verdict = if summary["goal_reached"] == true { "goal reached" } else { "goal missed" };
                 format!(
                     "{verdict}: the base ended {:.1} cm from the goal ({:+.1} cm in x, {:+.1} cm in y; tolerance {:.0} cm)",
@@ -134,7 +133,7 @@ pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<Stri
                     GOAL_TOLERANCE_M * 100.0
                 )
             }
-            (None, _, _) => "standing at the end (no ground truth to measure the goal)".to_string(),
+            (None, None) => "standing at the end (no ground truth to measure the goal)".to_string(),
         };
         lines.push(format!("walk: {steps}, {end}"));
     } else {
