@@ -103,6 +103,15 @@ pub struct AdmittanceParams {
     /// soft simulated servos without latency. The weight the slower loop has not moved by the end
     /// of the double support is left to the lift-off gate (docs/walking.md).
     pub dfz_transfer_admittance: f64,
+    /// Measure the legs' stiffness standing at start and scale both force-difference admittances
+    /// to it (`rt-loop/src/stiffness_probe.rs`, docs/robustness.md).
+    pub stiffness_probe: bool,
+    /// The probe's height difference between the feet, held one way, then the other [m].
+    pub probe_height_difference: f64,
+    /// The stiffness [N/m] of the force difference to the feet's height difference that the
+    /// force-difference admittances are tuned for (the default simulation's, as the probe
+    /// measures it); on stiffer legs the probe scales them down in proportion.
+    pub dfz_reference_stiffness: f64,
     /// Vertical drift compensation frequency [1/s].
     pub vdc_frequency: f64,
     /// Bound of the foot height offsets [m].
@@ -131,6 +140,9 @@ impl AdmittanceParams {
             force_difference: true,
             dfz_admittance: 1e-4,
             dfz_transfer_admittance: 6e-4,
+            stiffness_probe: true,
+            probe_height_difference: 1e-4,
+            dfz_reference_stiffness: 1.5e5,
             vdc_frequency: 1.0,
             max_foot_height: 0.04,
             com_admittance: false,
@@ -321,6 +333,8 @@ impl StabilizerConfig {
         check_range(file, &key("admittance.max_foot_rotation"), a.max_foot_rotation, 0.0, 0.5, "rad")?;
         check_range(file, &key("admittance.dfz_admittance"), a.dfz_admittance, 0.0, 1e-2, "m/(N s)")?;
         check_range(file, &key("admittance.dfz_transfer_admittance"), a.dfz_transfer_admittance, 0.0, 1e-2, "m/(N s)")?;
+        check_range(file, &key("admittance.probe_height_difference"), a.probe_height_difference, 1e-5, 2e-3, "m")?;
+        check_range(file, &key("admittance.dfz_reference_stiffness"), a.dfz_reference_stiffness, 1e4, 1e8, "N/m")?;
         check_range(file, &key("admittance.vdc_frequency"), a.vdc_frequency, 0.0, 100.0, "1/s")?;
         check_range(file, &key("admittance.max_foot_height"), a.max_foot_height, 0.0, 0.2, "m")?;
         check_range(file, &key("admittance.com_offset_frequency"), a.com_offset_frequency, 0.01, 20.0, "Hz")?;
@@ -472,6 +486,9 @@ mod tests {
             ("[vhip]\ndcm_height_lookahead = -0.01\n", "tuning.vhip.dcm_height_lookahead"),
             ("[vhip]\nw_dcm = [1.0, 1.0, 0.0]\n", "tuning.vhip.w_dcm[2]"),
             ("[vhip]\ndcm_height_margin = 0.1\n", "tuning.vhip.dcm_height_margin"),
+            ("[admittance]\nprobe_height_difference = 0.01\n", "tuning.admittance.probe_height_difference"),
+            ("[admittance]\ndfz_reference_stiffness = 0.0\n", "tuning.admittance.dfz_reference_stiffness"),
+            ("[admittance]\nstiffness_probe = 1\n", "tuning.admittance.stiffness_probe"),
         ] {
             let t: toml::Table = toml::from_str(text).unwrap();
             let e = base.with_overrides(&t, "s.toml", "tuning").unwrap_err();

@@ -18,11 +18,13 @@ use crate::anchor_estimate::AnchorEstimate;
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
 use crate::footstep_follower::FootState;
+use crate::stiffness_probe::StiffnessProbe;
 use crate::support_area;
 use crate::vhip_stabilizer::{self, PolePlacement, Support};
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
 use crate::whole_body_ik::{Targets, WholeBodyIk};
 use crate::wrench_distribution::{net_wrench, zmp_of, WorldWrench, WrenchDistribution};
+use robot_model::stabilizer::AdmittanceParams;
 
 /// Name of the chest link of the HRP-4 family, whose orientation the IK holds.
 pub const CHEST_LINK: &str = "CHEST_Y_LINK";
@@ -86,6 +88,8 @@ pub struct DcmStabilizer {
     height: vhip_stabilizer::HeightTarget,
     distribution: WrenchDistribution,
     admittance: WholeBodyAdmittance,
+    /// Measures the legs' stiffness standing at start; caps the force-difference admittances.
+    probe: StiffnessProbe,
     ik: WholeBodyIk,
     nominal_feet: [Isometry3<f64>; 2],
     /// Pelvis and chest orientations of the standing posture, relative to the stance's yaw.
@@ -131,6 +135,7 @@ impl DcmStabilizer {
             height: vhip_stabilizer::HeightTarget::default(),
             distribution: WrenchDistribution::new(),
             admittance: WholeBodyAdmittance::new(),
+            probe: StiffnessProbe::new(),
             ik,
             nominal_feet: feet,
             nominal_pelvis: stance_yaw.inverse() * pelvis,
@@ -141,6 +146,11 @@ impl DcmStabilizer {
             previous_left_foot_ratio: None,
             last: Intermediates::default(),
         })
+    }
+
+    /// The stiffness probe (its state for the summary).
+    pub fn stiffness_probe(&self) -> crate::stiffness_probe::ProbeState {
+        self.probe.state()
     }
 
     /// One cycle: writes the joint command into `q`. Allocation-free.
@@ -242,8 +252,17 @@ impl DcmStabilizer {
             let (mf, mt) = estimate.sole_wrench[f];
             measured_feet[f] = FootWrench { fz: mf.z, tau_x: mt.x, tau_y: mt.y };
         }
+        // Standing at start the probe holds a height difference between the feet and the
+        // force-difference loop waits (the CoP damping runs); then the loops run with the
+        // admittances the measured stiffness allows.
+        let loaded = |f: usize| contact[f] && measured_feet[f].fz > 0.1 * self.mass * GRAVITY;
+        let quiet = loaded(LEFT) && loaded(RIGHT) && !transfer;
+        let probing = self.probe.step(&params.admittance, measured_feet[LEFT].fz - measured_feet[RIGHT].fz, quiet);
+        let adapted = self.probe.adapt(&params.admittance);
+        let admittance =
+            if probing.is_some() { AdmittanceParams { force_difference: false, ..adapted } } else { adapted };
         self.admittance.update(
-            &params.admittance,
+            &admittance,
             &whole_body_admittance::Inputs {
                 desired: desired_feet,
                 measured: measured_feet,
@@ -254,6 +273,9 @@ impl DcmStabilizer {
             },
             dt,
         );
+        if let Some(difference) = probing {
+            self.admittance.foot_height = [-0.5 * difference, 0.5 * difference];
+        }
         let t3 = clock::monotonic_ns();
         // Walking: the soles where the follower puts them, the pelvis and chest turned with the
         // mean yaw of the feet.

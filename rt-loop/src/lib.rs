@@ -21,6 +21,7 @@ pub mod process;
 pub mod reference;
 pub mod sensor_watchdog;
 pub mod stats;
+pub mod stiffness_probe;
 pub mod support_area;
 pub mod vhip_stabilizer;
 pub mod whole_body_admittance;

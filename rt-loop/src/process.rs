@@ -856,6 +856,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             ));
         }
     }
+    stats.stiffness_probe = stabilizer.as_ref().map(|s| s.stiffness_probe());
     stats.rejected_frames = watchdog.rejected();
     stats.sensor_faults = watchdog.faults;
     stats.sensor_frames_missing = watchdog.missing;
@@ -1019,6 +1020,7 @@ fn finish(
         value["longest_stall_ms"] = json!(stats.longest_stall_ns as f64 * 1e-6);
         value["stalls"] = json!(stats.stall_count);
         value["max_base_tilt_deg"] = json!(stats.max_base_tilt.to_degrees());
+        value["stiffness_probe"] = json!(stats.stiffness_probe);
         let p = &stats.publish_failures;
         value["publish_failures"] =
             json!({"commands": p.commands, "plan_requests": p.plan_requests, "telemetry": p.telemetry});

@@ -34,6 +34,8 @@ pub struct Stall {
 pub struct RunStats {
     /// Cycles run (commands published).
     pub cycles: u64,
+    /// The stabilizer's stiffness probe at the end (`None`: no stabilizer).
+    pub stiffness_probe: Option<crate::stiffness_probe::ProbeState>,
     /// Deadline misses. Real time: compute past the period (wall time), or no sensor frame
     /// within 1.5 periods. Lockstep: the cycle's own CPU time past the period (simulated time
     /// waits for the command, so wall-clock overruns caused by preemption do not count).

@@ -12,6 +12,13 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
+/// The walk stayed up, completed its `steps` and reached its goal.
+fn assert_reached_goal(s: &Value, steps: u64) {
+    assert_eq!(s["fell"], false, "{:?}", faults(s));
+    assert_eq!(s["steps_completed"], steps, "{:?}", faults(s));
+    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
+}
+
 fn run(name: &str, test: &str) -> Value {
     let scenario = repo_root().join("scenarios/robustness").join(name);
     let text = std::fs::read_to_string(&scenario).unwrap();
@@ -39,9 +46,7 @@ fn the_2m_walk_onto_an_unseen_1cm_step_with_sensor_latency_completes_every_step(
     // Every step, no fall, no body contact, the goal reached (it was missed 5 cm sideways
     // before the heading was observed: docs/robustness.md).
     let s = run("walk_unseen_step.toml", "robust_walk_step");
-    assert_eq!(s["fell"], false, "{:?}", faults(&s));
-    assert_eq!(s["steps_completed"], 11, "{:?}", faults(&s));
-    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
+    assert_reached_goal(&s, 11);
     assert!(f(&s["final_base_position"][0]) > 1.9, "walked 2 m: {}", s["final_base_position"]);
     assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
 }
@@ -49,9 +54,7 @@ fn the_2m_walk_onto_an_unseen_1cm_step_with_sensor_latency_completes_every_step(
 #[test]
 fn the_staircase_with_an_unseen_1cm_higher_landing_and_sensor_latency_is_climbed() {
     let s = run("stairs_unseen_step.toml", "robust_stairs_step");
-    assert_eq!(s["fell"], false, "{:?}", faults(&s));
-    assert_eq!(s["steps_completed"], 10, "{:?}", faults(&s));
-    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
+    assert_reached_goal(&s, 10);
     assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
     let standing = f(&s["processes"]["hal"]["initial_base_position"][2]);
     let z = f(&s["final_base_position"][2]);
@@ -64,9 +67,7 @@ fn the_robot_configuration_climbs_every_step_on_servos_20_times_stiffer_with_two
     // servos' reference stepped every period the support foot crept on these servos and the climb
     // ended about 6 cm sideways (docs/robustness.md, cause 7; docs/simulation.md).
     let s = run("stairs_stiff_servos_latency.toml", "robust_stairs_stiff");
-    assert_eq!(s["fell"], false, "{:?}", faults(&s));
-    assert_eq!(s["steps_completed"], 10, "{:?}", faults(&s));
-    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
+    assert_reached_goal(&s, 10);
     assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
     let standing = f(&s["processes"]["hal"]["initial_base_position"][2]);
     let z = f(&s["final_base_position"][2]);
@@ -74,13 +75,39 @@ fn the_robot_configuration_climbs_every_step_on_servos_20_times_stiffer_with_two
 }
 
 #[test]
+fn the_2m_walk_on_stiff_servos_with_latency_and_model_error_completes_every_step_after_the_stiffness_probe() {
+    // One of the CI corners; it fell at its fourth step with the force-difference admittance as
+    // configured (the feet unloading in turn at about 15 Hz). The probe measures the legs about
+    // six times stiffer than on the default servos, and the admittance is scaled to them.
+    let s = run("walk_stiff_servos_latency_model_error.toml", "robust_walk_stiff");
+    assert_reached_goal(&s, 11);
+    let stiff = &s["processes"]["rt_loop"]["stiffness_probe"];
+    assert_eq!(stiff["state"], "done", "{stiff}");
+    // The same walk on the default servos: the probe measures them softer, by about six.
+    let text =
+        std::fs::read_to_string(repo_root().join("scenarios/robustness/walk_stiff_servos_latency_model_error.toml"))
+            .unwrap()
+            .replace("servo_stiffness_scale = 20.0", "servo_stiffness_scale = 1.0")
+            .replace("\"../../plans/", &format!("\"{}/", repo_root().join("plans").display()));
+    assert!(text.contains("servo_stiffness_scale = 1.0") && !text.contains("../../"), "{text}");
+    let dir = temp_dir("robust_walk_soft");
+    let scenario = dir.join("soft.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let soft = run_scenario(&scenario, &dir, "robust_walk_soft");
+    let soft_probe = &soft["processes"]["rt_loop"]["stiffness_probe"];
+    assert_eq!(soft_probe["state"], "done", "{soft_probe}");
+    let ratio = f(&stiff["stiffness_n_per_m"]) / f(&soft_probe["stiffness_n_per_m"]);
+    assert!((3.0..12.0).contains(&ratio), "stiff/soft legs: {ratio} ({stiff} vs {soft_probe})");
+    assert_reached_goal(&soft, 11);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn the_2m_walk_on_a_floor_rolled_by_2_degrees_with_sensor_latency_completes_every_step() {
     // Every step, no fall, the goal reached (it was missed 14 cm sideways before the heading was
     // observed: docs/robustness.md).
     let s = run("walk_tilted_ground.toml", "robust_walk_tilt");
-    assert_eq!(s["fell"], false, "{:?}", faults(&s));
-    assert_eq!(s["steps_completed"], 11, "{:?}", faults(&s));
-    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
+    assert_reached_goal(&s, 11);
     assert!(f(&s["final_base_position"][0]) > 1.9, "walked 2 m: {}", s["final_base_position"]);
 }
 
