@@ -393,6 +393,7 @@ impl CaptureProblem {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robot_model::pendulum::lipm_omega;
 
     fn foot(x: f64, y: f64) -> ConvexPolygon {
         let mut pts = [
@@ -415,7 +416,7 @@ mod tests {
     fn a_pendulum_already_on_its_capture_keeps_the_lipm_stiffness() {
         let h = 0.8;
         let mut solver = CaptureProblem::new(Params::for_height(h));
-        let omega = (GRAVITY / h).sqrt();
+        let omega = lipm_omega(h);
         // Moving towards the foot centre with the LIPM's DCM on it.
         let c = Vector3::new(-0.05, 0.0, h);
         let cd = Vector3::new(0.05 * omega, 0.0, 0.0);

@@ -25,7 +25,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::{Foot, Plan};
-use robot_model::pendulum::GRAVITY;
+use robot_model::pendulum::lipm_omega;
 use robot_model::RobotConfig;
 use shm_types::ContactPhase;
 
@@ -302,7 +302,7 @@ impl FootstepTimeline {
             soles,
             ref_vel: Vector2::zeros(),
         });
-        let omega = (GRAVITY / plan.com_height).sqrt();
+        let omega = lipm_omega(plan.com_height);
         let mut timeline = Self {
             spans,
             levels,

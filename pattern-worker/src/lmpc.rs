@@ -11,6 +11,7 @@
 //! `B = (T^3/6, T^2/2, T)`; ZMP `z = c - c''/omega^2`; DCM `xi = c + c'/omega`.
 
 use nalgebra::{DMatrix, DVector, Matrix3, RowVector3, Vector3};
+use robot_model::pendulum::lipm_omega;
 
 use crate::dual_qp::{DualQp, Problem, Status};
 
@@ -43,7 +44,7 @@ impl Params {
         Self {
             horizon: 16,
             step: 0.1,
-            omega: (robot_model::pendulum::GRAVITY / height).sqrt(),
+            omega: lipm_omega(height),
             weight_jerk: 1e-4,
             weight_zmp: 1.0,
             weight_velocity: 1e-3,

@@ -20,6 +20,8 @@
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::convex_polygon::ConvexPolygon;
+use robot_model::pendulum::lipm_omega;
+use robot_model::pendulum::lipm_step;
 
 use crate::capture_problem::{CaptureProblem, Params as CaptureParams};
 use crate::foot_guided;
@@ -185,14 +187,6 @@ impl Outcome {
             && self.final_height_error < 0.01
             && self.final_vertical_speed < 0.01
     }
-}
-
-/// Exact LIPM step under a constant ZMP, per axis.
-fn lipm_step(c: &mut Vector2<f64>, cd: &mut Vector2<f64>, z: &Vector2<f64>, omega: f64, dt: f64) {
-    let (ch, sh) = ((omega * dt).cosh(), (omega * dt).sinh());
-    let e = *c - z;
-    *c = z + e * ch + *cd * (sh / omega);
-    *cd = e * (omega * sh) + *cd * ch;
 }
 
 /// Runs `controller` through the benchmark.
@@ -419,7 +413,7 @@ impl FootGuidedController {
     /// Foot-guided control for the benchmark.
     pub fn new() -> Self {
         let phases = phases();
-        let omega = (robot_model::pendulum::GRAVITY / HEIGHT).sqrt();
+        let omega = lipm_omega(HEIGHT);
         let reference = ReferenceDcm::new(&phases, omega);
         Self { phases, reference, omega, clamped: 0 }
     }

@@ -27,6 +27,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::Plan;
+use robot_model::pendulum::lipm_step;
 use robot_model::scenario::{Generator, CONTROL_PERIOD_NS, CONTROL_PERIOD_S};
 use robot_model::RobotConfig;
 use shm_types::{PlanRequest, Preview, PreviewSample, PREVIEW_CAPACITY};
@@ -88,13 +89,6 @@ pub struct WalkingPattern {
     initial_height: Option<f64>,
     /// Counters (the LMPC's fallbacks are its own, see [`WalkingPattern::stats`]).
     counts: PatternStats,
-}
-
-fn lipm_advance(c: &mut Vector2<f64>, cd: &mut Vector2<f64>, z: &Vector2<f64>, omega: f64, dt: f64) {
-    let (ch, sh) = ((omega * dt).cosh(), (omega * dt).sinh());
-    let x = *c - z;
-    *c = z + x * ch + *cd * (sh / omega);
-    *cd = x * (omega * sh) + *cd * ch;
 }
 
 /// The LMPC's parameters of each axis for `plan`: this project's weights, or the plan's
@@ -319,7 +313,7 @@ impl WalkingPattern {
                 }
             } else {
                 *out = Self::sample(timeline, p.omega, t, c, cd, (c - z_hold) * w2, z_hold);
-                lipm_advance(&mut c, &mut cd, &z_hold, p.omega, dt);
+                lipm_step(&mut c, &mut cd, &z_hold, p.omega, dt);
             }
         }
         true
@@ -411,7 +405,7 @@ impl WalkingPattern {
             let clamped = self.guided_zmp(&i, t, &xi, omega);
             let cdd = (c - clamped) * (omega * omega);
             preview.samples[k] = Self::sample(&self.timeline, omega, t, c, cd, cdd, clamped);
-            lipm_advance(&mut c, &mut cd, &clamped, omega, dt);
+            lipm_step(&mut c, &mut cd, &clamped, omega, dt);
         }
     }
 }

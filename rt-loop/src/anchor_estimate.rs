@@ -16,7 +16,7 @@
 //! of walking (docs/design.md §5 step 2).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use robot_model::pendulum::GRAVITY;
+use robot_model::pendulum::lipm_omega;
 use robot_model::scenario::CONTROL_PERIOD_S;
 use robot_model::stance::wrap_angle as wrap;
 use robot_model::{kinematics, Data, Model, RobotConfig};
@@ -284,7 +284,7 @@ impl AnchorEstimate {
             self.zmp = zmp_of(&net, self.support_height);
         }
         let height = (self.com.z - self.zmp.z).max(0.1);
-        self.dcm = self.com + self.com_velocity / (GRAVITY / height).sqrt();
+        self.dcm = self.com + self.com_velocity / lipm_omega(height);
     }
 }
 
@@ -302,6 +302,7 @@ pub(crate) fn half_sitting_frame(model: &Model, config: &RobotConfig) -> (Sensor
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robot_model::pendulum::GRAVITY;
 
     #[test]
     fn the_half_sitting_com_is_above_the_feet_at_about_the_hrp4_height() {

@@ -106,12 +106,13 @@ impl DcmFeedback {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robot_model::pendulum::lipm_omega;
 
     const DT: f64 = 0.005;
 
     /// A LIPM tracking the desired ZMP perfectly, from a CoM-velocity push.
     fn simulate(params: &Params, zmp_bias: f64, seconds: f64) -> (Vec<f64>, DcmFeedback) {
-        let omega = (GRAVITY / 0.8).sqrt();
+        let omega = lipm_omega(0.8);
         let reference =
             Reference { dcm: Vector3::zeros(), zmp: Vector3::zeros(), com_acceleration: Vector3::zeros(), omega };
         let (mut c, mut cd) = (Vector3::zeros(), Vector3::new(0.0, 0.1, 0.0));
@@ -141,7 +142,7 @@ mod tests {
         // With the ZMP held over each 5 ms period the LIPM gives, per period,
         // xi+ = z + (xi - z) exp(omega dt) with z = (1 + kp/omega) xi: a factor
         // 1 + (kp/omega)(1 - exp(omega dt)), which is exp(-kp dt) to first order.
-        let omega = (GRAVITY / 0.8).sqrt();
+        let omega = lipm_omega(0.8);
         let per_period = 1.0 + params.kp / omega * (1.0 - (omega * DT).exp());
         let discrete = errors[0] * per_period.powi(100);
         assert!((errors[100] - discrete).abs() < 1e-4 * discrete.abs(), "{} vs {discrete}", errors[100]);
@@ -157,7 +158,7 @@ mod tests {
     fn the_integrator_shrinks_the_steady_error_of_a_zmp_bias_by_kp_over_kp_plus_ki() {
         // A ZMP bias b (model error): without integral the DCM settles at -omega b / kp, with a
         // leaky integral at -omega b / (kp + ki).
-        let omega = (GRAVITY / 0.8).sqrt();
+        let omega = lipm_omega(0.8);
         let b = 0.002;
         let p = Params::hrp4_defaults();
         let (without, _) = simulate(&Params { ki: 0.0, ..p }, b, 60.0);

@@ -9,6 +9,7 @@
 //! angles are the command. Everything is allocated in [`DcmStabilizer::new`].
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
+use robot_model::pendulum::lipm_omega;
 use robot_model::pendulum::GRAVITY;
 use robot_model::{Model, RobotConfig};
 use rt_support::clock;
@@ -175,7 +176,7 @@ impl DcmStabilizer {
             ),
             None => {
                 let c = self.initial_com;
-                (c, c, Vector3::new(c.x, c.y, 0.0), Vector3::zeros(), (GRAVITY / c.z.max(0.1)).sqrt())
+                (c, c, Vector3::new(c.x, c.y, 0.0), Vector3::zeros(), lipm_omega(c.z.max(0.1)))
             }
         };
         let t0 = clock::monotonic_ns();
@@ -362,7 +363,7 @@ mod tests {
         sample.com = c.into();
         sample.dcm = c.into();
         sample.zmp = [c.x, c.y, 0.0];
-        sample.omega = (GRAVITY / c.z).sqrt();
+        sample.omega = lipm_omega(c.z);
         sample.lambda = sample.omega * sample.omega;
         sample.torso_pitch = pitch;
         let mut command = q.clone();

@@ -6,6 +6,7 @@
 //! the one exception is lockstep, where simulated time stands still and the loop waits (bounded in
 //! wall time) for the preview whose modelled latency is due, so that the run stays deterministic.
 
+use robot_model::pendulum::lipm_omega;
 use std::fmt;
 use std::time::Duration;
 
@@ -881,7 +882,7 @@ fn standing_reference(estimate: &AnchorEstimate, last: Option<PreviewSample>) ->
     let ground = estimate.support_height;
     let height = last.map_or(estimate.com.z, |s| s.com[2]) - ground;
     let height = height.max(0.1);
-    let omega = (robot_model::pendulum::GRAVITY / height).sqrt();
+    let omega = lipm_omega(height);
     let mut s = PreviewSample::zeroed();
     s.com = [x, y, ground + height];
     s.dcm = s.com;

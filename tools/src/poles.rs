@@ -9,7 +9,7 @@
 //!   perturbations, and its eigenvalues against the placed `(1 - k) lambda/omega` (three times) and `(1 - k) omega`.
 
 use nalgebra::{DMatrix, Matrix4, Vector2, Vector3};
-use robot_model::pendulum::GRAVITY;
+use robot_model::pendulum::lipm_omega;
 use rt_loop::vhip_stabilizer::{error_state, linearize, placed_poles, Params, PolePlacement, Reference, Support};
 use serde_json::{json, Value};
 
@@ -25,7 +25,7 @@ fn roots2(trace: f64, det: f64) -> [(f64, f64); 2] {
 
 /// The LIP tracking analysis; `kv` defaults to `kp / omega`.
 pub fn lip(kp: f64, kv: Option<f64>, height: f64) -> Value {
-    let w = (GRAVITY / height).sqrt();
+    let w = lipm_omega(height);
     let kv = kv.unwrap_or(kp / w);
     // A + B K with A = [[0, 1], [w^2, 0]], B = [0, -w^2], K = [kp, kv].
     let a_cl = [[0.0, 1.0], [w * w * (1.0 - kp), -w * w * kv]];
@@ -106,7 +106,7 @@ mod tests {
     #[test]
     fn the_best_lip_feedback_splits_into_the_dcm_pole_and_the_natural_ccm_pole() {
         let v = lip(3.0, None, 0.8);
-        let w = (GRAVITY / 0.8).sqrt();
+        let w = lipm_omega(0.8);
         assert_eq!(v["best_linear_feedback"], true);
         let mut poles: Vec<f64> = v["poles"].as_array().unwrap().iter().map(|p| p["re"].as_f64().unwrap()).collect();
         poles.sort_by(f64::total_cmp);
@@ -127,7 +127,7 @@ mod tests {
     #[test]
     fn the_vhip_law_places_its_poles_at_one_minus_k_times_the_dcm_rate_and_omega() {
         let v = vhip(&Params { k: 2.4, ..Params::default() }, 0.8);
-        let w = (GRAVITY / 0.8).sqrt();
+        let w = lipm_omega(0.8);
         let placed: Vec<f64> = v["placed_poles"].as_array().unwrap().iter().map(|p| p.as_f64().unwrap()).collect();
         assert!((placed[0] + 1.4 * w).abs() < 1e-9 && (placed[3] + 1.4 * w).abs() < 1e-9, "{placed:?}");
         // Within 0.1%: the input regularisation w_input shifts them slightly.

@@ -314,6 +314,7 @@ pub fn run(params: &Params, mode: Mode, out: Option<&Path>) -> Result<(Value, Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robot_model::pendulum::lipm_omega;
 
     #[test]
     fn both_laws_recover_the_two_smaller_pushes_within_the_contact_limits() {
@@ -364,7 +365,7 @@ mod tests {
         let dcm = largest_recovered(Law::Dcm3d, &params).unwrap();
         let vhip = largest_recovered(Law::Vhip4d, &params).unwrap();
         // The 3D law's limit is the capture point on the edge: 0.05 m x omega = 0.1751 m/s.
-        assert!((dcm - 0.05 * (GRAVITY / HEIGHT).sqrt()).abs() < 2e-3, "{dcm}");
+        assert!((dcm - 0.05 * lipm_omega(HEIGHT)).abs() < 2e-3, "{dcm}");
         assert!(vhip >= 1.08 * dcm, "4D {vhip} vs 3D {dcm}");
     }
 }
