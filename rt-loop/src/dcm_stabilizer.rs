@@ -89,7 +89,7 @@ pub struct DcmStabilizer {
     height: vhip_stabilizer::HeightTarget,
     distribution: WrenchDistribution,
     admittance: WholeBodyAdmittance,
-    /// Measures the legs' stiffness standing at start; caps the force-difference admittances.
+    /// Measures the legs' stiffness standing at start; scales the force-difference admittances.
     probe: StiffnessProbe,
     ik: WholeBodyIk,
     nominal_feet: [Isometry3<f64>; 2],

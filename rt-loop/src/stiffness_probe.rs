@@ -51,7 +51,7 @@ pub enum ProbeState {
         /// Cycles so far.
         cycle: u32,
     },
-    /// Measured: the admittances are capped by it.
+    /// Measured: the force-difference admittances are scaled to it.
     Done {
         /// Stiffness of the force difference to the height difference [N/m].
         stiffness_n_per_m: f64,
@@ -68,11 +68,10 @@ pub enum ProbeState {
     },
 }
 
-/// The probe: a state, the baseline and response being summed, and the sum of the responses.
+/// The probe: its state and, per step, the force differences summed before and after it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StiffnessProbe {
     state: ProbeState,
-    /// Per step: the sums of the force difference before it and after it [N].
     baseline_sum: [f64; SEQUENCE.len()],
     response_sum: [f64; SEQUENCE.len()],
 }
@@ -86,7 +85,11 @@ impl Default for StiffnessProbe {
 impl StiffnessProbe {
     /// A probe that starts at the first cycle (or is `Off` there if the parameters say so).
     pub fn new() -> Self {
-        Self { state: ProbeState::Probing { cycle: 0 }, baseline_sum: [0.0; 4], response_sum: [0.0; 4] }
+        Self {
+            state: ProbeState::Probing { cycle: 0 },
+            baseline_sum: [0.0; SEQUENCE.len()],
+            response_sum: [0.0; SEQUENCE.len()],
+        }
     }
 
     /// Where it is.

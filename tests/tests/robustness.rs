@@ -91,8 +91,7 @@ fn the_2m_walk_on_stiff_servos_with_latency_and_model_error_completes_every_step
             .replace("\"../../plans/", &format!("\"{}/", repo_root().join("plans").display()));
     assert!(text.contains("servo_stiffness_scale = 1.0") && !text.contains("../../"), "{text}");
     let dir = temp_dir("robust_walk_soft");
-    let scenario = dir.join("soft.toml");
-    std::fs::write(&scenario, text).unwrap();
+    let scenario = write_scenario(&dir, "soft", &text);
     let soft = run_scenario(&scenario, &dir, "robust_walk_soft");
     let soft_probe = &soft["processes"]["rt_loop"]["stiffness_probe"];
     assert_eq!(soft_probe["state"], "done", "{soft_probe}");
@@ -128,8 +127,7 @@ fn a_walk_halted_at_three_instants_of_its_single_supports_ends_standing() {
             .replace("\"../../plans/walk_forward_2m.toml\"", &format!("{:?}", plan.display().to_string()))
             + &format!("\n[faults]\nkill_worker_at = {kill}\nworker_restart_after = 15.9\n");
         assert!(text.contains("generator = \"vhip\"") && text.contains("kill_worker_at"), "{text}");
-        let scenario = dir.join("halt.toml");
-        std::fs::write(&scenario, text).unwrap();
+        let scenario = write_scenario(&dir, "halt", &text);
         let s = run_scenario(&scenario, &dir, &test);
         let stopped = &s["processes"]["rt_loop"]["walking"]["walking_stopped_at_s"];
         assert!(f(stopped) > kill + 1.5, "kill at {kill}: the preview ran out and the walk stopped: {stopped}");
