@@ -158,35 +158,27 @@ pub fn floor_rotation(scene: Option<&Scene>) -> UnitQuaternion<f64> {
 }
 
 fn write_scene(xml: &mut String, scene: &Scene, friction: f64) {
-    if scene.kind == SceneKind::Stairs {
-        for k in 1..=scene.steps {
-            let x0 = scene.start_x + f64::from(k - 1) * scene.tread;
-            let length = scene.tread + if k == scene.steps { scene.landing } else { 0.0 };
-            let height = f64::from(k) * scene.rise;
+    let steps = if scene.kind == SceneKind::Stairs { scene.steps as usize } else { 0 };
+    for (i, b) in scene.solid_boxes().iter().enumerate() {
+        let [x, y, z] = b.center;
+        let [hx, hy, hz] = b.size.map(|v| v / 2.0);
+        let contact = format!(
+            "contype=\"{SCENE_CONTYPE}\" conaffinity=\"{SCENE_CONAFFINITY}\" friction=\"{friction} 0.005 0.0001\""
+        );
+        if i < steps {
+            let k = i + 1;
             let _ = writeln!(
                 xml,
-                "    <geom name=\"step_{k}\" type=\"box\" pos=\"{:.6} 0 {:.6}\" size=\"{:.6} {:.6} {:.6}\" contype=\"{SCENE_CONTYPE}\" conaffinity=\"{SCENE_CONAFFINITY}\" friction=\"{friction} 0.005 0.0001\"/>",
-                x0 + length / 2.0,
-                height / 2.0,
-                length / 2.0,
-                scene.width / 2.0,
-                height / 2.0
+                "    <geom name=\"step_{k}\" type=\"box\" pos=\"{x:.6} 0 {z:.6}\" size=\"{hx:.6} {hy:.6} {hz:.6}\" {contact}/>"
+            );
+        } else {
+            let q = quat(&UnitQuaternion::from_euler_angles(0.0, 0.0, b.yaw));
+            let _ = writeln!(
+                xml,
+                "    <geom name=\"box_{}\" type=\"box\" pos=\"{x} {y} {z}\" quat=\"{q}\" size=\"{hx} {hy} {hz}\" {contact}/>",
+                i - steps
             );
         }
-    }
-    for (i, b) in scene.boxes.iter().enumerate() {
-        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, b.yaw);
-        let _ = writeln!(
-            xml,
-            "    <geom name=\"box_{i}\" type=\"box\" pos=\"{} {} {}\" quat=\"{}\" size=\"{} {} {}\" contype=\"{SCENE_CONTYPE}\" conaffinity=\"{SCENE_CONAFFINITY}\" friction=\"{friction} 0.005 0.0001\"/>",
-            b.center[0],
-            b.center[1],
-            b.center[2],
-            quat(&q),
-            b.size[0] / 2.0,
-            b.size[1] / 2.0,
-            b.size[2] / 2.0
-        );
     }
 }
 

@@ -417,6 +417,10 @@ impl MujocoSim {
             out.sole_yaw[f] = m[3].atan2(m[0]);
         }
         out.fell = u32::from(self.fall_time_ns.is_some());
+        out.joint_count = self.joint_qpos.len() as u32;
+        for (k, &adr) in self.joint_qpos.iter().enumerate() {
+            out.q[k] = q[adr];
+        }
     }
 
     /// Linear momentum of the whole robot [kg m/s].

@@ -395,17 +395,29 @@ impl RobotConfig {
         Ok(cfg)
     }
 
+    /// The text of the URDF the configuration names (`model`, relative to the configuration's
+    /// file; the embedded HRP-4C model for the shipped configuration when its file is not there),
+    /// with the path it names in errors.
+    pub fn model_urdf(&self) -> Result<(String, String), ConfigError> {
+        if self.source == hrp4c_config_path() && !self.source.exists() {
+            return Ok((HRP4C_URDF.to_string(), "hrp4c.urdf".to_string()));
+        }
+        let path = self.source.parent().unwrap_or(Path::new(".")).join(&self.model);
+        let label = path.display().to_string();
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            let e = ModelError::Urdf(label.clone(), e.to_string());
+            ConfigError::new(self.source.display().to_string(), "model", e.to_string())
+        })?;
+        Ok((text, label))
+    }
+
     /// Loads the model the configuration names, and checks that every frame and joint the
     /// configuration names exists in it and that the half-sitting posture is within limits.
     pub fn load_model(&self) -> Result<Model, ConfigError> {
         let file = self.source.display().to_string();
-        let model = if self.source == hrp4c_config_path() && !self.source.exists() {
-            Model::from_urdf_str(HRP4C_URDF, "hrp4c.urdf")
-        } else {
-            let dir = self.source.parent().unwrap_or(Path::new("."));
-            Model::from_urdf_file(&dir.join(&self.model))
-        }
-        .map_err(|e: ModelError| ConfigError::new(&file, "model", e.to_string()))?;
+        let (text, label) = self.model_urdf()?;
+        let model = Model::from_urdf_str(&text, &label)
+            .map_err(|e: ModelError| ConfigError::new(&file, "model", e.to_string()))?;
         for (key, frame) in [
             ("feet.left_sole", &self.feet.left_sole),
             ("feet.right_sole", &self.feet.right_sole),

@@ -136,7 +136,38 @@ pub const STAIR_NOSING_CLEARANCE_M: f64 = 0.02;
 /// not without latency but did with one or two cycles of it, with 4 cm it never did; docs/plans.md).
 pub const STAIR_RISER_CLEARANCE_M: f64 = 0.04;
 
+/// A solid box of the scene: a stair step or a `[[scene.box]]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolidBox {
+    /// Centre in the world [m].
+    pub center: [f64; 3],
+    /// Full extents [m].
+    pub size: [f64; 3],
+    /// Rotation about z [rad].
+    pub yaw: f64,
+}
+
 impl Scene {
+    /// The scene's solids, as the simulation builds them: each stair step a box from the ground
+    /// to its tread (the last one extended by the landing), then the extra boxes.
+    pub fn solid_boxes(&self) -> Vec<SolidBox> {
+        let mut out = Vec::new();
+        if self.kind == SceneKind::Stairs {
+            for k in 1..=self.steps {
+                let x0 = self.start_x + f64::from(k - 1) * self.tread;
+                let length = self.tread + if k == self.steps { self.landing } else { 0.0 };
+                let height = f64::from(k) * self.rise;
+                out.push(SolidBox {
+                    center: [x0 + length / 2.0, 0.0, height / 2.0],
+                    size: [length, self.width, height],
+                    yaw: 0.0,
+                });
+            }
+        }
+        out.extend(self.boxes.iter().map(|b| SolidBox { center: b.center, size: b.size, yaw: b.yaw }));
+        out
+    }
+
     /// Checks that every contact of `plan` stands on a tread of this staircase: at a tread's
     /// height (within 1 mm), its sole rectangle (turned by the contact's yaw) on that tread and
     /// across the staircase's width, at least [`STAIR_NOSING_CLEARANCE_M`] from the tread's

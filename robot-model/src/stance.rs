@@ -126,7 +126,7 @@ impl std::fmt::Display for StanceError {
 }
 
 /// Corners of a sole rectangle (`x` and `y` extents in the sole frame) at `pose`, on the ground.
-pub(crate) fn corners(pose: &Isometry3<f64>, x: [f64; 2], y: [f64; 2]) -> [Vector2<f64>; 4] {
+pub fn corners(pose: &Isometry3<f64>, x: [f64; 2], y: [f64; 2]) -> [Vector2<f64>; 4] {
     [(x[0], y[0]), (x[1], y[0]), (x[1], y[1]), (x[0], y[1])].map(|(a, b)| {
         let p = pose.transform_point(&nalgebra::Point3::new(a, b, 0.0));
         Vector2::new(p.x, p.y)

@@ -694,6 +694,9 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             t.frame_offset = [o.translation.x, o.translation.y, o.rotation.euler_angles().2];
         }
         t.base_tilt = estimate.tilt;
+        t.base_position = estimate.base.translation.vector.into();
+        let r = estimate.base.rotation;
+        t.base_orientation = [r.w, r.i, r.j, r.k];
         if valid {
             stats.max_base_tilt = stats.max_base_tilt.max(estimate.tilt[0].hypot(estimate.tilt[1]));
         }

@@ -495,6 +495,10 @@ pub struct Telemetry {
     pub frame_offset: [f64; 3],
     /// Estimated base roll and pitch (the attitude estimator's) [rad].
     pub base_tilt: [f64; 2],
+    /// Estimated base position (the observer's floating base, initial-stance frame) [m].
+    pub base_position: [f64; 3],
+    /// Estimated base orientation, `[w, x, y, z]`.
+    pub base_orientation: [f64; 4],
     /// Foot wrenches given by the distribution, in the sole frames at the sole centres,
     /// `[LEFT, RIGHT]` (zero without stabilizer).
     pub foot_wrench_desired: [Wrench; 2],
@@ -569,6 +573,8 @@ impl Telemetry {
             sole_target: [[0.0; 3]; 2],
             frame_offset: [0.0; 3],
             base_tilt: [0.0; 2],
+            base_position: [0.0; 3],
+            base_orientation: [1.0, 0.0, 0.0, 0.0],
             foot_wrench_desired: [Wrench { force: [0.0; 3], torque: [0.0; 3] }; 2],
             foot_rotation_offset: [[0.0; 2]; 2],
             foot_height_offset: [0.0; 2],
@@ -612,9 +618,20 @@ pub struct GroundTruth {
     pub sole_position: [[f64; 3]; 2],
     /// Sole yaw, `[LEFT, RIGHT]` [rad].
     pub sole_yaw: [f64; 2],
+    /// True joint positions, in the model's joint order (the first `joint_count`) [rad or m].
+    pub q: [f64; MAX_JOINTS],
+    /// Number of joints in `q`.
+    pub joint_count: u32,
+    /// Padding, zero.
+    pub reserved2: u32,
 }
 
 impl GroundTruth {
+    /// The true joint positions.
+    pub fn joints(&self) -> &[f64] {
+        &self.q[..(self.joint_count as usize).min(MAX_JOINTS)]
+    }
+
     /// A sample with every quantity zero.
     pub const fn zeroed() -> Self {
         Self {
@@ -630,6 +647,9 @@ impl GroundTruth {
             reserved: 0,
             sole_position: [[0.0; 3]; 2],
             sole_yaw: [0.0; 2],
+            q: [0.0; MAX_JOINTS],
+            joint_count: 0,
+            reserved2: 0,
         }
     }
 }

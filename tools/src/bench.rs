@@ -111,6 +111,7 @@ fn stack_round(
         domain: Some(format!("bench_{}", std::process::id())),
         bin_dir: bin_dir.clone(),
         log: None,
+        live: None,
     };
     let outcome = supervisor::run(&options).map_err(|e| e.to_string())?;
     if !outcome.clean {

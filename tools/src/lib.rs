@@ -5,11 +5,14 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod foxglove_scene;
+pub mod live;
 pub mod log_schema;
 pub mod logger;
 pub mod plot;
 pub mod poles;
 pub mod push_search;
+pub mod render;
 pub mod summary;
 pub mod supervisor;
 pub mod sweep;

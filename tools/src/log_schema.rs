@@ -115,6 +115,8 @@ pub fn telemetry_schema() -> Vec<u8> {
             ("sole_target", array_of(vec_n(3), 2)),
             ("frame_offset", vec_n(3)),
             ("base_tilt", vec_n(2)),
+            ("base_position", vec_n(3)),
+            ("base_orientation", vec_n(4)),
             ("foot_wrench_desired", array_of(wrench_schema(), 2)),
             ("foot_rotation_offset", array_of(vec_n(2), 2)),
             ("foot_height_offset", vec_n(2)),
@@ -196,6 +198,8 @@ pub fn telemetry_json(t: &Telemetry) -> Value {
         "sole_target": t.sole_target,
         "frame_offset": t.frame_offset,
         "base_tilt": t.base_tilt,
+        "base_position": t.base_position,
+        "base_orientation": t.base_orientation,
         "stabilizer_ns": {
             "dcm_feedback": t.stabilizer_ns[0],
             "distribution": t.stabilizer_ns[1],
@@ -294,6 +298,7 @@ pub fn ground_truth_schema() -> Vec<u8> {
             ("fell", integer()),
             ("sole_position", array_of(vec_n(3), 2)),
             ("sole_yaw", vec_n(2)),
+            ("q", json!({"type": "array", "items": number()})),
         ]),
     )
 }
@@ -313,6 +318,7 @@ pub fn ground_truth_json(g: &GroundTruth) -> Value {
         "fell": g.fell,
         "sole_position": g.sole_position,
         "sole_yaw": g.sole_yaw,
+        "q": g.joints(),
     })
 }
 

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Duration;
 
 use mcap::records::MessageHeader;
@@ -18,16 +19,22 @@ use mcap::{Compression, WriteOptions, Writer};
 use rt_support::signals;
 use serde_json::{json, Value};
 use shm_types::services::{self, Domain};
+use shm_types::Telemetry;
 
+use crate::foxglove_scene::{self as fx, ChannelSchema, RobotScene};
 use crate::log_schema as schema;
+use foxglove::messages::{FrameTransforms, SceneUpdate};
+use std::collections::VecDeque;
 
 /// Options of the logger.
 #[derive(Debug, Clone)]
 pub struct LoggerOptions {
     /// iceoryx2 domain.
     pub domain: String,
-    /// MCAP file to write.
-    pub out: PathBuf,
+    /// MCAP file to write (none: the streams are only served live).
+    pub out: Option<PathBuf>,
+    /// Serve the streams over the Foxglove WebSocket protocol at this `HOST:PORT`.
+    pub live: Option<String>,
     /// Where to write the logger's report (JSON).
     pub summary_out: Option<PathBuf>,
     /// The run's scenario, whose name, generator, stabilizer and mode the log records as its
@@ -81,22 +88,98 @@ impl StreamStats {
 }
 
 struct Channel {
-    id: u16,
+    /// The MCAP channel, when the log is written to a file.
+    id: Option<u16>,
+    /// The live server's channel, when there is one.
+    live: Option<Arc<foxglove::RawChannel>>,
     stats: StreamStats,
 }
 
-fn write(
-    writer: &mut Writer<BufWriter<File>>,
-    ch: &mut Channel,
-    seq: u64,
-    stamp_ns: u64,
-    value: &Value,
-) -> Result<(), String> {
-    ch.stats.see(seq);
-    let data = serde_json::to_vec(value).map_err(|e| e.to_string())?;
-    let header = MessageHeader { channel_id: ch.id, sequence: seq as u32, log_time: stamp_ns, publish_time: stamp_ns };
-    writer.write_to_known_channel(&header, &data).map_err(|e| format!("cannot write MCAP message: {e}"))
+/// Where the logger's messages go: the MCAP file, the live WebSocket server, or both.
+struct Sinks {
+    mcap: Option<Writer<BufWriter<File>>>,
+    live: Option<crate::live::LiveServer>,
 }
+
+impl Sinks {
+    fn add_channel(&mut self, topic: &str, schema: &ChannelSchema) -> Result<Channel, String> {
+        let id = match self.mcap.as_mut() {
+            Some(w) => {
+                let schema_id =
+                    w.add_schema(&schema.name, &schema.encoding, &schema.data).map_err(|x| x.to_string())?;
+                Some(
+                    w.add_channel(schema_id, topic, &schema.message_encoding, &BTreeMap::new())
+                        .map_err(|x| x.to_string())?,
+                )
+            }
+            None => None,
+        };
+        let live = self.live.as_ref().map(|l| l.channel(topic, schema)).transpose()?;
+        Ok(Channel { id, live, stats: StreamStats::default() })
+    }
+}
+
+fn write_bytes(sinks: &mut Sinks, ch: &mut Channel, seq: u64, stamp_ns: u64, data: &[u8]) -> Result<(), String> {
+    ch.stats.see(seq);
+    if let Some(live) = &ch.live {
+        live.log_with_meta(data, foxglove::PartialMetadata { log_time: Some(stamp_ns) });
+    }
+    match (sinks.mcap.as_mut(), ch.id) {
+        (Some(writer), Some(channel_id)) => {
+            let header = MessageHeader { channel_id, sequence: seq as u32, log_time: stamp_ns, publish_time: stamp_ns };
+            writer.write_to_known_channel(&header, data).map_err(|e| format!("cannot write MCAP message: {e}"))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Writes a message of a derived stream, numbered in its own sequence.
+fn write_next(sinks: &mut Sinks, ch: &mut Channel, stamp_ns: u64, data: &[u8]) -> Result<(), String> {
+    let seq = ch.stats.messages;
+    write_bytes(sinks, ch, seq, stamp_ns, data)
+}
+
+fn write(sinks: &mut Sinks, ch: &mut Channel, seq: u64, stamp_ns: u64, value: &Value) -> Result<(), String> {
+    let data = serde_json::to_vec(value).map_err(|e| e.to_string())?;
+    write_bytes(sinks, ch, seq, stamp_ns, &data)
+}
+
+/// The Foxglove channels of the 3D view, and the joint positions of the recent sensor frames
+/// (the estimate's robot is drawn with the frame the rt-loop used).
+struct FoxgloveChannels {
+    tf_truth: Channel,
+    tf_estimate: Channel,
+    markers: Channel,
+    joints: VecDeque<(u64, Vec<f64>)>,
+    /// Telemetry whose sensor frame may not have been read yet.
+    pending: VecDeque<Telemetry>,
+}
+
+impl FoxgloveChannels {
+    /// Draws the estimate's robot and the markers of the pending telemetry whose sensor frame
+    /// has been read; one whose frame was not logged (a dropped frame) gets its markers only.
+    /// With `last`, every pending sample is drawn: nothing more will arrive.
+    fn draw_estimates(&mut self, sinks: &mut Sinks, robot: &mut RobotScene, last: bool) -> Result<(), String> {
+        let newest = self.joints.back().map(|(k, _)| *k);
+        while let Some(t) = self.pending.front() {
+            let read = newest.is_some_and(|k| k >= t.sensor_seq);
+            if !read && !last {
+                break;
+            }
+            let t = self.pending.pop_front().expect("a front sample");
+            let stamp = t.header.stamp_ns;
+            let q = self.joints.iter().rev().find(|(k, _)| *k == t.sensor_seq).map(|(_, q)| q.as_slice());
+            if let Some(tf) = q.and_then(|q| robot.estimate_transforms(&t, q)) {
+                write_bytes(sinks, &mut self.tf_estimate, t.header.seq, stamp, &fx::encode(&tf))?;
+            }
+            write_next(sinks, &mut self.markers, stamp, &fx::encode(&robot.markers(&t)))?;
+        }
+        Ok(())
+    }
+}
+
+/// Sensor frames kept for the estimate's transforms: more than any configured sensor latency.
+const JOINT_HISTORY: usize = 64;
 
 /// How often the logger closes its chunk and writes it to the file, in wall time and in control
 /// cycles (0.25 s of simulated time: lockstep runs faster than the clock): the most a SIGKILL
@@ -124,28 +207,66 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let status = services::hal_status(&node).map_err(|x| x.to_string())?;
     let status_sub = status.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
 
-    let file = File::create(&options.out).map_err(|x| format!("{}: {x}", options.out.display()))?;
-    let mut writer = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
-        .chunk_size(Some(1 << 20))
-        .library("hrp4-stack")
-        .create(BufWriter::new(file))
-        .map_err(|x| format!("{}: {x}", options.out.display()))?;
-    if let Some(metadata) = options.scenario.as_deref().and_then(run_metadata) {
-        writer
-            .write_metadata(&mcap::records::Metadata { name: RUN_METADATA.to_string(), metadata })
-            .map_err(|x| format!("{}: {x}", options.out.display()))?;
-    }
-    let mut channel = |topic: &str, name: &str, schema_data: Vec<u8>| -> Result<Channel, String> {
-        let schema_id = writer.add_schema(name, "jsonschema", &schema_data).map_err(|x| x.to_string())?;
-        let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|x| x.to_string())?;
-        Ok(Channel { id, stats: StreamStats::default() })
+    let label = options.out.as_ref().map_or("the live view".to_string(), |p| p.display().to_string());
+    let mcap = match &options.out {
+        Some(out) => {
+            let file = File::create(out).map_err(|x| format!("{}: {x}", out.display()))?;
+            let mut writer = WriteOptions::new()
+                .compression(Some(Compression::Zstd))
+                .chunk_size(Some(1 << 20))
+                .library("hrp4-stack")
+                .create(BufWriter::new(file))
+                .map_err(|x| format!("{}: {x}", out.display()))?;
+            if let Some(metadata) = options.scenario.as_deref().and_then(run_metadata) {
+                writer
+                    .write_metadata(&mcap::records::Metadata { name: RUN_METADATA.to_string(), metadata })
+                    .map_err(|x| format!("{}: {x}", out.display()))?;
+            }
+            Some(writer)
+        }
+        None => None,
     };
-    let mut ch_telemetry = channel(schema::TELEMETRY_TOPIC, "hrp4.Telemetry", schema::telemetry_schema())?;
-    let mut ch_sensors = channel(schema::SENSORS_TOPIC, "hrp4.SensorFrame", schema::sensors_schema())?;
-    let mut ch_commands = channel(schema::COMMANDS_TOPIC, "hrp4.JointCommand", schema::commands_schema())?;
-    let mut ch_truth = channel(schema::GROUND_TRUTH_TOPIC, "hrp4.GroundTruth", schema::ground_truth_schema())?;
-    let mut ch_status = channel(schema::HAL_STATUS_TOPIC, "hrp4.HalStatus", schema::hal_status_schema())?;
+    let live = options.live.as_deref().map(crate::live::LiveServer::start).transpose()?;
+    let mut sinks = Sinks { mcap, live };
+    let channel = |sinks: &mut Sinks, topic: &str, name: &str, data: Vec<u8>| {
+        let schema = ChannelSchema {
+            name: name.to_string(),
+            encoding: "jsonschema".to_string(),
+            data,
+            message_encoding: "json".to_string(),
+        };
+        sinks.add_channel(topic, &schema)
+    };
+    let mut ch_telemetry = channel(&mut sinks, schema::TELEMETRY_TOPIC, "hrp4.Telemetry", schema::telemetry_schema())?;
+    let mut ch_sensors = channel(&mut sinks, schema::SENSORS_TOPIC, "hrp4.SensorFrame", schema::sensors_schema())?;
+    let mut ch_commands = channel(&mut sinks, schema::COMMANDS_TOPIC, "hrp4.JointCommand", schema::commands_schema())?;
+    let mut ch_truth =
+        channel(&mut sinks, schema::GROUND_TRUTH_TOPIC, "hrp4.GroundTruth", schema::ground_truth_schema())?;
+    let mut ch_status = channel(&mut sinks, schema::HAL_STATUS_TOPIC, "hrp4.HalStatus", schema::hal_status_schema())?;
+
+    // The robot in 3D (crate::foxglove_scene), when the scenario's robot loads.
+    let scene = options.scenario.as_deref().map(RobotScene::from_scenario);
+    let scene_error = match &scene {
+        Some(Err(e)) => Some(e.clone()),
+        _ => None,
+    };
+    let mut scene = scene.and_then(Result::ok);
+    let mut foxglove = match &scene {
+        Some(robot) => {
+            let mut description = sinks.add_channel(fx::DESCRIPTION_TOPIC, &fx::description_schema())?;
+            let tf = fx::schema_of::<FrameTransforms>();
+            let mut tf_truth = sinks.add_channel(fx::TF_TRUTH_TOPIC, &tf)?;
+            let tf_estimate = sinks.add_channel(fx::TF_ESTIMATE_TOPIC, &tf)?;
+            let updates = fx::schema_of::<SceneUpdate>();
+            let mut static_scene = sinks.add_channel(fx::SCENE_TOPIC, &updates)?;
+            let markers = sinks.add_channel(fx::MARKERS_TOPIC, &updates)?;
+            write_next(&mut sinks, &mut description, 0, &robot.description())?;
+            write_next(&mut sinks, &mut tf_truth, 0, &fx::encode(&RobotScene::estimate_root(0)))?;
+            write_next(&mut sinks, &mut static_scene, 0, &fx::encode(&robot.static_scene(0)))?;
+            Some(FoxgloveChannels { tf_truth, tf_estimate, markers, joints: VecDeque::new(), pending: VecDeque::new() })
+        }
+        None => None,
+    };
 
     // After a termination request, keep draining until every buffer is empty. Every
     // CHUNK_PERIOD the open chunk is closed and written out, so that a logger killed without
@@ -154,24 +275,46 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     loop {
         let stopping = signals::termination_requested();
         let mut received = 0usize;
-        while let Ok(Some(s)) = telemetry_sub.receive() {
-            write(&mut writer, &mut ch_telemetry, s.header.seq, s.header.stamp_ns, &schema::telemetry_json(&s))?;
+        // Sensor frames before telemetry: the frame a telemetry sample answers was published
+        // before it, so it is here when the estimate's robot is drawn.
+        while let Ok(Some(s)) = sensors_sub.receive() {
+            write(&mut sinks, &mut ch_sensors, s.header.seq, s.header.stamp_ns, &schema::sensors_json(&s))?;
+            if let Some(fx) = foxglove.as_mut() {
+                if fx.joints.len() == JOINT_HISTORY {
+                    fx.joints.pop_front();
+                }
+                fx.joints.push_back((s.header.seq, s.joints().to_vec()));
+            }
             received += 1;
         }
-        while let Ok(Some(s)) = sensors_sub.receive() {
-            write(&mut writer, &mut ch_sensors, s.header.seq, s.header.stamp_ns, &schema::sensors_json(&s))?;
+        while let Ok(Some(s)) = telemetry_sub.receive() {
+            write(&mut sinks, &mut ch_telemetry, s.header.seq, s.header.stamp_ns, &schema::telemetry_json(&s))?;
+            if let Some(fx) = foxglove.as_mut() {
+                fx.pending.push_back(*s);
+            }
             received += 1;
+        }
+        if let (Some(fx), Some(robot)) = (foxglove.as_mut(), scene.as_mut()) {
+            fx.draw_estimates(&mut sinks, robot, stopping && received == 0)?;
         }
         while let Ok(Some(s)) = commands_sub.receive() {
-            write(&mut writer, &mut ch_commands, s.header.seq, s.header.stamp_ns, &schema::commands_json(&s))?;
+            write(&mut sinks, &mut ch_commands, s.header.seq, s.header.stamp_ns, &schema::commands_json(&s))?;
             received += 1;
         }
         while let Ok(Some(s)) = truth_sub.receive() {
-            write(&mut writer, &mut ch_truth, s.header.seq, s.header.stamp_ns, &schema::ground_truth_json(&s))?;
+            write(&mut sinks, &mut ch_truth, s.header.seq, s.header.stamp_ns, &schema::ground_truth_json(&s))?;
+            if let (Some(fx), Some(robot)) = (foxglove.as_mut(), scene.as_mut()) {
+                let stamp = s.header.stamp_ns;
+                if let Some(tf) = robot.truth_transforms(&s) {
+                    write_next(&mut sinks, &mut fx.tf_truth, stamp, &fx::encode(&tf))?;
+                }
+                let markers = fx::encode(&RobotScene::truth_markers(&s));
+                write_next(&mut sinks, &mut fx.markers, stamp, &markers)?;
+            }
             received += 1;
         }
         while let Ok(Some(s)) = status_sub.receive() {
-            write(&mut writer, &mut ch_status, s.header.seq, s.header.stamp_ns, &schema::hal_status_json(&s))?;
+            write(&mut sinks, &mut ch_status, s.header.seq, s.header.stamp_ns, &schema::hal_status_json(&s))?;
             received += 1;
         }
         if stopping && received == 0 {
@@ -179,22 +322,29 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
         }
         let cycles = ch_telemetry.stats.messages;
         if last_chunk.0.elapsed() >= CHUNK_PERIOD || cycles >= last_chunk.1 + CHUNK_CYCLES {
-            writer.flush().map_err(|x| format!("cannot write {}: {x}", options.out.display()))?;
+            if let Some(w) = sinks.mcap.as_mut() {
+                w.flush().map_err(|x| format!("cannot write {label}: {x}"))?;
+            }
+            if let Some(l) = sinks.live.as_mut() {
+                l.see_clients();
+            }
             last_chunk = (std::time::Instant::now(), cycles);
         }
         if received == 0 {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
-    writer.finish().map_err(|x| format!("cannot finalize {}: {x}", options.out.display()))?;
-    drop(writer);
+    if let Some(mut w) = sinks.mcap.take() {
+        w.finish().map_err(|x| format!("cannot finalize {label}: {x}"))?;
+    }
+    let live = sinks.live.take().map(crate::live::LiveServer::stop);
 
     let stream = |c: &Channel| json!({"messages": c.stats.messages, "gaps": c.stats.gaps});
     // Sensor frames may have gaps by design (simulated dropouts): they are reported, but only the
     // streams that are gapless by construction count as samples the logger dropped.
     let dropped = ch_telemetry.stats.gaps + ch_commands.stats.gaps + ch_truth.stats.gaps + ch_status.stats.gaps;
-    let report = json!({
-        "file": options.out.display().to_string(),
+    let mut report = json!({
+        "file": options.out.as_ref().map(|p| p.display().to_string()),
         "logger_dropped": dropped,
         "streams": {
             schema::TELEMETRY_TOPIC: stream(&ch_telemetry),
@@ -204,6 +354,19 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
             schema::HAL_STATUS_TOPIC: stream(&ch_status),
         },
     });
+    if let Some(live) = live {
+        report["live"] = json!(live);
+    }
+    // The 3D view's channels, or why there are none.
+    match (&foxglove, scene_error) {
+        (Some(fx), _) => {
+            report["streams"][fx::TF_TRUTH_TOPIC] = json!({"messages": fx.tf_truth.stats.messages});
+            report["streams"][fx::TF_ESTIMATE_TOPIC] = json!({"messages": fx.tf_estimate.stats.messages});
+            report["streams"][fx::MARKERS_TOPIC] = json!({"messages": fx.markers.stats.messages});
+        }
+        (None, Some(e)) => report["scene_error"] = json!(e),
+        (None, None) => {}
+    }
     if let Some(path) = &options.summary_out {
         let bytes = serde_json::to_vec_pretty(&report).expect("a JSON value serialises");
         rt_support::fs::write_atomically(path, &bytes).map_err(|x| format!("{}: {x}", path.display()))?;
@@ -211,12 +374,16 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     Ok(report)
 }
 
-/// Every message of an MCAP file, decoded from JSON, grouped by topic (in file order).
+/// Every JSON message of an MCAP file, decoded, grouped by topic (in file order); the Foxglove
+/// channels of the 3D view (protobuf) are left out.
 pub fn read_json_messages(path: &Path) -> Result<BTreeMap<String, Vec<Value>>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out: BTreeMap<String, Vec<Value>> = BTreeMap::new();
     for message in mcap::read::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
         let message = message.map_err(|e| format!("{}: {e}", path.display()))?;
+        if message.channel.message_encoding != "json" {
+            continue;
+        }
         let value: Value = serde_json::from_slice(&message.data).map_err(|e| format!("{}: {e}", path.display()))?;
         out.entry(message.channel.topic.clone()).or_default().push(value);
     }

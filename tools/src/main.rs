@@ -65,9 +65,14 @@ enum Cmd {
         /// Write the summary JSON here.
         #[arg(long)]
         summary: Option<PathBuf>,
-        /// Log every stream to this MCAP file (Foxglove-readable, JSON channels).
+        /// Log every stream to this MCAP file (Foxglove-readable: the JSON streams and the 3D
+        /// view's channels).
         #[arg(long)]
         log: Option<PathBuf>,
+        /// Serve the same streams live over the Foxglove WebSocket protocol (default address
+        /// 127.0.0.1:8765); open it in Foxglove as a Foxglove WebSocket connection.
+        #[arg(long, num_args = 0..=1, default_missing_value = tools::live::DEFAULT_ADDRESS, value_name = "HOST:PORT")]
+        live: Option<String>,
         /// iceoryx2 domain (resource prefix) of this stack; default "hrp4".
         #[arg(long)]
         domain: Option<String>,
@@ -187,6 +192,25 @@ enum Cmd {
         #[arg(long)]
         robot: Option<PathBuf>,
     },
+    /// Draw an animation of a run from its log alone (GIF, or MP4 when ffmpeg is installed): the
+    /// robot from the logged link frames, the stairs and boxes, the planned footsteps, the ZMP and
+    /// DCM, the time and the faults; `--still T` writes the frame at T as PNG.
+    Render {
+        /// MCAP file written by `stack run --log`.
+        log: PathBuf,
+        /// Output file: `.gif` or `.mp4` (`.png` with `--still`).
+        #[arg(long)]
+        out: PathBuf,
+        /// Frames per second of simulated time.
+        #[arg(long, default_value_t = 10.0)]
+        fps: f64,
+        /// Picture size, WIDTHxHEIGHT pixels.
+        #[arg(long, default_value = "640x480", value_parser = parse_size)]
+        size: (u32, u32),
+        /// Write only the frame at this time [s], as PNG.
+        #[arg(long)]
+        still: Option<f64>,
+    },
     /// Print one stream of a log as JSON lines (one message per line, in log order), for
     /// scripts and spreadsheets.
     Export {
@@ -203,9 +227,12 @@ enum Cmd {
     Log {
         #[command(subcommand)]
         action: Option<LogCmd>,
-        /// MCAP file to write.
-        #[arg(long, required = true)]
+        /// MCAP file to write (required unless --live).
+        #[arg(long, required_unless_present = "live")]
         out: Option<PathBuf>,
+        /// Serve the streams over the Foxglove WebSocket protocol at HOST:PORT.
+        #[arg(long)]
+        live: Option<String>,
         /// iceoryx2 domain.
         #[arg(long, default_value = shm_types::services::DEFAULT_DOMAIN)]
         domain: String,
@@ -540,6 +567,18 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Cmd::Render { log, out, fps, size, still } => {
+            match tools::render::render(&log, &out, &tools::render::RenderOptions { fps, size, still }) {
+                Ok(r) => {
+                    println!("{}: {} frames ({} robot)", r.file.display(), r.frames, r.source);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: render: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Cmd::Plot { log, out, robot } => {
             let config = match robot {
                 Some(path) => robot_model::RobotConfig::from_file(&path),
@@ -593,10 +632,9 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Log { action: None, out, domain, summary_out, scenario } => {
+        Cmd::Log { action: None, out, live, domain, summary_out, scenario } => {
             let started_under = rt_support::child_process::parent();
-            let out = out.expect("clap requires --out without a subcommand");
-            let options = tools::logger::LoggerOptions { domain, out, summary_out, scenario };
+            let options = tools::logger::LoggerOptions { domain, out, live, summary_out, scenario };
             let code = match tools::logger::run(&options) {
                 Ok(_) => ExitCode::SUCCESS,
                 Err(e) => {
@@ -612,13 +650,14 @@ fn main() -> ExitCode {
             );
             code
         }
-        Cmd::Run { scenario, summary, log, domain } => {
+        Cmd::Run { scenario, summary, log, live, domain } => {
             let options = RunOptions {
                 scenario,
                 summary,
                 domain,
                 bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from),
                 log,
+                live,
             };
             match supervisor::run(&options) {
                 Ok(outcome) => {
@@ -685,4 +724,11 @@ fn run_hal_command(command: &str, args: &[std::ffi::OsString]) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `WIDTHxHEIGHT` in pixels.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once('x').ok_or_else(|| format!("{s:?}: expected WIDTHxHEIGHT, e.g. 640x480"))?;
+    let n = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("{s:?}: {v:?}: {e}"));
+    Ok((n(w)?, n(h)?))
 }

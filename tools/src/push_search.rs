@@ -120,6 +120,7 @@ fn trial(
         domain: Some(format!("pushlimit{}", std::process::id())),
         bin_dir: options.bin_dir.clone(),
         log: None,
+        live: None,
     })
     .map_err(PushSearchError::Run)?;
     let s = &outcome.summary;

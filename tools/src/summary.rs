@@ -141,9 +141,8 @@ pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<Stri
     }
     if let Some(log) = log {
         lines.push(format!(
-            "log: {} (figures: `stack plot {} --out DIR`; Foxglove opens it as it is)",
-            log.display(),
-            log.display()
+            "log: {log} (figures: `stack plot {log} --out DIR`; animation: `stack render {log} --out run.gif`; 3D view: open it in Foxglove with docs/foxglove/layout.json)",
+            log = log.display()
         ));
     }
     lines
@@ -169,6 +168,7 @@ mod tests {
         let lines = outcome_lines(&walk(None, [1.97, 0.04, 0.8], true), Some(std::path::Path::new("run.mcap")));
         assert_eq!(lines[0], "walk: 9 of 11 steps, goal reached: the base ended 5.0 cm from the goal (-3.0 cm in x, +4.0 cm in y; tolerance 5 cm)");
         assert!(lines[1].starts_with("log: run.mcap (figures: `stack plot run.mcap --out DIR`"), "{}", lines[1]);
+        assert!(lines[1].contains("`stack render run.mcap --out run.gif`"), "{}", lines[1]);
         let lines = outcome_lines(&walk(Some(7.066), [1.0, 0.0, 0.2], false), None);
         assert_eq!(lines, ["walk: 9 of 11 steps, fell at t=7.07 s"]);
         let stand = json!({"fall_time_s": null, "processes": {"rt_loop": {}}});

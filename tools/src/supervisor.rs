@@ -90,6 +90,9 @@ pub struct RunOptions {
     pub bin_dir: Option<PathBuf>,
     /// MCAP file to log every stream to.
     pub log: Option<PathBuf>,
+    /// Serve the streams live over the Foxglove WebSocket protocol at this `HOST:PORT`
+    /// (crate::live), from the logger.
+    pub live: Option<String>,
 }
 
 /// Outcome of a run.
@@ -173,6 +176,7 @@ struct Launcher {
     domain: String,
     run_dir: PathBuf,
     log: Option<PathBuf>,
+    live: Option<String>,
 }
 
 impl Launcher {
@@ -182,7 +186,13 @@ impl Launcher {
             // The logger is this executable's `log` subcommand.
             let exe = std::env::current_exe().map_err(|e| RunError::Io(e.to_string()))?;
             let mut c = Command::new(exe);
-            c.arg("log").arg("--out").arg(self.log.as_ref().expect("a log file")).arg("--scenario").arg(&self.scenario);
+            c.arg("log").arg("--scenario").arg(&self.scenario);
+            if let Some(log) = &self.log {
+                c.arg("--out").arg(log);
+            }
+            if let Some(live) = &self.live {
+                c.arg("--live").arg(live);
+            }
             c
         } else {
             let mut c = Command::new(self.bin_dir.join(role.binary()));
@@ -271,8 +281,18 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         }
         None => None,
     };
-    let launcher =
-        Launcher { bin_dir, scenario: scenario_path, domain: domain_name.clone(), run_dir: run_dir.clone(), log };
+    if let Some(live) = &options.live {
+        crate::live::parse_address(live)
+            .map_err(|e| RunError::Invalid(ConfigError::new(options.scenario.display().to_string(), "--live", e)))?;
+    }
+    let launcher = Launcher {
+        bin_dir,
+        scenario: scenario_path,
+        domain: domain_name.clone(),
+        run_dir: run_dir.clone(),
+        log,
+        live: options.live.clone(),
+    };
     let mut report = SupervisorReport { domain: domain_name.clone(), stale_nodes_removed, ..Default::default() };
 
     // The supervisor's own ports exist before the children, so that the rt-loop connects to
@@ -286,7 +306,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     // The logger first, and connected, before anything publishes: a subscriber that connects
     // later would make the rt-loop set up a connection (and allocate) inside its loop.
     let mut logger: Option<Proc> = None;
-    if launcher.log.is_some() {
+    if launcher.log.is_some() || launcher.live.is_some() {
         let p = launcher.spawn(Role::Logger, 0)?;
         let start = Instant::now();
         // The logger opens the HAL-status stream last: once its subscriber is there, all are.

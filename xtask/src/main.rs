@@ -5,7 +5,7 @@
 //!   `libmujoco.so.3.17.0` and its headers; it is downloaded with pip and extracted into the
 //!   git-ignored `third_party/mujoco/` (`lib/`, `include/`), which `.cargo/config.toml` points
 //!   `MUJOCO_DYNAMIC_LINK_DIR` at. Every other task runs it first.
-//! * `demo [SCENARIO]`: build everything, then `stack run` the scenario (default
+//! * `demo [SCENARIO]`: build everything, then `stack run` the scenario and `stack render` its log (default
 //!   `scenarios/walking/walk_forward_lmpc.toml`, the 2 m walk).
 //! * `test`: build every binary in release, then run every test in release (the end-to-end tests
 //!   start the real processes, so the binaries must exist first).
@@ -99,13 +99,16 @@ os.symlink(f"libmujoco.so.{version}", link)
 /// with (the "standard mcap tools" check).
 fn setup_python_mcap() -> Result<(), String> {
     let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let present = Command::new(&python).args(["-c", "import mcap, zstandard"]).status().is_ok_and(|s| s.success());
+    let present = Command::new(&python)
+        .args(["-c", "import mcap, zstandard, mcap_protobuf.decoder"])
+        .status()
+        .is_ok_and(|s| s.success());
     if present {
         return Ok(());
     }
-    eprintln!("xtask: installing the Python mcap reader (mcap==1.6.0, zstandard)");
+    eprintln!("xtask: installing the Python mcap reader (mcap==1.6.0, zstandard, mcap-protobuf-support==0.6.0)");
     let status = Command::new(&python)
-        .args(["-m", "pip", "install", "--quiet", "mcap==1.6.0", "zstandard"])
+        .args(["-m", "pip", "install", "--quiet", "mcap==1.6.0", "zstandard", "mcap-protobuf-support==0.6.0"])
         .status()
         .map_err(|e| format!("cannot run {python} -m pip: {e}"))?;
     if status.success() {
@@ -132,10 +135,20 @@ fn demo(scenario: Option<&str>) -> Result<(), String> {
         .current_dir(root())
         .status()
         .map_err(|e| format!("cannot run stack: {e}"))?;
+    if !status.success() {
+        return Err(format!("stack run {scenario} failed ({status})"));
+    }
+    // The animation of the run, from its log.
+    let status = Command::new(root().join("target/release/stack"))
+        .args(["render", "target/demo.mcap", "--out", "target/demo.gif"])
+        .current_dir(root())
+        .status()
+        .map_err(|e| format!("cannot run stack: {e}"))?;
     if status.success() {
+        eprintln!("xtask: the animation is target/demo.gif; the log target/demo.mcap opens in Foxglove with docs/foxglove/layout.json");
         Ok(())
     } else {
-        Err(format!("stack run {scenario} failed ({status})"))
+        Err(format!("stack render target/demo.mcap failed ({status})"))
     }
 }
 
