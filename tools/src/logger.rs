@@ -172,14 +172,20 @@ impl FoxgloveChannels {
             if let Some(tf) = q.and_then(|q| robot.estimate_transforms(&t, q)) {
                 write_bytes(sinks, &mut self.tf_estimate, t.header.seq, stamp, &fx::encode(&tf))?;
             }
+            // The rt-loop's frames go forward: older ones will not be asked for again.
+            while self.joints.front().is_some_and(|(k, _)| *k < t.sensor_seq) {
+                self.joints.pop_front();
+            }
             write_next(sinks, &mut self.markers, stamp, &fx::encode(&robot.markers(&t)))?;
         }
         Ok(())
     }
 }
 
-/// Sensor frames kept for the estimate's transforms: more than any configured sensor latency.
-const JOINT_HISTORY: usize = 64;
+/// Most sensor frames kept for the estimate's transforms. Frames are dropped once a telemetry
+/// sample of a later frame is drawn; this bound only matters when no telemetry comes (a dead
+/// rt-loop). A burst read by a logger that fell behind can be a few hundred frames.
+const JOINT_HISTORY: usize = 4096;
 
 /// How often the logger closes its chunk and writes it to the file, in wall time and in control
 /// cycles (0.25 s of simulated time: lockstep runs faster than the clock): the most a SIGKILL
