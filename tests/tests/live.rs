@@ -164,4 +164,26 @@ fn a_bad_live_address_is_refused_before_start() {
     assert!(stderr.contains("--live") && stderr.contains("expected HOST:PORT"), "{stderr}");
     assert!(processes_of(&domain).is_empty());
     assert_no_resources_left(&domain);
+    assert!(run_dirs_of(&domain).is_empty(), "a refused run leaves no run directory: {:?}", run_dirs_of(&domain));
+    // The same for a log in a directory that does not exist.
+    let output = stack_command(&scenario, &dir.join("summary.json"), &domain)
+        .arg("--log")
+        .arg(dir.join("no/such/dir/run.mcap"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&output.stderr).contains("does not exist"));
+    assert!(run_dirs_of(&domain).is_empty(), "{:?}", run_dirs_of(&domain));
+}
+
+/// The supervisor's run directories (`/tmp/hrp4-stack-<pid>-<domain>`) of a domain.
+fn run_dirs_of(domain: &str) -> Vec<std::path::PathBuf> {
+    std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            name.starts_with("hrp4-stack-") && name.ends_with(&format!("-{domain}"))
+        })
+        .collect()
 }

@@ -386,8 +386,21 @@ fn convert_plan(plan: &std::path::Path, out: Option<&std::path::Path>, robot: Op
     }
 }
 
+/// For the commands whose output is data on stdout (`export`, `plan convert`): a reader that
+/// closes the pipe early (`| head`) ends the command quietly, as Unix tools do, instead of a panic
+/// in `println!` (Rust ignores SIGPIPE by default).
+fn exit_quietly_on_closed_stdout() {
+    // SAFETY: restoring the default disposition of one signal, before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if matches!(cli.command, Cmd::Export { .. } | Cmd::Plan { .. }) {
+        exit_quietly_on_closed_stdout();
+    }
     match cli.command {
         Cmd::Plan { command: PlanCmd::Convert { plan, out, robot } } => {
             convert_plan(&plan, out.as_deref(), robot.as_deref())

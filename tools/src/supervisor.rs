@@ -264,9 +264,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     }
     signals::install_termination_handler();
 
-    // `RUN_DIR_PREFIX<supervisor pid>-<domain>`: what `clean_stale` looks for.
-    let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
-    std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
+    // The options are checked before anything is made: a refused run leaves nothing behind.
     let log = match &options.log {
         Some(path) => {
             let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
@@ -285,6 +283,9 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         crate::live::parse_address(live)
             .map_err(|e| RunError::Invalid(ConfigError::new(options.scenario.display().to_string(), "--live", e)))?;
     }
+    // `RUN_DIR_PREFIX<supervisor pid>-<domain>`: what `clean_stale` looks for.
+    let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
+    std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
     let launcher = Launcher {
         bin_dir,
         scenario: scenario_path,
