@@ -117,6 +117,16 @@ fn quaternion(q: &UnitQuaternion<f64>) -> Quaternion {
     Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
 }
 
+/// The pose of a Foxglove translation and rotation (absent ones: zero, identity).
+pub fn isometry(t: &Option<Vector3>, q: &Option<Quaternion>) -> Isometry3<f64> {
+    let t = t.unwrap_or_default();
+    let q = q.unwrap_or(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 });
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
+    )
+}
+
 fn pose(p: &Isometry3<f64>) -> Pose {
     Pose { position: Some(vector(&p.translation.vector)), orientation: Some(quaternion(&p.rotation)) }
 }
@@ -220,11 +230,6 @@ impl RobotScene {
             scene,
             plan,
         })
-    }
-
-    /// The model.
-    pub fn model(&self) -> &Model {
-        &self.model
     }
 
     /// The robot description message (`std_msgs/String` as JSON).
@@ -459,12 +464,8 @@ mod tests {
         let decoded = FrameTransforms::decode(&encode(&tf)[..]).unwrap();
         assert_eq!(decoded.transforms.len(), s.model.links.len());
         let local = |t: &FrameTransform| {
-            let v = t.translation.as_ref().unwrap();
-            let q = t.rotation.as_ref().unwrap();
-            Isometry3::from_parts(
-                Translation3::new(v.x, v.y, v.z),
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
-            )
+            assert!(t.translation.is_some() && t.rotation.is_some(), "{}: a full transform", t.child_frame_id);
+            isometry(&t.translation, &t.rotation)
         };
         let mut world = std::collections::HashMap::new();
         world.insert(WORLD_FRAME.to_string(), Isometry3::identity());

@@ -16,13 +16,15 @@ use std::path::{Path, PathBuf};
 
 use foxglove::messages::{FrameTransforms, SceneUpdate};
 use foxglove::Decode;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use plotters::prelude::*;
 use robot_model::model::ShapeKind;
 use robot_model::Model;
 use serde_json::Value;
 
-use crate::foxglove_scene::{DESCRIPTION_TOPIC, SCENE_TOPIC, TF_ESTIMATE_TOPIC, TF_TRUTH_TOPIC};
+use crate::foxglove_scene::{
+    isometry, DESCRIPTION_TOPIC, ESTIMATE_PREFIX, SCENE_TOPIC, TF_ESTIMATE_TOPIC, TF_TRUTH_TOPIC,
+};
 use crate::log_schema::{GROUND_TRUTH_TOPIC, TELEMETRY_TOPIC};
 
 /// Options of `stack render`.
@@ -81,15 +83,6 @@ struct RunLog {
     marks: Vec<Marks>,
     fall_ns: Option<u64>,
     title: String,
-}
-
-fn iso(t: &Option<foxglove::messages::Vector3>, q: &Option<foxglove::messages::Quaternion>) -> Isometry3<f64> {
-    let t = t.unwrap_or_default();
-    let q = q.unwrap_or(foxglove::messages::Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 });
-    Isometry3::from_parts(
-        Translation3::new(t.x, t.y, t.z),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
-    )
 }
 
 fn vec3(v: &Value) -> Option<[f64; 3]> {
@@ -156,15 +149,13 @@ fn read_log(mcap: &Path) -> Result<RunLog, String> {
         .into_iter()
         .filter(|(_, t)| t.transforms.len() > 1)
         .map(|(time_ns, t)| {
+            // Keyed by link name: the estimate's frames without their prefix; a root's parent
+            // (`world`, `estimate`) is the origin.
+            let link = |frame: &str| frame.strip_prefix(ESTIMATE_PREFIX).unwrap_or(frame).to_string();
             let mut world: HashMap<String, Isometry3<f64>> = HashMap::new();
             for f in &t.transforms {
-                let parent = world.get(&f.parent_frame_id).copied().unwrap_or_else(Isometry3::identity);
-                let name =
-                    f.child_frame_id.strip_prefix(crate::foxglove_scene::ESTIMATE_PREFIX).unwrap_or(&f.child_frame_id);
-                world.insert(f.child_frame_id.clone(), parent * iso(&f.translation, &f.rotation));
-                if name != f.child_frame_id {
-                    world.insert(name.to_string(), world[&f.child_frame_id]);
-                }
+                let parent = world.get(&link(&f.parent_frame_id)).copied().unwrap_or_else(Isometry3::identity);
+                world.insert(link(&f.child_frame_id), parent * isometry(&f.translation, &f.rotation));
             }
             Pose3 { time_ns, links: world }
         })
@@ -178,7 +169,7 @@ fn read_log(mcap: &Path) -> Result<RunLog, String> {
         for c in &e.cubes {
             let p = c.pose.unwrap_or_default();
             let s = c.size.unwrap_or_default();
-            solids.push((iso(&p.position, &p.orientation), [s.x, s.y, s.z]));
+            solids.push((isometry(&p.position, &p.orientation), [s.x, s.y, s.z]));
         }
         for l in &e.lines {
             let c = l.color.unwrap_or_default();
@@ -374,7 +365,7 @@ fn draw_frame(log: &RunLog, time_ns: u64, size: (u32, u32), buffer: &mut [u8]) -
         path.extend(path.first().copied());
         area.draw(&PathElement::new(path, color.stroke_width(2))).map_err(e)?;
     }
-    let marks = log.marks.iter().take_while(|m| m.time_ns <= time_ns).last().copied();
+    let marks = log.marks.partition_point(|m| m.time_ns <= time_ns).checked_sub(1).map(|k| log.marks[k]);
     if let Some(m) = marks {
         for (p, color) in [(m.zmp, ZMP_COLOR), (m.dcm, DCM_COLOR)] {
             if p.iter().all(|v| v.is_finite()) {
