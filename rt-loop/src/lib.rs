@@ -24,6 +24,7 @@ pub mod stats;
 pub mod stiffness_probe;
 pub mod support_area;
 pub mod vhip_stabilizer;
+pub mod walk_supervisor;
 pub mod whole_body_admittance;
 pub mod whole_body_ik;
 pub mod wrench_distribution;

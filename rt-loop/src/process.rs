@@ -22,12 +22,13 @@ use shm_types::{
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Controller, CycleInput};
-use crate::footstep_follower::{FootstepFollower, HaltLanding};
+use crate::footstep_follower::FootstepFollower;
 use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
 use crate::stats::{percentiles_us, RunStats, STALLS_LISTED};
 use crate::support_area;
+use crate::walk_supervisor::WalkSupervisor;
 
 /// Cycles before allocation counting starts (first connections, first samples).
 pub const WARMUP_CYCLES: u64 = 50;
@@ -249,24 +250,10 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                 })
                 .collect()
         });
-    let mut halt_landing: Option<HaltLanding> = None;
-    let mut follower =
-        plan.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass)));
-    let mut walking_stop: Option<PreviewSample> = None;
-    // Cycle at which the walking preview ran out, and at which walking resumed (first times).
-    let mut preview_ran_out_at: Option<u64> = None;
-    // The HAL flagged a hardware fault (servo alarm, power, temperature) at this cycle: walking
-    // stops as when the preview runs out, and never resumes.
-    let mut hardware_fault_at: Option<u64> = None;
-    let mut resumed_at: Option<u64> = None;
-    // Pattern time is control time less the cycles walking stood halted: while halted by a
-    // preview that ran out, pattern time stands still at `halted.0` (the requests ask for it,
-    // from the resting state) until a preview answering a request made since (`halted.1`)
-    // arrives; the walk then resumes from there.
-    let mut paused_cycles = 0u64;
-    let mut halted: Option<(u64, u64)> = None;
-    // A worker came back while the robot was not at rest: the walk stays halted.
-    let mut resume_refused = false;
+    let mut walk = WalkSupervisor::new(
+        plan.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass))),
+        footholds,
+    );
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -392,7 +379,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         last_seq = frame.header.seq;
         let valid = watchdog.check(&frame).0 == FrameCheck::Valid;
         if valid && frame.header.flags & SensorFrame::FLAG_HARDWARE_FAULT != 0 {
-            hardware_fault_at.get_or_insert(cycle);
+            walk.hardware_fault(cycle);
         }
         if watchdog.safe_mode && safe_mode_at.is_none() {
             // Latched by this frame or by the frames missing before it.
@@ -403,7 +390,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
 
         // 2. Estimate (walking: anchored on the soles on the ground, as last commanded).
         if valid {
-            if let Some(state) = follower.as_ref().and_then(FootstepFollower::last) {
+            if let Some(state) = walk.feet() {
                 estimate.set_anchor(state.anchors, state.anchor_weight_left());
             }
             estimate.update(&model, &frame);
@@ -439,90 +426,26 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             worker_unresponsive = false;
         }
         let mut reference = previews_in_use.reference(cycle);
-        if let (Some((pattern, since)), Some(start)) = (halted, reference.start_cycle) {
-            if start > since && !reference.held && reference.sample.is_some() && !watchdog.safe_mode {
-                // A worker is back: its preview starts at the halted pattern time. The walk
-                // resumes only from rest: the DCM on the resting reference, and no foot loaded
-                // that the robot does not stand on (a swing foot it leans on).
-                let weight = model.total_mass * robot_model::pendulum::GRAVITY;
-                let at_rest = stabilizer.as_ref().is_some_and(|s| s.last.dcm_error.norm() < RESUME_DCM_ERROR_M)
-                    && follower.as_ref().and_then(FootstepFollower::last).is_some_and(|state| {
-                        (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight)
-                    });
-                // A halt that finished its step stands where the re-timed walk (which resumes
-                // mid-swing) does not know: it stays halted.
-                if at_rest && halt_landing.is_none() && hardware_fault_at.is_none() {
-                    walking_stop = None;
-                    halted = None;
-                    paused_cycles = start - pattern;
-                    resumed_at.get_or_insert(cycle);
-                } else {
-                    resume_refused = true;
-                }
-            }
-        }
-        // Walking: the follower turns the preview's phase and soles into contacts and foot
-        // targets; a missed touchdown, or a preview that runs out, stops walking at rest over the
-        // support (the foot state frozen).
-        let mut foot_state = None;
+        // The walk: resumed when a worker is back and the robot at rest, halted when the
+        // preview runs out or the HAL reports a hardware fault, the follower's contacts and foot
+        // targets from the preview's phase and soles.
+        walk.resume_if_answered(&reference, watchdog.safe_mode, cycle, |feet| {
+            let weight = model.total_mass * robot_model::pendulum::GRAVITY;
+            stabilizer.as_ref().is_some_and(|s| s.last.dcm_error.norm() < RESUME_DCM_ERROR_M)
+                && feet.is_some_and(|state| (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight))
+        });
+        walk.halt_if_ran_out(&reference, cycle, &estimate.feet, &estimate.dcm);
         // Pattern time, and the soles as the observer measures them (through the support foot and
         // the heading).
-        let pattern_t = (cycle - paused_cycles) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+        let pattern_t = walk.pattern_cycle(cycle) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
         let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
-        if let (Some(f), true, None) = (follower.as_ref(), reference.held || hardware_fault_at.is_some(), walking_stop)
-        {
-            // The walking preview ran out (worker dead or late): the robot comes to rest over the
-            // feet it stands on, as they were (a swing foot stays where it is), and stays so
-            // until a worker answers again.
-            if let (Some(state), Some(sample)) = (f.last(), reference.sample.as_ref()) {
-                walking_stop = Some(resting(sample, state));
-                preview_ran_out_at.get_or_insert(cycle);
-                halted = Some((cycle - paused_cycles, cycle));
-                // A swing in the air is put down when resting on the support foot alone could
-                // fail: onto its landing foothold when that foot cannot capture the DCM, back
-                // onto its takeoff foothold when it has just lifted (held a few millimetres up,
-                // it touches the ground as the robot sways); otherwise it is held where it is.
-                halt_landing = f.swing_in_air().and_then(|(foot, step)| {
-                    let &(takeoff, landing, single_support) = footholds.get((step as usize).checked_sub(1)?)?;
-                    let foothold = if !HaltLanding::captures(&estimate.feet[1 - foot], &estimate.dcm) {
-                        landing
-                    } else if sample.phase_remaining > (1.0 - HaltLanding::JUST_LIFTED) * single_support {
-                        takeoff
-                    } else {
-                        return None;
-                    };
-                    Some(HaltLanding::new(sample, foot, foothold, pattern_t))
-                });
+        let foot_state = match reference.sample.as_ref() {
+            Some(sample) => {
+                walk.follow(sample, pattern_t, watchdog.safe_mode, valid, estimate.foot_force_z, measured, &mut stats)
             }
-        }
-        if let (Some(f), Some(sample)) = (follower.as_mut(), reference.sample.as_ref()) {
-            // (A halt landing is only made when walking stops, and such a halt never resumes.)
-            let finishing = halt_landing.filter(|_| !watchdog.safe_mode && valid);
-            if let Some(landing) = finishing {
-                // Halted in the air: the swing lands on its foothold, then the robot rests on
-                // both feet.
-                let swing = landing.sample(pattern_t);
-                foot_state = f.update(pattern_t, &swing, estimate.foot_force_z, measured);
-                if foot_state.is_some_and(|s| s.touched_down.is_some_and(|(foot, _)| foot == landing.foot())) {
-                    f.set_landed_height(landing.foot(), landing.ground_height());
-                    foot_state = f.last().copied();
-                }
-                if let Some(state) = foot_state.as_ref() {
-                    walking_stop = Some(resting(&swing, state));
-                }
-            } else if watchdog.safe_mode || walking_stop.is_some() || !valid {
-                foot_state = f.last().copied();
-            } else {
-                foot_state = f.update(pattern_t, sample, estimate.foot_force_z, measured);
-                if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
-                    stats.record_landing_error(error.x, error.y);
-                }
-                if let (Some(_), None, Some(state)) = (f.missed_at, walking_stop, foot_state.as_ref()) {
-                    walking_stop = Some(resting(sample, state));
-                }
-            }
-        }
-        if let Some(stop) = walking_stop {
+            None => None,
+        };
+        if let Some(stop) = walk.held_reference() {
             reference.sample = Some(stop);
             reference.held = true;
         }
@@ -574,8 +497,9 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             request.header.stamp_ns = frame.header.stamp_ns;
             request.header.publish_mono_ns = t_command;
             request.cycle = cycle;
-            request.pattern_cycle = halted.map_or(cycle - paused_cycles, |(pattern, _)| pattern);
-            request.header.flags = if halted.is_some() { PlanRequest::FLAG_HALTED } else { 0 };
+            let (pattern_cycle, halted) = walk.request_pattern_cycle(cycle);
+            request.pattern_cycle = pattern_cycle;
+            request.header.flags = if halted { PlanRequest::FLAG_HALTED } else { 0 };
             match reference.sample {
                 Some(s) => {
                     request.com = s.com;
@@ -817,48 +741,8 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             stats.out_of_order_frames
         ));
     }
-    let dt = robot_model::scenario::CONTROL_PERIOD_S;
-    if let Some(at) = hardware_fault_at {
-        stats.walking_stopped_at_s = preview_ran_out_at.map(|c| c as f64 * dt);
-        stats.faults.push(format!(
-            "rt-loop: the HAL reported a hardware fault at t={:.3} s (its summary names it); walking stopped{}, standing (not resumed)",
-            at as f64 * dt,
-            if halt_landing.is_some() { ", the swing foot put down on a foothold" } else { "" }
-        ));
-    }
-    if let Some(at) = preview_ran_out_at.filter(|_| hardware_fault_at.is_none()) {
-        let t = at as f64 * dt;
-        stats.walking_stopped_at_s = Some(t);
-        stats.walking_resumed_at_s = resumed_at.map(|c| c as f64 * dt);
-        stats.faults.push(match stats.walking_resumed_at_s {
-            Some(r) => format!(
-                "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped at rest over the support, resumed at t={r:.3} s"
-            ),
-            None if halt_landing.is_some() => format!(
-                "rt-loop: the walking preview ran out at t={t:.3} s in a single support; the swing foot was put down on a foothold and the robot stopped on both feet (not resumed)"
-            ),
-            None if resume_refused => format!(
-                "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped over the support, not resumed (the robot was not at rest on its support when the worker answered again)"
-            ),
-            None => format!(
-                "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped, at rest over the support (not resumed)"
-            ),
-        });
-    }
-    if let Some(f) = follower.as_mut() {
-        // The follower counts in pattern time; the report in control time.
-        f.missed_at = f.missed_at.map(|t| t + paused_cycles as f64 * dt);
-        stats.walking_stopped_at_s = stats.walking_stopped_at_s.or(f.missed_at);
-        stats.steps_completed = f.steps_completed;
-        stats.early_touchdowns = f.early_touchdowns;
-        stats.late_touchdowns = f.late_touchdowns;
-        stats.scuffs = f.scuffs;
-        if let Some(t) = f.missed_at {
-            stats.faults.push(format!(
-                "rt-loop: touchdown of step {} missed at t={t:.3} s; walking stopped, standing over the support",
-                f.steps_completed + 1
-            ));
-        }
+    for fault in walk.finish(&mut stats) {
+        stats.faults.push(fault.to_string());
     }
     stats.stiffness_probe = stabilizer.as_ref().map(|s| s.stiffness_probe());
     stats.rejected_frames = watchdog.rejected();
@@ -899,25 +783,6 @@ fn standing_reference(estimate: &AnchorEstimate, last: Option<PreviewSample>) ->
     };
     s.phase = ContactPhase::DoubleSupport.raw();
     s
-}
-
-/// A walking preview sample brought to rest over the feet the robot stands on: the CoM at rest
-/// above the centre of their soles (world), the ZMP and DCM there; phase, sole targets and CoM
-/// height unchanged.
-fn resting(s: &PreviewSample, feet: &crate::footstep_follower::FootState) -> PreviewSample {
-    let (mut x, mut y, mut n) = (0.0, 0.0, 0.0);
-    for f in [shm_types::LEFT, shm_types::RIGHT].into_iter().filter(|&f| feet.contact[f]) {
-        x += feet.anchors[f].translation.x;
-        y += feet.anchors[f].translation.y;
-        n += 1.0;
-    }
-    let mut r = *s;
-    r.com = [x / n, y / n, s.com[2]];
-    r.com_velocity = [0.0; 3];
-    r.com_acceleration = [0.0; 3];
-    r.zmp = [x / n, y / n, s.zmp[2]];
-    r.dcm = r.com;
-    r
 }
 
 /// One entry per cycle stage, keyed `prefix + STAGE_NAMES[k]`.
