@@ -10,7 +10,7 @@ use robot_model::ConfigError;
 use rt_support::{child_process::ChildArgs, rt_setup, signals, LatencyHistogram};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
-use shm_types::{PlanRequest, Preview};
+use shm_types::{Header, PlanRequest, Preview};
 
 use crate::standing;
 use crate::walking_pattern::WalkingPattern;
@@ -85,7 +85,6 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     let model = robot.load_model()?;
     let mut walking =
         scenario.footstep_plan(&robot, &model)?.map(|plan| WalkingPattern::new(&plan, &robot, scenario.generator));
-    let mut preview = Box::new(Preview::zeroed());
     let mut answered = 0u64;
     // Previews the loan or the send of which failed (dropped: the rt-loop holds its last one).
     let mut publish_failures = 0u64;
@@ -99,16 +98,20 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
             }
         }
         let Some(request) = newest else { continue };
-        let start = Instant::now();
-        match walking.as_mut() {
-            Some(w) => w.plan_once(&request, &mut preview),
-            None => standing::plan_once(&params, &request, &mut preview),
-        }
-        solve.record(start.elapsed().as_nanos() as u64);
-        preview.header.seq = answered + 1;
-        preview.header.stamp_ns = request.header.stamp_ns;
-        preview.header.publish_mono_ns = rt_support::clock::monotonic_ns();
-        if shm_types::services::publish(&preview_publisher, *preview) {
+        // The preview is planned straight into the loaned shared-memory sample (no copy).
+        let published = services::publish_in_place(&preview_publisher, |preview: &mut Preview| {
+            preview.header = Header::new();
+            let start = Instant::now();
+            match walking.as_mut() {
+                Some(w) => w.plan_once(&request, preview),
+                None => standing::plan_once(&params, &request, preview),
+            }
+            solve.record(start.elapsed().as_nanos() as u64);
+            preview.header.seq = answered + 1;
+            preview.header.stamp_ns = request.header.stamp_ns;
+            preview.header.publish_mono_ns = rt_support::clock::monotonic_ns();
+        });
+        if published {
             answered += 1;
         } else {
             publish_failures += 1;

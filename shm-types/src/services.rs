@@ -352,6 +352,36 @@ pub fn publish<T: fmt::Debug + ZeroCopySend>(
     }
 }
 
+/// A message type for which all-zero bytes are a valid value, so that it can be built in place in
+/// a loaned sample ([`publish_in_place`]).
+///
+/// # Safety
+/// Every field, recursively, must be a number or an array of numbers (no references, `bool`s,
+/// enums or `NonZero`s), so that the all-zero bit pattern is a value of the type.
+pub unsafe trait ZeroValid {}
+
+// SAFETY: `Preview` is `u32`/`u64` counters and `PreviewSample`s of `f64`s and `u32`s.
+unsafe impl ZeroValid for crate::Preview {}
+
+/// Publishes a message built in place in a sample loaned from `publisher`: the sample is zeroed
+/// in shared memory, `build` writes the message into it, and it is sent; nothing is built
+/// elsewhere and copied (the zero-copy path of the large messages). Returns whether the loan and
+/// the send succeeded; `build` is not called when the loan fails. As with [`publish`], the caller
+/// counts a failure and reports it.
+pub fn publish_in_place<T: fmt::Debug + ZeroCopySend + ZeroValid>(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    build: impl FnOnce(&mut T),
+) -> bool {
+    let Ok(mut sample) = publisher.loan_uninit() else { return false };
+    // SAFETY: the payload is zeroed first, and all-zero bytes are a value of `T` (`ZeroValid`).
+    let mut sample = unsafe {
+        core::ptr::write_bytes(sample.payload_mut().as_mut_ptr(), 0, 1);
+        sample.assume_init()
+    };
+    build(sample.payload_mut());
+    sample.send().is_ok()
+}
+
 /// [`Domain::release`] of the domain `name`: what the last process of a run whose supervisor
 /// died does on its way out.
 pub fn release_domain(name: &str) {
@@ -409,6 +439,46 @@ mod tests {
             sample.send().unwrap();
             let received = subscriber.receive().unwrap().expect("one sample");
             assert_eq!(*received, frame);
+        }
+        assert_nothing_left(&domain);
+    }
+
+    #[test]
+    fn a_preview_built_in_place_arrives_whole_and_starts_from_zero() {
+        let domain = Domain::new(&format!("unit_prev_{}", std::process::id())).unwrap();
+        {
+            let node = domain.node("t").unwrap();
+            let service = previews(&node).unwrap();
+            let publisher = service.publisher_builder().create().unwrap();
+            let subscriber = service.subscriber_builder().create().unwrap();
+            // The first message fills every sample; the second writes only its header and one
+            // sample, and must not show the first's (or any earlier slot's) numbers elsewhere.
+            for round in 0..3u64 {
+                assert!(publish_in_place(&publisher, |p: &mut crate::Preview| {
+                    p.header = crate::Header::new();
+                    p.header.seq = 2 * round + 1;
+                    for (k, s) in p.samples.iter_mut().enumerate() {
+                        s.com = [k as f64, 1.0, 0.8];
+                        s.step = 9;
+                    }
+                    p.sample_count = crate::PREVIEW_CAPACITY as u32;
+                }));
+                let first = subscriber.receive().unwrap().expect("the first preview");
+                assert_eq!(first.header.seq, 2 * round + 1);
+                assert!(first.header.is_compatible());
+                assert_eq!(first.samples[399].com, [399.0, 1.0, 0.8]);
+                drop(first);
+                assert!(publish_in_place(&publisher, |p: &mut crate::Preview| {
+                    p.header = crate::Header::new();
+                    p.header.seq = 2 * round + 2;
+                    p.samples[5].omega = 3.5;
+                }));
+                let second = subscriber.receive().unwrap().expect("the second preview");
+                assert_eq!(second.header.seq, 2 * round + 2);
+                assert_eq!(second.samples[5].omega, 3.5);
+                assert_eq!(second.sample_count, 0);
+                assert!(second.samples.iter().all(|s| s.com == [0.0; 3] && s.step == 0));
+            }
         }
         assert_nothing_left(&domain);
     }
