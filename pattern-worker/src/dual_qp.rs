@@ -115,7 +115,7 @@ impl DualQp {
         self.iterations = 0;
         // Cholesky P = L L', J = L^-T, x = -P^-1 q.
         self.l.copy_from(&problem.p);
-        if !cholesky_in_place(&mut self.l) {
+        if !cholesky_in_place(&mut self.l, n) {
             return Status::NotConvex;
         }
         self.j.fill(0.0);
@@ -131,7 +131,7 @@ impl DualQp {
         }
         self.x.copy_from(&problem.q);
         self.x.neg_mut();
-        cholesky_solve(&self.l, &mut self.x);
+        cholesky_solve(&self.l, n, &mut self.x);
         self.r.fill(0.0);
         self.u.fill(0.0);
         self.active.clear();

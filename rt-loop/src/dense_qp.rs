@@ -15,6 +15,7 @@
 //! Cross-checked against Clarabel on randomised problems (tests below).
 
 use nalgebra::{SMatrix, SVector};
+use robot_model::linalg::{cholesky_in_place, cholesky_solve};
 
 /// Why a solve stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,47 +80,6 @@ pub struct DenseQp<const N: usize, const M: usize> {
 impl<const N: usize, const M: usize> Default for DenseQp<N, M> {
     fn default() -> Self {
         Self::new()
-    }
-}
-
-/// In-place Cholesky factor (lower) of a K x K block of `a`; false when not positive definite.
-fn cholesky_in_place<const K: usize>(a: &mut SMatrix<f64, K, K>, k: usize) -> bool {
-    for j in 0..k {
-        let mut s = a[(j, j)];
-        for p in 0..j {
-            s -= a[(j, p)] * a[(j, p)];
-        }
-        if s <= 1e-14 * (1.0 + a[(j, j)].abs()) {
-            return false;
-        }
-        let l = s.sqrt();
-        a[(j, j)] = l;
-        for i in (j + 1)..k {
-            let mut s = a[(i, j)];
-            for p in 0..j {
-                s -= a[(i, p)] * a[(j, p)];
-            }
-            a[(i, j)] = s / l;
-        }
-    }
-    true
-}
-
-/// Solves `L L' y = b` for the first `k` entries, in place.
-fn cholesky_solve<const K: usize>(l: &SMatrix<f64, K, K>, k: usize, b: &mut SVector<f64, K>) {
-    for i in 0..k {
-        let mut s = b[i];
-        for p in 0..i {
-            s -= l[(i, p)] * b[p];
-        }
-        b[i] = s / l[(i, i)];
-    }
-    for i in (0..k).rev() {
-        let mut s = b[i];
-        for p in (i + 1)..k {
-            s -= l[(p, i)] * b[p];
-        }
-        b[i] = s / l[(i, i)];
     }
 }
 

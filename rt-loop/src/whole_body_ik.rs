@@ -139,10 +139,11 @@ impl WholeBodyIk {
         for k in 0..model.dof() {
             self.normal[(k, k)] += params.damping;
         }
-        if !cholesky_in_place(&mut self.normal) {
+        let dof = self.normal.nrows();
+        if !cholesky_in_place(&mut self.normal, dof) {
             return &self.q;
         }
-        cholesky_solve(&self.normal, &mut self.rhs);
+        cholesky_solve(&self.normal, dof, &mut self.rhs);
         let v = &self.rhs;
         // Scale to the velocity limits, then integrate the control model.
         let mut scale: f64 = 1.0;
