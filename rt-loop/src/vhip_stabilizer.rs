@@ -34,8 +34,8 @@
 //! desired contact force is `f = m lambda (c - z)`.
 //!
 //! References: S. Caron, "Biped stabilization by linear feedback of the variable-height inverted
-//! pendulum model", ICRA 2020; the seminar's slides (../shared/seeds); J. Englsberger et al.,
-//! T-RO 2015, for the 3D DCM and its virtual repellent point (VRP).
+//! pendulum model", ICRA 2020; J. Englsberger et al., T-RO 2015, for the 3D DCM and its virtual
+//! repellent point (VRP). The law as built: docs/stabilizers.md.
 
 use nalgebra::{Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4};
 

@@ -226,7 +226,7 @@ fn a_servo_alarm_while_walking_stops_the_walk_and_the_robot_stands() {
     let walking = run.rt("walking");
     let stopped = walking["walking_stopped_at_s"].as_f64().unwrap_or_else(|| panic!("{walking}"));
     assert!((4.0..4.02).contains(&stopped), "walking stopped at {stopped} s");
-    assert!(walking["walking_resumed_at_s"].is_null(), "{walking}");
+    assert!(walking.get("walking_resumed_at_s").expect("the walk reports it").is_null(), "{walking}");
     // Mid-plan: some steps made, not all of them.
     let (done, planned) = (walking["steps_completed"].as_u64().unwrap(), walking["steps_planned"].as_u64().unwrap());
     assert!(done >= 2 && done < planned, "{done} of {planned} steps");
