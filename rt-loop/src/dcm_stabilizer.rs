@@ -13,9 +13,10 @@ use robot_model::pendulum::lipm_omega;
 use robot_model::pendulum::GRAVITY;
 use robot_model::{Model, RobotConfig};
 use rt_support::clock;
-use shm_types::{PreviewSample, LEFT, RIGHT};
+use shm_types::{PreviewSample, Telemetry, LEFT, RIGHT};
 
 use crate::anchor_estimate::AnchorEstimate;
+use crate::controller::{Controller, CycleInput};
 use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
 use crate::footstep_follower::FootState;
@@ -336,6 +337,64 @@ impl DcmStabilizer {
         last.foot_height = self.admittance.foot_height;
         last.com_offset = self.admittance.com_offset;
         last.stage_ns = [t1 - t0, t2 - t1, t3 - t2, t4 - t3].map(|ns| ns.min(u64::from(u32::MAX)) as u32);
+    }
+}
+
+/// The stabilizer as the rt-loop's [`Controller`]: with its parameters and its balance law, both
+/// chosen at start.
+pub struct ConfiguredStabilizer {
+    stabilizer: DcmStabilizer,
+    params: Params,
+}
+
+impl ConfiguredStabilizer {
+    /// The stabilizer with the balance law `law` and the parameters `params`
+    /// ([`DcmStabilizer::with_law`]).
+    pub fn new(
+        law: Law,
+        model: &Model,
+        config: &RobotConfig,
+        estimate: &AnchorEstimate,
+        q: &[f64],
+        params: Params,
+    ) -> Option<Self> {
+        Some(Self { stabilizer: DcmStabilizer::with_law(law, model, config, estimate, q)?, params })
+    }
+}
+
+impl Controller for ConfiguredStabilizer {
+    fn process(&mut self, input: &CycleInput<'_>, q: &mut [f64]) {
+        let reference = Reference { sample: input.reference, feet: input.feet };
+        self.stabilizer.process(input.model, &self.params, input.estimate, &reference, input.dt, q);
+    }
+
+    fn dcm_error(&self) -> Option<Vector2<f64>> {
+        Some(self.stabilizer.last.dcm_error)
+    }
+
+    fn balances(&self) -> bool {
+        true
+    }
+
+    fn postprocess(&self, t: &mut Telemetry) {
+        let l = &self.stabilizer.last;
+        t.zmp_desired = l.zmp_desired.into();
+        t.zmp_distributed = l.zmp_distributed.into();
+        t.force_desired = l.force_desired.into();
+        t.qp_iterations = l.qp_iterations;
+        t.qp_optimal = u32::from(l.qp_optimal);
+        for f in [LEFT, RIGHT] {
+            t.foot_wrench_desired[f] =
+                shm_types::Wrench { force: l.foot_wrench[f].0.into(), torque: l.foot_wrench[f].1.into() };
+            t.foot_rotation_offset[f] = l.foot_rotation[f].into();
+        }
+        t.foot_height_offset = l.foot_height;
+        t.com_offset = l.com_offset.into();
+        t.stabilizer_ns = l.stage_ns;
+    }
+
+    fn stiffness_probe(&self) -> Option<crate::stiffness_probe::ProbeState> {
+        Some(self.stabilizer.stiffness_probe())
     }
 }
 

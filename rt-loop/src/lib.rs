@@ -12,6 +12,7 @@ pub mod anchor_estimate;
 pub mod attitude_estimator;
 pub mod contact_switching;
 pub mod controller;
+pub mod controllers;
 pub mod dcm_feedback;
 pub mod dcm_stabilizer;
 pub mod dense_qp;

@@ -21,9 +21,8 @@ use shm_types::{
 };
 
 use crate::anchor_estimate::AnchorEstimate;
-use crate::controller::{Controller, CycleInput};
+use crate::controller::CycleInput;
 use crate::footstep_follower::FootstepFollower;
-use crate::hold_posture::HoldPosture;
 use crate::reference::PreviewTracker;
 use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
 use crate::stats::{percentiles_us, RunStats, STALLS_LISTED};
@@ -198,8 +197,6 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         }
         let _ = sensor_listener.timed_wait(|_| {}, Duration::from_millis(10));
     }
-    let mut controller = HoldPosture::new(n);
-    controller.start(&frame);
     let plan = scenario.footstep_plan(&robot, &model)?;
     let mut estimate = AnchorEstimate::new(&model, &robot);
     if let Some(plan) = &plan {
@@ -221,22 +218,9 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         }
     }
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
-    let mut stabilizer = match scenario.stabilizer {
-        robot_model::scenario::Stabilizer::None => None,
-        law => {
-            let law = if law == robot_model::scenario::Stabilizer::Vhip {
-                crate::dcm_stabilizer::Law::Vhip
-            } else {
-                crate::dcm_stabilizer::Law::Dcm
-            };
-            Some(
-                crate::dcm_stabilizer::DcmStabilizer::with_law(law, &model, &robot, &estimate, &frame.q[..n])
-                    .ok_or_else(|| {
-                        RtLoopError::Port("the robot configuration's frames are missing from the model".into())
-                    })?,
-            )
-        }
-    };
+    let mut controller =
+        crate::controllers::controller(scenario.stabilizer, &model, &robot, &estimate, &frame, stabilizer_params)
+            .ok_or_else(|| RtLoopError::Port("the robot configuration's frames are missing from the model".into()))?;
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
     // Each step's takeoff and landing footholds (world) and single-support duration [s], for a
@@ -431,7 +415,8 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         // targets from the preview's phase and soles.
         walk.resume_if_answered(&reference, watchdog.safe_mode, cycle, |feet| {
             let weight = model.total_mass * robot_model::pendulum::GRAVITY;
-            stabilizer.as_ref().is_some_and(|s| s.last.dcm_error.norm() < RESUME_DCM_ERROR_M)
+            controller.balances()
+                && controller.dcm_error().is_some_and(|e| e.norm() < RESUME_DCM_ERROR_M)
                 && feet.is_some_and(|state| (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight))
         });
         walk.halt_if_ran_out(&reference, cycle, &estimate.feet, &estimate.dcm);
@@ -462,20 +447,15 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
 
         // 4-7. Control (rejected frames: hold the last command).
         if valid {
-            match stabilizer.as_mut() {
-                Some(stab) => stab.process(
-                    &model,
-                    &stabilizer_params,
-                    &estimate,
-                    &crate::dcm_stabilizer::Reference { sample: reference.sample.as_ref(), feet: foot_state.as_ref() },
-                    robot_model::scenario::CONTROL_PERIOD_S,
-                    &mut command.q[..n],
-                ),
-                None => {
-                    let input = CycleInput { frame: &frame, reference: reference.sample.as_ref() };
-                    controller.process(&input, &mut command.q[..n]);
-                }
-            }
+            let input = CycleInput {
+                model: &model,
+                frame: &frame,
+                estimate: &estimate,
+                reference: reference.sample.as_ref(),
+                feet: foot_state.as_ref(),
+                dt: robot_model::scenario::CONTROL_PERIOD_S,
+            };
+            controller.process(&input, &mut command.q[..n]);
         }
         let t_control = clock::monotonic_ns();
 
@@ -624,26 +604,10 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         if valid {
             stats.max_base_tilt = stats.max_base_tilt.max(estimate.tilt[0].hypot(estimate.tilt[1]));
         }
-        match stabilizer.as_ref() {
-            Some(stab) => {
-                t.zmp_desired = stab.last.zmp_desired.into();
-                t.zmp_distributed = stab.last.zmp_distributed.into();
-                t.force_desired = stab.last.force_desired.into();
-                t.qp_iterations = stab.last.qp_iterations;
-                t.qp_optimal = u32::from(stab.last.qp_optimal);
-            }
-            None => {
-                t.zmp_desired = t.zmp_ref;
-                t.zmp_distributed = t.zmp_ref;
-            }
-        }
+        controller.postprocess(t);
         t.foot_wrench = frame.foot_wrench;
         // DCM error against the reference, and ZMP saturation at the support edge.
-        let dcm_error = match (stabilizer.as_ref(), reference.sample) {
-            (Some(stab), _) => Some(stab.last.dcm_error),
-            (None, Some(s)) => Some(nalgebra::Vector2::new(estimate.dcm.x - s.dcm[0], estimate.dcm.y - s.dcm[1])),
-            (None, None) => None,
-        };
+        let dcm_error = controller.dcm_error();
         t.dcm_error_valid = u32::from(dcm_error.is_some() && valid);
         t.dcm_error = dcm_error.map_or([0.0; 2], Into::into);
         if let (Some(e), true) = (dcm_error, valid) {
@@ -656,17 +620,6 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             t.zmp_support_margin = margin;
             t.zmp_saturated = u32::from(margin < support_area::SATURATION_MARGIN_M);
             stats.record_zmp_margin(margin, t.zmp_saturated != 0);
-        }
-        if let Some(stab) = stabilizer.as_ref() {
-            let l = &stab.last;
-            for f in [shm_types::LEFT, shm_types::RIGHT] {
-                t.foot_wrench_desired[f] =
-                    shm_types::Wrench { force: l.foot_wrench[f].0.into(), torque: l.foot_wrench[f].1.into() };
-                t.foot_rotation_offset[f] = l.foot_rotation[f].into();
-            }
-            t.foot_height_offset = l.foot_height;
-            t.com_offset = l.com_offset.into();
-            t.stabilizer_ns = l.stage_ns;
         }
         t.header.publish_mono_ns = clock::monotonic_ns();
         if !services::publish(&telemetry_publisher, *t) {
@@ -744,7 +697,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     for fault in walk.finish(&mut stats) {
         stats.faults.push(fault.to_string());
     }
-    stats.stiffness_probe = stabilizer.as_ref().map(|s| s.stiffness_probe());
+    stats.stiffness_probe = controller.stiffness_probe();
     stats.rejected_frames = watchdog.rejected();
     stats.sensor_faults = watchdog.faults;
     stats.sensor_frames_missing = watchdog.missing;
