@@ -50,7 +50,7 @@ pub enum HalError {
     /// Shared memory could not be set up.
     Service(ServiceError),
     /// A port could not be created.
-    Port(String),
+    Port(services::PortError),
     /// The simulation could not be built.
     Sim(SimError),
     /// The robot's I/O library could not be opened or refused the servo-on sequence.
@@ -66,7 +66,7 @@ impl fmt::Display for HalError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Service(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::Port(e) => write!(f, "{e}"),
             Self::Sim(e) => write!(f, "{e}"),
             Self::Iob(e) => write!(f, "{e}"),
             Self::RtLoopAbsent => write!(f, "the rt-loop did not attach within {} s", ATTACH_TIMEOUT.as_secs()),
@@ -101,8 +101,8 @@ impl From<ServiceError> for HalError {
     }
 }
 
-fn port_err(e: impl fmt::Debug) -> HalError {
-    HalError::Port(format!("{e:?}"))
+fn port_err(e: impl Into<services::PortError>) -> HalError {
+    HalError::Port(e.into())
 }
 
 /// What the HAL reports at the end of a run.

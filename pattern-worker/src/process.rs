@@ -23,7 +23,7 @@ pub enum WorkerError {
     /// Shared memory could not be set up.
     Service(ServiceError),
     /// A port could not be created.
-    Port(String),
+    Port(services::PortError),
     /// The summary could not be written.
     Summary(String),
 }
@@ -33,7 +33,7 @@ impl fmt::Display for WorkerError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Service(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::Port(e) => write!(f, "{e}"),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
         }
     }
@@ -53,8 +53,8 @@ impl From<ServiceError> for WorkerError {
     }
 }
 
-fn port_err(e: impl fmt::Debug) -> WorkerError {
-    WorkerError::Port(format!("{e:?}"))
+fn port_err(e: impl Into<services::PortError>) -> WorkerError {
+    WorkerError::Port(e.into())
 }
 
 /// Runs the worker until SIGINT/SIGTERM.

@@ -45,11 +45,14 @@ pub enum RtLoopError {
     /// Shared memory could not be set up.
     Service(ServiceError),
     /// A port could not be created.
-    Port(String),
+    Port(services::PortError),
     /// No valid first sensor frame arrived.
     NoSensorFrame,
     /// The model has more joints than the messages carry.
     TooManyJoints(usize),
+    /// The stabilizer's frames (soles, chest) named by the robot configuration are not links of
+    /// the model.
+    MissingFrames,
     /// The summary could not be written.
     Summary(String),
     /// The robot does not stand in the plan's initial stance.
@@ -66,9 +69,10 @@ impl fmt::Display for RtLoopError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Service(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "cannot create port: {e}"),
+            Self::Port(e) => write!(f, "{e}"),
             Self::NoSensorFrame => write!(f, "no valid sensor frame within {} s", SENSOR_TIMEOUT.as_secs()),
             Self::TooManyJoints(n) => write!(f, "the model has {n} joints, messages carry at most {MAX_JOINTS}"),
+            Self::MissingFrames => write!(f, "the robot configuration's frames are missing from the model"),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
             Self::StanceMismatch { plan, measured } => write!(
                 f,
@@ -94,8 +98,8 @@ impl From<ServiceError> for RtLoopError {
     }
 }
 
-fn port_err(e: impl fmt::Debug) -> RtLoopError {
-    RtLoopError::Port(format!("{e:?}"))
+fn port_err(e: impl Into<services::PortError>) -> RtLoopError {
+    RtLoopError::Port(e.into())
 }
 
 /// Largest DCM error [m] with which a halted walk resumes (at rest over its support).
@@ -220,7 +224,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
     let mut controller =
         crate::controllers::controller(scenario.stabilizer, &model, &robot, &estimate, &frame, stabilizer_params)
-            .ok_or_else(|| RtLoopError::Port("the robot configuration's frames are missing from the model".into()))?;
+            .ok_or(RtLoopError::MissingFrames)?;
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
     // Each step's takeoff and landing footholds (world) and single-support duration [s], for a

@@ -57,6 +57,56 @@ pub const DEFAULT_DOMAIN: &str = "hrp4";
 /// reading in bursts does not lose samples even when lockstep runs far faster than real time.
 pub const TELEMETRY_BUFFER: usize = 4096;
 
+/// A port of a service that could not be created, with iceoryx2's own error.
+#[derive(Debug)]
+pub enum PortError {
+    /// A publisher.
+    Publisher(iceoryx2::port::publisher::PublisherCreateError),
+    /// A subscriber.
+    Subscriber(iceoryx2::port::subscriber::SubscriberCreateError),
+    /// An event notifier.
+    Notifier(iceoryx2::port::notifier::NotifierCreateError),
+    /// An event listener.
+    Listener(iceoryx2::port::listener::ListenerCreateError),
+}
+
+impl fmt::Display for PortError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Publisher(e) => write!(f, "cannot create a publisher: {e}"),
+            Self::Subscriber(e) => write!(f, "cannot create a subscriber: {e}"),
+            Self::Notifier(e) => write!(f, "cannot create an event notifier: {e}"),
+            Self::Listener(e) => write!(f, "cannot create an event listener: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for PortError {}
+
+impl From<iceoryx2::port::publisher::PublisherCreateError> for PortError {
+    fn from(e: iceoryx2::port::publisher::PublisherCreateError) -> Self {
+        Self::Publisher(e)
+    }
+}
+
+impl From<iceoryx2::port::subscriber::SubscriberCreateError> for PortError {
+    fn from(e: iceoryx2::port::subscriber::SubscriberCreateError) -> Self {
+        Self::Subscriber(e)
+    }
+}
+
+impl From<iceoryx2::port::notifier::NotifierCreateError> for PortError {
+    fn from(e: iceoryx2::port::notifier::NotifierCreateError) -> Self {
+        Self::Notifier(e)
+    }
+}
+
+impl From<iceoryx2::port::listener::ListenerCreateError> for PortError {
+    fn from(e: iceoryx2::port::listener::ListenerCreateError) -> Self {
+        Self::Listener(e)
+    }
+}
+
 /// Errors when opening a domain or a service.
 #[derive(Debug)]
 pub enum ServiceError {
