@@ -12,10 +12,14 @@
 pub mod capture_problem;
 pub mod dual_qp;
 pub mod foot_guided;
+pub mod foot_guided_generator;
 pub mod footstep_timeline;
+pub mod generators;
 pub mod lmpc;
+pub mod lmpc_generator;
 pub mod pendulum_harness;
 pub mod process;
 pub mod standing;
 pub mod swing;
+pub mod vhip_generator;
 pub mod walking_pattern;

@@ -1,24 +1,10 @@
 //! Previews of a walk: the footstep plan's timeline ([`crate::footstep_timeline`]) with the
 //! horizontal CoM motion of the scenario's generator, re-planned from each request's state.
 //!
-//! * `lmpc`: the LMPC of [`crate::lmpc`] (N = 16 x 0.1 s, ZMP boxes of the timeline, terminal
-//!   DCM and ZMP on the last ZMP reference, a DCM tracking term on the timeline's reference DCM)
-//!   from the request's CoM position, velocity and acceleration; its piecewise-constant jerks are
-//!   integrated exactly on the 5 ms grid. Past the horizon the preview continues as the LIPM with
-//!   the ZMP held at its terminal value (where the DCM is: the CoM comes to rest over it).
-//! * `foot-guided`: [`crate::foot_guided::tracking_zmp`] re-evaluated every 5 ms sample along the
-//!   preview, from the request's CoM position and velocity, with the time left in the current
-//!   phase, clamped into the ZMP box, the LIPM integrated exactly over each sample; in the final
-//!   stance a DCM feedback onto the final stance midpoint.
-//! * `vhip`: the variable-height inverted pendulum `cdd = lambda (c - r) + g`. Vertically, the
-//!   capture problem of [`crate::capture_problem`] (piecewise-constant `lambda`, boundedness
-//!   condition, tailored SQP) from the request's CoM height and vertical velocity to rest at
-//!   `com_height` above the support level the timeline is heading for, re-solved wherever that
-//!   level changes along the preview (a step onto another tread): the CoM height is the captured
-//!   solution's, not a prescribed curve. Horizontally, the VHIP's DCM `xi = c + cd / omega` obeys
-//!   `xi' = (lambda / omega) (xi - r)`; the contact point `r` is foot-guided control's tracking
-//!   ZMP with the solution's `omega(t)`, clamped into the ZMP box. `s = exp(-Omega)` and the CoM
-//!   are integrated together (fourth-order Runge-Kutta, 10 substeps per 5 ms sample).
+//! The generators, each in its own file and named in the registry [`crate::generators`]:
+//! `lmpc` ([`crate::lmpc_generator`]), `foot-guided` ([`crate::foot_guided_generator`], also the
+//! fallback of the others when they fail) and `vhip` ([`crate::vhip_generator`]), behind
+//! [`PatternGenerator`].
 //!
 //! The CoM height, the ZMP's height, the contact phase, the left-foot ratio and the sole targets
 //! come from the timeline. The preview starts at the request's cycle, at the request's pattern
@@ -27,15 +13,13 @@
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::Plan;
-use robot_model::pendulum::lipm_step;
 use robot_model::scenario::{Generator, CONTROL_PERIOD_NS, CONTROL_PERIOD_S};
 use robot_model::RobotConfig;
 use shm_types::{PlanRequest, Preview, PreviewSample, PREVIEW_CAPACITY};
 
-use crate::capture_problem::{CaptureProblem, CaptureSolution, Params as CaptureParams};
 use crate::foot_guided;
 use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
-use crate::lmpc::{AxisInput, Lmpc, Params as LmpcParams};
+use crate::lmpc::Params as LmpcParams;
 use crate::swing::min_jerk;
 
 /// Weight of the LMPC's DCM tracking term (as in the pendulum benchmark).
@@ -65,26 +49,59 @@ pub struct PatternStats {
     pub resumes: u64,
 }
 
-#[derive(Debug, Clone)]
-enum Method {
-    /// One LMPC per axis (their velocity weights may differ: a plan's `mpc.weights.vel`).
-    Lmpc(Box<[Lmpc; 2]>),
-    FootGuided,
-    Vhip(Box<CaptureProblem>),
+/// The CoM state a preview starts from (the request's).
+#[derive(Debug, Clone, Copy)]
+pub struct ComState {
+    /// Position [m].
+    pub c: Vector3<f64>,
+    /// Velocity [m/s].
+    pub cd: Vector3<f64>,
+    /// Acceleration [m/s^2].
+    pub cdd: Vector3<f64>,
 }
 
-/// RK4 substeps per 5 ms sample of the VHIP preview.
-const VHIP_SUBSTEPS: usize = 10;
+/// What a generator plans with: the plan's timeline, its LIPM natural frequency, and the
+/// counters it adds to.
+pub struct Planning<'a> {
+    /// The plan laid out on the 5 ms grid.
+    pub timeline: &'a FootstepTimeline,
+    /// `omega` of the plan's CoM height [1/s].
+    pub omega: f64,
+    /// The planning's counters.
+    pub counts: &'a mut PatternStats,
+}
 
-/// The walking pattern generator of one plan.
-#[derive(Debug, Clone)]
+/// A walking-pattern generator: the CoM motion of a preview along the plan's timeline, from the
+/// request's state. One file implements it and one line of [`crate::generators`] names it.
+pub trait PatternGenerator {
+    /// Writes every sample of `preview` from the CoM state `com` at pattern time `t0` [s] (its
+    /// horizontal motion, and its vertical one when [`Self::plans_height`]); false when it could
+    /// not, and foot-guided control plans that preview instead.
+    fn plan(&mut self, planning: &mut Planning<'_>, t0: f64, com: &ComState, preview: &mut Preview) -> bool;
+
+    /// Adds a failed [`Self::plan`] to the counters.
+    fn record_failure(&self, _counts: &mut PatternStats) {}
+
+    /// Whether the generator plans the CoM height itself (else it rises from the robot's height
+    /// to the plan's over the standing time).
+    fn plans_height(&self) -> bool {
+        false
+    }
+
+    /// LMPC solves whose terminal constraints had to be softened.
+    fn lmpc_fallbacks(&self) -> u64 {
+        0
+    }
+}
+
+/// The walking pattern of one plan.
 pub struct WalkingPattern {
     timeline: FootstepTimeline,
     /// The plan's initial double support, that of a walk resumed from rest [s].
     resume_transfer: f64,
     /// Pattern cycle of the last halt the timeline was re-timed for.
     resumed_from: Option<u64>,
-    method: Method,
+    generator: Box<dyn PatternGenerator>,
     omega: f64,
     initial_height: Option<f64>,
     /// Counters (the LMPC's fallbacks are its own, see [`WalkingPattern::stats`]).
@@ -111,23 +128,21 @@ pub fn lmpc_params(plan: &Plan) -> [LmpcParams; 2] {
 }
 
 impl WalkingPattern {
-    /// The pattern of `plan` for the soles of `config`, planned by `generator`.
+    /// The pattern of `plan` for the soles of `config`, planned by the scenario's `generator`
+    /// (the registry [`crate::generators`]).
     pub fn new(plan: &Plan, config: &RobotConfig, generator: Generator) -> Self {
+        Self::with_generator(plan, config, crate::generators::generator(generator, plan))
+    }
+
+    /// The pattern of `plan` for the soles of `config`, planned by `generator`.
+    pub fn with_generator(plan: &Plan, config: &RobotConfig, generator: Box<dyn PatternGenerator>) -> Self {
         let timeline = FootstepTimeline::new(plan, config, CONTROL_PERIOD_S);
         let omega = timeline.omega();
-        let method = match generator {
-            Generator::Lmpc => {
-                let params = lmpc_params(plan);
-                Method::Lmpc(Box::new([Lmpc::new(params[0]), Lmpc::new(params[1])]))
-            }
-            Generator::FootGuided => Method::FootGuided,
-            Generator::Vhip => Method::Vhip(Box::new(CaptureProblem::new(CaptureParams::for_height(plan.com_height)))),
-        };
         Self {
             timeline,
             resume_transfer: plan.init_dsp_duration,
             resumed_from: None,
-            method,
+            generator,
             omega,
             initial_height: None,
             counts: PatternStats::default(),
@@ -136,11 +151,7 @@ impl WalkingPattern {
 
     /// Counters of the planning so far.
     pub fn stats(&self) -> PatternStats {
-        let lmpc_fallbacks = match &self.method {
-            Method::Lmpc(lmpc) => lmpc[0].fallbacks + lmpc[1].fallbacks,
-            Method::FootGuided | Method::Vhip(_) => 0,
-        };
-        PatternStats { lmpc_fallbacks, ..self.counts }
+        PatternStats { lmpc_fallbacks: self.generator.lmpc_fallbacks(), ..self.counts }
     }
 
     /// The timeline.
@@ -162,34 +173,21 @@ impl WalkingPattern {
                 self.counts.resumes += 1;
             }
         }
-        let c0 = Vector2::new(request.com[0], request.com[1]);
-        let cd0 = Vector2::new(request.com_velocity[0], request.com_velocity[1]);
-        let cdd0 = Vector2::new(request.com_acceleration[0], request.com_acceleration[1]);
-        let planned = match &mut self.method {
-            Method::Lmpc(lmpc) => {
-                let ok = Self::lmpc_preview(lmpc, &self.timeline, t0, c0, cd0, cdd0, preview);
-                if !ok {
-                    self.counts.lmpc_failures += 1;
-                }
-                ok
-            }
-            Method::FootGuided => false,
-            Method::Vhip(_) => {
-                let c = Vector3::from(request.com);
-                let cd = Vector3::from(request.com_velocity);
-                let ok = self.vhip_preview(t0, c, cd, preview);
-                if !ok {
-                    self.counts.capture_failures += 1;
-                }
-                ok
-            }
+        let com = ComState {
+            c: Vector3::from(request.com),
+            cd: Vector3::from(request.com_velocity),
+            cdd: Vector3::from(request.com_acceleration),
         };
+        let mut planning = Planning { timeline: &self.timeline, omega: self.omega, counts: &mut self.counts };
+        let planned = self.generator.plan(&mut planning, t0, &com, preview);
         if !planned {
-            self.foot_guided_preview(t0, c0, cd0, preview);
+            self.generator.record_failure(&mut self.counts);
+            let mut planning = Planning { timeline: &self.timeline, omega: self.omega, counts: &mut self.counts };
+            crate::foot_guided_generator::FootGuidedGenerator.plan(&mut planning, t0, &com, preview);
         }
         // The VHIP plans its own vertical motion, from the standing height too; the others rise
         // from the robot's height to the plan's over the standing time.
-        let own_height = planned && matches!(self.method, Method::Vhip(_));
+        let own_height = planned && self.generator.plans_height();
         let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
         for (k, s) in preview.samples.iter_mut().enumerate() {
             let t = t0 + k as f64 * CONTROL_PERIOD_S;
@@ -207,212 +205,77 @@ impl WalkingPattern {
         preview.sample_count = PREVIEW_CAPACITY as u32;
         self.counts.previews += 1;
     }
+}
 
-    /// The preview sample at `t` for the horizontal CoM state `(c, cd, cdd)` and ZMP `z`.
-    fn sample(
-        timeline: &FootstepTimeline,
-        omega: f64,
-        t: f64,
-        c: Vector2<f64>,
-        cd: Vector2<f64>,
-        cdd: Vector2<f64>,
-        z: Vector2<f64>,
-    ) -> PreviewSample {
-        let i = timeline.at(t);
-        let xi = c + cd / omega;
-        let mut sole_position = [[0.0; 3]; 2];
-        let mut sole_yaw = [0.0; 2];
-        let mut sole_pitch = [0.0; 2];
-        for f in 0..2 {
-            sole_position[f] = i.soles[f].0.into();
-            sole_yaw[f] = i.soles[f].1;
-            sole_pitch[f] = i.soles[f].2;
-        }
-        PreviewSample {
-            com: [c.x, c.y, i.com_z[0]],
-            com_velocity: [cd.x, cd.y, i.com_z[1]],
-            com_acceleration: [cdd.x, cdd.y, i.com_z[2]],
-            zmp: [z.x, z.y, i.zmp.z],
-            dcm: [xi.x, xi.y, i.com_z[0]],
-            omega,
-            lambda: omega * omega,
-            left_foot_ratio: i.left_foot_ratio,
-            phase: i.phase.raw(),
-            step: i.step,
-            phase_remaining: (i.phase_end - t).max(0.0),
-            sole_position,
-            sole_yaw,
-            sole_pitch,
-            torso_pitch: i.torso_pitch,
-        }
+/// The preview sample at `t` for the horizontal CoM state `(c, cd, cdd)` and ZMP `z`, with the
+/// timeline's CoM height, phase, left-foot ratio and sole targets.
+pub fn sample(
+    timeline: &FootstepTimeline,
+    omega: f64,
+    t: f64,
+    c: Vector2<f64>,
+    cd: Vector2<f64>,
+    cdd: Vector2<f64>,
+    z: Vector2<f64>,
+) -> PreviewSample {
+    let i = timeline.at(t);
+    let xi = c + cd / omega;
+    let mut sole_position = [[0.0; 3]; 2];
+    let mut sole_yaw = [0.0; 2];
+    let mut sole_pitch = [0.0; 2];
+    for f in 0..2 {
+        sole_position[f] = i.soles[f].0.into();
+        sole_yaw[f] = i.soles[f].1;
+        sole_pitch[f] = i.soles[f].2;
     }
+    PreviewSample {
+        com: [c.x, c.y, i.com_z[0]],
+        com_velocity: [cd.x, cd.y, i.com_z[1]],
+        com_acceleration: [cdd.x, cdd.y, i.com_z[2]],
+        zmp: [z.x, z.y, i.zmp.z],
+        dcm: [xi.x, xi.y, i.com_z[0]],
+        omega,
+        lambda: omega * omega,
+        left_foot_ratio: i.left_foot_ratio,
+        phase: i.phase.raw(),
+        step: i.step,
+        phase_remaining: (i.phase_end - t).max(0.0),
+        sole_position,
+        sole_yaw,
+        sole_pitch,
+        torso_pitch: i.torso_pitch,
+    }
+}
 
-    fn lmpc_preview(
-        lmpc: &mut [Lmpc; 2],
-        timeline: &FootstepTimeline,
-        t0: f64,
-        c0: Vector2<f64>,
-        cd0: Vector2<f64>,
-        cdd0: Vector2<f64>,
-        preview: &mut Preview,
-    ) -> bool {
-        let p = *lmpc[0].params();
-        let n = p.horizon;
-        let w2 = p.omega * p.omega;
-        // The horizon's references, both axes at once: [axis][step].
-        let (mut zr, mut xr, mut lo, mut hi) = ([[0.0; 64]; 2], [[0.0; 64]; 2], [[0.0; 64]; 2], [[0.0; 64]; 2]);
-        let mut vr = [[0.0; 64]; 2];
-        for k in 0..n {
-            let t = t0 + (k + 1) as f64 * p.step;
-            let i = timeline.at(t);
-            let dcm = timeline.dcm(t);
-            for axis in 0..2 {
-                zr[axis][k] = i.zmp[axis];
-                xr[axis][k] = dcm[axis];
-                lo[axis][k] = i.zmp_box.min[axis];
-                vr[axis][k] = i.ref_vel[axis];
-                hi[axis][k] = i.zmp_box.max[axis];
-            }
-        }
-        let mut jerks = [[0.0; 64]; 2];
-        for axis in 0..2 {
-            let input = AxisInput {
-                state: Vector3::new(c0[axis], cd0[axis], cdd0[axis]),
-                zmp_ref: &zr[axis][..n],
-                zmp_min: &lo[axis][..n],
-                zmp_max: &hi[axis][..n],
-                velocity_ref: &vr[axis][..n],
-                dcm_ref: &xr[axis][..n],
-                terminal_dcm: zr[axis][n - 1],
-            };
-            match lmpc[axis].solve(&input) {
-                Ok(x) => jerks[axis][..n].copy_from_slice(x.as_slice()),
-                Err(_) => return false,
-            }
-        }
-        let dt = CONTROL_PERIOD_S;
-        let per_step = (p.step / dt).round() as usize;
-        let horizon_samples = n * per_step;
-        let mut state = [Vector3::new(c0.x, cd0.x, cdd0.x), Vector3::new(c0.y, cd0.y, cdd0.y)];
-        let (mut c, mut cd, mut z_hold) = (c0, cd0, Vector2::zeros());
-        for (k, out) in preview.samples.iter_mut().enumerate() {
-            let t = t0 + k as f64 * dt;
-            if k < horizon_samples {
-                c = Vector2::new(state[0][0], state[1][0]);
-                cd = Vector2::new(state[0][1], state[1][1]);
-                let cdd = Vector2::new(state[0][2], state[1][2]);
-                *out = Self::sample(timeline, p.omega, t, c, cd, cdd, c - cdd / w2);
-                for axis in 0..2 {
-                    state[axis] = Lmpc::integrate(&state[axis], jerks[axis][k / per_step], dt);
-                }
-                if k + 1 == horizon_samples {
-                    // Past the horizon: the LIPM on the terminal ZMP.
-                    c = Vector2::new(state[0][0], state[1][0]);
-                    cd = Vector2::new(state[0][1], state[1][1]);
-                    z_hold = c - Vector2::new(state[0][2], state[1][2]) / w2;
-                }
-            } else {
-                *out = Self::sample(timeline, p.omega, t, c, cd, (c - z_hold) * w2, z_hold);
-                lipm_step(&mut c, &mut cd, &z_hold, p.omega, dt);
-            }
-        }
-        true
+/// Foot-guided control's ZMP for the DCM `xi` at `t` with the natural frequency `omega`: the
+/// tracking ZMP with the time left in the phase, in the final stance a DCM feedback; clamped into
+/// the ZMP box (counted in `counts`).
+pub fn guided_zmp(
+    timeline: &FootstepTimeline,
+    counts: &mut PatternStats,
+    i: &crate::footstep_timeline::Instant,
+    t: f64,
+    xi: &Vector2<f64>,
+    omega: f64,
+) -> Vector2<f64> {
+    let xi_ref = timeline.dcm(t);
+    let z_ref = i.zmp.xy();
+    let z = if i.phase_end.is_finite() {
+        foot_guided::tracking_zmp(xi, &xi_ref, &z_ref, omega, (i.phase_end - t).max(CONTROL_PERIOD_S))
+    } else {
+        z_ref + (xi - xi_ref) * FINAL_DCM_GAIN
+    };
+    let clamped = i.zmp_box.clamp(&z);
+    if clamped != z {
+        counts.zmp_clamped += 1;
     }
-
-    /// Foot-guided control's ZMP for the DCM `xi` at `t` with the natural frequency `omega`:
-    /// the tracking ZMP with the time left in the phase, in the final stance a DCM feedback;
-    /// clamped into the ZMP box (counted).
-    fn guided_zmp(
-        &mut self,
-        i: &crate::footstep_timeline::Instant,
-        t: f64,
-        xi: &Vector2<f64>,
-        omega: f64,
-    ) -> Vector2<f64> {
-        let xi_ref = self.timeline.dcm(t);
-        let z_ref = i.zmp.xy();
-        let z = if i.phase_end.is_finite() {
-            foot_guided::tracking_zmp(xi, &xi_ref, &z_ref, omega, (i.phase_end - t).max(CONTROL_PERIOD_S))
-        } else {
-            z_ref + (xi - xi_ref) * FINAL_DCM_GAIN
-        };
-        let clamped = i.zmp_box.clamp(&z);
-        if clamped != z {
-            self.counts.zmp_clamped += 1;
-        }
-        clamped
-    }
-
-    /// The VHIP preview from the CoM `c0`, `cd0` (see the module's documentation); `false` when
-    /// a capture problem has no solution.
-    fn vhip_preview(&mut self, t0: f64, c0: Vector3<f64>, cd0: Vector3<f64>, preview: &mut Preview) -> bool {
-        let dt = CONTROL_PERIOD_S;
-        let g = Vector3::new(0.0, 0.0, -robot_model::pendulum::GRAVITY);
-        let omega_bounds = match &self.method {
-            Method::Vhip(problem) => problem.params().omega_bounds(),
-            _ => return false,
-        };
-        let (mut c, mut cd) = (c0, cd0);
-        let mut level = f64::NAN;
-        let mut solution: Option<CaptureSolution> = None;
-        let mut s = 1.0f64;
-        for k in 0..preview.samples.len() {
-            let t = t0 + k as f64 * dt;
-            let target = self.timeline.target_level(t);
-            if target != level {
-                level = target;
-                let Method::Vhip(problem) = &mut self.method else { return false };
-                self.counts.capture_solves += 1;
-                match problem.solve_vertical(c.z - level, cd.z, level, omega_bounds) {
-                    Ok(sol) => {
-                        let residual = sol.boundedness_residual(c.z - level, cd.z).abs();
-                        self.counts.capture_residual_max = self.counts.capture_residual_max.max(residual);
-                        solution = Some(sol);
-                    }
-                    Err(_) => return false,
-                }
-                s = 1.0;
-            }
-            let Some(sol) = solution.as_ref() else { return false };
-            let omega = sol.omega_at(s);
-            let lambda = sol.lambda_at(s);
-            let i = self.timeline.at(t);
-            let xi = c.xy() + cd.xy() / omega;
-            let zmp = self.guided_zmp(&i, t, &xi, omega);
-            let r = Vector3::new(zmp.x, zmp.y, level);
-            let cdd = (c - r) * lambda + g;
-            let mut sample = Self::sample(&self.timeline, omega, t, c.xy(), cd.xy(), cdd.xy(), zmp);
-            sample.com[2] = c.z;
-            sample.com_velocity[2] = cd.z;
-            sample.com_acceleration[2] = cdd.z;
-            sample.zmp[2] = level;
-            sample.dcm[2] = c.z;
-            sample.lambda = lambda;
-            preview.samples[k] = sample;
-            (s, c, cd) = sol.advance((s, c, cd), &r, dt, VHIP_SUBSTEPS);
-        }
-        true
-    }
-
-    fn foot_guided_preview(&mut self, t0: f64, c0: Vector2<f64>, cd0: Vector2<f64>, preview: &mut Preview) {
-        let dt = CONTROL_PERIOD_S;
-        let omega = self.omega;
-        let (mut c, mut cd) = (c0, cd0);
-        for k in 0..preview.samples.len() {
-            let t = t0 + k as f64 * dt;
-            let i = self.timeline.at(t);
-            let xi = c + cd / omega;
-            let clamped = self.guided_zmp(&i, t, &xi, omega);
-            let cdd = (c - clamped) * (omega * omega);
-            preview.samples[k] = Self::sample(&self.timeline, omega, t, c, cd, cdd, clamped);
-            lipm_step(&mut c, &mut cd, &clamped, omega, dt);
-        }
-    }
+    clamped
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::capture_problem::Params as CaptureParams;
     use shm_types::ContactPhase;
 
     fn pattern(generator: Generator, plan: &str) -> (WalkingPattern, Plan) {
@@ -624,5 +487,62 @@ mod tests {
         assert!(samples[at_start..].iter().all(|s| (s.torso_pitch - 0.2).abs() < 1e-12));
         let (mut flat, _) = pattern(Generator::FootGuided, "walk_forward_2m.toml");
         assert!(walk(&mut flat, 0.76).iter().all(|s| s.torso_pitch == 0.0), "no torso pitch without the key");
+    }
+
+    /// A toy generator, as a user would add one: the CoM held where the request has it, the ZMP
+    /// under it; `fail` makes every plan fail.
+    struct HoldCom {
+        fail: bool,
+    }
+
+    impl PatternGenerator for HoldCom {
+        fn plan(&mut self, planning: &mut Planning<'_>, t0: f64, com: &ComState, preview: &mut Preview) -> bool {
+            if self.fail {
+                return false;
+            }
+            let c = com.c.xy();
+            for (k, out) in preview.samples.iter_mut().enumerate() {
+                let t = t0 + k as f64 * CONTROL_PERIOD_S;
+                *out = sample(planning.timeline, planning.omega, t, c, Vector2::zeros(), Vector2::zeros(), c);
+            }
+            true
+        }
+
+        fn record_failure(&self, counts: &mut PatternStats) {
+            counts.lmpc_failures += 100;
+        }
+    }
+
+    #[test]
+    fn a_generator_of_ones_own_plugs_in_through_the_trait_and_falls_back_to_foot_guided_control() {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans/walk_forward_2m.toml");
+        let plan = Plan::from_file(&path, &model, &config).unwrap();
+        let mut request = PlanRequest::zeroed();
+        request.com = [0.02, -0.01, plan.com_height];
+        request.cycle = 300;
+        request.pattern_cycle = 300;
+        let mut preview = Box::new(Preview::zeroed());
+        let mut toy = WalkingPattern::with_generator(&plan, &config, Box::new(HoldCom { fail: false }));
+        toy.plan_once(&request, &mut preview);
+        // Its CoM, and the timeline's phases and soles around it, as for any generator.
+        let reference = pattern(Generator::FootGuided, "walk_forward_2m.toml").0;
+        for (k, s) in preview.samples.iter().enumerate() {
+            assert_eq!(&s.com[..2], &[0.02, -0.01]);
+            assert_eq!(&s.zmp[..2], &[0.02, -0.01]);
+            let i = reference.timeline().at(1.5 + k as f64 * CONTROL_PERIOD_S);
+            assert_eq!(ContactPhase::from_raw(s.phase), Some(i.phase));
+        }
+        assert_eq!(preview.start_cycle, 300);
+        assert_eq!(toy.stats().previews, 1);
+        // A failing generator's preview is foot-guided control's, and its failure is counted its way.
+        let mut failing = WalkingPattern::with_generator(&plan, &config, Box::new(HoldCom { fail: true }));
+        let mut guided = pattern(Generator::FootGuided, "walk_forward_2m.toml").0;
+        let mut expected = Box::new(Preview::zeroed());
+        failing.plan_once(&request, &mut preview);
+        guided.plan_once(&request, &mut expected);
+        assert_eq!(preview.samples, expected.samples);
+        assert_eq!(failing.stats().lmpc_failures, 100);
     }
 }
