@@ -103,6 +103,31 @@ impl DcmFeedback {
     }
 }
 
+/// The 3D DCM feedback as the stabilizer's balance law (`stabilizer = "dcm"`).
+impl crate::dcm_stabilizer::BalanceLaw for DcmFeedback {
+    fn update(
+        &mut self,
+        params: &crate::dcm_stabilizer::Params,
+        input: &crate::dcm_stabilizer::LawInput<'_>,
+    ) -> Output {
+        let reference = Reference {
+            dcm: input.dcm_ref,
+            zmp: input.zmp_ref,
+            com_acceleration: input.com_acceleration,
+            omega: input.omega,
+        };
+        DcmFeedback::update(
+            self,
+            &params.dcm,
+            &reference,
+            &input.estimate.com,
+            &input.estimate.dcm,
+            input.mass,
+            input.dt,
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

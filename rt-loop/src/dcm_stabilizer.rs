@@ -8,6 +8,8 @@
 //! offsets; the IK moves the control model to the feet and CoM targets so offset, and its joint
 //! angles are the command. Everything is allocated in [`DcmStabilizer::new`].
 
+use std::fmt;
+
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 use robot_model::pendulum::lipm_omega;
 use robot_model::pendulum::GRAVITY;
@@ -21,8 +23,7 @@ use crate::dcm_feedback::{self, DcmFeedback};
 use crate::dense_qp::QpStatus;
 use crate::footstep_follower::FootState;
 use crate::stiffness_probe::StiffnessProbe;
-use crate::support_area;
-use crate::vhip_stabilizer::{self, PolePlacement, Support};
+use crate::vhip_stabilizer;
 use crate::whole_body_admittance::{self, FootWrench, WholeBodyAdmittance};
 use crate::whole_body_ik::{Targets, WholeBodyIk};
 use crate::wrench_distribution::{net_wrench, zmp_of, WorldWrench, WrenchDistribution};
@@ -71,7 +72,51 @@ pub struct Reference<'a> {
     pub feet: Option<&'a FootState>,
 }
 
-/// The balance law that turns the DCM error into a desired ZMP and contact force.
+/// What a balance law sees in one cycle: the reference (the preview's sample, or standing where
+/// the robot started) and the estimate.
+pub struct LawInput<'a> {
+    /// Reference CoM [m].
+    pub com_ref: Vector3<f64>,
+    /// Reference DCM [m].
+    pub dcm_ref: Vector3<f64>,
+    /// Reference ZMP [m].
+    pub zmp_ref: Vector3<f64>,
+    /// Reference CoM acceleration [m/s^2].
+    pub com_acceleration: Vector3<f64>,
+    /// Reference natural frequency [1/s].
+    pub omega: f64,
+    /// The preview's sample, `None` standing.
+    pub sample: Option<&'a PreviewSample>,
+    /// The state estimate.
+    pub estimate: &'a AnchorEstimate,
+    /// The robot's mass [kg].
+    pub mass: f64,
+    /// Control period [s].
+    pub dt: f64,
+}
+
+/// A balance law: turns the DCM error into a desired ZMP and contact force; the rest of the
+/// stabilizer (distribution, admittance, IK) is the same under every law. One file implements it
+/// and one line of [`balance_law`] names it.
+pub trait BalanceLaw: fmt::Debug {
+    /// The desired ZMP, net force and DCM error of this cycle. Must not allocate.
+    fn update(&mut self, params: &Params, input: &LawInput<'_>) -> dcm_feedback::Output;
+
+    /// Offset of the CoM height target from the reference [m], for a law with a height strategy.
+    fn height_offset(&self) -> f64 {
+        0.0
+    }
+}
+
+/// The registry of balance laws: the law `law` of the scenario's `stabilizer`.
+pub fn balance_law(law: Law) -> Box<dyn BalanceLaw> {
+    match law {
+        Law::Dcm => Box::new(DcmFeedback::new()),
+        Law::Vhip => Box::new(vhip_stabilizer::VhipLaw::default()),
+    }
+}
+
+/// The balance laws of the scenarios' `stabilizer`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Law {
     /// 3D DCM feedback (docs/design.md §5 step 4).
@@ -81,13 +126,9 @@ pub enum Law {
 }
 
 /// The stabilizer and its control model.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct DcmStabilizer {
-    law: Law,
-    feedback: DcmFeedback,
-    pole_placement: PolePlacement,
-    /// The 4D law's CoM height offset (zero under the 3D law).
-    height: vhip_stabilizer::HeightTarget,
+    law: Box<dyn BalanceLaw>,
     distribution: WrenchDistribution,
     admittance: WholeBodyAdmittance,
     /// Measures the legs' stiffness standing at start; scales the force-difference admittances.
@@ -119,9 +160,20 @@ impl DcmStabilizer {
         Self::with_law(Law::Dcm, model, config, estimate, q)
     }
 
-    /// A stabilizer with the balance law `law`.
+    /// A stabilizer with the balance law `law` ([`balance_law`]).
     pub fn with_law(
         law: Law,
+        model: &Model,
+        config: &RobotConfig,
+        estimate: &AnchorEstimate,
+        q: &[f64],
+    ) -> Option<Self> {
+        Self::with_balance_law(balance_law(law), model, config, estimate, q)
+    }
+
+    /// A stabilizer with the balance law `law`, any implementation of [`BalanceLaw`].
+    pub fn with_balance_law(
+        law: Box<dyn BalanceLaw>,
         model: &Model,
         config: &RobotConfig,
         estimate: &AnchorEstimate,
@@ -132,9 +184,6 @@ impl DcmStabilizer {
         let stance_yaw = UnitQuaternion::from_euler_angles(0.0, 0.0, mean_yaw(&feet));
         Some(Self {
             law,
-            feedback: DcmFeedback::new(),
-            pole_placement: PolePlacement::new(),
-            height: vhip_stabilizer::HeightTarget::default(),
             distribution: WrenchDistribution::new(),
             admittance: WholeBodyAdmittance::new(),
             probe: StiffnessProbe::new(),
@@ -181,48 +230,18 @@ impl DcmStabilizer {
             }
         };
         let t0 = clock::monotonic_ns();
-        let fb = match self.law {
-            Law::Dcm => self.feedback.update(
-                &params.dcm,
-                &dcm_feedback::Reference { dcm: dcm_ref, zmp: zmp_ref, com_acceleration: com_acc, omega },
-                &estimate.com,
-                &estimate.dcm,
-                self.mass,
-                dt,
-            ),
-            Law::Vhip => {
-                // In the air, the hull of both soles (where they will land).
-                let hull = estimate
-                    .support
-                    .unwrap_or_else(|| support_area::from_soles(&estimate.feet, [true; 2]).expect("two soles"));
-                let support = Support::from_vertices(hull.vertices());
-                // The 4D DCM of the reference: its vertical DCM from the CoM's vertical velocity,
-                // its lambda the pattern's (the VHIP generator's differs from omega^2 on stairs).
-                let (com_velocity_ref, lambda) =
-                    reference.map_or((Vector3::zeros(), omega * omega), |s| (Vector3::from(s.com_velocity), s.lambda));
-                let dcm = Vector3::new(dcm_ref.x, dcm_ref.y, com_ref.z + com_velocity_ref.z / omega);
-                let reference = vhip_stabilizer::Reference { dcm, omega, zmp: zmp_ref, lambda };
-                let out = self.pole_placement.solve(
-                    &params.vhip,
-                    &reference,
-                    &estimate.com,
-                    &estimate.com_velocity,
-                    &support,
-                );
-                let force = (estimate.com - out.zmp) * (self.mass * out.lambda);
-                if params.vhip.height_strategy {
-                    let range = params.vhip.dcm_height_range;
-                    self.height.update(force.z / self.mass - GRAVITY, com_acc.z, range, dt);
-                }
-                let error = out.dcm - dcm_ref;
-                dcm_feedback::Output {
-                    zmp: out.zmp,
-                    force,
-                    dcm_error: Vector2::new(error.x, error.y),
-                    dcm_average_error: Vector2::zeros(),
-                }
-            }
+        let input = LawInput {
+            com_ref,
+            dcm_ref,
+            zmp_ref,
+            com_acceleration: com_acc,
+            omega,
+            sample: reference,
+            estimate,
+            mass: self.mass,
+            dt,
         };
+        let fb = self.law.update(params, &input);
         let t1 = clock::monotonic_ns();
         let desired = WorldWrench { force: fb.force, moment: estimate.com.cross(&fb.force) };
         let feet = &estimate.feet;
@@ -307,7 +326,8 @@ impl DcmStabilizer {
         // The control model's frame differs from the world by the servo errors and slips of the
         // steps so far (a yaw and a horizontal translation).
         let frame_offset = walking.map_or(Isometry3::identity(), |w| w.offset);
-        let com_offset = Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, self.height.offset);
+        let com_offset =
+            Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, self.law.height_offset());
         let mut targets = Targets {
             com: (frame_offset * nalgebra::Point3::from(com_ref + com_offset)).coords,
             com_velocity: frame_offset.rotation * reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),
@@ -441,5 +461,59 @@ mod tests {
         let pitched = chest_pitch_after_one_second(0.2);
         assert!(none.abs() < 0.01, "the standing chest stays: {none}");
         assert!((pitched - 0.2).abs() < 0.05, "the chest follows the plan's 0.2 rad: {pitched}");
+    }
+
+    /// A toy balance law, as a user would add one: the reference ZMP and the weight, no feedback;
+    /// it counts its cycles.
+    #[derive(Debug)]
+    struct NoFeedback {
+        cycles: std::rc::Rc<std::cell::Cell<u32>>,
+    }
+
+    impl BalanceLaw for NoFeedback {
+        fn update(&mut self, _params: &Params, input: &LawInput<'_>) -> dcm_feedback::Output {
+            self.cycles.set(self.cycles.get() + 1);
+            dcm_feedback::Output {
+                zmp: input.zmp_ref,
+                force: Vector3::new(0.0, 0.0, input.mass * GRAVITY),
+                dcm_error: Vector2::new(0.25, -0.5),
+                dcm_average_error: Vector2::zeros(),
+            }
+        }
+    }
+
+    #[test]
+    fn a_balance_law_of_ones_own_plugs_into_the_stabilizer_through_the_trait() {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let (mut frame, q) = crate::anchor_estimate::half_sitting_frame(&model, &config);
+        frame.imu.linear_acceleration = [0.0, 0.0, GRAVITY];
+        for f in [LEFT, RIGHT] {
+            frame.foot_wrench[f].force = [0.0, 0.0, 0.5 * model.total_mass * GRAVITY];
+        }
+        let mut estimate = AnchorEstimate::new(&model, &config);
+        estimate.update(&model, &frame);
+        let cycles = std::rc::Rc::new(std::cell::Cell::new(0));
+        let law = Box::new(NoFeedback { cycles: cycles.clone() });
+        let mut stabilizer = DcmStabilizer::with_balance_law(law, &model, &config, &estimate, &q).unwrap();
+        let mut sample = PreviewSample::zeroed();
+        let c = estimate.com;
+        sample.com = c.into();
+        sample.dcm = c.into();
+        sample.zmp = [c.x + 0.01, c.y, 0.0];
+        sample.omega = lipm_omega(c.z);
+        sample.lambda = sample.omega * sample.omega;
+        let mut command = q.clone();
+        for _ in 0..10 {
+            let reference = Reference { sample: Some(&sample), feet: None };
+            stabilizer.process(&model, &config.stabilizer, &estimate, &reference, 0.005, &mut command);
+        }
+        assert_eq!(cycles.get(), 10);
+        // The law's outputs are the stabilizer's: its ZMP and DCM error, through the same
+        // distribution, admittance and IK as the shipped laws.
+        assert_eq!(stabilizer.last.zmp_desired, Vector3::new(c.x + 0.01, c.y, 0.0));
+        assert_eq!(stabilizer.last.dcm_error, Vector2::new(0.25, -0.5));
+        assert!((stabilizer.last.force_desired.z - model.total_mass * GRAVITY).abs() < 1e-9);
+        assert!(command.iter().all(|x| x.is_finite()));
     }
 }

@@ -395,6 +395,55 @@ pub fn vrp_dcm_law(k: f64, r: &Reference, com: &Vector3<f64>, com_velocity: &Vec
     (Vector3::new(z.x, z.y, r.zmp.z), lambda)
 }
 
+/// The 4D DCM law of the VHIP as the stabilizer's balance law (`stabilizer = "vhip"`): the
+/// pole placement, and its height strategy's CoM height offset.
+#[derive(Debug, Clone, Default)]
+pub struct VhipLaw {
+    pole_placement: PolePlacement,
+    height: HeightTarget,
+}
+
+impl crate::dcm_stabilizer::BalanceLaw for VhipLaw {
+    fn update(
+        &mut self,
+        params: &crate::dcm_stabilizer::Params,
+        input: &crate::dcm_stabilizer::LawInput<'_>,
+    ) -> crate::dcm_feedback::Output {
+        let estimate = input.estimate;
+        let omega = input.omega;
+        // In the air, the hull of both soles (where they will land).
+        let hull = estimate
+            .support
+            .unwrap_or_else(|| crate::support_area::from_soles(&estimate.feet, [true; 2]).expect("two soles"));
+        let support = Support::from_vertices(hull.vertices());
+        // The 4D DCM of the reference: its vertical DCM from the CoM's vertical velocity, its
+        // lambda the pattern's (the VHIP generator's differs from omega^2 on stairs).
+        let (com_velocity_ref, lambda) =
+            input.sample.map_or((Vector3::zeros(), omega * omega), |s| (Vector3::from(s.com_velocity), s.lambda));
+        let dcm_ref = input.dcm_ref;
+        let dcm = Vector3::new(dcm_ref.x, dcm_ref.y, input.com_ref.z + com_velocity_ref.z / omega);
+        let reference = Reference { dcm, omega, zmp: input.zmp_ref, lambda };
+        let out = self.pole_placement.solve(&params.vhip, &reference, &estimate.com, &estimate.com_velocity, &support);
+        let force = (estimate.com - out.zmp) * (input.mass * out.lambda);
+        if params.vhip.height_strategy {
+            let range = params.vhip.dcm_height_range;
+            let g = robot_model::pendulum::GRAVITY;
+            self.height.update(force.z / input.mass - g, input.com_acceleration.z, range, input.dt);
+        }
+        let error = out.dcm - dcm_ref;
+        crate::dcm_feedback::Output {
+            zmp: out.zmp,
+            force,
+            dcm_error: Vector2::new(error.x, error.y),
+            dcm_average_error: Vector2::zeros(),
+        }
+    }
+
+    fn height_offset(&self) -> f64 {
+        self.height.offset
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
