@@ -422,10 +422,18 @@ impl Controller for ConfiguredStabilizer {
 mod tests {
     use super::*;
 
-    /// The control model's chest pitch relative to its start after 1 s of cycles with the robot
-    /// standing still in half-sitting (a synthetic frame: upright, half the weight on each
-    /// foot), following a standing reference sample whose `torso_pitch` is `pitch`.
-    fn chest_pitch_after_one_second(pitch: f64) -> f64 {
+    /// The robot standing still in half-sitting (a synthetic frame: upright, half the weight on
+    /// each foot), its estimate, and a standing reference sample at its CoM.
+    struct Standing {
+        config: RobotConfig,
+        model: Model,
+        frame: shm_types::SensorFrame,
+        q: Vec<f64>,
+        estimate: AnchorEstimate,
+        sample: PreviewSample,
+    }
+
+    fn standing() -> Standing {
         let config = RobotConfig::hrp4c_defaults().unwrap();
         let model = config.load_model().unwrap();
         let (mut frame, q) = crate::anchor_estimate::half_sitting_frame(&model, &config);
@@ -435,8 +443,6 @@ mod tests {
         }
         let mut estimate = AnchorEstimate::new(&model, &config);
         estimate.update(&model, &frame);
-        let mut stabilizer = DcmStabilizer::new(&model, &config, &estimate, &q).unwrap();
-        let start = stabilizer.ik.current(&model).3;
         let mut sample = PreviewSample::zeroed();
         let c = estimate.com;
         sample.com = c.into();
@@ -444,6 +450,16 @@ mod tests {
         sample.zmp = [c.x, c.y, 0.0];
         sample.omega = lipm_omega(c.z);
         sample.lambda = sample.omega * sample.omega;
+        Standing { config, model, frame, q, estimate, sample }
+    }
+
+    /// The control model's chest pitch relative to its start after 1 s of cycles with the robot
+    /// standing still in half-sitting (a synthetic frame: upright, half the weight on each
+    /// foot), following a standing reference sample whose `torso_pitch` is `pitch`.
+    fn chest_pitch_after_one_second(pitch: f64) -> f64 {
+        let Standing { config, model, frame, q, mut estimate, mut sample } = standing();
+        let mut stabilizer = DcmStabilizer::new(&model, &config, &estimate, &q).unwrap();
+        let start = stabilizer.ik.current(&model).3;
         sample.torso_pitch = pitch;
         let mut command = q.clone();
         for _ in 0..200 {
@@ -484,25 +500,12 @@ mod tests {
 
     #[test]
     fn a_balance_law_of_ones_own_plugs_into_the_stabilizer_through_the_trait() {
-        let config = RobotConfig::hrp4c_defaults().unwrap();
-        let model = config.load_model().unwrap();
-        let (mut frame, q) = crate::anchor_estimate::half_sitting_frame(&model, &config);
-        frame.imu.linear_acceleration = [0.0, 0.0, GRAVITY];
-        for f in [LEFT, RIGHT] {
-            frame.foot_wrench[f].force = [0.0, 0.0, 0.5 * model.total_mass * GRAVITY];
-        }
-        let mut estimate = AnchorEstimate::new(&model, &config);
-        estimate.update(&model, &frame);
+        let Standing { config, model, q, estimate, mut sample, .. } = standing();
         let cycles = std::rc::Rc::new(std::cell::Cell::new(0));
         let law = Box::new(NoFeedback { cycles: cycles.clone() });
         let mut stabilizer = DcmStabilizer::with_balance_law(law, &model, &config, &estimate, &q).unwrap();
-        let mut sample = PreviewSample::zeroed();
         let c = estimate.com;
-        sample.com = c.into();
-        sample.dcm = c.into();
-        sample.zmp = [c.x + 0.01, c.y, 0.0];
-        sample.omega = lipm_omega(c.z);
-        sample.lambda = sample.omega * sample.omega;
+        sample.zmp[0] += 0.01;
         let mut command = q.clone();
         for _ in 0..10 {
             let reference = Reference { sample: Some(&sample), feet: None };
