@@ -81,15 +81,15 @@ fn main() {
     });
     let reference = reference_timings(&dir);
     println!(
-        "qp_folder: {} ({} instances), dual active-set solver, median of {SOLVES} cold solves",
+        "qp_folder: {} ({} instances), dual active-set solver, median of {SOLVES} solves: cold, re-solve of the same instance (warm), re-solve after the previous instance (warm)",
         dir.display(),
         files.len()
     );
     println!(
-        "{:<12} {:>4} {:>4} {:>10} {:>10} {:>10} {:>6} | reference (TIMINGS.md, via qpsolvers): quadprog / daqp / clarabel us",
-        "instance", "n", "m", "ours [us]", "obj err", "x err", "iters"
+        "{:<12} {:>4} {:>4} {:>10} {:>10} {:>10} {:>10} {:>10} {:>6} | reference (TIMINGS.md, via qpsolvers): quadprog / daqp / clarabel us",
+        "instance", "n", "m", "cold [us]", "same [us]", "prev [us]", "obj err", "x err", "iters"
     );
-    let mut medians = vec![];
+    let mut problems = vec![];
     for path in &files {
         let text = std::fs::read_to_string(path).unwrap();
         let v: Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -103,17 +103,51 @@ fn main() {
             g: matrix(&v["G"], n),
             h: vector(&v["h"]),
         };
+        problems.push((v, problem));
+    }
+    let median_us = |times: &mut Vec<f64>| {
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    };
+    let mut medians = vec![];
+    let (mut warm_same, mut warm_next) = (vec![], vec![]);
+    for (index, (v, problem)) in problems.iter().enumerate() {
+        let n = problem.q.len();
         let mut qp = DualQp::new(n, problem.b.len() + problem.h.len());
         let mut times = Vec::with_capacity(SOLVES);
         let mut status = Status::Optimal;
         for _ in 0..SOLVES {
             let start = Instant::now();
-            status = qp.solve(&problem);
+            status = qp.solve(problem);
             times.push(start.elapsed().as_nanos() as f64 * 1e-3);
         }
-        times.sort_by(f64::total_cmp);
-        let median = times[SOLVES / 2];
+        let median = median_us(&mut times);
         medians.push(median);
+        let iterations = qp.iterations;
+        // Re-solve of the same instance: the factorisation and the optimal active set reused.
+        times.clear();
+        for _ in 0..SOLVES {
+            let start = Instant::now();
+            assert_eq!(qp.resolve(problem), Status::Optimal);
+            times.push(start.elapsed().as_nanos() as f64 * 1e-3);
+        }
+        let same = median_us(&mut times);
+        warm_same.push(same);
+        // Re-solve from the folder's previous instance (the MPC's earlier tick).
+        let next = if index > 0 && problems[index - 1].1.p == problem.p && problems[index - 1].1.g == problem.g {
+            times.clear();
+            for _ in 0..SOLVES {
+                assert_eq!(qp.resolve(&problems[index - 1].1), Status::Optimal);
+                let start = Instant::now();
+                assert_eq!(qp.resolve(problem), Status::Optimal);
+                times.push(start.elapsed().as_nanos() as f64 * 1e-3);
+            }
+            let t = median_us(&mut times);
+            warm_next.push(t);
+            format!("{t:>10.2}")
+        } else {
+            format!("{:>10}", "-")
+        };
         let obj = problem.objective(&qp.x);
         let obj_err = v["obj_opt"].as_f64().map_or(f64::NAN, |o| (obj - o).abs());
         let x_err = match v["x_opt"].as_array() {
@@ -123,11 +157,18 @@ fn main() {
         let name = v["name"].as_str().unwrap_or_default().to_string();
         let refs = reference.get(&name).map(|r| r.join(" / ")).unwrap_or_else(|| "-".into());
         println!(
-            "{name:<12} {n:>4} {:>4} {median:>10.1} {obj_err:>10.1e} {x_err:>10.1e} {:>6} | {refs}{}",
+            "{name:<12} {n:>4} {:>4} {median:>10.2} {same:>10.2} {next} {obj_err:>10.1e} {x_err:>10.1e} {iterations:>6} | {refs}{}",
             problem.h.len() + problem.b.len(),
-            qp.iterations,
             if status == Status::Optimal { "" } else { "  NOT OPTIMAL" }
         );
+    }
+    for (label, times) in
+        [("warm, same instance", &mut warm_same), ("warm, from the previous instance", &mut warm_next)]
+    {
+        if !times.is_empty() {
+            let all = times.len();
+            println!("{label}: median over instances {:.2} us ({all} instances)", median_us(times));
+        }
     }
     if !medians.is_empty() {
         medians.sort_by(f64::total_cmp);
@@ -137,5 +178,26 @@ fn main() {
             medians[0],
             medians[medians.len() - 1]
         );
+    }
+    daqp_reference(&dir);
+}
+
+/// DAQP's own C timers on the same folder, in the same session (`daqp_ref.py` beside the
+/// instances; the interpreter is `$HRP4_QP_PYTHON`, else `python3`, with `daqp` and `numpy`).
+fn daqp_reference(dir: &Path) {
+    let script = dir.join("daqp_ref.py");
+    if !script.exists() {
+        return;
+    }
+    let python = std::env::var("HRP4_QP_PYTHON").unwrap_or_else(|_| "python3".into());
+    match std::process::Command::new(&python).arg(&script).arg(dir).output() {
+        Ok(out) if out.status.success() => {
+            println!("DAQP, its own timers (setup + solve), this session:");
+            print!("{}", String::from_utf8_lossy(&out.stdout));
+        }
+        _ => println!(
+            "DAQP reference not run: {python} {} failed (python3 -m venv /tmp/qpref && /tmp/qpref/bin/pip install daqp numpy; HRP4_QP_PYTHON=/tmp/qpref/bin/python)",
+            script.display()
+        ),
     }
 }

@@ -155,6 +155,28 @@ pub struct HalSummary {
     pub backend_report: Option<serde_json::Value>,
     /// Messages that could not be published (the loan or the send failed).
     pub publish_failures: PublishFailures,
+    /// Where the run loop's wall time went.
+    pub wall: WallTimes,
+}
+
+/// Wall time of the run loop by activity, summed over the run [ns]: what bounds the speed of a
+/// lockstep run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WallTimes {
+    /// Stepping the plant (the simulation's physics; the robot's wait for its period).
+    pub plant_ns: u64,
+    /// Reading the sensors and publishing the frame.
+    pub sensors_ns: u64,
+    /// Waiting for the rt-loop's command answering the frame (lockstep).
+    pub waiting_ns: u64,
+    /// Periods of the loop.
+    pub periods: u64,
+}
+
+impl WallTimes {
+    fn per_period_us(&self, ns: u64) -> f64 {
+        ns as f64 * 1e-3 / self.periods.max(1) as f64
+    }
 }
 
 /// Messages the HAL could not publish, by service.
@@ -195,6 +217,12 @@ impl HalSummary {
             "interrupted": self.interrupted,
             "faults": self.faults,
             "iob": self.backend_report,
+            "wall_per_period_us": {
+                "plant": self.wall.per_period_us(self.wall.plant_ns),
+                "sensors": self.wall.per_period_us(self.wall.sensors_ns),
+                "waiting_for_command": self.wall.per_period_us(self.wall.waiting_ns),
+                "total": self.wall_time_s * 1e6 / self.wall.periods.max(1) as f64,
+            },
             "publish_failures": {
                 "sensors": self.publish_failures.sensors,
                 "ground_truth": self.publish_failures.ground_truth,
@@ -503,6 +531,8 @@ fn serve<B: Backend>(
         }
 
         let last_frame = k + 1 == cycles;
+        let sensors_start = clock::monotonic_ns();
+        summary.wall.periods += 1;
         frame.header.seq = seq;
         frame.header.stamp_ns = plant.time_ns();
         plant.read_sensors(&mut frame);
@@ -543,13 +573,17 @@ fn serve<B: Backend>(
         } else {
             summary.frames_dropped += 1;
         }
+        summary.wall.sensors_ns += clock::monotonic_ns() - sensors_start;
 
         if scenario.mode == Mode::Lockstep && !delivered {
             // A dropped frame gets no answer: the servos keep the last command for a period.
+            let plant_start = clock::monotonic_ns();
             plant.write_command(filter.output());
             plant.step();
+            summary.wall.plant_ns += clock::monotonic_ns() - plant_start;
         } else if scenario.mode == Mode::Lockstep {
             // Wait for the command answering this frame.
+            let wait_start_ns = clock::monotonic_ns();
             loop {
                 let mut answer: Option<JointCommand> = None;
                 while let Ok(Some(sample)) = command_subscriber.receive() {
@@ -586,8 +620,11 @@ fn serve<B: Backend>(
                 }
                 let _ = command_listener.timed_wait(|_| {}, Duration::from_millis(50));
             }
+            let plant_start = clock::monotonic_ns();
+            summary.wall.waiting_ns += plant_start - wait_start_ns;
             plant.write_command(filter.output());
             plant.step();
+            summary.wall.plant_ns += clock::monotonic_ns() - plant_start;
         }
 
         if let Some(sim) = plant.simulation() {

@@ -356,7 +356,7 @@ impl CaptureProblem {
                 lin += grad[k] * x[k];
             }
             pr.b[0] = lin - residual;
-            match self.qp.solve(&self.problem) {
+            match self.qp.resolve(&self.problem) {
                 Status::Optimal => {}
                 Status::Infeasible => return Err(CaptureError::Infeasible),
                 _ => return Err(CaptureError::NotConverged),

@@ -89,6 +89,10 @@ pub struct Lmpc {
     forced_vel: DMatrix<f64>,
     forced_dcm: DMatrix<f64>,
     problem: Problem,
+    /// Workspaces of a solve: the free response's ZMP, the ZMP and velocity tracking errors.
+    free: DVector<f64>,
+    error_zmp: DVector<f64>,
+    error_vel: DVector<f64>,
     qp: DualQp,
     soft: Problem,
     soft_qp: DualQp,
@@ -162,6 +166,9 @@ impl Lmpc {
             forced_zmp,
             forced_vel,
             problem,
+            free: DVector::zeros(n),
+            error_zmp: DVector::zeros(n),
+            error_vel: DVector::zeros(n),
             qp: DualQp::new(n, 2 * n + 2),
             soft,
             soft_qp: DualQp::new(n, 2 * n),
@@ -176,28 +183,34 @@ impl Lmpc {
     }
 
     /// Solves for one axis; returns the jerks (`horizon` of them) or the solver's status.
+    /// Consecutive solves reuse the factorisation of the Hessian (constant for given parameters)
+    /// and start from the last solve's active set ([`DualQp::resolve`]); nothing is allocated.
     pub fn solve(&mut self, input: &AxisInput<'_>) -> Result<&DVector<f64>, Status> {
         let n = self.params.horizon;
-        let z0 = &self.free_zmp * input.state;
-        let v0 = &self.free_vel * input.state;
-        let zr = DVector::from_column_slice(&input.zmp_ref[..n]);
-        let vr = DVector::from_column_slice(&input.velocity_ref[..n]);
-        let p = &self.params;
-        self.problem.q = 2.0
-            * (self.forced_zmp.transpose() * (&z0 - &zr) * p.weight_zmp
-                + self.forced_vel.transpose() * (&v0 - &vr) * p.weight_velocity);
-        if p.weight_dcm > 0.0 {
-            let x0 = &self.free_dcm * input.state;
-            let xr = DVector::from_column_slice(&input.dcm_ref[..n]);
-            self.problem.q += 2.0 * self.forced_dcm.transpose() * (x0 - xr) * p.weight_dcm;
-        }
+        let p = self.params;
+        let s = &input.state;
+        // Tracking errors of the free response: z0 - zr, v0 - vr (and xi0 - xir).
         for k in 0..n {
-            self.problem.h[k] = input.zmp_max[k] - z0[k];
-            self.problem.h[n + k] = z0[k] - input.zmp_min[k];
+            let z0 = self.free_zmp[(k, 0)] * s[0] + self.free_zmp[(k, 1)] * s[1] + self.free_zmp[(k, 2)] * s[2];
+            let v0 = self.free_vel[(k, 0)] * s[0] + self.free_vel[(k, 1)] * s[1] + self.free_vel[(k, 2)] * s[2];
+            self.free[k] = z0;
+            self.error_zmp[k] = z0 - input.zmp_ref[k];
+            self.error_vel[k] = v0 - input.velocity_ref[k];
+            self.problem.h[k] = input.zmp_max[k] - z0;
+            self.problem.h[n + k] = z0 - input.zmp_min[k];
+        }
+        self.problem.q.gemv_tr(2.0 * p.weight_zmp, &self.forced_zmp, &self.error_zmp, 0.0);
+        self.problem.q.gemv_tr(2.0 * p.weight_velocity, &self.forced_vel, &self.error_vel, 1.0);
+        if p.weight_dcm > 0.0 {
+            for k in 0..n {
+                let x0 = self.free_dcm[(k, 0)] * s[0] + self.free_dcm[(k, 1)] * s[1] + self.free_dcm[(k, 2)] * s[2];
+                self.error_vel[k] = x0 - input.dcm_ref[k];
+            }
+            self.problem.q.gemv_tr(2.0 * p.weight_dcm, &self.forced_dcm, &self.error_vel, 1.0);
         }
         self.problem.b[0] = input.terminal_dcm - (self.free_dcm.row(n - 1) * input.state)[0];
-        self.problem.b[1] = input.zmp_ref[n - 1] - z0[n - 1];
-        let status = self.qp.solve(&self.problem);
+        self.problem.b[1] = input.zmp_ref[n - 1] - self.free[n - 1];
+        let status = self.qp.resolve(&self.problem);
         self.iterations = self.qp.iterations;
         match status {
             Status::Optimal => Ok(&self.qp.x),
@@ -207,9 +220,9 @@ impl Lmpc {
                 self.fallbacks += 1;
                 let w = self.params.weight_terminal_fallback;
                 self.soft.q.copy_from(&self.problem.q);
-                self.soft.q -= self.problem.a.transpose() * &self.problem.b * (2.0 * w);
+                self.soft.q.gemv_tr(-2.0 * w, &self.problem.a, &self.problem.b, 1.0);
                 self.soft.h.copy_from(&self.problem.h);
-                let status = self.soft_qp.solve(&self.soft);
+                let status = self.soft_qp.resolve(&self.soft);
                 self.iterations += self.soft_qp.iterations;
                 match status {
                     Status::Optimal => Ok(&self.soft_qp.x),
