@@ -575,14 +575,9 @@ fn serve<B: Backend>(
         }
         summary.wall.sensors_ns += clock::monotonic_ns() - sensors_start;
 
-        if scenario.mode == Mode::Lockstep && !delivered {
-            // A dropped frame gets no answer: the servos keep the last command for a period.
-            let plant_start = clock::monotonic_ns();
-            plant.write_command(filter.output());
-            plant.step();
-            summary.wall.plant_ns += clock::monotonic_ns() - plant_start;
-        } else if scenario.mode == Mode::Lockstep {
-            // Wait for the command answering this frame.
+        // Lockstep: wait for the command answering this frame (a dropped frame gets no answer:
+        // the servos keep the last command for a period), then step the plant by one period.
+        if scenario.mode == Mode::Lockstep && delivered {
             let wait_start_ns = clock::monotonic_ns();
             loop {
                 let mut answer: Option<JointCommand> = None;
@@ -620,8 +615,10 @@ fn serve<B: Backend>(
                 }
                 let _ = command_listener.timed_wait(|_| {}, Duration::from_millis(50));
             }
+            summary.wall.waiting_ns += clock::monotonic_ns() - wait_start_ns;
+        }
+        if scenario.mode == Mode::Lockstep {
             let plant_start = clock::monotonic_ns();
-            summary.wall.waiting_ns += plant_start - wait_start_ns;
             plant.write_command(filter.output());
             plant.step();
             summary.wall.plant_ns += clock::monotonic_ns() - plant_start;

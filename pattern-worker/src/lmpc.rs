@@ -89,10 +89,11 @@ pub struct Lmpc {
     forced_vel: DMatrix<f64>,
     forced_dcm: DMatrix<f64>,
     problem: Problem,
-    /// Workspaces of a solve: the free response's ZMP, the ZMP and velocity tracking errors.
+    /// Workspaces of a solve: the free response's ZMP, the ZMP, velocity and DCM tracking errors.
     free: DVector<f64>,
     error_zmp: DVector<f64>,
     error_vel: DVector<f64>,
+    error_dcm: DVector<f64>,
     qp: DualQp,
     soft: Problem,
     soft_qp: DualQp,
@@ -169,6 +170,7 @@ impl Lmpc {
             free: DVector::zeros(n),
             error_zmp: DVector::zeros(n),
             error_vel: DVector::zeros(n),
+            error_dcm: DVector::zeros(n),
             qp: DualQp::new(n, 2 * n + 2),
             soft,
             soft_qp: DualQp::new(n, 2 * n),
@@ -191,8 +193,8 @@ impl Lmpc {
         let s = &input.state;
         // Tracking errors of the free response: z0 - zr, v0 - vr (and xi0 - xir).
         for k in 0..n {
-            let z0 = self.free_zmp[(k, 0)] * s[0] + self.free_zmp[(k, 1)] * s[1] + self.free_zmp[(k, 2)] * s[2];
-            let v0 = self.free_vel[(k, 0)] * s[0] + self.free_vel[(k, 1)] * s[1] + self.free_vel[(k, 2)] * s[2];
+            let z0 = free_response(&self.free_zmp, k, s);
+            let v0 = free_response(&self.free_vel, k, s);
             self.free[k] = z0;
             self.error_zmp[k] = z0 - input.zmp_ref[k];
             self.error_vel[k] = v0 - input.velocity_ref[k];
@@ -203,10 +205,9 @@ impl Lmpc {
         self.problem.q.gemv_tr(2.0 * p.weight_velocity, &self.forced_vel, &self.error_vel, 1.0);
         if p.weight_dcm > 0.0 {
             for k in 0..n {
-                let x0 = self.free_dcm[(k, 0)] * s[0] + self.free_dcm[(k, 1)] * s[1] + self.free_dcm[(k, 2)] * s[2];
-                self.error_vel[k] = x0 - input.dcm_ref[k];
+                self.error_dcm[k] = free_response(&self.free_dcm, k, s) - input.dcm_ref[k];
             }
-            self.problem.q.gemv_tr(2.0 * p.weight_dcm, &self.forced_dcm, &self.error_vel, 1.0);
+            self.problem.q.gemv_tr(2.0 * p.weight_dcm, &self.forced_dcm, &self.error_dcm, 1.0);
         }
         self.problem.b[0] = input.terminal_dcm - (self.free_dcm.row(n - 1) * input.state)[0];
         self.problem.b[1] = input.zmp_ref[n - 1] - self.free[n - 1];
@@ -258,6 +259,11 @@ impl Lmpc {
     pub fn last_problem(&self) -> &Problem {
         &self.problem
     }
+}
+
+/// Row `k` of a free-response matrix (`horizon x 3`) applied to the initial state.
+fn free_response(m: &DMatrix<f64>, k: usize, s: &Vector3<f64>) -> f64 {
+    m[(k, 0)] * s[0] + m[(k, 1)] * s[1] + m[(k, 2)] * s[2]
 }
 
 #[cfg(test)]
