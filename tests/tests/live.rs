@@ -69,7 +69,10 @@ fn a_viewer_connects_subscribes_and_leaves_without_disturbing_the_run() {
     // The channels, as advertised.
     let mut channels: std::collections::BTreeMap<String, (u64, String)> = Default::default();
     let start = Instant::now();
-    while !(channels.contains_key("/telemetry") && channels.contains_key("/tf/ground_truth")) {
+    // The channels come in several advertise messages: every one must be advertised within 5 s.
+    let expected =
+        ["/telemetry", "/tf/ground_truth", "/sensors", "/markers", "/scene", "/robot_description", "/tf/estimate"];
+    while !expected.iter().all(|topic| channels.contains_key(*topic)) {
         assert!(start.elapsed() < Duration::from_secs(5), "advertised: {channels:?}");
         if let Ok(Message::Text(text)) = socket.read() {
             let v: Value = serde_json::from_str(&text).unwrap();
@@ -83,9 +86,6 @@ fn a_viewer_connects_subscribes_and_leaves_without_disturbing_the_run() {
     }
     assert_eq!(channels["/tf/ground_truth"].1, "foxglove.FrameTransforms");
     assert_eq!(channels["/telemetry"].1, "hrp4.Telemetry");
-    for topic in ["/sensors", "/markers", "/scene", "/robot_description", "/tf/estimate"] {
-        assert!(channels.contains_key(topic), "{topic} advertised: {channels:?}");
-    }
     let subscribe = json!({"op": "subscribe", "subscriptions": [
         {"id": 1, "channelId": channels["/telemetry"].0},
         {"id": 2, "channelId": channels["/tf/ground_truth"].0},
