@@ -137,6 +137,8 @@ pub struct HalSummary {
     pub final_base_position: Option<[f64; 3]>,
     /// Ground-truth base position of the first frame [m] (standing in the initial stance).
     pub initial_base_position: Option<[f64; 3]>,
+    /// Ground-truth sole centres at the end, `[LEFT, RIGHT]` [m]: where the walk put the feet.
+    pub final_sole_positions: Option<[[f64; 3]; 2]>,
     /// Whether the robot fell.
     pub fell: bool,
     /// Time of the fall [s].
@@ -209,6 +211,7 @@ impl HalSummary {
             "sim_time_s": self.sim_time_s,
             "final_base_position": self.final_base_position,
             "initial_base_position": self.initial_base_position,
+            "final_sole_positions": self.final_sole_positions,
             "fell": self.fell,
             "fall_time_s": self.fall_time_s,
             "body_contact_periods": self.body_contact_periods,
@@ -657,6 +660,7 @@ fn serve<B: Backend>(
     if let Some(sim) = plant.simulation() {
         sim.ground_truth(&mut truth_sample);
         summary.final_base_position = Some(truth_sample.base_position);
+        summary.final_sole_positions = Some(truth_sample.sole_position);
         summary.fall_time_s = sim.fall_time_ns().map(|t| t as f64 * 1e-9);
         let contacts = sim.body_contacts();
         summary.body_contact_periods = Some(contacts.periods);

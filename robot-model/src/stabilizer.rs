@@ -26,6 +26,13 @@ pub struct DcmFeedbackParams {
     pub integrator_saturation: f64,
     /// Cut-off of the derivative's low-pass filter [Hz].
     pub derivative_cutoff_hz: f64,
+    /// Calibrate the CoM standing at start: measure where the real CoM is relative to the control
+    /// model's from the ZMP, and balance the real one (`rt-loop/src/com_calibration.rs`,
+    /// docs/robustness.md).
+    pub com_calibration: bool,
+    /// Largest CoM offset the calibration accepts, each horizontal axis [m]; a larger one is
+    /// refused (a sensor fault, not a model error) and nothing is corrected.
+    pub max_com_calibration: f64,
 }
 
 impl DcmFeedbackParams {
@@ -38,6 +45,8 @@ impl DcmFeedbackParams {
             integrator_time_constant: 10.0,
             integrator_saturation: 0.05,
             derivative_cutoff_hz: 10.0,
+            com_calibration: true,
+            max_com_calibration: 0.05,
         }
     }
 }
@@ -296,6 +305,7 @@ impl StabilizerConfig {
         check_range(file, &key("dcm.integrator_time_constant"), d.integrator_time_constant, 0.01, 1000.0, "s")?;
         check_range(file, &key("dcm.integrator_saturation"), d.integrator_saturation, 0.0, 0.5, "m")?;
         check_range(file, &key("dcm.derivative_cutoff_hz"), d.derivative_cutoff_hz, 0.1, 100.0, "Hz")?;
+        check_range(file, &key("dcm.max_com_calibration"), d.max_com_calibration, 0.0, 0.1, "m")?;
         let w = &self.distribution;
         check_range(file, &key("distribution.friction"), w.friction, 0.05, 2.0, "")?;
         check_range(file, &key("distribution.min_normal_force"), w.min_normal_force, 0.0, 500.0, "N")?;

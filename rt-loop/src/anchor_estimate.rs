@@ -23,6 +23,7 @@ use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, LEFT, RIGHT};
 
 use crate::attitude_estimator::{AttitudeEstimator, AttitudeParams};
+use crate::com_calibration::{CalibrationState, ComCalibration, Params as ComCalibrationParams};
 use crate::support_area::{self, SupportArea};
 use crate::wrench_distribution::{zmp_of, Foot, WorldWrench};
 
@@ -40,8 +41,13 @@ pub struct AnchorEstimate {
     initialised: bool,
     /// Estimated base pose.
     pub base: Isometry3<f64>,
-    /// Estimated CoM [m].
+    /// Estimated CoM [m]: the control model's, moved by the CoM calibration's offset once found
+    /// ([`AnchorEstimate::com_offset`]).
     pub com: Vector3<f64>,
+    /// The control model's CoM [m].
+    model_com: Vector3<f64>,
+    /// Start-up calibration of the real CoM's offset from the model's.
+    com_calibration: ComCalibration,
     /// Estimated CoM velocity (first-order low-pass of the finite difference) [m/s].
     pub com_velocity: Vector3<f64>,
     /// DCM `c + cdot / omega` with `omega = sqrt(g / (c_z - z_support))` [m].
@@ -105,6 +111,11 @@ impl AnchorEstimate {
             initialised: false,
             base: Isometry3::identity(),
             com: Vector3::zeros(),
+            model_com: Vector3::zeros(),
+            com_calibration: ComCalibration::new(&ComCalibrationParams {
+                com_calibration: false,
+                ..ComCalibrationParams::hrp4_defaults()
+            }),
             com_velocity: Vector3::zeros(),
             dcm: Vector3::zeros(),
             feet: [
@@ -136,6 +147,23 @@ impl AnchorEstimate {
     /// without a plan.
     pub fn set_standing_frame(&mut self, frame: Isometry3<f64>) {
         self.standing_frame = frame;
+    }
+
+    /// Calibrates the CoM at start with the DCM feedback's parameters `params` (off until this
+    /// is called: [`crate::com_calibration`]).
+    pub fn set_com_calibration(&mut self, params: &ComCalibrationParams) {
+        self.com_calibration = ComCalibration::new(params);
+    }
+
+    /// The CoM calibration's state (for the summary).
+    pub fn com_calibration(&self) -> CalibrationState {
+        self.com_calibration.state()
+    }
+
+    /// The offset of the real CoM from the control model's that [`AnchorEstimate::com`] includes,
+    /// world, horizontal [m]: a CoM target for the model is the real one less it.
+    pub fn com_offset(&self) -> Vector3<f64> {
+        self.com - self.model_com
     }
 
     /// The CoM acceleration of the reference (the walking pattern's), which the attitude filter
@@ -243,14 +271,15 @@ impl AnchorEstimate {
             }
         };
         self.base = offset * Isometry3::from_parts(Translation3::identity(), tilt);
+        // The velocity is the model's (the calibration's offset is constant once ramped in).
         let com = (offset * nalgebra::Point3::from(self.data.com)).coords;
         if self.initialised {
-            let raw = (com - self.com) / dt;
+            let raw = (com - self.model_com) / dt;
             let tau = 1.0 / (2.0 * std::f64::consts::PI * COM_VELOCITY_CUTOFF_HZ);
             let alpha = dt / (dt + tau);
             self.com_velocity += alpha * (raw - self.com_velocity);
         }
-        self.com = com;
+        self.model_com = com;
         self.initialised = true;
         for f in [LEFT, RIGHT] {
             self.feet[f].pose = offset * self.data.link_poses[self.soles[f]];
@@ -283,8 +312,25 @@ impl AnchorEstimate {
         if any_contact && net.force.z > CONTACT_FORCE_THRESHOLD {
             self.zmp = zmp_of(&net, self.support_height);
         }
-        let height = (self.com.z - self.zmp.z).max(0.1);
-        self.dcm = self.com + self.com_velocity / lipm_omega(height);
+        let height = (self.model_com.z - self.zmp.z).max(0.1);
+        let omega = lipm_omega(height);
+        let yaw = self.base.rotation.euler_angles().2;
+        let specific_force = Vector3::from(frame.imu.linear_acceleration);
+        let (l, r) = (self.feet[LEFT].pose.translation.vector, self.feet[RIGHT].pose.translation.vector);
+        let calibration_frame = crate::com_calibration::Frame {
+            zmp: self.zmp,
+            com: self.model_com,
+            com_velocity: self.com_velocity,
+            omega,
+            gravity_direction: self.base.rotation * specific_force.try_normalize(1e-6).unwrap_or_else(Vector3::z),
+            base_position: self.base.translation.vector,
+            pivot: Vector3::new(0.5 * (l.x + r.x), 0.5 * (l.y + r.y), l.z.min(r.z)),
+            both_in_contact: self.contact[LEFT] && self.contact[RIGHT],
+            yaw,
+        };
+        self.com_calibration.step(&calibration_frame, dt);
+        self.com = self.model_com + self.com_calibration.offset(yaw);
+        self.dcm = self.com + self.com_velocity / omega;
     }
 }
 

@@ -326,8 +326,10 @@ impl DcmStabilizer {
         // The control model's frame differs from the world by the servo errors and slips of the
         // steps so far (a yaw and a horizontal translation).
         let frame_offset = walking.map_or(Isometry3::identity(), |w| w.offset);
+        // The reference is the real CoM's; the model's target is it less the calibrated offset.
         let com_offset =
-            Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, self.law.height_offset());
+            Vector3::new(self.admittance.com_offset.x, self.admittance.com_offset.y, self.law.height_offset())
+                - estimate.com_offset();
         let mut targets = Targets {
             com: (frame_offset * nalgebra::Point3::from(com_ref + com_offset)).coords,
             com_velocity: frame_offset.rotation * reference.map_or(Vector3::zeros(), |s| Vector3::from(s.com_velocity)),

@@ -10,6 +10,7 @@
 
 pub mod anchor_estimate;
 pub mod attitude_estimator;
+pub mod com_calibration;
 pub mod contact_switching;
 pub mod controller;
 pub mod controllers;

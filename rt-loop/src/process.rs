@@ -222,6 +222,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         }
     }
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
+    estimate.set_com_calibration(&stabilizer_params.dcm);
     let mut controller =
         crate::controllers::controller(scenario.stabilizer, &model, &robot, &estimate, &frame, stabilizer_params)
             .ok_or(RtLoopError::MissingFrames)?;
@@ -702,6 +703,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         stats.faults.push(fault.to_string());
     }
     stats.stiffness_probe = controller.stiffness_probe();
+    stats.com_calibration = Some(estimate.com_calibration());
     stats.rejected_frames = watchdog.rejected();
     stats.sensor_faults = watchdog.faults;
     stats.sensor_frames_missing = watchdog.missing;
@@ -847,6 +849,7 @@ fn finish(
         value["stalls"] = json!(stats.stall_count);
         value["max_base_tilt_deg"] = json!(stats.max_base_tilt.to_degrees());
         value["stiffness_probe"] = json!(stats.stiffness_probe);
+        value["com_calibration"] = json!(stats.com_calibration);
         let p = &stats.publish_failures;
         value["publish_failures"] =
             json!({"commands": p.commands, "plan_requests": p.plan_requests, "telemetry": p.telemetry});

@@ -36,6 +36,8 @@ pub struct RunStats {
     pub cycles: u64,
     /// The stabilizer's stiffness probe at the end (`None`: no stabilizer).
     pub stiffness_probe: Option<crate::stiffness_probe::ProbeState>,
+    /// The CoM calibration at the end.
+    pub com_calibration: Option<crate::com_calibration::CalibrationState>,
     /// Deadline misses. Real time: compute past the period (wall time), or no sensor frame
     /// within 1.5 periods. Lockstep: the cycle's own CPU time past the period (simulated time
     /// waits for the command, so wall-clock overruns caused by preemption do not count).

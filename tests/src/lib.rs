@@ -124,6 +124,16 @@ pub fn read_summary(path: &Path) -> Option<Value> {
     std::fs::read(path).ok().map(|b| serde_json::from_slice(&b).expect("summary is JSON"))
 }
 
+/// Where the walk put the feet: the midpoint of the final soles (the HAL's ground truth, read
+/// from its own report, not from the summary's `goal_offset_m`) less the plan's goal, x and y [m].
+pub fn feet_from_goal(summary: &Value) -> (f64, f64) {
+    let soles = &summary["processes"]["hal"]["final_sole_positions"];
+    let goal = &summary["processes"]["rt_loop"]["walking"]["goal"];
+    let at = |v: &Value| v.as_f64().unwrap_or_else(|| panic!("not a number: {v} in {soles} / {goal}"));
+    let mid = |k: usize| 0.5 * (at(&soles[0][k]) + at(&soles[1][k]));
+    (mid(0) - at(&goal[0]), mid(1) - at(&goal[1]))
+}
+
 /// The faults of a summary, as strings.
 pub fn faults(summary: &Value) -> Vec<String> {
     summary["faults"]

@@ -28,7 +28,7 @@ fn walking(name: &str) -> PathBuf {
     repo_root().join("scenarios/walking").join(name)
 }
 
-/// Every step, no fall, no link but the soles touching the scene, the base within 5 cm of the
+/// Every step, no fall, no link but the soles touching the scene, the feet within 5 cm of the
 /// goal (the plan's final stance midpoint, in the plan's frame, which is the world's).
 fn assert_walked(s: &Value, steps: u64, goal: [f64; 2]) {
     assert_eq!(s["fell"], false, "{:?}", faults(s));
@@ -36,9 +36,8 @@ fn assert_walked(s: &Value, steps: u64, goal: [f64; 2]) {
     assert_eq!(s["steps_completed"], steps, "{:?}", faults(s));
     let g = &s["processes"]["rt_loop"]["walking"]["goal"];
     assert!((f(&g[0]) - goal[0]).abs() < 1e-3 && (f(&g[1]) - goal[1]).abs() < 1e-3, "goal {g}");
-    let base = &s["final_base_position"];
-    let (ex, ey) = (f(&base[0]) - goal[0], f(&base[1]) - goal[1]);
-    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "final base {ex:+.3}, {ey:+.3} m from the goal");
+    let (ex, ey) = feet_from_goal(s);
+    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "final feet {ex:+.3}, {ey:+.3} m from the goal");
     assert_eq!(s["goal_reached"], true);
     assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
 }

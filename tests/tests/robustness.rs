@@ -16,7 +16,7 @@ fn f(v: &Value) -> f64 {
 fn assert_reached_goal(s: &Value, steps: u64) {
     assert_eq!(s["fell"], false, "{:?}", faults(s));
     assert_eq!(s["steps_completed"], steps, "{:?}", faults(s));
-    assert_eq!(s["goal_reached"], true, "final base {}", s["final_base_position"]);
+    assert_eq!(s["goal_reached"], true, "final soles {} from the goal", s["goal_offset_m"]);
 }
 
 fn run(name: &str, test: &str) -> Value {
@@ -72,6 +72,23 @@ fn the_robot_configuration_climbs_every_step_on_servos_20_times_stiffer_with_two
     let standing = f(&s["processes"]["hal"]["initial_base_position"][2]);
     let z = f(&s["final_base_position"][2]);
     assert!((z - (standing + 5.0 * 0.185)).abs() < 0.03, "on the top tread: final base height {z}");
+}
+
+#[test]
+fn the_staircase_with_the_real_com_2cm_behind_the_models_is_climbed_after_the_com_calibration() {
+    // Servos x20, two cycles of latency, 10 % more mass: it fell at the fifth step before the
+    // calibration. The calibration must find the simulation's offset (2 cm behind, in the base's
+    // frame; the mass scale moves no CoM) standing at start.
+    let s = run("stairs_com_behind_stiff_servos.toml", "robust_stairs_com");
+    let calibration = &s["processes"]["rt_loop"]["com_calibration"];
+    assert_eq!(calibration["state"], "done", "{calibration}");
+    let offset = [f(&calibration["offset_m"][0]), f(&calibration["offset_m"][1])];
+    assert!(
+        (offset[0] + 0.02).abs() < 0.005 && offset[1].abs() < 0.005,
+        "found {offset:?}, the model error is [-0.02, 0]"
+    );
+    assert_reached_goal(&s, 10);
+    assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
 }
 
 #[test]

@@ -44,21 +44,14 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-/// The final base's horizontal distance to the plan's goal, per axis [m].
-fn goal_error(s: &Value) -> (f64, f64) {
-    let base = &s["final_base_position"];
-    let goal = &s["processes"]["rt_loop"]["walking"]["goal"];
-    (f(&base[0]) - f(&goal[0]), f(&base[1]) - f(&goal[1]))
-}
-
-/// Every one of the plan's `steps` completed, no fall, the base within 5 cm of the goal.
+/// Every one of the plan's `steps` completed, no fall, the feet within 5 cm of the goal.
 fn assert_walked_to_the_goal(s: &Value, generator: &str, steps: u64) {
     assert_eq!(s["generator"], generator);
     assert_eq!(s["fell"], false, "{generator}: {:?}", faults(s));
     assert_eq!(s["steps_planned"], steps);
     assert_eq!(s["steps_completed"], steps, "{generator}");
-    let (ex, ey) = goal_error(s);
-    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "{generator}: final base {ex:+.3}, {ey:+.3} m from the goal");
+    let (ex, ey) = feet_from_goal(s);
+    assert!(ex.abs() <= 0.05 && ey.abs() <= 0.05, "{generator}: final feet {ex:+.3}, {ey:+.3} m from the goal");
     assert_eq!(s["goal_reached"], true, "{generator}");
     assert_eq!(s["processes"]["pattern_worker"]["lmpc_failures"], 0);
     assert_eq!(s["body_contact_periods"], 0, "{generator}: {}", s["first_body_contact"]);
@@ -85,7 +78,7 @@ fn assert_climbed_the_staircase(s: &Value, standing_base_height: f64, generator:
     assert!(faults(s).is_empty(), "{generator}: {:?}", faults(s));
     assert_eq!(s["steps_planned"], 10);
     assert_eq!(s["steps_completed"], 10, "{generator}");
-    assert_eq!(s["goal_reached"], true, "{generator}: final base {}", s["final_base_position"]);
+    assert_eq!(s["goal_reached"], true, "{generator}: final soles {} from the goal", s["goal_offset_m"]);
     // Only the soles touched the stairs (a shin on a nosing would carry the robot up).
     assert_eq!(s["body_contact_periods"], 0, "{generator}: {}", s["first_body_contact"]);
     // Standing on the top tread as it stood on the floor before the first step.

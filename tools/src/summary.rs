@@ -4,8 +4,8 @@ use serde_json::{json, Map, Value};
 
 use robot_model::scenario::Scenario;
 
-/// Distance in x and y within which the final base must be of the final stance midpoint for
-/// `goal_reached` [m] (docs/design.md §9).
+/// Distance in x and y within which the midpoint of the final soles (ground truth) must be of the
+/// plan's final stance midpoint for `goal_reached` [m] (docs/design.md §9).
 pub const GOAL_TOLERANCE_M: f64 = 0.05;
 
 /// What the supervisor itself observed.
@@ -51,12 +51,15 @@ pub fn build(
     let (steps_planned, steps_completed) = (count("steps_planned"), count("steps_completed"));
     let origin = json!([0.0, 0.0]);
     let goal = walking.and_then(|w| w.get("goal")).unwrap_or(&origin);
-    let goal_reached = match (&final_base, fell) {
-        (Some(base @ Value::Array(p)), Some(false)) if p.len() == 3 => goal_offset(base, goal).is_some_and(|(x, y)| {
+    // Where the walk put the feet: the midpoint of the final soles. Not the base: in the
+    // half-sitting posture the base stands 1.5 to 3 cm behind the soles' midpoint, and with a CoM
+    // that differs from the model's, balancing the real CoM moves it further.
+    let final_stance = get(hal, "final_sole_positions").and_then(stance_midpoint);
+    let offset = final_stance.as_ref().and_then(|stance| goal_offset(stance, goal));
+    let goal_reached = fell == Some(false)
+        && offset.is_some_and(|(x, y)| {
             steps_completed == steps_planned && x.abs() <= GOAL_TOLERANCE_M && y.abs() <= GOAL_TOLERANCE_M
-        }),
-        _ => false,
-    };
+        });
     let compute = get(rt, "cycle_compute_us").map(|c| json!({"p50": c["p50"], "p99": c["p99"], "max": c["max"]}));
     let mut processes = Map::new();
     for (name, v) in [("hal", hal), ("rt_loop", rt), ("pattern_worker", worker), ("logger", logger)] {
@@ -83,6 +86,9 @@ pub fn build(
         "steps_completed": steps_completed,
         "goal_reached": goal_reached,
         "final_base_position": final_base,
+        // Midpoint of the final soles (ground truth) and its offset from the goal, x and y [m].
+        "final_stance_position": final_stance,
+        "goal_offset_m": offset.map(|(x, y)| [x, y]),
         // Estimated DCM against the reference; measured ZMP against the support edge.
         "dcm_error_rms_m": get(rt, "dcm_error_rms_m"),
         "dcm_error_max_m": get(rt, "dcm_error_max_m"),
@@ -103,7 +109,14 @@ pub fn build(
     })
 }
 
-/// The final base's horizontal offset from the goal `(x, y)` [m], from their JSON arrays.
+/// The midpoint of the two soles of `[[x, y, z]; 2]`, as a JSON array.
+fn stance_midpoint(soles: &Value) -> Option<Value> {
+    let coordinate = |f: usize, k: usize| soles.get(f)?.get(k)?.as_f64();
+    let mid = (0..3).map(|k| Some(0.5 * (coordinate(0, k)? + coordinate(1, k)?))).collect::<Option<Vec<f64>>>()?;
+    Some(json!(mid))
+}
+
+/// A position's horizontal offset from the goal `(x, y)` [m], from their JSON arrays.
 fn goal_offset(base: &Value, goal: &Value) -> Option<(f64, f64)> {
     let xy = |v: &Value| Some((v.get(0)?.as_f64()?, v.get(1)?.as_f64()?));
     let ((x, y), (gx, gy)) = (xy(base)?, xy(goal)?);
@@ -117,7 +130,7 @@ pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<Stri
     let mut lines = Vec::new();
     let fall = summary["fall_time_s"].as_f64();
     let walking = &summary["processes"]["rt_loop"]["walking"];
-    let offset = goal_offset(&summary["final_base_position"], &walking["goal"]);
+    let offset = summary["goal_offset_m"].as_array().and_then(|o| Some((o.first()?.as_f64()?, o.get(1)?.as_f64()?)));
     let fell = fall.map(|t| format!("fell at t={t:.2} s"));
     if walking.is_object() {
         let steps = format!("{} of {} steps", summary["steps_completed"], summary["steps_planned"]);
@@ -126,7 +139,7 @@ pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<Stri
             (None, Some((dx, dy))) => {
                 let verdict = if summary["goal_reached"] == true { "goal reached" } else { "goal missed" };
                 format!(
-                    "{verdict}: the base ended {:.1} cm from the goal ({:+.1} cm in x, {:+.1} cm in y; tolerance {:.0} cm)",
+                    "{verdict}: the feet ended {:.1} cm from the goal ({:+.1} cm in x, {:+.1} cm in y; tolerance {:.0} cm)",
                     dx.hypot(dy) * 100.0,
                     dx * 100.0,
                     dy * 100.0,
@@ -152,10 +165,10 @@ pub fn outcome_lines(summary: &Value, log: Option<&std::path::Path>) -> Vec<Stri
 mod tests {
     use super::*;
 
-    fn walk(fall: Option<f64>, base: [f64; 3], reached: bool) -> Value {
+    fn walk(fall: Option<f64>, offset: [f64; 2], reached: bool) -> Value {
         json!({
             "fall_time_s": fall,
-            "final_base_position": base,
+            "goal_offset_m": offset,
             "steps_completed": 9,
             "steps_planned": 11,
             "goal_reached": reached,
@@ -165,11 +178,11 @@ mod tests {
 
     #[test]
     fn the_outcome_says_steps_and_the_distance_to_the_goal_or_the_fall() {
-        let lines = outcome_lines(&walk(None, [1.97, 0.04, 0.8], true), Some(std::path::Path::new("run.mcap")));
-        assert_eq!(lines[0], "walk: 9 of 11 steps, goal reached: the base ended 5.0 cm from the goal (-3.0 cm in x, +4.0 cm in y; tolerance 5 cm)");
+        let lines = outcome_lines(&walk(None, [-0.03, 0.04], true), Some(std::path::Path::new("run.mcap")));
+        assert_eq!(lines[0], "walk: 9 of 11 steps, goal reached: the feet ended 5.0 cm from the goal (-3.0 cm in x, +4.0 cm in y; tolerance 5 cm)");
         assert!(lines[1].starts_with("log: run.mcap (figures: `stack plot run.mcap --out DIR`"), "{}", lines[1]);
         assert!(lines[1].contains("`stack render run.mcap --out run.gif`"), "{}", lines[1]);
-        let lines = outcome_lines(&walk(Some(7.066), [1.0, 0.0, 0.2], false), None);
+        let lines = outcome_lines(&walk(Some(7.066), [-1.0, 0.0], false), None);
         assert_eq!(lines, ["walk: 9 of 11 steps, fell at t=7.07 s"]);
         let stand = json!({"fall_time_s": null, "processes": {"rt_loop": {}}});
         assert_eq!(outcome_lines(&stand, None), ["stand: standing at the end"]);

@@ -511,11 +511,7 @@ impl Row {
     }
 
     fn lateral_error(&self) -> Option<f64> {
-        let s = self.summary.as_ref()?;
-        let p = s["final_base_position"].as_array()?;
-        let goal = s["processes"]["rt_loop"]["walking"]["goal"].as_array();
-        let gy = goal.and_then(|g| g.get(1)).and_then(Value::as_f64).unwrap_or(0.0);
-        Some(p.get(1)?.as_f64()? - gy)
+        self.summary.as_ref()?["goal_offset_m"].get(1)?.as_f64()
     }
 }
 
