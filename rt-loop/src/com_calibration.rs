@@ -54,6 +54,12 @@ pub const WINDOW: (u32, u32) = (30, 110);
 pub const RAMP_FRAMES: u32 = 80;
 /// Frames averaged for the CoM velocity at each end of the window.
 pub const VELOCITY_FRAMES: u32 = 10;
+/// Offsets smaller than this on an axis are not applied [m]: on the robot as modelled the
+/// calibration finds up to 4 mm (over the robustness matrix's runs without a CoM offset: the
+/// torso's angular momentum as the plan's torso pitch ramps in, which the LIPM leaves out, on the
+/// staircase), and 4 mm applied there made a knee touch a nosing at the front of the stair band
+/// (docs/robustness.md, cause 9).
+pub const RESOLUTION_M: f64 = 0.005;
 /// Largest tilt correction accepted [rad] (5 degrees).
 pub const MAX_TILT_CORRECTION_RAD: f64 = 0.087;
 
@@ -71,6 +77,8 @@ pub enum CalibrationState {
     Done {
         /// The offset `[x, y]` [m].
         offset_m: [f64; 2],
+        /// The offset applied: an axis within [`RESOLUTION_M`] is not.
+        applied_m: [f64; 2],
         /// The tilt correction `[roll, pitch]` [rad].
         tilt_correction_rad: [f64; 2],
     },
@@ -228,9 +236,14 @@ impl ComCalibration {
         if too_large {
             self.state = CalibrationState::Refused { offset_m: offset.into(), tilt_correction_rad: [roll, pitch] };
         } else {
-            self.offset_base = offset;
+            // Within the calibration's resolution an axis is left as modelled.
+            self.offset_base = offset.map(|v| if v.abs() < RESOLUTION_M { 0.0 } else { v });
             self.tilt = tilt;
-            self.state = CalibrationState::Done { offset_m: offset.into(), tilt_correction_rad: [roll, pitch] };
+            self.state = CalibrationState::Done {
+                offset_m: offset.into(),
+                applied_m: self.offset_base.into(),
+                tilt_correction_rad: [roll, pitch],
+            };
         }
     }
 
@@ -331,17 +344,17 @@ mod tests {
 
     fn done(calibration: &ComCalibration) -> ([f64; 2], [f64; 2]) {
         match calibration.state() {
-            CalibrationState::Done { offset_m, tilt_correction_rad } => (offset_m, tilt_correction_rad),
+            CalibrationState::Done { offset_m, tilt_correction_rad, .. } => (offset_m, tilt_correction_rad),
             state => panic!("{state:?}"),
         }
     }
 
     #[test]
     fn it_finds_the_offset_of_a_swaying_pendulum_in_the_bases_frame() {
-        // Facing +y (yaw 90 degrees), the real CoM 2 cm behind and 5 mm to the left of the model's:
+        // Facing +y (yaw 90 degrees), the real CoM 2 cm behind and 8 mm to the left of the model's:
         // in the world -x is the robot's left, -y its back.
         let yaw = std::f64::consts::FRAC_PI_2;
-        let body = Vector2::new(-0.02, 0.005);
+        let body = Vector2::new(-0.02, 0.008);
         let world = Rotation2::new(yaw) * body;
         let calibration = Sway { yaw, ..still(world) }.calibrated();
         let (offset, tilt) = done(&calibration);
@@ -383,6 +396,15 @@ mod tests {
         let (offset, _) = done(&calibration);
         assert!((offset[0] - 0.01).abs() < 2e-4, "{offset:?}");
         assert!((mean.x - 0.01).abs() > 5e-4, "the mean alone {mean:?} is as good: the test shows nothing");
+    }
+
+    #[test]
+    fn an_axis_within_the_resolution_is_reported_and_not_applied() {
+        let calibration = still(Vector2::new(0.012, 0.003)).calibrated();
+        let CalibrationState::Done { offset_m, applied_m, .. } = calibration.state() else { panic!() };
+        assert!((offset_m[1] - 0.003).abs() < 2e-4 && (offset_m[0] - 0.012).abs() < 2e-4, "{offset_m:?}");
+        assert_eq!(applied_m, [offset_m[0], 0.0]);
+        assert!((calibration.offset(0.0) - Vector3::new(offset_m[0], 0.0, 0.0)).norm() < 1e-12);
     }
 
     #[test]
