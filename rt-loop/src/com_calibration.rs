@@ -101,7 +101,7 @@ pub enum CalibrationState {
 pub struct Frame {
     /// Measured ZMP [m].
     pub zmp: Vector3<f64>,
-    /// Kinematic (model) CoM [m] and its velocity [m/s].
+    /// Kinematic (model) CoM [m].
     pub com: Vector3<f64>,
     /// Kinematic CoM velocity [m/s].
     pub com_velocity: Vector3<f64>,
@@ -141,9 +141,8 @@ pub struct ComCalibration {
     /// end, and at its end (for its mean velocity at each end).
     base_positions: [Vector2<f64>; 4],
     max: f64,
-    /// The offset in the base's yaw frame and the tilt correction (world) measured.
+    /// The offset applied, in the base's yaw frame.
     offset_base: Vector2<f64>,
-    tilt: UnitQuaternion<f64>,
 }
 
 impl ComCalibration {
@@ -165,7 +164,6 @@ impl ComCalibration {
             base_positions: [Vector2::zeros(); 4],
             max: params.max_com_calibration,
             offset_base: Vector2::zeros(),
-            tilt: UnitQuaternion::identity(),
         }
     }
 
@@ -238,7 +236,6 @@ impl ComCalibration {
         } else {
             // Within the calibration's resolution an axis is left as modelled.
             self.offset_base = offset.map(|v| if v.abs() < RESOLUTION_M { 0.0 } else { v });
-            self.tilt = tilt;
             self.state = CalibrationState::Done {
                 offset_m: offset.into(),
                 applied_m: self.offset_base.into(),
@@ -378,7 +375,8 @@ mod tests {
         let (offset, correction) = done(&calibration);
         assert!((offset[0] - 0.01).abs() < 3e-4 && offset[1].abs() < 3e-4, "offset {offset:?}");
         assert!((correction[0] - 0.0349).abs() < 1e-3 && (correction[1] + 0.0175).abs() < 1e-3, "tilt {correction:?}");
-        assert!(calibration.tilt.angle_to(&tilt) < 1e-3, "{:?} vs {tilt:?}", calibration.tilt);
+        let found = UnitQuaternion::from_euler_angles(correction[0], correction[1], 0.0);
+        assert!(found.angle_to(&tilt) < 1e-3, "{found:?} vs {tilt:?}");
     }
 
     #[test]
