@@ -1,7 +1,7 @@
 //! Solve times of the pattern generators against docs/design.md §10: the LMPC re-solve (N = 16, both
 //! horizontal axes) on the pendulum benchmark's walk, and one foot-guided evaluation (nominal, and
 //! with step-timing adaptation), the VHIP capture problem (n = 10, a step up; and its vertical
-//! part alone, as the walking VHIP solves it), and one whole walking preview (400 samples of 5 ms)
+//! part alone, as the walking VHIP solves it), and one whole walking preview (400 samples of 5 ms; the LMPC's 320, its horizon)
 //! per generator on the staircase plan.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -77,10 +77,10 @@ fn walking_previews(c: &mut Criterion) {
         request.com = [0.14, 0.0, 0.83];
         request.com_velocity = [0.35, 0.17, 0.1];
         request.com_acceleration = state.com_acceleration;
-        c.bench_function(&format!("walking_preview_400_samples_{name}"), |b| {
+        c.bench_function(&format!("walking_preview_{name}"), |b| {
             b.iter(|| {
                 pattern.plan_once(&request, &mut preview);
-                std::hint::black_box(preview.samples[399].com)
+                std::hint::black_box(preview.samples[preview.sample_count as usize - 1].com)
             })
         });
     }

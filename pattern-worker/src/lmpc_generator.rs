@@ -1,15 +1,17 @@
 //! The `lmpc` generator: the LMPC of [`crate::lmpc`], one per axis (N = 16 x 0.1 s, the ZMP boxes
 //! of the timeline, terminal DCM and ZMP on the last ZMP reference, a DCM tracking term on the
 //! timeline's reference DCM), from the request's CoM position, velocity and acceleration; its
-//! piecewise-constant jerks are integrated exactly on the 5 ms grid. Past the horizon the preview
-//! continues as the LIPM with the ZMP held at its terminal value (where the DCM is: the CoM comes
-//! to rest over it).
+//! piecewise-constant jerks are integrated exactly on the 5 ms grid. The preview ends with the
+//! horizon (1.6 s, 320 samples): its last sample is a state the LMPC planned, the DCM on the
+//! terminal ZMP, from which a robot whose worker stopped answering can halt. (Continued past the
+//! horizon with the ZMP held at its terminal value, the CoM came to rest there while the timeline
+//! went on lifting feet: halted at that end, the robot stood on one foot with its DCM between
+//! the feet, and 1 to 3 of 21 such halts fell.)
 
 use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::Plan;
-use robot_model::pendulum::lipm_step;
 use robot_model::scenario::CONTROL_PERIOD_S;
-use shm_types::Preview;
+use shm_types::{Preview, PREVIEW_CAPACITY};
 
 use crate::lmpc::{AxisInput, Lmpc};
 use crate::walking_pattern::{lmpc_params, sample, ComState, PatternGenerator, PatternStats, Planning};
@@ -68,31 +70,23 @@ impl PatternGenerator for LmpcGenerator {
         }
         let dt = CONTROL_PERIOD_S;
         let per_step = (p.step / dt).round() as usize;
-        let horizon_samples = n * per_step;
         let mut state = [Vector3::new(c0.x, cd0.x, cdd0.x), Vector3::new(c0.y, cd0.y, cdd0.y)];
-        let (mut c, mut cd, mut z_hold) = (c0, cd0, Vector2::zeros());
-        for (k, out) in preview.samples.iter_mut().enumerate() {
+        for (k, out) in preview.samples.iter_mut().take(self.planned_samples()).enumerate() {
             let t = t0 + k as f64 * dt;
-            if k < horizon_samples {
-                c = Vector2::new(state[0][0], state[1][0]);
-                cd = Vector2::new(state[0][1], state[1][1]);
-                let cdd = Vector2::new(state[0][2], state[1][2]);
-                *out = sample(timeline, p.omega, t, c, cd, cdd, c - cdd / w2);
-                for axis in 0..2 {
-                    state[axis] = Lmpc::integrate(&state[axis], jerks[axis][k / per_step], dt);
-                }
-                if k + 1 == horizon_samples {
-                    // Past the horizon: the LIPM on the terminal ZMP.
-                    c = Vector2::new(state[0][0], state[1][0]);
-                    cd = Vector2::new(state[0][1], state[1][1]);
-                    z_hold = c - Vector2::new(state[0][2], state[1][2]) / w2;
-                }
-            } else {
-                *out = sample(timeline, p.omega, t, c, cd, (c - z_hold) * w2, z_hold);
-                lipm_step(&mut c, &mut cd, &z_hold, p.omega, dt);
+            let c = Vector2::new(state[0][0], state[1][0]);
+            let cd = Vector2::new(state[0][1], state[1][1]);
+            let cdd = Vector2::new(state[0][2], state[1][2]);
+            *out = sample(timeline, p.omega, t, c, cd, cdd, c - cdd / w2);
+            for axis in 0..2 {
+                state[axis] = Lmpc::integrate(&state[axis], jerks[axis][k / per_step], dt);
             }
         }
         true
+    }
+
+    fn planned_samples(&self) -> usize {
+        let p = self.lmpc[0].params();
+        (p.horizon * (p.step / CONTROL_PERIOD_S).round() as usize).min(PREVIEW_CAPACITY)
     }
 
     fn record_failure(&self, counts: &mut PatternStats) {

@@ -74,10 +74,18 @@ pub struct Planning<'a> {
 /// A walking-pattern generator: the CoM motion of a preview along the plan's timeline, from the
 /// request's state. One file implements it and one line of [`crate::generators`] names it.
 pub trait PatternGenerator {
-    /// Writes every sample of `preview` from the CoM state `com` at pattern time `t0` [s] (its
-    /// horizontal motion, and its vertical one when [`Self::plans_height`]); false when it could
-    /// not, and foot-guided control plans that preview instead.
+    /// Writes the first [`Self::planned_samples`] samples of `preview` from the CoM state `com` at
+    /// pattern time `t0` [s] (its horizontal motion, and its vertical one when
+    /// [`Self::plans_height`]); false when it could not, and foot-guided control plans that
+    /// preview instead.
     fn plan(&mut self, planning: &mut Planning<'_>, t0: f64, com: &ComState, preview: &mut Preview) -> bool;
+
+    /// Samples of a preview the generator plans: its horizon, up to the preview's capacity (2 s).
+    /// The preview ends there: a worker that stops answering leaves the robot the last state the
+    /// generator planned to halt from.
+    fn planned_samples(&self) -> usize {
+        PREVIEW_CAPACITY
+    }
 
     /// Adds a failed [`Self::plan`] to the counters.
     fn record_failure(&self, _counts: &mut PatternStats) {}
@@ -180,7 +188,9 @@ impl WalkingPattern {
         };
         let mut planning = Planning { timeline: &self.timeline, omega: self.omega, counts: &mut self.counts };
         let planned = self.generator.plan(&mut planning, t0, &com, preview);
+        preview.sample_count = self.generator.planned_samples().min(PREVIEW_CAPACITY) as u32;
         if !planned {
+            preview.sample_count = PREVIEW_CAPACITY as u32;
             self.generator.record_failure(&mut self.counts);
             let mut planning = Planning { timeline: &self.timeline, omega: self.omega, counts: &mut self.counts };
             crate::foot_guided_generator::FootGuidedGenerator.plan(&mut planning, t0, &com, preview);
@@ -189,7 +199,7 @@ impl WalkingPattern {
         // from the robot's height to the plan's over the standing time.
         let own_height = planned && self.generator.plans_height();
         let gap = self.timeline.com_height() + self.timeline.at(0.0).zmp.z - h0;
-        for (k, s) in preview.samples.iter_mut().enumerate() {
+        for (k, s) in preview.samples.iter_mut().take(preview.sample_count as usize).enumerate() {
             let t = t0 + k as f64 * CONTROL_PERIOD_S;
             if t < WALK_START_S && !own_height {
                 let (v, dv, ddv) = min_jerk(t / WALK_START_S);
@@ -202,7 +212,6 @@ impl WalkingPattern {
         preview.request_seq = request.header.seq;
         preview.start_cycle = request.cycle;
         preview.sample_period_ns = CONTROL_PERIOD_NS;
-        preview.sample_count = PREVIEW_CAPACITY as u32;
         self.counts.previews += 1;
     }
 }
@@ -287,27 +296,31 @@ mod tests {
     }
 
     /// Replans every 0.1 s from the previous preview's sample (the rt-loop's reference state),
-    /// as the worker runs, over the whole walk; returns the samples used, one per 5 ms.
-    fn walk(p: &mut WalkingPattern, height: f64) -> Vec<PreviewSample> {
+    /// as the worker runs, from the start to `end` [s]; hands each preview and its cycle to `each`.
+    fn replan_along(p: &mut WalkingPattern, height: f64, end: f64, mut each: impl FnMut(u64, &Preview)) {
         let mut preview = Box::new(Preview::zeroed());
         let mut request = PlanRequest::zeroed();
         request.com = [0.0, 0.0, height];
-        let mut used = Vec::new();
-        let end = ((p.timeline().end() + 1.5) / CONTROL_PERIOD_S) as u64;
+        let end = (end / CONTROL_PERIOD_S) as u64;
         let mut cycle = 0;
         while cycle < end {
             request.cycle = cycle;
             request.pattern_cycle = cycle;
             p.plan_once(&request, &mut preview);
-            for k in 0..20 {
-                used.push(preview.samples[k]);
-            }
+            each(cycle, &preview);
             let next = preview.samples[20];
             request.com = next.com;
             request.com_velocity = next.com_velocity;
             request.com_acceleration = next.com_acceleration;
             cycle += 20;
         }
+    }
+
+    /// [`replan_along`] over the whole walk; returns the samples used, one per 5 ms.
+    fn walk(p: &mut WalkingPattern, height: f64) -> Vec<PreviewSample> {
+        let end = p.timeline().end() + 1.5;
+        let mut used = Vec::new();
+        replan_along(p, height, end, |_, preview| used.extend_from_slice(&preview.samples[..20]));
         used
     }
 
@@ -336,6 +349,29 @@ mod tests {
         assert!(err < 0.01 && speed < 0.01, "{generator:?}: final CoM {err} m from the goal at {speed} m/s");
         assert!((last.com[2] - plan.com_height).abs() < 1e-9);
         assert_eq!(p.stats().lmpc_failures, 0);
+    }
+
+    #[test]
+    fn the_lmpc_preview_ends_with_its_horizon_on_a_state_it_planned_to_stop_from() {
+        // Each preview of the 2 m walk, planned from the previous one's state every 0.1 s: it
+        // holds the horizon's 1.6 s, and its last sample's DCM is on the ZMP reference there (the
+        // terminal constraint): a robot whose worker stops answering halts from a captured state.
+        let (mut p, _) = pattern(Generator::Lmpc, "walk_forward_2m.toml");
+        let timeline = p.timeline().clone();
+        let mut worst = 0.0f64;
+        replan_along(&mut p, 0.76, timeline.end(), |cycle, preview| {
+            assert_eq!(preview.sample_count, 320);
+            let last = preview.samples[319];
+            let z = timeline.at((cycle + 320) as f64 * CONTROL_PERIOD_S).zmp;
+            worst = worst.max(((last.dcm[0] - z.x).powi(2) + (last.dcm[1] - z.y).powi(2)).sqrt());
+        });
+        assert_eq!(p.stats().lmpc_fallbacks, 0);
+        assert!(worst < 1e-3, "the last DCM {worst} m from the ZMP reference");
+        // Foot-guided control plans the whole 2 s.
+        let (mut fg, _) = pattern(Generator::FootGuided, "walk_forward_2m.toml");
+        let mut preview = Box::new(Preview::zeroed());
+        fg.plan_once(&PlanRequest::zeroed(), &mut preview);
+        assert_eq!(preview.sample_count, PREVIEW_CAPACITY as u32);
     }
 
     #[test]
@@ -413,7 +449,7 @@ mod tests {
         assert!((preview.samples[0].com[2] - 0.75).abs() < 1e-12);
         let at_start = (WALK_START_S / CONTROL_PERIOD_S) as usize;
         assert!((preview.samples[at_start].com[2] - plan.com_height).abs() < 1e-9);
-        assert!(preview.samples.iter().all(|s| s.has_sole_targets()));
+        assert!(preview.samples[..preview.sample_count as usize].iter().all(|s| s.has_sole_targets()));
     }
     #[test]
     fn the_plans_ref_vel_pulls_the_lmpc_com_velocity_towards_it() {

@@ -194,6 +194,12 @@ impl FootstepFollower {
         }
     }
 
+    /// The last touchdown put a swing foot back where it took off (a halt's landing): it was not
+    /// a step.
+    pub fn retract_step(&mut self) {
+        self.steps_completed = self.steps_completed.saturating_sub(1);
+    }
+
     /// The swing in the air (lifted, not landed): its foot and the preview's step index.
     pub fn swing_in_air(&self) -> Option<(usize, u32)> {
         self.swing.filter(|s| s.monitor.lifted() && !s.monitor.done()).map(|s| (s.foot, s.step))
@@ -364,6 +370,10 @@ pub struct HaltLanding {
     end: f64,
     /// The plan's foothold (world).
     landing: Isometry3<f64>,
+    /// When the follower confirmed the touchdown [s].
+    touchdown: Option<f64>,
+    /// Whether the foothold is the step's takeoff (the foot goes back).
+    back: bool,
 }
 
 impl HaltLanding {
@@ -376,6 +386,9 @@ impl HaltLanding {
     /// Height of the arc added to the straight path from the swing's last target to the
     /// foothold [m] (a foot that had just lifted clears the ground on its way).
     pub const ARC_HEIGHT_M: f64 = 0.03;
+    /// Duration of the weight transfer after the touchdown [s]: the resting reference moves from
+    /// over the support sole to over both soles (as long as the plan's initial double support).
+    pub const TRANSFER_S: f64 = 0.6;
 
     /// Whether resting on `support` alone can stop the robot: its DCM `dcm` (world) lies on the
     /// sole, [`HaltLanding::CAPTURE_MARGIN_M`] inside its edges.
@@ -396,10 +409,31 @@ impl HaltLanding {
     }
 
     /// The rest of the swing of `foot` from the last preview sample `last` at time `t` [s] onto
-    /// `landing`.
-    pub fn new(last: &PreviewSample, foot: usize, landing: Isometry3<f64>, t: f64) -> Self {
+    /// `landing`, the step's takeoff foothold when `back`.
+    pub fn new(last: &PreviewSample, foot: usize, landing: Isometry3<f64>, t: f64, back: bool) -> Self {
         let end = t + last.phase_remaining.max(Self::MIN_DURATION_S);
-        Self { last: *last, foot, start: t, end, landing }
+        Self { last: *last, foot, start: t, end, landing, touchdown: None, back }
+    }
+
+    /// Whether the foot goes back onto the step's takeoff foothold.
+    pub fn went_back(&self) -> bool {
+        self.back
+    }
+
+    /// Whether the foot has landed and the weight transfer onto both feet is over at `t` [s].
+    pub fn settled(&self, t: f64) -> bool {
+        self.touchdown.is_some_and(|t0| t >= t0 + Self::TRANSFER_S)
+    }
+
+    /// The follower confirmed the touchdown at `t` [s].
+    pub fn touched_down(&mut self, t: f64) {
+        self.touchdown.get_or_insert(t);
+    }
+
+    /// Progress of the weight transfer onto both feet at `t` [s], smoothstep from 0 at the
+    /// touchdown to 1 [`HaltLanding::TRANSFER_S`] later; `None` before the touchdown.
+    pub fn transfer(&self, t: f64) -> Option<f64> {
+        self.touchdown.map(|t0| smoothstep(((t - t0) / Self::TRANSFER_S).clamp(0.0, 1.0)))
     }
 
     /// The preview sample at time `t` [s]: the last one with the swing foot's target moved on
@@ -734,7 +768,7 @@ mod tests {
         let mut last = sample(ContactPhase::LeftSupport, 1, 0.6, 0.01);
         last.sole_yaw[RIGHT] = 0.02;
         let landing = pose([0.3, -0.08, 0.0], 0.0, 0.1);
-        let h = HaltLanding::new(&last, RIGHT, landing, 2.0);
+        let h = HaltLanding::new(&last, RIGHT, landing, 2.0, false);
         let start = h.sample(2.0);
         assert_eq!(start.sole_position[RIGHT], last.sole_position[RIGHT], "continuous with the last sample");
         assert!((start.sole_yaw[RIGHT] - 0.02).abs() < 1e-12);
@@ -748,7 +782,7 @@ mod tests {
         assert_eq!(end.sole_position[LEFT], last.sole_position[LEFT], "the support foot stays");
         // A halt at the very end of the swing still gets the shortest duration.
         last.phase_remaining = 0.01;
-        let late = HaltLanding::new(&last, RIGHT, landing, 2.0);
+        let late = HaltLanding::new(&last, RIGHT, landing, 2.0, false);
         assert!((late.sample(2.0).phase_remaining - HaltLanding::MIN_DURATION_S).abs() < 1e-12);
     }
 

@@ -477,12 +477,12 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         let _ = command_notifier.notify();
         let t_command = clock::monotonic_ns();
 
-        if cycle.is_multiple_of(u64::from(scenario.rt.replan_every_cycles)) {
+        let due = cycle.is_multiple_of(u64::from(scenario.rt.replan_every_cycles));
+        if let Some((pattern_cycle, halted)) = walk.request_pattern_cycle(cycle).filter(|_| due) {
             request.header.seq += 1;
             request.header.stamp_ns = frame.header.stamp_ns;
             request.header.publish_mono_ns = t_command;
             request.cycle = cycle;
-            let (pattern_cycle, halted) = walk.request_pattern_cycle(cycle);
             request.pattern_cycle = pattern_cycle;
             request.header.flags = if halted { PlanRequest::FLAG_HALTED } else { 0 };
             match reference.sample {

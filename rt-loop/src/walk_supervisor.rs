@@ -13,7 +13,7 @@
 use std::fmt;
 
 use nalgebra::{Isometry3, Vector3};
-use shm_types::PreviewSample;
+use shm_types::{PreviewSample, LEFT, RIGHT};
 
 use crate::footstep_follower::{FootState, FootstepFollower, HaltLanding};
 use crate::reference::Reference;
@@ -32,11 +32,14 @@ pub enum WalkState {
     /// The walking preview ran out (worker dead or late) or the HAL reported a hardware fault:
     /// the robot rests over its support (`rest`), pattern time stands at `pattern_cycle` since
     /// the control cycle `since_cycle` (the plan requests ask for it, from rest); a swing that
-    /// was in the air is put down on `landing`'s foothold, and such a halt never resumes.
+    /// was in the air is put down on `landing`'s foothold, and the walk goes on from the double
+    /// support that foothold stands in (after the step, or before it when the foot went back).
     Halted {
         /// The resting reference.
         rest: PreviewSample,
-        /// Pattern time of the halt [cycles].
+        /// Pattern time the walk goes on from [cycles]: the halt's, or with a swing put down,
+        /// a cycle of the double support after its step (landing foothold) or before it
+        /// (takeoff foothold).
         pattern_cycle: u64,
         /// Control cycle of the halt.
         since_cycle: u64,
@@ -83,6 +86,9 @@ pub enum WalkFault {
 pub enum AfterHalt {
     /// The walk resumed at this robot time [s].
     Resumed(f64),
+    /// The swing foot was put down, the robot rested on both feet and the walk resumed at this
+    /// robot time [s].
+    LandedResumed(f64),
     /// The swing foot was put down and the robot stopped on both feet.
     Landed,
     /// A worker answered while the robot was not at rest on its support.
@@ -106,6 +112,10 @@ impl fmt::Display for WalkFault {
             Self::PreviewRanOut { at_s: t, then: AfterHalt::Resumed(r) } => write!(
                 f,
                 "rt-loop: the walking preview ran out at t={t:.3} s; walking stopped at rest over the support, resumed at t={r:.3} s"
+            ),
+            Self::PreviewRanOut { at_s: t, then: AfterHalt::LandedResumed(r) } => write!(
+                f,
+                "rt-loop: the walking preview ran out at t={t:.3} s in a single support; the swing foot was put down on a foothold, the robot rested on both feet and resumed at t={r:.3} s"
             ),
             Self::PreviewRanOut { at_s: t, then: AfterHalt::Landed } => write!(
                 f,
@@ -144,6 +154,8 @@ pub struct WalkSupervisor {
     hardware_fault_at: Option<u64>,
     /// A worker answered while the robot was not at rest (the walk stayed halted then).
     resume_refused: bool,
+    /// The walk resumed after a swing had been put down at a halt.
+    resumed_after_landing: bool,
 }
 
 impl WalkSupervisor {
@@ -158,6 +170,7 @@ impl WalkSupervisor {
             resumed_at: None,
             hardware_fault_at: None,
             resume_refused: false,
+            resumed_after_landing: false,
         }
     }
 
@@ -183,18 +196,25 @@ impl WalkSupervisor {
     }
 
     /// The pattern time a plan request made at `cycle` asks for, and whether the walk is halted
-    /// (a halted walk asks for the halt's pattern time, from rest).
-    pub fn request_pattern_cycle(&self, cycle: u64) -> (u64, bool) {
+    /// (a halted walk asks for the pattern time it goes on from, from rest); `None` while a swing
+    /// put down at a halt has not yet settled on both feet (the worker re-times a walk once per
+    /// halt, from the resting state of the request: that state must be the final one).
+    pub fn request_pattern_cycle(&self, cycle: u64) -> Option<(u64, bool)> {
         match self.state {
-            WalkState::Halted { pattern_cycle, .. } => (pattern_cycle, true),
-            _ => (self.pattern_cycle(cycle), false),
+            WalkState::Halted { landing: Some(l), .. } if !l.settled(self.pattern_t(cycle)) => None,
+            WalkState::Halted { pattern_cycle, .. } => Some((pattern_cycle, true)),
+            _ => Some((self.pattern_cycle(cycle), false)),
         }
+    }
+
+    fn pattern_t(&self, cycle: u64) -> f64 {
+        self.pattern_cycle(cycle) as f64 * robot_model::scenario::CONTROL_PERIOD_S
     }
 
     /// A halted walk resumes when a worker is back (its preview, `reference`, starts after the
     /// halt) and the robot is at rest (`at_rest`: the DCM on the resting reference, no foot
-    /// loaded that it does not stand on), unless a swing was put down or the HAL reported a
-    /// hardware fault.
+    /// loaded that it does not stand on; a swing put down at the halt settled on both feet),
+    /// unless the HAL reported a hardware fault.
     pub fn resume_if_answered(
         &mut self,
         reference: &Reference,
@@ -210,9 +230,15 @@ impl WalkSupervisor {
         if start <= since_cycle || reference.held || reference.sample.is_none() || safe_mode {
             return;
         }
-        // A halt that finished its step stands where the re-timed walk (which resumes mid-swing)
-        // does not know: it stays halted.
-        if at_rest(self.feet()) && landing.is_none() && self.hardware_fault_at.is_none() {
+        let settled = landing.is_none_or(|l| l.settled(self.pattern_t(cycle)));
+        if settled && at_rest(self.feet()) && self.hardware_fault_at.is_none() {
+            if let (Some(l), Some(f)) = (landing, self.follower.as_mut()) {
+                if l.went_back() {
+                    // Put back where it took off: the step is still to be made.
+                    f.retract_step();
+                }
+                self.resumed_after_landing = true;
+            }
             self.state = WalkState::Walking;
             self.paused_cycles = start - pattern_cycle;
             self.resumed_at.get_or_insert(cycle);
@@ -238,15 +264,27 @@ impl WalkSupervisor {
         let pattern_t = pattern_cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S;
         let landing = f.swing_in_air().and_then(|(foot, step)| {
             let &(takeoff, landing, single_support) = self.footholds.get((step as usize).checked_sub(1)?)?;
-            let foothold = if !HaltLanding::captures(&feet[1 - foot], dcm) {
-                landing
+            let back = if !HaltLanding::captures(&feet[1 - foot], dcm) {
+                false
             } else if sample.phase_remaining > (1.0 - HaltLanding::JUST_LIFTED) * single_support {
-                takeoff
+                true
             } else {
                 return None;
             };
-            Some(HaltLanding::new(sample, foot, foothold, pattern_t))
+            let foothold = if back { takeoff } else { landing };
+            // The walk goes on from the double support after the step (the sample's single
+            // support ends `phase_remaining` after it, one cycle before the halt), or from the
+            // one before it; two cycles inside either.
+            let dt = robot_model::scenario::CONTROL_PERIOD_S;
+            let remaining = (sample.phase_remaining / dt).round() as u64;
+            let elapsed = ((single_support - sample.phase_remaining).max(0.0) / dt).round() as u64;
+            let from = if back { pattern_cycle.saturating_sub(elapsed + 3) } else { pattern_cycle + remaining + 1 };
+            Some((HaltLanding::new(sample, foot, foothold, pattern_t, back), from))
         });
+        let (landing, pattern_cycle) = match landing {
+            Some((l, from)) => (Some(l), from),
+            None => (None, pattern_cycle),
+        };
         self.state = WalkState::Halted { rest: resting(sample, state), pattern_cycle, since_cycle: cycle, landing };
         self.halted_at.get_or_insert(cycle);
     }
@@ -271,17 +309,24 @@ impl WalkSupervisor {
             WalkState::Halted { landing, .. } => landing.filter(|_| !safe_mode && valid),
             _ => None,
         };
-        if let Some(landing) = landing {
-            // Halted in the air: the swing lands on its foothold, then the robot rests on both
-            // feet.
+        if let Some(mut landing) = landing {
+            // Halted in the air: the swing lands on its foothold, then the robot moves its weight
+            // onto both feet and rests on them.
             let swing = landing.sample(pattern_t);
             let mut foot_state = f.update(pattern_t, &swing, fz, measured);
             if foot_state.is_some_and(|s| s.touched_down.is_some_and(|(foot, _)| foot == landing.foot())) {
                 f.set_landed_height(landing.foot(), landing.ground_height());
                 foot_state = f.last().copied();
+                landing.touched_down(pattern_t);
             }
-            if let (Some(state), WalkState::Halted { rest, .. }) = (foot_state.as_ref(), &mut self.state) {
-                *rest = resting(&swing, state);
+            if let (Some(state), WalkState::Halted { rest, landing: kept, .. }) = (foot_state.as_ref(), &mut self.state)
+            {
+                *kept = Some(landing);
+                let support = 1 - landing.foot();
+                *rest = match landing.transfer(pattern_t) {
+                    Some(u) if state.contact[support] => transferring(&swing, state, support, u),
+                    _ => resting(&swing, state),
+                };
             }
             return foot_state;
         }
@@ -319,6 +364,7 @@ impl WalkSupervisor {
             stats.walking_stopped_at_s = Some(time(at));
             stats.walking_resumed_at_s = self.resumed_at.map(time);
             let then = match stats.walking_resumed_at_s {
+                Some(r) if self.resumed_after_landing => AfterHalt::LandedResumed(r),
                 Some(r) => AfterHalt::Resumed(r),
                 None if landed => AfterHalt::Landed,
                 None if self.resume_refused => AfterHalt::NotAtRest,
@@ -342,10 +388,30 @@ impl WalkSupervisor {
     }
 }
 
+/// The resting reference of a weight transfer from the sole `support` alone onto both feet,
+/// `u` of the way (0 to 1): the CoM, DCM and ZMP at rest on the straight line from above that
+/// sole to above the centre of the feet in contact, the left-foot ratio the ZMP's place between
+/// the two soles (all on `support` at the start, half on each at the end).
+fn transferring(s: &PreviewSample, feet: &FootState, support: usize, u: f64) -> PreviewSample {
+    let mut r = resting(s, feet);
+    let from = feet.anchors[support].translation.vector.xy();
+    let to = nalgebra::Vector2::new(r.zmp[0], r.zmp[1]);
+    let p = from + (to - from) * u;
+    r.com[..2].copy_from_slice(p.as_slice());
+    r.zmp[..2].copy_from_slice(p.as_slice());
+    r.dcm = r.com;
+    if feet.contact == [true, true] {
+        let (l, rt) = (feet.anchors[LEFT].translation.vector.xy(), feet.anchors[RIGHT].translation.vector.xy());
+        let across = l - rt;
+        r.left_foot_ratio = ((p - rt).dot(&across) / across.norm_squared().max(1e-9)).clamp(0.0, 1.0);
+    }
+    r
+}
+
 /// The resting reference over the feet in contact: the CoM and ZMP above their centre, at rest.
 fn resting(s: &PreviewSample, feet: &FootState) -> PreviewSample {
     let (mut x, mut y, mut n) = (0.0, 0.0, 0.0);
-    for f in [shm_types::LEFT, shm_types::RIGHT].into_iter().filter(|&f| feet.contact[f]) {
+    for f in [LEFT, RIGHT].into_iter().filter(|&f| feet.contact[f]) {
         x += feet.anchors[f].translation.x;
         y += feet.anchors[f].translation.y;
         n += 1.0;
@@ -369,6 +435,8 @@ mod tests {
         assert!(ran_out(AfterHalt::Resumed(5.25))
             .ends_with("walking stopped at rest over the support, resumed at t=5.250 s"));
         assert!(ran_out(AfterHalt::Landed).contains("at t=4.000 s in a single support; the swing foot was put down"));
+        assert!(ran_out(AfterHalt::LandedResumed(6.5))
+            .ends_with("put down on a foothold, the robot rested on both feet and resumed at t=6.500 s"));
         assert!(ran_out(AfterHalt::NotAtRest).contains("not resumed (the robot was not at rest"));
         assert!(ran_out(AfterHalt::NotResumed).ends_with("at rest over the support (not resumed)"));
         let hw = WalkFault::HardwareFault { at_s: 4.0, walking: true, landed: true }.to_string();
@@ -391,9 +459,149 @@ mod tests {
         let foot = Foot { pose: Isometry3::identity(), x: [-0.1, 0.1], y: [-0.05, 0.05] };
         walk.halt_if_ran_out(&reference, 10, &[foot, foot], &Vector3::zeros());
         assert!(matches!(walk.state(), WalkState::Standing));
-        assert_eq!(walk.request_pattern_cycle(12), (12, false));
+        assert_eq!(walk.request_pattern_cycle(12), Some((12, false)));
         assert!(walk.held_reference().is_none());
         let faults = walk.finish(&mut RunStats::new());
         assert_eq!(faults, vec![WalkFault::HardwareFault { at_s: 7.0 * 0.005, walking: false, landed: false }]);
+    }
+
+    const DT: f64 = 0.005;
+    /// The 40 kg robot of the follower's tests: its weight [N].
+    const WEIGHT: f64 = 40.0 * 9.81;
+    const LEFT_SOLE: Vector3<f64> = Vector3::new(0.0, 0.07, 0.0);
+    const TAKEOFF: Vector3<f64> = Vector3::new(0.0, -0.07, 0.0);
+    const LANDING: Vector3<f64> = Vector3::new(0.2, -0.07, 0.0);
+
+    /// The left single support of step 1 (0.8 s from `start` [s]) at `t`: the right foot's
+    /// target at the landing, 5 cm up.
+    fn left_support(start: f64, t: f64) -> PreviewSample {
+        let mut s = PreviewSample::zeroed();
+        s.phase = shm_types::ContactPhase::LeftSupport.raw();
+        s.step = 1;
+        s.phase_remaining = start + 0.8 - t;
+        s.sole_position = [LEFT_SOLE.into(), (LANDING + Vector3::new(0.0, 0.0, 0.05)).into()];
+        s.left_foot_ratio = 1.0;
+        s
+    }
+
+    fn sole(at: Vector3<f64>) -> Foot {
+        Foot { pose: Isometry3::translation(at.x, at.y, at.z), x: [-0.1, 0.1], y: [-0.05, 0.05] }
+    }
+
+    /// A walk whose right foot lifted off for step 1 at cycle `start` and swung 4 cycles, then
+    /// halted there (preview run out) with the DCM at `dcm`; returns it and the halt's cycle.
+    fn halted_in_the_air(start: u64, dcm: Vector3<f64>) -> (WalkSupervisor, u64) {
+        let follower = FootstepFollower::new(crate::contact_switching::Params::for_mass(40.0));
+        let footholds = vec![(
+            Isometry3::translation(TAKEOFF.x, TAKEOFF.y, 0.0),
+            Isometry3::translation(LANDING.x, LANDING.y, 0.0),
+            0.8,
+        )];
+        let mut walk = WalkSupervisor::new(Some(follower), footholds);
+        let t0 = start as f64 * DT;
+        let measured =
+            [Isometry3::translation(LEFT_SOLE.x, LEFT_SOLE.y, 0.0), Isometry3::translation(TAKEOFF.x, TAKEOFF.y, 0.0)];
+        let mut stats = RunStats::new();
+        let mut last = PreviewSample::zeroed();
+        for cycle in start..start + 4 {
+            let t = cycle as f64 * DT;
+            last = left_support(t0, t);
+            walk.follow(&last, t, false, true, [WEIGHT, 0.0], measured, &mut stats);
+        }
+        let halt = start + 4;
+        let reference = Reference { sample: Some(last), age_cycles: 400, held: true, start_cycle: Some(0) };
+        walk.halt_if_ran_out(&reference, halt, &[sole(LEFT_SOLE), sole(TAKEOFF)], &dcm);
+        (walk, halt)
+    }
+
+    /// Runs the halted walk from `from` with the swing's foot landing at `at` once `touch` [s]
+    /// is reached, up to cycle `to`; returns the resting reference of the last cycle.
+    fn land(walk: &mut WalkSupervisor, from: u64, to: u64, touch: f64, at: Vector3<f64>) -> PreviewSample {
+        let mut stats = RunStats::new();
+        let measured = [Isometry3::translation(LEFT_SOLE.x, LEFT_SOLE.y, 0.0), Isometry3::translation(at.x, at.y, 0.0)];
+        for cycle in from..to {
+            let t = walk.pattern_cycle(cycle) as f64 * DT;
+            let fz = if t >= touch { [WEIGHT / 2.0; 2] } else { [WEIGHT, 0.0] };
+            walk.follow(&PreviewSample::zeroed(), t, false, true, fz, measured, &mut stats);
+        }
+        walk.held_reference().expect("halted")
+    }
+
+    #[test]
+    fn a_swing_put_down_ahead_moves_the_weight_onto_both_feet_and_the_walk_goes_on_after_its_step() {
+        // The DCM ahead of the left sole: the right foot lands on its landing foothold.
+        let (mut walk, halt) = halted_in_the_air(0, Vector3::new(0.15, 0.0, 0.0));
+        let WalkState::Halted { landing: Some(landing), pattern_cycle, .. } = *walk.state() else {
+            panic!("no landing")
+        };
+        assert!(!landing.went_back());
+        // The sample's single support ends 157 cycles after it (one before the halt): the walk
+        // goes on two cycles into the double support after the step.
+        assert_eq!(pattern_cycle, halt + 157 + 1);
+        // No request until the robot rests on both feet (the worker re-times once per halt).
+        assert_eq!(walk.request_pattern_cycle(halt + 1), None);
+        // Touched down at 0.7 s (confirmed two cycles later): the weight still on the left sole.
+        let touch = 0.7;
+        let confirmed = (touch / DT).round() as u64 + 2;
+        let just_landed = land(&mut walk, halt, confirmed, touch, LANDING);
+        assert!((just_landed.zmp[0] - LEFT_SOLE.x).abs() < 1e-9 && (just_landed.zmp[1] - LEFT_SOLE.y).abs() < 1e-9);
+        assert!((just_landed.left_foot_ratio - 1.0).abs() < 1e-9, "{}", just_landed.left_foot_ratio);
+        assert_eq!(walk.request_pattern_cycle(confirmed), None);
+        // Half-way through the transfer: on the line between the soles, the ratio following.
+        let half = confirmed + (HaltLanding::TRANSFER_S / 2.0 / DT).round() as u64;
+        let mid = land(&mut walk, confirmed, half, touch, LANDING);
+        let (centre, across) = ((LEFT_SOLE + LANDING) / 2.0, LEFT_SOLE - LANDING);
+        let u = (Vector3::new(mid.zmp[0], mid.zmp[1], 0.0) - LEFT_SOLE).norm() / (centre - LEFT_SOLE).norm();
+        assert!(u > 0.3 && u < 0.7, "{u}");
+        let ratio = (Vector3::new(mid.zmp[0], mid.zmp[1], 0.0) - LANDING).dot(&across) / across.norm_squared();
+        assert!((mid.left_foot_ratio - ratio).abs() < 1e-9 && (mid.left_foot_ratio - (1.0 - u / 2.0)).abs() < 1e-9);
+        assert_eq!(mid.com, mid.dcm);
+        assert_eq!(mid.com_velocity, [0.0; 3]);
+        // Settled: at rest over both soles, half the weight on each; the requests ask for the
+        // double support after the step.
+        let settled = half + (HaltLanding::TRANSFER_S / DT).round() as u64;
+        let rest = land(&mut walk, half, settled, touch, LANDING);
+        assert!((rest.zmp[0] - centre.x).abs() < 1e-9 && (rest.zmp[1] - centre.y).abs() < 1e-9);
+        assert!((rest.left_foot_ratio - 0.5).abs() < 1e-9);
+        assert_eq!(walk.request_pattern_cycle(settled), Some((pattern_cycle, true)));
+        // A worker answers: the walk resumes there.
+        let answer = Reference { sample: Some(rest), age_cycles: 0, held: false, start_cycle: Some(settled + 2) };
+        walk.resume_if_answered(&answer, false, settled + 2, |_| true);
+        assert!(matches!(walk.state(), WalkState::Walking));
+        assert_eq!(walk.pattern_cycle(settled + 2), pattern_cycle);
+        let mut stats = RunStats::new();
+        let faults = walk.finish(&mut stats);
+        assert_eq!(stats.steps_completed, 1);
+        assert!(
+            matches!(faults[..], [WalkFault::PreviewRanOut { then: AfterHalt::LandedResumed(_), .. }]),
+            "{faults:?}"
+        );
+    }
+
+    #[test]
+    fn a_swing_put_back_where_it_took_off_is_not_a_step_and_the_walk_goes_on_before_it() {
+        // The DCM on the left sole and the swing just lifted: the right foot goes back.
+        let (mut walk, halt) = halted_in_the_air(200, LEFT_SOLE);
+        let WalkState::Halted { landing: Some(landing), pattern_cycle, .. } = *walk.state() else {
+            panic!("no landing")
+        };
+        assert!(landing.went_back());
+        // The single support began at cycle 200: two cycles into the double support before it.
+        assert_eq!(pattern_cycle, 198);
+        let touch = 1.7;
+        let settled = (touch / DT).round() as u64 + 2 + (HaltLanding::TRANSFER_S / DT).round() as u64;
+        land(&mut walk, halt, settled, touch, TAKEOFF);
+        assert_eq!(walk.request_pattern_cycle(settled), Some((198, true)));
+        let answer = Reference {
+            sample: Some(PreviewSample::zeroed()),
+            age_cycles: 0,
+            held: false,
+            start_cycle: Some(settled + 1),
+        };
+        walk.resume_if_answered(&answer, false, settled + 1, |_| true);
+        assert_eq!(walk.pattern_cycle(settled + 1), 198);
+        let mut stats = RunStats::new();
+        walk.finish(&mut stats);
+        assert_eq!(stats.steps_completed, 0, "the foot put back is not a step");
     }
 }

@@ -164,7 +164,8 @@ fn a_worker_dead_until_the_preview_runs_out_halts_the_walk_at_rest_and_the_walk_
     let faults = faults(&s);
     assert!(faults.iter().any(|f| f.contains("walking preview ran out") && f.contains("resumed at")), "{faults:?}");
     let walking = &s["processes"]["rt_loop"]["walking"];
-    // Killed at 5.1 s; the preview in use covers 2 s: the walk halts then, mid-plan.
+    // Killed at 5.1 s; the preview in use covers 1.6 s (the LMPC's horizon): the walk halts
+    // then, mid-plan.
     let stopped = f(&walking["walking_stopped_at_s"]);
     assert!((6.5..9.0).contains(&stopped), "halted at {stopped} s");
     // Restarted 3 s after its death: the walk resumes once its first preview is due.
