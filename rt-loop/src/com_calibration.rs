@@ -54,7 +54,7 @@ pub const WINDOW: (u32, u32) = (30, 110);
 pub const RAMP_FRAMES: u32 = 80;
 /// Frames averaged for the CoM velocity at each end of the window.
 pub const VELOCITY_FRAMES: u32 = 10;
-/// Offsets smaller than this on an axis are not applied [m]: on the robot as modelled the
+/// Offsets smaller than this (their length) are not applied [m]: on the robot as modelled the
 /// calibration finds up to 4 mm (over the robustness matrix's runs without a CoM offset: the
 /// torso's angular momentum as the plan's torso pitch ramps in, which the LIPM leaves out, on the
 /// staircase), and 4 mm applied there made a knee touch a nosing at the front of the stair band
@@ -77,7 +77,7 @@ pub enum CalibrationState {
     Done {
         /// The offset `[x, y]` [m].
         offset_m: [f64; 2],
-        /// The offset applied: an axis within [`RESOLUTION_M`] is not.
+        /// The offset applied: none when within [`RESOLUTION_M`], else all of it.
         applied_m: [f64; 2],
         /// The tilt correction `[roll, pitch]` [rad].
         tilt_correction_rad: [f64; 2],
@@ -234,8 +234,10 @@ impl ComCalibration {
         if too_large {
             self.state = CalibrationState::Refused { offset_m: offset.into(), tilt_correction_rad: [roll, pitch] };
         } else {
-            // Within the calibration's resolution an axis is left as modelled.
-            self.offset_base = offset.map(|v| if v.abs() < RESOLUTION_M { 0.0 } else { v });
+            // Within the calibration's resolution the CoM is left as modelled; beyond it the
+            // offset is applied whole (an axis left out would keep a few millimetres of error
+            // the other's correction assumes gone).
+            self.offset_base = if offset.norm() < RESOLUTION_M { Vector2::zeros() } else { offset };
             self.state = CalibrationState::Done {
                 offset_m: offset.into(),
                 applied_m: self.offset_base.into(),
@@ -397,12 +399,19 @@ mod tests {
     }
 
     #[test]
-    fn an_axis_within_the_resolution_is_reported_and_not_applied() {
-        let calibration = still(Vector2::new(0.012, 0.003)).calibrated();
-        let CalibrationState::Done { offset_m, applied_m, .. } = calibration.state() else { panic!() };
+    fn an_offset_within_the_resolution_is_reported_and_not_applied_and_one_beyond_it_whole() {
+        // 4 mm forward, 2 mm sideways: 4.5 mm in all, within the 5 mm.
+        let small = still(Vector2::new(0.004, 0.002)).calibrated();
+        let CalibrationState::Done { offset_m, applied_m, .. } = small.state() else { panic!() };
+        assert!((offset_m[0] - 0.004).abs() < 2e-4 && (offset_m[1] - 0.002).abs() < 2e-4, "{offset_m:?}");
+        assert_eq!(applied_m, [0.0, 0.0]);
+        assert_eq!(small.offset(0.0), Vector3::zeros());
+        // 12 mm forward, 3 mm sideways: both axes applied, the 3 mm too.
+        let large = still(Vector2::new(0.012, 0.003)).calibrated();
+        let CalibrationState::Done { offset_m, applied_m, .. } = large.state() else { panic!() };
         assert!((offset_m[1] - 0.003).abs() < 2e-4 && (offset_m[0] - 0.012).abs() < 2e-4, "{offset_m:?}");
-        assert_eq!(applied_m, [offset_m[0], 0.0]);
-        assert!((calibration.offset(0.0) - Vector3::new(offset_m[0], 0.0, 0.0)).norm() < 1e-12);
+        assert_eq!(applied_m, offset_m);
+        assert!((large.offset(0.0) - Vector3::new(offset_m[0], offset_m[1], 0.0)).norm() < 1e-12);
     }
 
     #[test]
