@@ -188,13 +188,16 @@ impl WalkingPattern {
         };
         let mut planning = Planning { timeline: &self.timeline, omega: self.omega, counts: &mut self.counts };
         let planned = self.generator.plan(&mut planning, t0, &com, preview);
-        preview.sample_count = self.generator.planned_samples().min(PREVIEW_CAPACITY) as u32;
-        if !planned {
-            preview.sample_count = PREVIEW_CAPACITY as u32;
+        let samples = if planned {
+            self.generator.planned_samples()
+        } else {
             self.generator.record_failure(&mut self.counts);
             let mut planning = Planning { timeline: &self.timeline, omega: self.omega, counts: &mut self.counts };
-            crate::foot_guided_generator::FootGuidedGenerator.plan(&mut planning, t0, &com, preview);
-        }
+            let fallback = &mut crate::foot_guided_generator::FootGuidedGenerator;
+            fallback.plan(&mut planning, t0, &com, preview);
+            fallback.planned_samples()
+        };
+        preview.sample_count = samples.min(PREVIEW_CAPACITY) as u32;
         // The VHIP plans its own vertical motion, from the standing height too; the others rise
         // from the robot's height to the plan's over the standing time.
         let own_height = planned && self.generator.plans_height();

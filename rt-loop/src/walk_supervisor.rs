@@ -261,7 +261,7 @@ impl WalkSupervisor {
         let Some(f) = self.follower.as_ref() else { return };
         let (Some(state), Some(sample)) = (f.last(), reference.sample.as_ref()) else { return };
         let pattern_cycle = self.pattern_cycle(cycle);
-        let pattern_t = pattern_cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S;
+        let pattern_t = self.pattern_t(cycle);
         let landing = f.swing_in_air().and_then(|(foot, step)| {
             let &(takeoff, landing, single_support) = self.footholds.get((step as usize).checked_sub(1)?)?;
             let back = if !HaltLanding::captures(&feet[1 - foot], dcm) {
