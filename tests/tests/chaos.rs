@@ -106,19 +106,61 @@ impl Lcg {
     }
 }
 
+/// The real-time runs share 2 cores: one real-time test at a time, and the lockstep runs (which
+/// take every cycle they can) at the lowest priority (nice 19), so that neither stalls a
+/// real-time run, whose cycle and loss counts are what is checked.
+#[allow(clippy::disallowed_types)] // test code, not the rt-loop
+static ONE_REAL_TIME_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Waits until the supervisor's four children of `domain` have started (at most 20 s), so that an
+/// instant is counted from the run's start and not from a start-up that a loaded machine slows.
+fn wait_for_children(domain: &str) {
+    let children = [Victim::Hal, Victim::RtLoop, Victim::Worker, Victim::Logger];
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(20) {
+        let running = processes_of(domain);
+        if children.iter().all(|v| running.iter().any(|(_, args)| v.matches(args))) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 /// One event in one run; panics with what went wrong.
-fn one(dir: &Path, scenario: &Path, follow_up: &Path, victim: Victim, event: Event, delay: Duration, tag: &str) {
+#[allow(clippy::too_many_arguments)]
+fn one(
+    dir: &Path,
+    scenario: &Path,
+    follow_up: &Path,
+    victim: Victim,
+    event: Event,
+    delay: Duration,
+    lowest_priority: bool,
+    tag: &str,
+) {
     let domain = domain(tag);
     let run = dir.join(tag);
     std::fs::create_dir_all(&run).expect("a run directory");
     let (mcap, summary_path) = (run.join("run.mcap"), run.join("summary.json"));
-    let mut child = stack_command(scenario, &summary_path, &domain)
+    let mut command = stack_command(scenario, &summary_path, &domain);
+    if lowest_priority {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: setpriority(2) on the child itself between fork and exec; async-signal-safe.
+        unsafe {
+            command.pre_exec(|| {
+                libc::setpriority(libc::PRIO_PROCESS, 0, 19);
+                Ok(())
+            })
+        };
+    }
+    let mut child = command
         .arg("--log")
         .arg(&mcap)
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(run.join("stderr.txt")).expect("stderr file"))
         .spawn()
         .expect("spawn stack");
+    wait_for_children(&domain);
     std::thread::sleep(delay);
     let target = if victim == Victim::Supervisor {
         Some(child.id() as i32)
@@ -169,11 +211,13 @@ fn one(dir: &Path, scenario: &Path, follow_up: &Path, victim: Victim, event: Eve
         if (victim, event) == (Victim::Logger, Event::Kill) {
             // At most 0.5 s (100 cycles) lost: the logger's open chunk (CHUNK_CYCLES) and what it
             // had not received. The supervisor notices the death up to one poll later, which in
-            // lockstep is tens of cycles: the loss measured here is an upper bound.
+            // lockstep is tens of cycles: the loss measured here is an upper bound. Counted in
+            // robot time, as for the rt-loop below: in real time on a loaded machine the rt-loop
+            // runs fewer cycles than the robot time over 5 ms without anything being lost.
             let t = fault_time(s, "logger died").unwrap_or_else(|| panic!("{tag}: {:?}", faults(s)));
-            let at_kill = (t / 0.005) as u64;
-            let lost = at_kill.saturating_sub(cycles.len() as u64);
-            assert!(lost <= 100, "{tag}: {lost} cycles lost before t={t} s");
+            let last =
+                logged_last_time(&run.join("recovered.mcap")).unwrap_or_else(|| panic!("{tag}: no telemetry time"));
+            assert!(last + 0.5 >= t, "{tag}: the log ends at t={last} s, the logger died at t={t} s");
         } else if let Some(run_cycles) = s["cycles"].as_u64() {
             assert_eq!(cycles.len() as u64, run_cycles, "{tag}: every cycle of the run is in the log");
         } else {
@@ -243,7 +287,7 @@ fn chaos(mode: &str, duration: f64, delays: (f64, f64), seed: u64) {
                 let delay = Duration::from_secs_f64(delays.0 + (delays.1 - delays.0) * rng.next());
                 // Domain names: lower case, at most 40 characters.
                 let tag = format!("{}_{}_{event:?}_{i}", &mode[..4], victim.name().replace('-', "_")).to_lowercase();
-                one(&dir, &scenario, &follow_up, victim, event, delay, &tag);
+                one(&dir, &scenario, &follow_up, victim, event, delay, mode == "lockstep", &tag);
                 injected += 1;
             }
         }
@@ -253,18 +297,21 @@ fn chaos(mode: &str, duration: f64, delays: (f64, f64), seed: u64) {
 
 #[test]
 fn chaos_in_lockstep_every_process_killed_or_stopped_at_five_instants() {
-    // 80 s simulated take 3.6 to 5 s of wall time: the instants (at most 1.8 s) fall within the
-    // run.
-    chaos("lockstep", 80.0, (0.3, 1.8), 20);
+    // 50 s simulated take 5.3 s of wall time here alone (2026-12-22, logged), longer at nice 19
+    // beside the real-time tests: the instants (at most 1.8 s after the processes started, then
+    // 0.3 s stopped) fall within the run on a machine up to twice as fast.
+    chaos("lockstep", 50.0, (0.3, 1.8), 20);
 }
 
 #[test]
 fn chaos_in_real_time_every_process_killed_or_stopped_at_five_instants() {
+    let _turn = ONE_REAL_TIME_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     chaos("realtime", 3.0, (0.4, 2.2), 21);
 }
 
 #[test]
 fn a_stopped_rt_loop_counts_its_stall_as_deadline_misses() {
+    let _turn = ONE_REAL_TIME_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // Real time, 1 s of SIGSTOP: 200 periods without a cycle, counted as misses, the stall in the
     // faults with its length.
     let dir = temp_dir("stall");
