@@ -18,6 +18,7 @@ use robot_model::scenario::{Mode, Scenario, CONTROL_PERIOD_NS, CONTROL_PERIOD_S}
 use robot_model::ConfigError;
 use rt_support::{child_process::ChildArgs, clock, rt_setup, signals};
 use shm_types::services::{self, Domain, ServiceError};
+use shm_types::wake;
 use shm_types::{HalStatus, JointCommand, SensorFrame};
 
 use crate::backend::Backend;
@@ -616,7 +617,7 @@ fn serve<B: Backend>(
                     ));
                     watchdog_reported = true;
                 }
-                let _ = command_listener.timed_wait(|_| {}, Duration::from_millis(50));
+                let _ = wake::wait(&command_listener, Duration::from_millis(50));
             }
             summary.wall.waiting_ns += clock::monotonic_ns() - wait_start_ns;
         }
@@ -652,7 +653,7 @@ fn serve<B: Backend>(
                     break 'last;
                 }
             }
-            let _ = command_listener.timed_wait(|_| {}, Duration::from_millis(5));
+            let _ = wake::wait(&command_listener, Duration::from_millis(5));
         }
     }
     summary.wall_time_s = wall_start.elapsed().as_secs_f64();

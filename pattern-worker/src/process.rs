@@ -10,6 +10,7 @@ use robot_model::ConfigError;
 use rt_support::{child_process::ChildArgs, rt_setup, signals, LatencyHistogram};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
+use shm_types::wake;
 use shm_types::{Header, PlanRequest, Preview};
 
 use crate::standing;
@@ -90,7 +91,7 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     let mut publish_failures = 0u64;
     let mut solve = LatencyHistogram::new();
     while !signals::termination_requested() {
-        let _ = request_listener.timed_wait(|_| {}, Duration::from_millis(100));
+        let _ = wake::wait(&request_listener, Duration::from_millis(100));
         let mut newest: Option<PlanRequest> = None;
         while let Ok(Some(sample)) = request_subscriber.receive() {
             if sample.header.is_compatible() {

@@ -16,6 +16,7 @@ use robot_model::{ConfigError, Model};
 use rt_support::{alloc_counter, child_process::ChildArgs, clock, rt_setup, signals};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
+use shm_types::wake;
 use shm_types::{
     ContactPhase, JointCommand, PlanRequest, PreviewSample, SensorFrame, Telemetry, LEFT, MAX_JOINTS, RIGHT,
 };
@@ -33,6 +34,8 @@ use crate::walk_supervisor::WalkSupervisor;
 pub const WARMUP_CYCLES: u64 = 50;
 /// Wall time without a sensor frame after which the rt-loop gives up on the HAL.
 const SENSOR_TIMEOUT: Duration = Duration::from_secs(3);
+/// Shortest wait for a sensor frame [ns] (a miss was just counted, or is due).
+const MIN_WAIT_NS: u64 = 50_000;
 /// Wall time the lockstep loop waits for a preview that is due before it declares the worker
 /// unresponsive and carries on with the last preview.
 const LOCKSTEP_PREVIEW_WAIT: Duration = Duration::from_millis(500);
@@ -199,7 +202,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         if clock::monotonic_ns() - wait_start > SENSOR_TIMEOUT.as_nanos() as u64 {
             return Err(RtLoopError::NoSensorFrame);
         }
-        let _ = sensor_listener.timed_wait(|_| {}, Duration::from_millis(10));
+        let _ = wake::wait(&sensor_listener, Duration::from_millis(10));
     }
     let plan = scenario.footstep_plan(&robot, &model)?;
     let mut estimate = AnchorEstimate::new(&model, &robot);
@@ -272,6 +275,8 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         let mut wake_latency = 0u64;
         match clock_source {
             Clock::Hal => {
+                // Two system calls per frame (`ppoll`, `recvfrom`: shm_types::wake).
+                let mut waited = false;
                 while !have_frame {
                     while let Ok(Some(sample)) = sensor_subscriber.receive() {
                         if sample.header.seq <= last_seq {
@@ -282,6 +287,11 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                         have_frame = true;
                     }
                     if have_frame {
+                        if !waited {
+                            // Read before its notification was waited for: take it, or it
+                            // would end the next wait at once.
+                            let _ = wake::take(&sensor_listener);
+                        }
                         break;
                     }
                     if signals::termination_requested() {
@@ -299,7 +309,11 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                         miss_window_start = now;
                         watchdog.missing_frames(1);
                     }
-                    let _ = sensor_listener.timed_wait(|_| {}, Duration::from_micros(period_ns / 2000));
+                    // Until the frame comes or would be a miss: one wait per frame on time.
+                    let miss_at = miss_window_start + period_ns * 3 / 2 + 1;
+                    let timeout = miss_at.saturating_sub(now).max(MIN_WAIT_NS);
+                    let _ = wake::wait(&sensor_listener, Duration::from_nanos(timeout));
+                    waited = true;
                 }
             }
             Clock::Own => {
@@ -314,7 +328,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                     stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, wake_latency + period_ns, skipped, 0);
                 }
                 // The HAL notifies every frame; this clock does not wait for it, so drain it.
-                let _ = sensor_listener.try_wait(|_| {});
+                let _ = wake::take(&sensor_listener);
                 while let Ok(Some(sample)) = sensor_subscriber.receive() {
                     if sample.header.seq <= last_seq {
                         stats.out_of_order_frames += 1;
@@ -402,7 +416,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                             stats.worker_timeouts += 1;
                             break;
                         }
-                        let _ = preview_listener.timed_wait(|_| {}, Duration::from_millis(5));
+                        let _ = wake::wait(&preview_listener, Duration::from_millis(5));
                         previews_in_use.poll(&preview_subscriber, cycle);
                     }
                     // Simulated time stood still while waiting: not compute time.

@@ -21,5 +21,6 @@
 
 pub mod messages;
 pub mod services;
+pub mod wake;
 
 pub use messages::*;
