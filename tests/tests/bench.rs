@@ -67,17 +67,13 @@ fn the_rt_loop_waits_for_a_frame_in_two_system_calls() {
     let domain = domain("wait_syscalls");
     let summary = dir.join("summary.json");
     let prefix = dir.join("trace");
+    let run = stack_command(&scenario, &summary, &domain);
     let output = Command::new("strace")
         .args(["-f", "-ff", "-qq", "-e", "trace=execve,ppoll,poll,recvfrom,recvmsg,fcntl,setsockopt,select,epoll_wait"])
         .arg("-o")
         .arg(&prefix)
-        .arg(bin_dir().join("stack"))
-        .arg("run")
-        .arg(&scenario)
-        .arg("--summary")
-        .arg(&summary)
-        .arg("--domain")
-        .arg(&domain)
+        .arg(run.get_program())
+        .args(run.get_args())
         .output()
         .unwrap();
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
