@@ -205,7 +205,11 @@ fn one(
         logged_cycles(&mcap)
     }
     .unwrap_or_else(|e| panic!("{tag}: the log is not readable: {e}"));
-    assert!(!cycles.is_empty(), "{tag}: nothing logged");
+    // Nothing to log only when the run never ran a cycle (the HAL killed while it loaded its
+    // model: "died at t=0.000 s"); otherwise every cycle of the run is in the log (below).
+    let ran_no_cycle = (victim, event) == (Victim::Hal, Event::Kill)
+        && summary.as_ref().is_some_and(|s| s["cycles"].as_u64() == Some(0));
+    assert!(!cycles.is_empty() || ran_no_cycle, "{tag}: nothing logged");
     assert!(cycles.iter().enumerate().all(|(i, c)| *c == i as u64), "{tag}: cycles missing or out of order");
     if let Some(s) = &summary {
         if (victim, event) == (Victim::Logger, Event::Kill) {
