@@ -374,6 +374,8 @@ pub struct HaltLanding {
     touchdown: Option<f64>,
     /// Whether the foothold is the step's takeoff (the foot goes back).
     back: bool,
+    /// Height of the arc over the straight path [m].
+    arc: f64,
 }
 
 impl HaltLanding {
@@ -384,7 +386,11 @@ impl HaltLanding {
     /// Shortest time given to the rest of the swing [s].
     pub const MIN_DURATION_S: f64 = 0.25;
     /// Height of the arc added to the straight path from the swing's last target to the
-    /// foothold [m] (a foot that had just lifted clears the ground on its way).
+    /// foothold [m] for a foot that had just lifted (so that it clears the ground on its way),
+    /// scaled by the share of the single support left: a foot about to touch down goes straight
+    /// down (lifted 3 cm again, it touched 0.3 s later while the DCM, already on its way to the
+    /// foothold, was pulled back over the support foot; the robot then rocked back onto it and
+    /// fell as the weight moved forward).
     pub const ARC_HEIGHT_M: f64 = 0.03;
     /// Duration of the weight transfer after the touchdown [s]: the resting reference moves from
     /// over the support sole to over both soles (as long as the plan's initial double support).
@@ -409,10 +415,20 @@ impl HaltLanding {
     }
 
     /// The rest of the swing of `foot` from the last preview sample `last` at time `t` [s] onto
-    /// `landing`, the step's takeoff foothold when `back`.
-    pub fn new(last: &PreviewSample, foot: usize, landing: Isometry3<f64>, t: f64, back: bool) -> Self {
+    /// `landing`, the step's takeoff foothold when `back`, of a single support lasting
+    /// `single_support` [s].
+    pub fn new(
+        last: &PreviewSample,
+        foot: usize,
+        landing: Isometry3<f64>,
+        t: f64,
+        back: bool,
+        single_support: f64,
+    ) -> Self {
         let end = t + last.phase_remaining.max(Self::MIN_DURATION_S);
-        Self { last: *last, foot, start: t, end, landing, touchdown: None, back }
+        let left = if single_support > 0.0 { (last.phase_remaining / single_support).clamp(0.0, 1.0) } else { 1.0 };
+        let arc = Self::ARC_HEIGHT_M * left;
+        Self { last: *last, foot, start: t, end, landing, touchdown: None, back, arc }
     }
 
     /// Whether the foot goes back onto the step's takeoff foothold.
@@ -446,7 +462,7 @@ impl HaltLanding {
         let from = Vector3::from(self.last.sole_position[f]);
         let to = self.landing.translation.vector;
         let mut p = from + (to - from) * smooth;
-        p.z += Self::ARC_HEIGHT_M * 4.0 * u * (1.0 - u);
+        p.z += self.arc * 4.0 * u * (1.0 - u);
         s.sole_position[f] = p.into();
         let yaw = self.landing.rotation.euler_angles().2;
         s.sole_yaw[f] = self.last.sole_yaw[f] + wrap_angle(yaw - self.last.sole_yaw[f]) * smooth;
@@ -768,7 +784,8 @@ mod tests {
         let mut last = sample(ContactPhase::LeftSupport, 1, 0.6, 0.01);
         last.sole_yaw[RIGHT] = 0.02;
         let landing = pose([0.3, -0.08, 0.0], 0.0, 0.1);
-        let h = HaltLanding::new(&last, RIGHT, landing, 2.0, false);
+        // Just lifted: 0.6 s of a 0.6 s single support left, the whole arc.
+        let h = HaltLanding::new(&last, RIGHT, landing, 2.0, false, 0.6);
         let start = h.sample(2.0);
         assert_eq!(start.sole_position[RIGHT], last.sole_position[RIGHT], "continuous with the last sample");
         assert!((start.sole_yaw[RIGHT] - 0.02).abs() < 1e-12);
@@ -782,8 +799,12 @@ mod tests {
         assert_eq!(end.sole_position[LEFT], last.sole_position[LEFT], "the support foot stays");
         // A halt at the very end of the swing still gets the shortest duration.
         last.phase_remaining = 0.01;
-        let late = HaltLanding::new(&last, RIGHT, landing, 2.0, false);
+        let late = HaltLanding::new(&last, RIGHT, landing, 2.0, false, 0.6);
         assert!((late.sample(2.0).phase_remaining - HaltLanding::MIN_DURATION_S).abs() < 1e-12);
+        // ... and about goes straight down: an arc of 1/60 of the whole, 0.5 mm.
+        let mid = late.sample(2.0 + 0.5 * HaltLanding::MIN_DURATION_S);
+        let straight = 0.5 * (0.01 + landing.translation.z);
+        assert!((mid.sole_position[RIGHT][2] - straight - HaltLanding::ARC_HEIGHT_M / 60.0).abs() < 1e-9);
     }
 
     #[test]

@@ -279,7 +279,7 @@ impl WalkSupervisor {
             let remaining = (sample.phase_remaining / dt).round() as u64;
             let elapsed = ((single_support - sample.phase_remaining).max(0.0) / dt).round() as u64;
             let from = if back { pattern_cycle.saturating_sub(elapsed + 3) } else { pattern_cycle + remaining + 1 };
-            Some((HaltLanding::new(sample, foot, foothold, pattern_t, back), from))
+            Some((HaltLanding::new(sample, foot, foothold, pattern_t, back, single_support), from))
         });
         let (landing, pattern_cycle) = match landing {
             Some((l, from)) => (Some(l), from),
