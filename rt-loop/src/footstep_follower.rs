@@ -801,7 +801,7 @@ mod tests {
         last.phase_remaining = 0.01;
         let late = HaltLanding::new(&last, RIGHT, landing, 2.0, false, 0.6);
         assert!((late.sample(2.0).phase_remaining - HaltLanding::MIN_DURATION_S).abs() < 1e-12);
-        // ... and about goes straight down: an arc of 1/60 of the whole, 0.5 mm.
+        // ... and goes almost straight down: an arc of 1/60 of the whole, 0.5 mm.
         let mid = late.sample(2.0 + 0.5 * HaltLanding::MIN_DURATION_S);
         let straight = 0.5 * (0.01 + landing.translation.z);
         assert!((mid.sole_position[RIGHT][2] - straight - HaltLanding::ARC_HEIGHT_M / 60.0).abs() < 1e-9);

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use rt_support::alloc_counter::{activate_pool, pool_allocations, pool_in_use, thread_heap_allocations};
 use shm_types::services::{self, Domain};
+use shm_types::wake::{self, Woken};
 use shm_types::{JointCommand, SensorFrame, Telemetry};
 
 #[global_allocator]
@@ -40,7 +41,8 @@ fn probe(domain: &Domain) {
         frame.header.seq = k;
         sensor_pub.loan_uninit().unwrap().write_payload(frame).send().unwrap();
         notifier.notify().unwrap();
-        let _ = listener.timed_wait(|_| {}, Duration::from_micros(100));
+        // The rt-loop's wait (ppoll, then recvfrom taking the notification).
+        assert_eq!(wake::wait(&listener, Duration::from_micros(100)), Woken::Notified);
         let received = sensor_sub.receive().unwrap().expect("frame");
         assert_eq!(received.header.seq, k);
         drop(received);
