@@ -181,6 +181,14 @@ pub fn inscribed_half(a: f64, b: f64, yaw: f64) -> Vector2<f64> {
 impl FootstepTimeline {
     /// Lays out `plan` for the soles of `config`, with the reference DCM on a grid of `dt` [s].
     pub fn new(plan: &Plan, config: &RobotConfig, dt: f64) -> Self {
+        Self::starting(plan, config, dt, WALK_START_S, 0)
+    }
+
+    /// [`FootstepTimeline::new`] for a walk whose first double support starts at `start` [s]
+    /// (standing in the initial stance before) and whose steps are numbered from `first_step`
+    /// (a walk on command goes on from the stance an earlier walk stopped in: the rt-loop counts
+    /// its steps on).
+    pub fn starting(plan: &Plan, config: &RobotConfig, dt: f64, start: f64, first_step: u32) -> Self {
         let sole_box = |c: usize| -> ZmpBox {
             let contact = &plan.contacts[c];
             let y = config.feet.sole_y(contact.foot);
@@ -212,13 +220,13 @@ impl FootstepTimeline {
         let initial_level = plan.contacts[0].position[2];
         spans.push(Span {
             start: 0.0,
-            end: WALK_START_S,
-            step: 0,
+            end: start,
+            step: first_step,
             segment: Segment::Stand { zmp: initial.0, zmp_box: initial.1, lfr: 0.5 },
             soles,
             ref_vel: Vector2::zeros(),
         });
-        let mut t = WALK_START_S;
+        let mut t = start;
         let mut from = initial;
         let mut level = initial_level;
         let steps = plan.steps();
@@ -231,7 +239,7 @@ impl FootstepTimeline {
             spans.push(Span {
                 start: t,
                 end: t + dsp,
-                step: s as u32,
+                step: first_step + s as u32,
                 segment: Segment::Transfer { from, to },
                 soles,
                 ref_vel,
@@ -268,7 +276,7 @@ impl FootstepTimeline {
             spans.push(Span {
                 start: t,
                 end: t + step.single_support,
-                step: s as u32 + 1,
+                step: first_step + s as u32 + 1,
                 segment: Segment::Single { swing, swing_foot, zmp: to.0, zmp_box: to.1 },
                 soles,
                 ref_vel,
@@ -284,7 +292,7 @@ impl FootstepTimeline {
             spans.push(Span {
                 start: t,
                 end: t + plan.final_dsp_duration,
-                step: steps.len() as u32,
+                step: first_step + steps.len() as u32,
                 segment: Segment::Transfer { from, to: last },
                 soles,
                 ref_vel: Vector2::zeros(),
@@ -297,7 +305,7 @@ impl FootstepTimeline {
         spans.push(Span {
             start: t,
             end: f64::INFINITY,
-            step: steps.len() as u32,
+            step: first_step + steps.len() as u32,
             segment: Segment::Stand { zmp: last.0, zmp_box: last.1, lfr: 0.5 },
             soles,
             ref_vel: Vector2::zeros(),
@@ -487,6 +495,19 @@ impl FootstepTimeline {
     /// CoM height above the ground [m].
     pub fn com_height(&self) -> f64 {
         self.com_height
+    }
+
+    /// Start of the single support of step `step` (numbered as in the preview: 1 is the first
+    /// swing), `None` for a step the timeline does not have.
+    pub fn swing_start(&self, step: u32) -> Option<f64> {
+        self.spans.iter().find(|s| s.step == step && matches!(s.segment, Segment::Single { .. })).map(|s| s.start)
+    }
+
+    /// Start of the double support before the single support of step `step` (numbered as in the
+    /// preview), `None` for a step the timeline does not have.
+    pub fn transfer_start(&self, step: u32) -> Option<f64> {
+        let k = self.spans.iter().position(|s| s.step == step && matches!(s.segment, Segment::Single { .. }))?;
+        self.spans[..k].iter().rev().find(|s| matches!(s.segment, Segment::Transfer { .. })).map(|s| s.start)
     }
 
     /// Number of steps.

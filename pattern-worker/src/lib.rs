@@ -1,15 +1,19 @@
 //! The pattern worker of the HRP-4 stack (docs/design.md §6): answers the rt-loop's plan requests with
 //! previews, asynchronously, at lower priority on the other core.
 //!
-//! Generators, one per file: [`standing`] (no footstep plan), [`lmpc`] (linear MPC, solved by
-//! [`dual_qp`]), [`foot_guided`] (closed-form foot-guided control with step-timing adaptation);
-//! [`swing`] gives the swing-foot trajectories, [`pendulum_harness`] closes each generator's loop
-//! on an ideal pendulum. The worker process answers with the standing pattern until walking is
-//! wired (issue 5).
+//! A footstep plan is laid out in time by [`footstep_timeline`] and walked by
+//! [`walking_pattern`] with one of the generators named in [`generators`] (the LMPC of [`lmpc`],
+//! solved by [`dual_qp`]; foot-guided control, [`foot_guided`]; the VHIP's capture problem,
+//! [`capture_problem`]); without a plan the worker answers with [`standing`]. A walk on command
+//! ([`commanded_walk`]) places its footsteps online from the command in force
+//! ([`command_steps`]). [`swing`] gives the swing-foot trajectories, [`pendulum_harness`] closes
+//! each generator's loop on an ideal pendulum.
 
 #![warn(missing_docs)]
 
 pub mod capture_problem;
+pub mod command_steps;
+pub mod commanded_walk;
 pub mod dual_qp;
 pub mod foot_guided;
 pub mod foot_guided_generator;

@@ -13,8 +13,19 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::wake;
 use shm_types::{Header, PlanRequest, Preview};
 
+use crate::commanded_walk::CommandedWalk;
 use crate::standing;
-use crate::walking_pattern::WalkingPattern;
+use crate::walking_pattern::{PatternStats, WalkingPattern};
+
+/// What the worker plans.
+enum Walk {
+    /// No plan: the standing pattern.
+    Standing,
+    /// The scenario's footstep plan.
+    Plan(Box<WalkingPattern>),
+    /// A walk on command (`[[command]]`).
+    OnCommand(Box<CommandedWalk>),
+}
 
 /// Errors that stop the worker.
 #[derive(Debug)]
@@ -84,8 +95,13 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
 
     let params = standing::Params::default();
     let model = robot.load_model()?;
-    let mut walking =
-        scenario.footstep_plan(&robot, &model)?.map(|plan| WalkingPattern::new(&plan, &robot, scenario.generator));
+    let mut walk = match scenario.footstep_plan(&robot, &model)? {
+        None => Walk::Standing,
+        Some(plan) if !scenario.command.is_empty() => {
+            Walk::OnCommand(Box::new(CommandedWalk::new(&plan, &model, &robot, scenario.generator, &scenario.command)))
+        }
+        Some(plan) => Walk::Plan(Box::new(WalkingPattern::new(&plan, &robot, scenario.generator))),
+    };
     let mut answered = 0u64;
     // Previews the loan or the send of which failed (dropped: the rt-loop holds its last one).
     let mut publish_failures = 0u64;
@@ -103,9 +119,10 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
         let published = services::publish_in_place(&preview_publisher, |preview: &mut Preview| {
             preview.header = Header::new();
             let start = Instant::now();
-            match walking.as_mut() {
-                Some(w) => w.plan_once(&request, preview),
-                None => standing::plan_once(&params, &request, preview),
+            match &mut walk {
+                Walk::Standing => standing::plan_once(&params, &request, preview),
+                Walk::Plan(w) => w.plan_once(&request, preview),
+                Walk::OnCommand(w) => w.plan_once(&request, preview),
             }
             solve.record(start.elapsed().as_nanos() as u64);
             preview.header.seq = answered + 1;
@@ -120,9 +137,29 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
         let _ = preview_notifier.notify();
     }
     if let Some(path) = &options.summary_out {
-        let stats = walking.as_ref().map(WalkingPattern::stats).unwrap_or_default();
+        let stats = match &walk {
+            Walk::Standing => PatternStats::default(),
+            Walk::Plan(w) => w.stats(),
+            Walk::OnCommand(w) => w.pattern_stats(),
+        };
+        // A walk on command reports its footsteps (the rt-loop knows only the stance).
+        let command = match &walk {
+            Walk::OnCommand(w) => {
+                let c = w.stats();
+                json!({
+                    "walks": c.walks,
+                    "replans": c.replans,
+                    "steps_planned": c.steps_planned,
+                    "halts": c.halts,
+                    "velocity_max": c.velocity_max,
+                    "goal": w.goal(scenario.duration).map(|g| [g.x, g.y, g.z]),
+                })
+            }
+            _ => serde_json::Value::Null,
+        };
         let value = json!({
-            "generator": if walking.is_some() { scenario.generator_name() } else { "standing" },
+            "generator": if matches!(walk, Walk::Standing) { "standing" } else { scenario.generator_name() },
+            "command": command,
             "lmpc_fallbacks": stats.lmpc_fallbacks,
             "lmpc_failures": stats.lmpc_failures,
             "zmp_clamped_samples": stats.zmp_clamped,

@@ -162,6 +162,13 @@ impl WalkingPattern {
         PatternStats { lmpc_fallbacks: self.generator.lmpc_fallbacks(), ..self.counts }
     }
 
+    /// Replaces the timeline (a walk on command placed its footsteps again), keeping the
+    /// generator, its state and the counters.
+    pub fn set_timeline(&mut self, timeline: FootstepTimeline) {
+        self.omega = timeline.omega();
+        self.timeline = timeline;
+    }
+
     /// The timeline.
     pub fn timeline(&self) -> &FootstepTimeline {
         &self.timeline

@@ -328,6 +328,9 @@ pub struct RobotConfig {
     /// How the real robot's I/O library numbers joints and sensors.
     #[serde(default)]
     pub iob: IobConfig,
+    /// Limits of a walk on command (every key optional).
+    #[serde(default)]
+    pub walk_command: crate::walk_command::WalkCommandConfig,
     /// The file the configuration was read from (set by the loader).
     #[serde(skip)]
     pub source: PathBuf,
@@ -368,6 +371,7 @@ impl RobotConfig {
         check_range(file, "rt.worker_nice", f64::from(cfg.rt.worker_nice), 0.0, 19.0, "")?;
         cfg.stabilizer.validate(file, "stabilizer")?;
         cfg.safety.validate(file)?;
+        cfg.walk_command.validate(file)?;
         check_range(file, "simulation.servo_delay", cfg.simulation.servo_delay, 0.0, 0.05, "s")?;
         for (key, [lo, hi]) in [
             ("feet.sole_x", cfg.feet.sole_x),

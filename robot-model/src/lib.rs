@@ -21,6 +21,7 @@ pub mod stabilizer;
 pub mod stance;
 #[cfg(test)]
 mod test_models;
+pub mod walk_command;
 
 pub use config::{ConfigError, RobotConfig};
 pub use kinematics::Data;

@@ -543,8 +543,13 @@ pub struct Scenario {
     /// Stabilizer.
     #[serde(default = "default_stabilizer")]
     pub stabilizer: Stabilizer,
-    /// Footstep plan, relative to the scenario file; none: stand in the initial stance.
+    /// Footstep plan, relative to the scenario file; none: stand in the initial stance. With
+    /// `[[command]]`, a plan of the initial stance only: the commanded walk's stance and gait
+    /// (durations, heights).
     pub plan: Option<PathBuf>,
+    /// `[[command]]`: a walk on command, scripted in robot time (docs/walking.md).
+    #[serde(default)]
+    pub command: Vec<crate::walk_command::WalkCommand>,
     /// Robot configuration, relative to the scenario file; none: the shipped HRP-4C one.
     pub robot: Option<PathBuf>,
     /// HAL backend.
@@ -723,6 +728,13 @@ impl Scenario {
             "cycles",
         )?;
         check_range(file, "rt.replan_every_cycles", f64::from(self.rt.replan_every_cycles), 1.0, 200.0, "cycles")?;
+        if !self.command.is_empty() && self.plan.is_none() {
+            return Err(ConfigError::new(
+                file,
+                "command",
+                "a walk on command needs `plan`: a plan of its initial stance only, which gives its gait",
+            ));
+        }
         if let Some(t) = &self.tuning {
             crate::stabilizer::StabilizerConfig::default().with_overrides(t, file, "tuning")?;
         }
@@ -788,6 +800,21 @@ impl Scenario {
         let path = self.source.parent().unwrap_or(Path::new(".")).join(plan);
         let (plan, warnings) = crate::footstep_plan::Plan::load(&path, model, robot)
             .map_err(|e| ConfigError::new(self.source.display().to_string(), "plan", e.to_string()))?;
+        if !self.command.is_empty() {
+            let file = self.source.display().to_string();
+            if plan.contacts.len() != 2 {
+                return Err(ConfigError::new(
+                    &file,
+                    "plan",
+                    format!(
+                        "{}: {} contacts; a walk on command ([[command]]) takes only its initial stance and gait from the plan (2 contacts)",
+                        plan.source.display(),
+                        plan.contacts.len()
+                    ),
+                ));
+            }
+            robot.walk_command.check_commands(&file, &self.command, self.duration)?;
+        }
         if let Some(scene) = self.scene.as_ref().filter(|s| s.kind == SceneKind::Stairs) {
             scene
                 .check_on_treads(&plan, robot)

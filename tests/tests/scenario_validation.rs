@@ -247,3 +247,34 @@ fn the_removed_attitude_sensor_key_is_refused() {
         &["no_attitude_sensor"],
     );
 }
+
+/// A scenario walking on command, with `commands` appended, on the plan `plan` of the repository.
+fn on_command(plan: &str, commands: &str) -> String {
+    let plan = repo_root().join("plans").join(plan);
+    format!("name = \"x\"\nduration = 10.0\nmode = \"lockstep\"\nplan = {:?}\n{commands}", plan.display().to_string())
+}
+
+#[test]
+fn a_command_beyond_the_robot_configurations_limits_is_refused_with_its_key_and_range() {
+    let text = on_command("gait_walk.toml", "[[command]]\nt = 1.0\nvx = 0.5\n");
+    refused("command_too_fast", &text, &["command[0].vx", "allowed [-0.15, 0.3]", "[walk_command]"]);
+}
+
+#[test]
+fn commands_out_of_order_or_a_stop_with_a_velocity_are_refused() {
+    let text = on_command("gait_walk.toml", "[[command]]\nt = 3.0\nvx = 0.1\n[[command]]\nt = 2.0\nvx = 0.1\n");
+    refused("command_order", &text, &["command[1].t", "must increase"]);
+    let text = on_command("gait_walk.toml", "[[command]]\nt = 3.0\nvx = 0.1\nstop = true\n");
+    refused("command_stop_velocity", &text, &["command[0].stop"]);
+}
+
+#[test]
+fn commands_with_a_plan_of_footsteps_or_without_a_plan_are_refused() {
+    let text = on_command("walk_forward_2m.toml", "[[command]]\nt = 1.0\nvx = 0.1\n");
+    refused("command_with_steps", &text, &["plan", "only its initial stance"]);
+    refused(
+        "command_without_plan",
+        "name = \"x\"\nduration = 10.0\nmode = \"lockstep\"\n[[command]]\nt = 1.0\nvx = 0.1\n",
+        &["command", "needs `plan`"],
+    );
+}

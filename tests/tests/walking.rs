@@ -174,3 +174,65 @@ fn a_worker_dead_until_the_preview_runs_out_halts_the_walk_at_rest_and_the_walk_
     assert_eq!(s["processes"]["pattern_worker"]["resumes"], 1);
     assert_walked_to_the_goal(&s, "lmpc", 11);
 }
+
+/// The ground-truth base positions of a logged run, with their times.
+fn base_track(dir: &std::path::Path) -> Vec<(f64, [f64; 3])> {
+    let messages = tools::logger::read_json_messages(&dir.join("run.mcap")).expect("the log is a finalized MCAP file");
+    let truth = messages.get("/ground_truth").expect("ground truth logged");
+    truth.iter().map(|m| (f(&m["time_s"]), [0, 1, 2].map(|k| f(&m["base_position"][k])))).collect()
+}
+
+fn base_at(track: &[(f64, [f64; 3])], t: f64) -> [f64; 3] {
+    track.iter().find(|(s, _)| *s >= t - 1e-9).unwrap_or_else(|| panic!("no ground truth at {t} s")).1
+}
+
+/// A walk on command that stopped where its planner put the feet: no fall, every planned step.
+fn assert_walked_on_command(s: &Value, steps: u64, walks: u64) {
+    assert_eq!(s["fell"], false, "{:?}", faults(s));
+    assert_eq!(s["steps_planned"], steps);
+    assert_eq!(s["steps_completed"], steps);
+    assert_eq!(s["goal_reached"], true, "final feet {:?} m from the goal", feet_from_goal(s));
+    let command = &s["processes"]["pattern_worker"]["command"];
+    assert_eq!(command["walks"], walks);
+    assert_eq!(command["halts"], 0);
+    assert_eq!(s["processes"]["pattern_worker"]["lmpc_failures"], 0);
+    assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
+}
+
+#[test]
+fn walking_on_command_starts_at_the_limit_speed_stops_side_by_side_and_turns_from_there() {
+    let (s, dir) = run_checked("command_stop_start_lmpc.toml", "command_stop_start", true);
+    assert_walked_on_command(&s, 11, 2);
+    // Both limits were planned: 0.3 m/s forward, 0.3 rad/s turning.
+    let planned = &s["processes"]["pattern_worker"]["command"]["velocity_max"];
+    assert_eq!((f(&planned[0]), f(&planned[2])), (0.3, 0.3));
+    let track = base_track(&dir);
+    // The speed reached on the ground, over three steps at the limit (0.297 m/s measured).
+    let speed = (base_at(&track, 6.0)[0] - base_at(&track, 3.0)[0]) / 3.0;
+    assert!(speed > 0.27, "walked at {speed:.3} m/s for 0.3 commanded");
+    // Standing still between the stop and the turn.
+    let (a, b) = (base_at(&track, 9.0), base_at(&track, 10.9));
+    assert!((a[0] - b[0]).hypot(a[1] - b[1]) < 0.01, "moved while stopped: {a:?} to {b:?}");
+    // The feet side by side at the end, the stance turned by the commanded 0.3 rad/s over the
+    // turn's steps (1.2 rad planned).
+    let soles = &s["processes"]["hal"]["final_sole_positions"];
+    let (l, r) = ([f(&soles[0][0]), f(&soles[0][1])], [f(&soles[1][0]), f(&soles[1][1])]);
+    let (dx, dy) = (l[0] - r[0], l[1] - r[1]);
+    assert!((dx.hypot(dy) - 0.137).abs() < 0.02, "feet {:.3} m apart", dx.hypot(dy));
+    let yaw = (-dx).atan2(dy);
+    assert!((yaw - 1.2).abs() < 0.1, "the stance turned {yaw:.3} rad");
+}
+
+#[test]
+fn a_sixty_second_drive_changing_command_every_two_seconds_walks_without_a_fall() {
+    let (s, dir) = run_checked("command_drive_lmpc.toml", "command_drive", true);
+    assert_walked_on_command(&s, 61, 1);
+    let planned = &s["processes"]["pattern_worker"]["command"]["velocity_max"];
+    assert_eq!([0, 1, 2].map(|k| f(&planned[k])), [0.3, 0.05, 0.3]);
+    // The base went round the drive: 11.9 m of path measured (sway included), ending 5.2 m from
+    // the start.
+    let track = base_track(&dir);
+    let path: f64 = track.windows(20).step_by(20).map(|w| (w[19].1[0] - w[0].1[0]).hypot(w[19].1[1] - w[0].1[1])).sum();
+    let end = track.last().unwrap().1;
+    assert!(path > 10.0 && end[0].hypot(end[1]) > 4.0, "path {path:.2} m, ended at {end:?}");
+}

@@ -48,9 +48,16 @@ pub fn build(
     // the final stance is the initial one, centred on the origin.
     let walking = get(rt, "walking");
     let count = |key: &str| walking.and_then(|w| w.get(key)).and_then(Value::as_u64).unwrap_or(0);
-    let (steps_planned, steps_completed) = (count("steps_planned"), count("steps_completed"));
+    let (mut steps_planned, steps_completed) = (count("steps_planned"), count("steps_completed"));
     let origin = json!([0.0, 0.0]);
-    let goal = walking.and_then(|w| w.get("goal")).unwrap_or(&origin);
+    let mut goal = walking.and_then(|w| w.get("goal")).unwrap_or(&origin);
+    // A walk on command: the worker placed the steps, and its goal is the stance it stopped in
+    // (none while it walks on at the end of the run: the goal is then missed).
+    let command = get(worker, "command");
+    if let Some(c) = command {
+        steps_planned = c.get("steps_planned").and_then(Value::as_u64).unwrap_or(0);
+        goal = c.get("goal").unwrap_or(&Value::Null);
+    }
     // Where the walk put the feet: the midpoint of the final soles. Not the base: in the
     // half-sitting posture the base stands 1.5 to 3 cm behind the soles' midpoint, and with a CoM
     // that differs from the model's, balancing the real CoM moves it further.

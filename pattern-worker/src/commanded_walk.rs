@@ -1,0 +1,424 @@
+//! A walk on command (docs/walking.md, "Walking on command"): the footsteps of the command in
+//! force, planned a few steps ahead ([`crate::command_steps`]) and re-planned as it changes,
+//! walked by the scenario's generator along their timeline ([`WalkingPattern`]).
+//!
+//! The walk is a plan that grows: its stance and gait (durations, heights) are the scenario's
+//! plan, which lists only the initial stance. At each request, the steps whose double support
+//! has begun keep their footholds; when the command changed, or fewer steps than
+//! `walk_command.steps_ahead` lie ahead, the others are placed again from the command and the
+//! timeline is laid out anew. A stop puts the swing foot of the next step beside the other one;
+//! standing after it, a new command starts a new walk from that stance, its steps numbered on
+//! (the rt-loop counts them). The commands are looked up at the request's control time, so a
+//! lockstep run is deterministic.
+//!
+//! A halt (the rt-loop's preview ran out) ends the walk on the footholds of the swings that had
+//! begun; once the rt-loop asks again from rest, a walk command in force starts a new walk from
+//! there.
+
+use nalgebra::Vector3;
+use robot_model::footstep_plan::{Contact, Foot, Plan, ReachLimits};
+use robot_model::scenario::{Generator, CONTROL_PERIOD_S};
+use robot_model::stance::{flat_pose, yaw_of};
+use robot_model::walk_command::{command_at, WalkCommand};
+use robot_model::{Model, RobotConfig};
+use shm_types::{PlanRequest, Preview};
+
+use crate::command_steps::{next_step, GroundPose, Placement, StepLimits};
+use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
+use crate::walking_pattern::{PatternStats, WalkingPattern};
+
+/// What the walk on command did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CommandStats {
+    /// Walks started (from standing).
+    pub walks: u32,
+    /// Times the footsteps ahead were placed again.
+    pub replans: u64,
+    /// Steps planned over the run (begun or ahead).
+    pub steps_planned: u32,
+    /// Largest planned step velocity, each axis `[vx, vy, wz]` in absolute value.
+    pub velocity_max: [f64; 3],
+    /// Halts that ended a walk.
+    pub halts: u32,
+}
+
+/// A walk on command.
+pub struct CommandedWalk {
+    /// The walk in progress: its stance, then its steps.
+    plan: Plan,
+    config: RobotConfig,
+    limits: StepLimits,
+    commands: Vec<WalkCommand>,
+    pattern: WalkingPattern,
+    /// Where each contact of `plan` was placed, and why.
+    placed: Vec<Placement>,
+    /// Pattern time of the walk's first double support [s].
+    start: f64,
+    /// Steps of the earlier walks.
+    first_step: u32,
+    /// Index of the command the footsteps ahead follow.
+    applied: Option<usize>,
+    /// Pattern cycle of the last halt handled.
+    halted_at: Option<u64>,
+    stats: CommandStats,
+}
+
+/// The walk frame of a stance: between the soles, at their mean yaw.
+fn stance_frame(a: &GroundPose, b: &GroundPose) -> GroundPose {
+    let yaw = a.yaw + 0.5 * robot_model::stance::wrap_angle(b.yaw - a.yaw);
+    GroundPose { x: 0.5 * (a.x + b.x), y: 0.5 * (a.y + b.y), yaw }
+}
+
+fn ground_pose(contact: &Contact) -> GroundPose {
+    GroundPose { x: contact.position[0], y: contact.position[1], yaw: contact.yaw }
+}
+
+impl CommandedWalk {
+    /// The walk of `commands` from the stance and gait of `gait` (a plan of its initial stance
+    /// only), for `model` with `config`, planned by `generator`.
+    pub fn new(
+        gait: &Plan,
+        model: &Model,
+        config: &RobotConfig,
+        generator: Generator,
+        commands: &[WalkCommand],
+    ) -> Self {
+        let plan = gait.clone();
+        let [a, b] = [ground_pose(&plan.contacts[0]), ground_pose(&plan.contacts[1])];
+        let width = (a.x - b.x).hypot(a.y - b.y);
+        let limits = StepLimits {
+            reach: ReachLimits::from_model(model, config),
+            command: config.walk_command,
+            width,
+            period: gait.single_support_duration + gait.double_support_duration,
+        };
+        let frame = stance_frame(&a, &b);
+        let placed = vec![
+            Placement::standing(plan.contacts[0].foot, a, frame),
+            Placement::standing(plan.contacts[1].foot, b, frame),
+        ];
+        let pattern = WalkingPattern::new(&plan, config, generator);
+        Self {
+            plan,
+            config: config.clone(),
+            limits,
+            commands: commands.to_vec(),
+            pattern,
+            placed,
+            start: WALK_START_S,
+            first_step: 0,
+            applied: None,
+            halted_at: None,
+            stats: CommandStats::default(),
+        }
+    }
+
+    /// The walking pattern's counters.
+    pub fn pattern_stats(&self) -> PatternStats {
+        self.pattern.stats()
+    }
+
+    /// What the walk on command did.
+    pub fn stats(&self) -> CommandStats {
+        self.stats
+    }
+
+    /// Where the walk ends: the midpoint of its final stance, once the command in force at the
+    /// end of the run is a stop (or there was none); `None` while it walks on.
+    pub fn goal(&self, end_s: f64) -> Option<Vector3<f64>> {
+        let walking = command_at(&self.commands, end_s).is_some_and(|(_, c)| !c.stop);
+        (!walking).then(|| self.plan.goal())
+    }
+
+    /// The contacts of the walk in progress (its stance first).
+    pub fn contacts(&self) -> &[Contact] {
+        &self.plan.contacts
+    }
+
+    /// Writes into `preview` the pattern from `request`'s cycle and state, with the footsteps of
+    /// the command in force at the request's control time.
+    pub fn plan_once(&mut self, request: &PlanRequest, preview: &mut Preview) {
+        let t = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
+        let now = request.cycle as f64 * CONTROL_PERIOD_S;
+        let halted = request.header.flags & PlanRequest::FLAG_HALTED != 0;
+        if halted && self.halted_at != Some(request.pattern_cycle) {
+            self.halted_at = Some(request.pattern_cycle);
+            self.halt(t);
+        }
+        self.update(t, now);
+        // The halt was handled here: the walking pattern does not re-time this walk.
+        let mut request = *request;
+        request.header.flags &= !PlanRequest::FLAG_HALTED;
+        self.pattern.plan_once(&request, preview);
+    }
+
+    /// Steps of the walk in progress.
+    fn steps(&self) -> usize {
+        self.plan.contacts.len() - 2
+    }
+
+    /// Steps of the walk whose double support (`swing` false) or single support (`swing` true)
+    /// has begun by `t`.
+    fn begun(&self, t: f64, swing: bool) -> usize {
+        let timeline = self.pattern.timeline();
+        (0..self.steps())
+            .take_while(|&s| {
+                let step = self.first_step + s as u32 + 1;
+                let start = if swing { timeline.swing_start(step) } else { timeline.transfer_start(step) };
+                start.is_some_and(|start| start <= t + 1e-9)
+            })
+            .count()
+    }
+
+    fn update(&mut self, t: f64, now: f64) {
+        let command = command_at(&self.commands, now);
+        let index = command.map(|(k, _)| k);
+        let walk = command.filter(|(_, c)| !c.stop).map(|(_, c)| c.velocity());
+        let standing = self.steps() == 0 || t >= self.pattern.timeline().end();
+        if standing {
+            if let Some(v) = walk {
+                self.start_walk(t, v);
+                self.applied = index;
+            }
+            return;
+        }
+        let begun = self.begun(t, false);
+        let ahead = self.steps() - begun;
+        let wanted = self.limits.command.steps_ahead as usize + 1;
+        if index != self.applied || (walk.is_some() && ahead < wanted) {
+            self.place_ahead(begun, walk);
+            self.applied = index;
+        }
+    }
+
+    /// Starts a walk at `t` from the stance the last one ended in, at the velocity `v`.
+    fn start_walk(&mut self, t: f64, v: [f64; 3]) {
+        let n = self.plan.contacts.len();
+        self.first_step += self.steps() as u32;
+        let mut stance = [self.plan.contacts[n - 2].clone(), self.plan.contacts[n - 1].clone()];
+        // The leading foot of a walk sideways or of a turn swings first; otherwise the foot that
+        // did not land last (the plan's first contact at the start).
+        let lead = if v[1] != 0.0 {
+            Some(if v[1] > 0.0 { Foot::Left } else { Foot::Right })
+        } else if v[2] != 0.0 {
+            Some(if v[2] > 0.0 { Foot::Left } else { Foot::Right })
+        } else {
+            None
+        };
+        if lead.is_some_and(|lead| stance[0].foot != lead) {
+            stance.swap(0, 1);
+        }
+        let [a, b] = [ground_pose(&stance[0]), ground_pose(&stance[1])];
+        let frame = stance_frame(&a, &b);
+        self.placed =
+            vec![Placement::standing(stance[0].foot, a, frame), Placement::standing(stance[1].foot, b, frame)];
+        self.plan.contacts = stance.to_vec();
+        self.start = t.max(WALK_START_S);
+        self.stats.walks += 1;
+        self.place_ahead(0, Some(v));
+    }
+
+    /// Keeps the first `keep` steps and places the next ones for the velocity `walk`, or for a
+    /// stop (`None`); lays out the timeline again.
+    fn place_ahead(&mut self, keep: usize, walk: Option<[f64; 3]>) {
+        self.plan.contacts.truncate(keep + 2);
+        self.placed.truncate(keep + 2);
+        match walk {
+            Some(v) => {
+                for _ in 0..=self.limits.command.steps_ahead {
+                    let next = next_step(&self.limits, self.placed.last().expect("a stance"), v, false);
+                    self.push(next);
+                }
+            }
+            // One more step, beside the last foot placed (in place if it is beside already):
+            // the pattern planned the DCM towards a step after the one in progress, and ended
+            // with that step's swing the walk falls (a turn stopped in the trailing foot's
+            // swing: the DCM, already on its way out of the support, left the final stance).
+            None => {
+                let next = next_step(&self.limits, self.placed.last().expect("a stance"), [0.0; 3], true);
+                self.push(next);
+            }
+        }
+        self.stats.replans += 1;
+        self.stats.steps_planned = self.first_step + self.steps() as u32;
+        self.relayout();
+    }
+
+    fn push(&mut self, p: Placement) {
+        let z = self.plan.contacts[self.plan.contacts.len() - 1].position[2];
+        let pose = flat_pose(Vector3::new(p.pose.x, p.pose.y, z), p.pose.yaw);
+        self.plan.contacts.push(Contact::at(p.foot, pose.translation.vector, yaw_of(&pose)));
+        for k in 0..3 {
+            self.stats.velocity_max[k] = self.stats.velocity_max[k].max(p.velocity[k].abs());
+        }
+        self.placed.push(p);
+    }
+
+    fn relayout(&mut self) {
+        let timeline =
+            FootstepTimeline::starting(&self.plan, &self.config, CONTROL_PERIOD_S, self.start, self.first_step);
+        self.pattern.set_timeline(timeline);
+    }
+
+    /// The walk halted at pattern time `t`: it ends on the footholds of the swings begun.
+    fn halt(&mut self, t: f64) {
+        if self.steps() == 0 {
+            return;
+        }
+        let keep = self.begun(t, true);
+        self.plan.contacts.truncate(keep + 2);
+        self.placed.truncate(keep + 2);
+        // Standing from `t` on: the steps kept are over (an end at `t` at the latest).
+        self.first_step += keep as u32;
+        let n = self.plan.contacts.len();
+        self.plan.contacts = vec![self.plan.contacts[n - 2].clone(), self.plan.contacts[n - 1].clone()];
+        self.placed = self.placed[n - 2..].to_vec();
+        for p in &mut self.placed {
+            p.velocity = [0.0; 3];
+        }
+        self.start = t;
+        self.stats.halts += 1;
+        self.stats.steps_planned = self.first_step;
+        self.relayout();
+        // The command in force starts a new walk from this stance.
+        self.applied = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::ContactPhase;
+
+    fn gait() -> (Plan, Model, RobotConfig) {
+        let config = RobotConfig::hrp4c_defaults().unwrap();
+        let model = config.load_model().unwrap();
+        let text = r#"
+            com_height = 0.78
+            double_support_duration = 0.2
+            single_support_duration = 0.8
+            init_dsp_duration = 0.6
+            final_dsp_duration = 0.6
+            swing_height = 0.04
+            [[contact]]
+            foot = "left"
+            position = [0.0, 0.0685, 0.0]
+            [[contact]]
+            foot = "right"
+            position = [0.0, -0.0685, 0.0]
+        "#;
+        let mut plan = Plan::from_str(text, "gait.toml").unwrap();
+        plan.normalize("gait.toml").unwrap();
+        (plan, model, config)
+    }
+
+    fn command(t: f64, v: [f64; 3]) -> WalkCommand {
+        WalkCommand { t, vx: v[0], vy: v[1], wz: v[2], stop: false }
+    }
+
+    fn stop(t: f64) -> WalkCommand {
+        WalkCommand { t, vx: 0.0, vy: 0.0, wz: 0.0, stop: true }
+    }
+
+    /// Requests every 0.1 s from the previous preview's sample, as the worker runs, until `end`
+    /// [s]; returns the samples used, one per 5 ms.
+    fn run(walk: &mut CommandedWalk, end: f64) -> Vec<shm_types::PreviewSample> {
+        run_from(walk, 0.0, end)
+    }
+
+    /// [`run`] from `from` [s] (the CoM at rest at the origin there).
+    fn run_from(walk: &mut CommandedWalk, from: f64, end: f64) -> Vec<shm_types::PreviewSample> {
+        let mut preview = Box::new(Preview::zeroed());
+        let mut request = PlanRequest::zeroed();
+        request.com = [0.0, 0.0, 0.78];
+        let mut used = Vec::new();
+        let mut cycle = (from / CONTROL_PERIOD_S).round() as u64;
+        while (cycle as f64) * CONTROL_PERIOD_S < end {
+            request.cycle = cycle;
+            request.pattern_cycle = cycle;
+            walk.plan_once(&request, &mut preview);
+            used.extend_from_slice(&preview.samples[..20]);
+            let next = preview.samples[20];
+            request.com = next.com;
+            request.com_velocity = next.com_velocity;
+            request.com_acceleration = next.com_acceleration;
+            cycle += 20;
+        }
+        used
+    }
+
+    #[test]
+    fn it_stands_until_the_first_command_walks_and_stops_with_the_feet_side_by_side() {
+        let (plan, model, config) = gait();
+        let commands = [command(3.0, [0.2, 0.0, 0.0]), stop(10.0)];
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
+        let samples = run(&mut walk, 16.0);
+        let at = |t: f64| samples[(t / CONTROL_PERIOD_S) as usize];
+        // Standing before the command.
+        assert!((0..600).all(|k| samples[k].phase == ContactPhase::DoubleSupport.raw()));
+        assert!(at(2.9).com[0].abs() < 0.01);
+        // Walking after it, stopped and standing at the end, the feet side by side.
+        assert!(samples[700..1400].iter().any(|s| s.phase != ContactPhase::DoubleSupport.raw()));
+        let last = samples.last().unwrap();
+        assert_eq!(last.phase, ContactPhase::DoubleSupport.raw());
+        let (l, r) = (last.sole_position[0], last.sole_position[1]);
+        assert!((l[0] - r[0]).abs() < 0.01 && ((l[1] - r[1]) - 0.137).abs() < 0.01, "feet {l:?} {r:?}");
+        // At 0.2 m/s from t = 3 s (the first double support 0.6 s), stopped from t = 10 s: the
+        // stance went 1.2 to 1.6 m.
+        assert!(l[0] > 1.1 && l[0] < 1.7, "stopped at x = {}", l[0]);
+        assert!((last.com[0] - l[0]).abs() < 0.03, "CoM over the stance: {} for {}", last.com[0], l[0]);
+        let stats = walk.stats();
+        assert_eq!(stats.walks, 1);
+        assert_eq!(last.step, stats.steps_planned);
+        assert!(walk.goal(16.0).is_some());
+    }
+
+    #[test]
+    fn a_command_after_a_stop_walks_on_with_its_steps_numbered_on() {
+        let (plan, model, config) = gait();
+        let commands = [command(1.0, [0.1, 0.0, 0.0]), stop(4.0), command(9.0, [0.0, 0.1, 0.0]), stop(13.0)];
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
+        let samples = run(&mut walk, 18.0);
+        let stats = walk.stats();
+        assert_eq!(stats.walks, 2);
+        // The step number never goes back.
+        assert!(samples.windows(2).all(|w| w[1].step >= w[0].step));
+        let last = samples.last().unwrap();
+        assert_eq!(last.step, stats.steps_planned);
+        // The second walk went left.
+        let (l, r) = (last.sole_position[0], last.sole_position[1]);
+        assert!(0.5 * (l[1] + r[1]) > 0.15, "stance midpoint y {}", 0.5 * (l[1] + r[1]));
+    }
+
+    #[test]
+    fn a_changed_command_keeps_the_footholds_of_the_steps_begun() {
+        let (plan, model, config) = gait();
+        let commands = [command(1.0, [0.2, 0.0, 0.0]), command(5.05, [0.0, 0.0, 0.3])];
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
+        run(&mut walk, 5.0);
+        let before = walk.contacts().to_vec();
+        let begun = walk.begun(5.0, false);
+        run_from(&mut walk, 5.0, 5.2);
+        let after = walk.contacts();
+        assert_eq!(&after[..begun + 2], &before[..begun + 2]);
+        assert_ne!(after[begun + 2..], before[begun + 2..]);
+    }
+
+    #[test]
+    fn a_stop_at_any_instant_of_a_walk_ends_at_rest_over_the_final_stance() {
+        let (plan, model, config) = gait();
+        for v in [[0.0, 0.0, 0.15], [0.0, 0.0, -0.3], [0.3, 0.0, 0.0], [0.1, -0.1, 0.2]] {
+            // Stops in every phase of the steps (a step every 1 s).
+            for k in 0..8 {
+                let t = 5.0 + 0.125 * f64::from(k);
+                let commands = [command(1.0, v), stop(t)];
+                let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
+                let samples = run(&mut walk, t + 6.0);
+                let last = samples.last().unwrap();
+                let goal = walk.goal(t + 6.0).unwrap();
+                let off = (last.dcm[0] - goal.x).hypot(last.dcm[1] - goal.y);
+                assert!(off < 0.01, "{v:?} stopped at {t}: the DCM ends {off} m from the final stance");
+            }
+        }
+    }
+}

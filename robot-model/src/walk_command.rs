@@ -1,0 +1,155 @@
+//! Walking on command (docs/walking.md, "Walking on command"): the velocity commands a scenario
+//! scripts (`[[command]]`) and the limits the robot configuration puts on them
+//! (`[walk_command]`).
+//!
+//! A command is a velocity of the walk in the frame of the robot's stance: forward `vx`,
+//! leftward `vy` [m/s] and turning `wz` (counter-clockwise) [rad/s], or a stop. The worker turns
+//! the command in force into footsteps a few steps ahead; a zero velocity steps in place, a stop
+//! brings the feet side by side and ends the walk.
+
+use serde::Deserialize;
+
+use crate::config::{check_range, ConfigError};
+
+/// One `[[command]]` of a scenario: from robot time `t` on, walk at this velocity, or stop.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WalkCommand {
+    /// Robot time from which the command holds [s].
+    pub t: f64,
+    /// Forward velocity [m/s].
+    #[serde(default)]
+    pub vx: f64,
+    /// Leftward velocity [m/s].
+    #[serde(default)]
+    pub vy: f64,
+    /// Turning velocity, counter-clockwise seen from above [rad/s].
+    #[serde(default)]
+    pub wz: f64,
+    /// Stop: the feet side by side, then stand (the velocities must be zero).
+    #[serde(default)]
+    pub stop: bool,
+}
+
+impl WalkCommand {
+    /// The velocity `[vx, vy, wz]`.
+    pub fn velocity(&self) -> [f64; 3] {
+        [self.vx, self.vy, self.wz]
+    }
+}
+
+/// `[walk_command]` of the robot configuration: how fast a commanded walk may go and change
+/// speed, and how far ahead its footsteps are planned.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WalkCommandConfig {
+    /// Largest forward velocity [m/s] (0.01..=1).
+    pub max_forward: f64,
+    /// Largest backward velocity [m/s] (0..=0.5).
+    pub max_backward: f64,
+    /// Largest sideways velocity, either side [m/s] (0..=0.5). 0.05 m/s by default: a step of
+    /// the leading foot 0.1 m out, as the shipped lateral plan; at 0.1 m/s (0.2 m out) the
+    /// robot walked sideways alone, but fell in 60 s drives mixing it with forward steps
+    /// (docs/walking.md).
+    pub max_lateral: f64,
+    /// Largest turning velocity, either way [rad/s] (0..=1.5).
+    pub max_turn: f64,
+    /// Largest change of the walk's velocity per second: forward, sideways [m/s^2] and turning
+    /// [rad/s^2] (each 0.01..=5). Applied step by step: a step's velocity differs from the
+    /// previous step's by at most this times the step's duration.
+    pub max_acceleration: [f64; 3],
+    /// Footsteps planned past the one in progress (2..=10): the horizon of the walking pattern
+    /// (1.6 s for the LMPC) must see the next footholds.
+    pub steps_ahead: u32,
+}
+
+impl Default for WalkCommandConfig {
+    fn default() -> Self {
+        Self {
+            max_forward: 0.3,
+            max_backward: 0.15,
+            max_lateral: 0.05,
+            max_turn: 0.3,
+            max_acceleration: [0.3, 0.2, 0.6],
+            steps_ahead: 3,
+        }
+    }
+}
+
+impl WalkCommandConfig {
+    /// Checks the ranges; `file` names the configuration in errors.
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        check_range(file, "walk_command.max_forward", self.max_forward, 0.01, 1.0, "m/s")?;
+        check_range(file, "walk_command.max_backward", self.max_backward, 0.0, 0.5, "m/s")?;
+        check_range(file, "walk_command.max_lateral", self.max_lateral, 0.0, 0.5, "m/s")?;
+        check_range(file, "walk_command.max_turn", self.max_turn, 0.0, 1.5, "rad/s")?;
+        for (k, a) in self.max_acceleration.iter().enumerate() {
+            check_range(file, &format!("walk_command.max_acceleration[{k}]"), *a, 0.01, 5.0, "")?;
+        }
+        check_range(file, "walk_command.steps_ahead", f64::from(self.steps_ahead), 2.0, 10.0, "steps")
+    }
+
+    /// Checks a scenario's commands against these limits: times increasing within `duration`,
+    /// velocities within the limits, a stop without a velocity. `file` names the scenario.
+    pub fn check_commands(&self, file: &str, commands: &[WalkCommand], duration: f64) -> Result<(), ConfigError> {
+        let mut last = f64::NEG_INFINITY;
+        for (k, c) in commands.iter().enumerate() {
+            let key = |name: &str| format!("command[{k}].{name}");
+            check_range(file, &key("t"), c.t, 0.0, duration, "s (within the duration)")?;
+            if c.t <= last {
+                return Err(ConfigError::new(file, key("t"), format!("{}: the commands' times must increase", c.t)));
+            }
+            last = c.t;
+            let unit = "m/s (the robot configuration's [walk_command] limits)";
+            check_range(file, &key("vx"), c.vx, -self.max_backward, self.max_forward, unit)?;
+            check_range(file, &key("vy"), c.vy, -self.max_lateral, self.max_lateral, unit)?;
+            let unit = "rad/s (the robot configuration's [walk_command] limits)";
+            check_range(file, &key("wz"), c.wz, -self.max_turn, self.max_turn, unit)?;
+            if c.stop && c.velocity() != [0.0; 3] {
+                return Err(ConfigError::new(file, key("stop"), "a stop has no velocity: leave vx, vy and wz out"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The command in force at robot time `t` [s]: the last one whose `t` has come, `None` before
+/// the first (the robot stands).
+pub fn command_at(commands: &[WalkCommand], t: f64) -> Option<(usize, &WalkCommand)> {
+    let k = commands.partition_point(|c| c.t <= t + 1e-9);
+    k.checked_sub(1).map(|k| (k, &commands[k]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn command(t: f64, vx: f64) -> WalkCommand {
+        WalkCommand { t, vx, vy: 0.0, wz: 0.0, stop: false }
+    }
+
+    #[test]
+    fn the_command_in_force_is_the_last_one_started() {
+        let commands = [command(1.0, 0.1), command(3.0, 0.2)];
+        assert!(command_at(&commands, 0.5).is_none());
+        assert_eq!(command_at(&commands, 1.0).map(|(k, _)| k), Some(0));
+        assert_eq!(command_at(&commands, 2.99).map(|(k, _)| k), Some(0));
+        assert_eq!(command_at(&commands, 3.5).map(|(k, c)| (k, c.vx)), Some((1, 0.2)));
+    }
+
+    #[test]
+    fn commands_out_of_the_limits_or_out_of_order_are_refused_with_their_key() {
+        let limits = WalkCommandConfig::default();
+        let err = limits.check_commands("s.toml", &[command(1.0, 0.5)], 10.0).unwrap_err();
+        assert_eq!(err.key, "command[0].vx");
+        let err = limits.check_commands("s.toml", &[command(2.0, 0.1), command(1.0, 0.1)], 10.0).unwrap_err();
+        assert_eq!(err.key, "command[1].t");
+        let err = limits.check_commands("s.toml", &[command(11.0, 0.1)], 10.0).unwrap_err();
+        assert_eq!(err.key, "command[0].t");
+        let stop = WalkCommand { stop: true, ..command(2.0, 0.1) };
+        let err = limits.check_commands("s.toml", &[stop], 10.0).unwrap_err();
+        assert_eq!(err.key, "command[0].stop");
+        let fine = [command(1.0, 0.3), WalkCommand { stop: true, ..command(2.0, 0.0) }];
+        assert!(limits.check_commands("s.toml", &fine, 10.0).is_ok());
+    }
+}
