@@ -29,10 +29,11 @@ pub struct GroundPose {
 }
 
 impl GroundPose {
-    /// This pose moved by `(dx, dy)` in its own frame and turned by `dyaw`.
+    /// This pose moved by `(dx, dy)` in its own frame and turned by `dyaw` (the yaw not wrapped:
+    /// a walk turning on keeps counting its turns).
     pub fn moved(&self, dx: f64, dy: f64, dyaw: f64) -> Self {
         let (s, c) = self.yaw.sin_cos();
-        Self { x: self.x + c * dx - s * dy, y: self.y + s * dx + c * dy, yaw: wrap_angle(self.yaw + dyaw) }
+        Self { x: self.x + c * dx - s * dy, y: self.y + s * dx + c * dy, yaw: self.yaw + dyaw }
     }
 
     /// `other` in this pose's frame: `(dx, dy, dyaw)`.
@@ -121,7 +122,7 @@ pub fn next_step(limits: &StepLimits, support: &Placement, target: [f64; 3], sto
     let lead = |v: f64| if v * s > 0.0 { 2.0 * v * t } else { 0.0 };
     let (dx, dy, dyaw) = (velocity[0] * t, lead(velocity[1]), lead(velocity[2]));
     let middle = GroundPose { yaw: support.frame.yaw + 0.5 * dyaw, ..support.frame }.moved(dx, dy, 0.0);
-    let frame = GroundPose { yaw: wrap_angle(support.frame.yaw + dyaw), ..middle };
+    let frame = GroundPose { yaw: support.frame.yaw + dyaw, ..middle };
     let wanted = frame.moved(0.0, s * 0.5 * limits.width, 0.0);
     // Within reach of the support foot, the feet apart and not toed in.
     let r = &limits.reach;

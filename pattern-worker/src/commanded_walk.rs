@@ -18,7 +18,6 @@
 use nalgebra::Vector3;
 use robot_model::footstep_plan::{Contact, Foot, Plan, ReachLimits};
 use robot_model::scenario::{Generator, CONTROL_PERIOD_S};
-use robot_model::stance::{flat_pose, yaw_of};
 use robot_model::walk_command::{command_at, WalkCommand};
 use robot_model::{Model, RobotConfig};
 use shm_types::{PlanRequest, Preview};
@@ -246,8 +245,8 @@ impl CommandedWalk {
 
     fn push(&mut self, p: Placement) {
         let z = self.plan.contacts[self.plan.contacts.len() - 1].position[2];
-        let pose = flat_pose(Vector3::new(p.pose.x, p.pose.y, z), p.pose.yaw);
-        self.plan.contacts.push(Contact::at(p.foot, pose.translation.vector, yaw_of(&pose)));
+        // The yaw as placed, counting the turns (not wrapped).
+        self.plan.contacts.push(Contact::at(p.foot, Vector3::new(p.pose.x, p.pose.y, z), p.pose.yaw));
         for k in 0..3 {
             self.stats.velocity_max[k] = self.stats.velocity_max[k].max(p.velocity[k].abs());
         }
@@ -420,5 +419,27 @@ mod tests {
                 assert!(off < 0.01, "{v:?} stopped at {t}: the DCM ends {off} m from the final stance");
             }
         }
+    }
+
+    #[test]
+    fn a_walk_turning_past_half_a_turn_turns_its_feet_the_short_way() {
+        let (plan, model, config) = gait();
+        // 0.3 rad/s for 14 s: 4.2 rad, past +-pi.
+        let commands = [command(1.0, [0.0, 0.0, 0.3]), stop(15.0)];
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
+        let samples = run(&mut walk, 20.0);
+        let wrap = robot_model::stance::wrap_angle;
+        let mut turned = 0.0;
+        for w in samples.windows(2) {
+            for f in 0..2 {
+                let d = wrap(w[1].sole_yaw[f] - w[0].sole_yaw[f]);
+                // A 0.6 rad turn of the leading foot over a 0.8 s swing: never a full turn.
+                assert!(d.abs() < 0.03, "a sole turned {d} rad in 5 ms");
+                if f == 0 {
+                    turned += d;
+                }
+            }
+        }
+        assert!((turned - 4.2).abs() < 0.35, "turned {turned} rad");
     }
 }

@@ -260,10 +260,12 @@ impl FootstepTimeline {
             let swing_foot = foot(c);
             let (start, yaw0, _) = soles[swing_foot];
             let end = Vector3::from(plan.contacts[c].position);
-            let mut swing =
-                Swing::new(start, end, [yaw0, plan.contacts[c].yaw], step.single_support, step.swing_height)
-                    .with_phases(step.takeoff_duration, step.landing_duration)
-                    .with_takeoff_offset(step.takeoff_offset);
+            // The foot turns the short way: yaws given on either side of +-pi (a walk on command
+            // turning past half a turn, a plan's wrapped yaw) differ by less than half a turn.
+            let yaw1 = yaw0 + robot_model::stance::wrap_angle(plan.contacts[c].yaw - yaw0);
+            let mut swing = Swing::new(start, end, [yaw0, yaw1], step.single_support, step.swing_height)
+                .with_phases(step.takeoff_duration, step.landing_duration)
+                .with_takeoff_offset(step.takeoff_offset);
             // The plan's takeoff pitch, or this project's automatic one for a step up.
             let automatic = if end.z - start.z > STEP_UP_M { STEP_UP_TAKEOFF_PITCH } else { 0.0 };
             let pitch = step.takeoff_pitch.unwrap_or(automatic);
@@ -282,7 +284,8 @@ impl FootstepTimeline {
                 ref_vel,
             });
             t += step.single_support;
-            soles[swing_foot] = sole(c);
+            // Landed as the swing ended: the yaw goes on from there (not wrapped back).
+            soles[swing_foot] = (end, yaw1, 0.0);
             from = to;
         }
         let n = plan.contacts.len();
@@ -744,5 +747,34 @@ mod tests {
         assert!((p1.x - 0.2 + (1.0 - 0.2f64.cos()) * -config.feet.sole_x[0]).abs() < 1e-9, "{p1:?}");
         let (p2, _, pitch2) = left(plan.single_support_duration);
         assert!((p2 - Vector3::new(0.2, 0.09, 0.0)).norm() < 1e-12 && pitch2.abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_swing_between_yaws_given_either_side_of_half_a_turn_turns_the_short_way() {
+        let (_, config) = load("turn_in_place.toml");
+        // A stance turned 3.0 rad; the left foot steps to 3.3 rad, written wrapped (-2.983).
+        let (s, c) = 3.0f64.sin_cos();
+        let at = |y: f64| [-s * y, c * y];
+        let text = format!(
+            "com_height = 0.78\ndouble_support_duration = 0.2\nsingle_support_duration = 0.8\n\
+             init_dsp_duration = 0.6\nfinal_dsp_duration = 0.6\nswing_height = 0.04\n\
+             [[contact]]\nfoot = \"left\"\nposition = [{}, {}, 0.0]\nyaw = 3.0\n\
+             [[contact]]\nfoot = \"right\"\nposition = [{}, {}, 0.0]\nyaw = 3.0\n\
+             [[contact]]\nfoot = \"left\"\nposition = [{}, {}, 0.0]\nyaw = {}\n",
+            at(0.0685)[0],
+            at(0.0685)[1],
+            at(-0.0685)[0],
+            at(-0.0685)[1],
+            at(0.0685)[0],
+            at(0.0685)[1],
+            robot_model::stance::wrap_angle(3.3),
+        );
+        let plan = Plan::from_str(&text, "wrapped.toml").unwrap();
+        let tl = FootstepTimeline::new(&plan, &config, 0.005);
+        let yaws: Vec<f64> = (0..800).map(|k| tl.at(k as f64 * 0.005).soles[0].1).collect();
+        let largest = yaws.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+        assert!(largest < 0.01, "the sole turned {largest} rad in 5 ms");
+        let turned = yaws[799] - yaws[0];
+        assert!((turned - 0.3).abs() < 1e-9, "turned {turned}");
     }
 }
