@@ -8,8 +8,9 @@
 //! `walk_command.steps_ahead` lie ahead, the others are placed again from the command and the
 //! timeline is laid out anew. A stop puts the swing foot of the next step beside the other one;
 //! standing after it, a new command starts a new walk from that stance, its steps numbered on
-//! (the rt-loop counts them). The commands are looked up at the request's control time, so a
-//! lockstep run is deterministic.
+//! (the rt-loop counts them). The caller hands each request the command in force: a scenario's
+//! script looked up at the request's control time ([`scripted`], so that a lockstep run is
+//! deterministic), or the newest one `stack teleop` published.
 //!
 //! A halt (the rt-loop's preview ran out) ends the walk on the footholds of the swings that had
 //! begun; once the rt-loop asks again from rest, a walk command in force starts a new walk from
@@ -41,13 +42,29 @@ pub struct CommandStats {
     pub halts: u32,
 }
 
+/// The command a request is planned with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandInForce {
+    /// Which command: its index in a script, its sequence number when live. A new one re-plans
+    /// the steps ahead.
+    pub id: u64,
+    /// `[vx, vy, wz]` [m/s, rad/s] (scaled into the limits when the steps are placed).
+    pub velocity: [f64; 3],
+    /// A stop.
+    pub stop: bool,
+}
+
+/// The command of `script` in force at robot time `t` [s], `None` before the first.
+pub fn scripted(script: &[WalkCommand], t: f64) -> Option<CommandInForce> {
+    command_at(script, t).map(|(k, c)| CommandInForce { id: k as u64, velocity: c.velocity(), stop: c.stop })
+}
+
 /// A walk on command.
 pub struct CommandedWalk {
     /// The walk in progress: its stance, then its steps.
     plan: Plan,
     config: RobotConfig,
     limits: StepLimits,
-    commands: Vec<WalkCommand>,
     pattern: WalkingPattern,
     /// Where each contact of `plan` was placed, and why.
     placed: Vec<Placement>,
@@ -55,8 +72,10 @@ pub struct CommandedWalk {
     start: f64,
     /// Steps of the earlier walks.
     first_step: u32,
-    /// Index of the command the footsteps ahead follow.
-    applied: Option<usize>,
+    /// The command the footsteps ahead follow.
+    applied: Option<u64>,
+    /// Whether the last command handed in was a stop (or none came).
+    stopping: bool,
     /// Pattern cycle of the last halt handled.
     halted_at: Option<u64>,
     stats: CommandStats,
@@ -73,15 +92,9 @@ fn ground_pose(contact: &Contact) -> GroundPose {
 }
 
 impl CommandedWalk {
-    /// The walk of `commands` from the stance and gait of `gait` (a plan of its initial stance
+    /// The walk on command from the stance and gait of `gait` (a plan of its initial stance
     /// only), for `model` with `config`, planned by `generator`.
-    pub fn new(
-        gait: &Plan,
-        model: &Model,
-        config: &RobotConfig,
-        generator: Generator,
-        commands: &[WalkCommand],
-    ) -> Self {
+    pub fn new(gait: &Plan, model: &Model, config: &RobotConfig, generator: Generator) -> Self {
         let plan = gait.clone();
         let [a, b] = [ground_pose(&plan.contacts[0]), ground_pose(&plan.contacts[1])];
         let width = (a.x - b.x).hypot(a.y - b.y);
@@ -101,12 +114,12 @@ impl CommandedWalk {
             plan,
             config: config.clone(),
             limits,
-            commands: commands.to_vec(),
             pattern,
             placed,
             start: WALK_START_S,
             first_step: 0,
             applied: None,
+            stopping: true,
             halted_at: None,
             stats: CommandStats::default(),
         }
@@ -122,11 +135,10 @@ impl CommandedWalk {
         self.stats
     }
 
-    /// Where the walk ends: the midpoint of its final stance, once the command in force at the
-    /// end of the run is a stop (or there was none); `None` while it walks on.
-    pub fn goal(&self, end_s: f64) -> Option<Vector3<f64>> {
-        let walking = command_at(&self.commands, end_s).is_some_and(|(_, c)| !c.stop);
-        (!walking).then(|| self.plan.goal())
+    /// Where the walk ends: the midpoint of its final stance, once the last command handed in
+    /// is a stop (or none came); `None` while it walks on.
+    pub fn goal(&self) -> Option<Vector3<f64>> {
+        self.stopping.then(|| self.plan.goal())
     }
 
     /// The contacts of the walk in progress (its stance first).
@@ -135,16 +147,15 @@ impl CommandedWalk {
     }
 
     /// Writes into `preview` the pattern from `request`'s cycle and state, with the footsteps of
-    /// the command in force at the request's control time.
-    pub fn plan_once(&mut self, request: &PlanRequest, preview: &mut Preview) {
+    /// `command`, the command in force.
+    pub fn plan_once(&mut self, request: &PlanRequest, command: Option<CommandInForce>, preview: &mut Preview) {
         let t = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
-        let now = request.cycle as f64 * CONTROL_PERIOD_S;
         let halted = request.header.flags & PlanRequest::FLAG_HALTED != 0;
         if halted && self.halted_at != Some(request.pattern_cycle) {
             self.halted_at = Some(request.pattern_cycle);
             self.halt(t);
         }
-        self.update(t, now);
+        self.update(t, command);
         // The halt was handled here: the walking pattern does not re-time this walk.
         let mut request = *request;
         request.header.flags &= !PlanRequest::FLAG_HALTED;
@@ -169,10 +180,10 @@ impl CommandedWalk {
             .count()
     }
 
-    fn update(&mut self, t: f64, now: f64) {
-        let command = command_at(&self.commands, now);
-        let index = command.map(|(k, _)| k);
-        let walk = command.filter(|(_, c)| !c.stop).map(|(_, c)| c.velocity());
+    fn update(&mut self, t: f64, command: Option<CommandInForce>) {
+        let index = command.map(|c| c.id);
+        let walk = command.filter(|c| !c.stop).map(|c| c.velocity);
+        self.stopping = walk.is_none();
         let standing = self.steps() == 0 || t >= self.pattern.timeline().end();
         if standing {
             if let Some(v) = walk {
@@ -321,12 +332,17 @@ mod tests {
 
     /// Requests every 0.1 s from the previous preview's sample, as the worker runs, until `end`
     /// [s]; returns the samples used, one per 5 ms.
-    fn run(walk: &mut CommandedWalk, end: f64) -> Vec<shm_types::PreviewSample> {
-        run_from(walk, 0.0, end)
+    fn run(walk: &mut CommandedWalk, script: &[WalkCommand], end: f64) -> Vec<shm_types::PreviewSample> {
+        run_from(walk, script, 0.0, end)
     }
 
     /// [`run`] from `from` [s] (the CoM at rest at the origin there).
-    fn run_from(walk: &mut CommandedWalk, from: f64, end: f64) -> Vec<shm_types::PreviewSample> {
+    fn run_from(
+        walk: &mut CommandedWalk,
+        script: &[WalkCommand],
+        from: f64,
+        end: f64,
+    ) -> Vec<shm_types::PreviewSample> {
         let mut preview = Box::new(Preview::zeroed());
         let mut request = PlanRequest::zeroed();
         request.com = [0.0, 0.0, 0.78];
@@ -335,7 +351,7 @@ mod tests {
         while (cycle as f64) * CONTROL_PERIOD_S < end {
             request.cycle = cycle;
             request.pattern_cycle = cycle;
-            walk.plan_once(&request, &mut preview);
+            walk.plan_once(&request, scripted(script, cycle as f64 * CONTROL_PERIOD_S), &mut preview);
             used.extend_from_slice(&preview.samples[..20]);
             let next = preview.samples[20];
             request.com = next.com;
@@ -350,8 +366,8 @@ mod tests {
     fn it_stands_until_the_first_command_walks_and_stops_with_the_feet_side_by_side() {
         let (plan, model, config) = gait();
         let commands = [command(3.0, [0.2, 0.0, 0.0]), stop(10.0)];
-        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
-        let samples = run(&mut walk, 16.0);
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+        let samples = run(&mut walk, &commands, 16.0);
         let at = |t: f64| samples[(t / CONTROL_PERIOD_S) as usize];
         // Standing before the command.
         assert!((0..600).all(|k| samples[k].phase == ContactPhase::DoubleSupport.raw()));
@@ -369,15 +385,15 @@ mod tests {
         let stats = walk.stats();
         assert_eq!(stats.walks, 1);
         assert_eq!(last.step, stats.steps_planned);
-        assert!(walk.goal(16.0).is_some());
+        assert!(walk.goal().is_some());
     }
 
     #[test]
     fn a_command_after_a_stop_walks_on_with_its_steps_numbered_on() {
         let (plan, model, config) = gait();
         let commands = [command(1.0, [0.1, 0.0, 0.0]), stop(4.0), command(9.0, [0.0, 0.1, 0.0]), stop(13.0)];
-        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
-        let samples = run(&mut walk, 18.0);
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+        let samples = run(&mut walk, &commands, 18.0);
         let stats = walk.stats();
         assert_eq!(stats.walks, 2);
         // The step number never goes back.
@@ -393,11 +409,11 @@ mod tests {
     fn a_changed_command_keeps_the_footholds_of_the_steps_begun() {
         let (plan, model, config) = gait();
         let commands = [command(1.0, [0.2, 0.0, 0.0]), command(5.05, [0.0, 0.0, 0.3])];
-        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
-        run(&mut walk, 5.0);
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+        run(&mut walk, &commands, 5.0);
         let before = walk.contacts().to_vec();
         let begun = walk.begun(5.0, false);
-        run_from(&mut walk, 5.0, 5.2);
+        run_from(&mut walk, &commands, 5.0, 5.2);
         let after = walk.contacts();
         assert_eq!(&after[..begun + 2], &before[..begun + 2]);
         assert_ne!(after[begun + 2..], before[begun + 2..]);
@@ -411,10 +427,10 @@ mod tests {
             for k in 0..8 {
                 let t = 5.0 + 0.125 * f64::from(k);
                 let commands = [command(1.0, v), stop(t)];
-                let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
-                let samples = run(&mut walk, t + 6.0);
+                let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+                let samples = run(&mut walk, &commands, t + 6.0);
                 let last = samples.last().unwrap();
-                let goal = walk.goal(t + 6.0).unwrap();
+                let goal = walk.goal().unwrap();
                 let off = (last.dcm[0] - goal.x).hypot(last.dcm[1] - goal.y);
                 assert!(off < 0.01, "{v:?} stopped at {t}: the DCM ends {off} m from the final stance");
             }
@@ -426,8 +442,8 @@ mod tests {
         let (plan, model, config) = gait();
         // 0.3 rad/s for 14 s: 4.2 rad, past +-pi.
         let commands = [command(1.0, [0.0, 0.0, 0.3]), stop(15.0)];
-        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc, &commands);
-        let samples = run(&mut walk, 20.0);
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+        let samples = run(&mut walk, &commands, 20.0);
         let wrap = robot_model::stance::wrap_angle;
         let mut turned = 0.0;
         for w in samples.windows(2) {

@@ -13,7 +13,7 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::wake;
 use shm_types::{Header, PlanRequest, Preview};
 
-use crate::commanded_walk::CommandedWalk;
+use crate::commanded_walk::{scripted, CommandInForce, CommandedWalk};
 use crate::standing;
 use crate::walking_pattern::{PatternStats, WalkingPattern};
 
@@ -23,7 +23,7 @@ enum Walk {
     Standing,
     /// The scenario's footstep plan.
     Plan(Box<WalkingPattern>),
-    /// A walk on command (`[[command]]`).
+    /// A walk on command (`[[command]]` or live).
     OnCommand(Box<CommandedWalk>),
 }
 
@@ -97,11 +97,21 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     let model = robot.load_model()?;
     let mut walk = match scenario.footstep_plan(&robot, &model)? {
         None => Walk::Standing,
-        Some(plan) if !scenario.command.is_empty() => {
-            Walk::OnCommand(Box::new(CommandedWalk::new(&plan, &model, &robot, scenario.generator, &scenario.command)))
+        Some(plan) if scenario.on_command() => {
+            Walk::OnCommand(Box::new(CommandedWalk::new(&plan, &model, &robot, scenario.generator)))
         }
         Some(plan) => Walk::Plan(Box::new(WalkingPattern::new(&plan, &robot, scenario.generator))),
     };
+    // Live commands: the newest one `stack teleop` published holds.
+    let live = if scenario.live_commands {
+        let service = services::walk_commands(&node)?;
+        let subscriber = service.subscriber_builder().create().map_err(port_err)?;
+        Some((service, subscriber))
+    } else {
+        None
+    };
+    let mut live_command: Option<CommandInForce> = None;
+    let (mut commands_received, mut commands_rejected) = (0u64, 0u64);
     let mut answered = 0u64;
     // Previews the loan or the send of which failed (dropped: the rt-loop holds its last one).
     let mut publish_failures = 0u64;
@@ -115,6 +125,23 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
             }
         }
         let Some(request) = newest else { continue };
+        if let Some((_, subscriber)) = &live {
+            while let Ok(Some(sample)) = subscriber.receive() {
+                commands_received += 1;
+                // A velocity that is not a number is refused (the last command holds).
+                if !sample.header.is_compatible() || sample.velocity.iter().any(|v| !v.is_finite()) {
+                    commands_rejected += 1;
+                    continue;
+                }
+                live_command =
+                    Some(CommandInForce { id: sample.header.seq, velocity: sample.velocity, stop: sample.is_stop() });
+            }
+        }
+        let command = if live.is_some() {
+            live_command
+        } else {
+            scripted(&scenario.command, request.cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S)
+        };
         // The preview is planned straight into the loaned shared-memory sample (no copy).
         let published = services::publish_in_place(&preview_publisher, |preview: &mut Preview| {
             preview.header = Header::new();
@@ -122,7 +149,7 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
             match &mut walk {
                 Walk::Standing => standing::plan_once(&params, &request, preview),
                 Walk::Plan(w) => w.plan_once(&request, preview),
-                Walk::OnCommand(w) => w.plan_once(&request, preview),
+                Walk::OnCommand(w) => w.plan_once(&request, command, preview),
             }
             solve.record(start.elapsed().as_nanos() as u64);
             preview.header.seq = answered + 1;
@@ -147,12 +174,15 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
             Walk::OnCommand(w) => {
                 let c = w.stats();
                 json!({
+                    "source": if live.is_some() { "live" } else { "script" },
+                    "commands_received": commands_received,
+                    "commands_rejected": commands_rejected,
                     "walks": c.walks,
                     "replans": c.replans,
                     "steps_planned": c.steps_planned,
                     "halts": c.halts,
                     "velocity_max": c.velocity_max,
-                    "goal": w.goal(scenario.duration).map(|g| [g.x, g.y, g.z]),
+                    "goal": w.goal().map(|g| [g.x, g.y, g.z]),
                 })
             }
             _ => serde_json::Value::Null,

@@ -550,6 +550,10 @@ pub struct Scenario {
     /// `[[command]]`: a walk on command, scripted in robot time (docs/walking.md).
     #[serde(default)]
     pub command: Vec<crate::walk_command::WalkCommand>,
+    /// A walk on the commands `stack teleop` publishes while the run goes on (docs/walking.md);
+    /// the robot stands until the first.
+    #[serde(default)]
+    pub live_commands: bool,
     /// Robot configuration, relative to the scenario file; none: the shipped HRP-4C one.
     pub robot: Option<PathBuf>,
     /// HAL backend.
@@ -728,7 +732,14 @@ impl Scenario {
             "cycles",
         )?;
         check_range(file, "rt.replan_every_cycles", f64::from(self.rt.replan_every_cycles), 1.0, 200.0, "cycles")?;
-        if !self.command.is_empty() && self.plan.is_none() {
+        if !self.command.is_empty() && self.live_commands {
+            return Err(ConfigError::new(
+                file,
+                "live_commands",
+                "a walk on command is scripted ([[command]]) or live, not both",
+            ));
+        }
+        if self.on_command() && self.plan.is_none() {
             return Err(ConfigError::new(
                 file,
                 "command",
@@ -778,6 +789,11 @@ impl Scenario {
         Ok(())
     }
 
+    /// Whether the robot walks on command (scripted or live) rather than along a plan.
+    pub fn on_command(&self) -> bool {
+        !self.command.is_empty() || self.live_commands
+    }
+
     /// The scenario's footstep plan, read relative to the scenario file and checked against the
     /// robot (reach, and an initial stance that is the robot's standing stance centred on the
     /// origin); its errors are wrapped under the key `plan`. `None` without a plan.
@@ -800,7 +816,7 @@ impl Scenario {
         let path = self.source.parent().unwrap_or(Path::new(".")).join(plan);
         let (plan, warnings) = crate::footstep_plan::Plan::load(&path, model, robot)
             .map_err(|e| ConfigError::new(self.source.display().to_string(), "plan", e.to_string()))?;
-        if !self.command.is_empty() {
+        if self.on_command() {
             let file = self.source.display().to_string();
             if plan.contacts.len() != 2 {
                 return Err(ConfigError::new(

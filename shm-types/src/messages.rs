@@ -722,3 +722,34 @@ mod tests {
         assert!(!f.is_finite());
     }
 }
+
+/// A velocity command for a walk on command, from its single publisher (`stack teleop`) to the
+/// pattern worker (and the logger). The newest one holds until the next; `header.seq` counts
+/// the publisher's commands.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::WalkCommand")]
+pub struct WalkCommandMessage {
+    /// Header; `flags` holds [`WalkCommandMessage::FLAG_STOP`].
+    pub header: Header,
+    /// Velocity in the frame of the stance: forward, leftward [m/s], turning counter-clockwise
+    /// [rad/s]. The worker scales it into the robot configuration's `[walk_command]` limits.
+    pub velocity: [f64; 3],
+}
+
+impl WalkCommandMessage {
+    /// Stop: the feet side by side, then stand (`velocity` ignored).
+    pub const FLAG_STOP: u32 = 1;
+
+    /// A stop.
+    pub const fn zeroed() -> Self {
+        let mut header = Header::new();
+        header.flags = Self::FLAG_STOP;
+        Self { header, velocity: [0.0; 3] }
+    }
+
+    /// Whether this is a stop.
+    pub fn is_stop(&self) -> bool {
+        self.header.flags & Self::FLAG_STOP != 0
+    }
+}

@@ -28,12 +28,13 @@
 
 use core::fmt;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::{GroundTruth, HalStatus, JointCommand, PlanRequest, Preview, SensorFrame, Telemetry};
+use crate::{GroundTruth, HalStatus, JointCommand, PlanRequest, Preview, SensorFrame, Telemetry, WalkCommandMessage};
 
 /// Sensor frames, HAL to rt-loop (and logger).
 pub const SENSORS: &str = "hrp4/sensors";
@@ -49,6 +50,11 @@ pub const TELEMETRY: &str = "hrp4/telemetry";
 pub const HAL_STATUS: &str = "hrp4/hal_status";
 /// Simulation ground truth, loopback HAL to logger and tests (never to the controller).
 pub const GROUND_TRUTH: &str = "hrp4/ground_truth";
+
+/// Walk commands, `stack teleop` to pattern worker (and logger).
+pub const WALK_COMMANDS: &str = "hrp4/walk_commands";
+/// Node name of `stack teleop`, which may be in a domain before the stack starts.
+pub const TELEOP_NODE: &str = "teleop";
 
 /// Default domain of a stack started by hand.
 pub const DEFAULT_DOMAIN: &str = "hrp4";
@@ -208,10 +214,19 @@ impl Domain {
 
     /// Number of nodes of the domain whose process is alive.
     pub fn live_node_count(&self) -> usize {
+        self.live_node_count_except(&[])
+    }
+
+    /// Number of nodes of the domain whose process is alive, but for those named in `except`
+    /// (a `stack teleop` may wait in a domain for the stack to start).
+    pub fn live_node_count_except(&self, except: &[&str]) -> usize {
         let mut count = 0;
         let _ = Node::<ipc::Service>::list(&self.config, |state| {
-            if matches!(state, NodeState::Alive(_)) {
-                count += 1;
+            if let NodeState::Alive(view) = &state {
+                let name = view.details().as_ref().map(|d| d.name().as_str().to_string());
+                if !name.is_some_and(|n| except.contains(&n.as_str())) {
+                    count += 1;
+                }
             }
             CallbackProgression::Continue
         });
@@ -384,6 +399,12 @@ pub fn hal_status(node: &Node<ipc::Service>) -> Result<PubSub<HalStatus>, Servic
     open_pubsub(node, HAL_STATUS, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
 }
 
+/// Walk commands: the newest holds; a worker started (or restarted) after the command was sent
+/// gets it from the history.
+pub fn walk_commands(node: &Node<ipc::Service>) -> Result<PubSub<WalkCommandMessage>, ServiceError> {
+    open_pubsub(node, WALK_COMMANDS, Qos { buffer: 16, history: 1, max_subscribers: 4, borrowed: 2 })
+}
+
 /// Simulation ground truth: every period, for logs and tests only.
 pub fn ground_truth(node: &Node<ipc::Service>) -> Result<PubSub<GroundTruth>, ServiceError> {
     open_pubsub(node, GROUND_TRUTH, Qos { buffer: LOG_BUFFER, history: 1, max_subscribers: 4, borrowed: 2 })
@@ -412,6 +433,8 @@ pub unsafe trait ZeroValid {}
 
 // SAFETY: `Preview` is `u32`/`u64` counters and `PreviewSample`s of `f64`s and `u32`s.
 unsafe impl ZeroValid for crate::Preview {}
+// SAFETY: `WalkCommandMessage` is a `Header` of `u32`/`u64`s and three `f64`s.
+unsafe impl ZeroValid for crate::WalkCommandMessage {}
 
 /// Publishes a message built in place in a sample loaned from `publisher`: the sample is zeroed
 /// in shared memory, `build` writes the message into it, and it is sent; nothing is built

@@ -16,4 +16,5 @@ pub mod render;
 pub mod summary;
 pub mod supervisor;
 pub mod sweep;
+pub mod teleop;
 pub mod vhip_push;

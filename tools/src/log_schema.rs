@@ -8,7 +8,9 @@
 //! written without its schema, and a schema cannot name a field that is not written.
 
 use serde_json::{json, Map, Value};
-use shm_types::{GroundTruth, HalStatus, Header, JointCommand, SensorFrame, StageTimes, Telemetry, Wrench};
+use shm_types::{
+    GroundTruth, HalStatus, Header, JointCommand, SensorFrame, StageTimes, Telemetry, WalkCommandMessage, Wrench,
+};
 
 /// Topic of the telemetry stream.
 pub const TELEMETRY_TOPIC: &str = "/telemetry";
@@ -20,6 +22,8 @@ pub const COMMANDS_TOPIC: &str = "/commands";
 pub const GROUND_TRUTH_TOPIC: &str = "/ground_truth";
 /// Topic of the HAL status stream.
 pub const HAL_STATUS_TOPIC: &str = "/hal_status";
+/// Topic of the walk commands (`stack teleop`), logged at the robot time they were received.
+pub const WALK_COMMAND_TOPIC: &str = "/walk_command";
 
 /// A value written into a logged message: its JSON, and the JSON Schema of every value of its type.
 pub trait Logged {
@@ -355,6 +359,23 @@ fn hal_status<S: Sink>(h: &HalStatus, s: &mut S) {
     s.field("commands_out_of_order", &h.commands_out_of_order);
     s.field("commands_missed", &h.commands_missed);
     s.field("holding", &h.holding);
+}
+
+/// The logged fields of a walk command.
+fn walk_command(c: &WalkCommandMessage, s: &mut impl Sink) {
+    s.field("header", &c.header);
+    s.field("velocity", &c.velocity[..]);
+    s.field("stop", &u32::from(c.is_stop()));
+}
+
+/// JSON Schema of a walk command.
+pub fn walk_command_schema() -> Vec<u8> {
+    titled("hrp4.WalkCommand", schema_of(|s| walk_command(&WalkCommandMessage::zeroed(), s)))
+}
+
+/// A walk command as JSON.
+pub fn walk_command_json(c: &WalkCommandMessage) -> Value {
+    json_of(|s| walk_command(c, s))
 }
 
 /// JSON Schema of the HAL status.

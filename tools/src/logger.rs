@@ -209,6 +209,8 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let commands_sub = commands.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
     let truth = services::ground_truth(&node).map_err(|x| x.to_string())?;
     let truth_sub = truth.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
+    let walk_commands = services::walk_commands(&node).map_err(|x| x.to_string())?;
+    let walk_commands_sub = walk_commands.subscriber_builder().create().map_err(|x| e(&x))?;
     // Opened last: the supervisor waits for this subscriber to know the logger is connected.
     let status = services::hal_status(&node).map_err(|x| x.to_string())?;
     let status_sub = status.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(&x))?;
@@ -249,6 +251,10 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let mut ch_truth =
         channel(&mut sinks, schema::GROUND_TRUTH_TOPIC, "hrp4.GroundTruth", schema::ground_truth_schema())?;
     let mut ch_status = channel(&mut sinks, schema::HAL_STATUS_TOPIC, "hrp4.HalStatus", schema::hal_status_schema())?;
+    let mut ch_walk_command =
+        channel(&mut sinks, schema::WALK_COMMAND_TOPIC, "hrp4.WalkCommand", schema::walk_command_schema())?;
+    // Robot time of the newest telemetry: a walk command (wall-clock, from teleop) is logged then.
+    let mut robot_time_ns = 0u64;
 
     // The robot in 3D (crate::foxglove_scene), when the scenario's robot loads.
     let scene = options.scenario.as_deref().map(RobotScene::from_scenario);
@@ -294,6 +300,7 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
             received += 1;
         }
         while let Ok(Some(s)) = telemetry_sub.receive() {
+            robot_time_ns = robot_time_ns.max(s.header.stamp_ns);
             write(&mut sinks, &mut ch_telemetry, s.header.seq, s.header.stamp_ns, &schema::telemetry_json(&s))?;
             if let Some(fx) = foxglove.as_mut() {
                 fx.pending.push_back(*s);
@@ -317,6 +324,11 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
                 let markers = fx::encode(&RobotScene::truth_markers(&s));
                 write_next(&mut sinks, &mut fx.markers, stamp, &markers)?;
             }
+            received += 1;
+        }
+        while let Ok(Some(s)) = walk_commands_sub.receive() {
+            let json = schema::walk_command_json(&s);
+            write(&mut sinks, &mut ch_walk_command, s.header.seq, robot_time_ns, &json)?;
             received += 1;
         }
         while let Ok(Some(s)) = status_sub.receive() {

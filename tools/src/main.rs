@@ -77,6 +77,18 @@ enum Cmd {
         #[arg(long)]
         domain: Option<String>,
     },
+    /// Drive a walk on command (a scenario with `live_commands = true` run in the same domain):
+    /// keys on a terminal (w/s forward-back, a/d left-right, q/e turn, x in place, space stop,
+    /// Esc quit), else one `VX VY WZ` or `stop` per line of input (docs/walking.md).
+    Teleop {
+        /// iceoryx2 domain of the running stack.
+        #[arg(long, default_value = shm_types::services::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Robot configuration whose `[walk_command]` limits hold the velocities (default: the
+        /// shipped HRP-4C one).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+    },
     /// Check a scenario and everything it refers to, without starting anything.
     Validate {
         /// Scenario file (TOML).
@@ -629,6 +641,29 @@ fn main() -> ExitCode {
         }
         Cmd::IobProbe { args } => run_hal_command("iob-probe", &args),
         Cmd::Calibrate { args } => run_hal_command("iob-calibrate", &args),
+        Cmd::Teleop { domain, robot } => {
+            let config = match robot {
+                Some(path) => robot_model::RobotConfig::from_file(&path),
+                None => robot_model::RobotConfig::hrp4c_defaults(),
+            };
+            let limits = match config {
+                Ok(c) => c.walk_command,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            match tools::teleop::run(&domain, &limits) {
+                Ok(report) => {
+                    eprintln!("stack teleop: {} commands sent, {} lines refused", report.sent, report.refused);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Cmd::Clean { domain } => match shm_types::services::Domain::new(&domain) {
             Ok(d) => {
                 let stale = tools::supervisor::clean_stale(&d, &domain);

@@ -258,7 +258,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         eprintln!("stack: {stale}");
     }
     let stale_nodes_removed = stale.nodes;
-    let live = domain.live_node_count();
+    // A `stack teleop` may be waiting for the stack (it publishes the walk commands).
+    let live = domain.live_node_count_except(&[services::TELEOP_NODE]);
     if live > 0 {
         return Err(RunError::DomainInUse(domain_name, live));
     }
