@@ -70,14 +70,18 @@ pub struct CommandedWalk {
     placed: Vec<Placement>,
     /// Pattern time of the walk's first double support [s].
     start: f64,
-    /// Steps of the earlier walks.
+    /// Steps of the earlier walks (numbered, walked or not).
     first_step: u32,
+    /// Steps numbered but not walked: swings put back where they took off at halts.
+    aborted: u32,
     /// The command the footsteps ahead follow.
     applied: Option<u64>,
     /// Whether the last command handed in was a stop (or none came).
     stopping: bool,
     /// Pattern cycle of the last halt handled.
     halted_at: Option<u64>,
+    /// Whether a request was answered.
+    answered: bool,
     stats: CommandStats,
 }
 
@@ -118,9 +122,11 @@ impl CommandedWalk {
             placed,
             start: WALK_START_S,
             first_step: 0,
+            aborted: 0,
             applied: None,
             stopping: true,
             halted_at: None,
+            answered: false,
             stats: CommandStats::default(),
         }
     }
@@ -146,6 +152,14 @@ impl CommandedWalk {
         &self.plan.contacts
     }
 
+    /// Whether the walk can answer `request`: not when it has planned nothing yet and the
+    /// rt-loop already walks steps (a worker restarted mid-walk does not know them); the
+    /// rt-loop's preview then runs out, the walk halts on its footholds, and the halted requests
+    /// give the stance to go on from.
+    pub fn can_answer(&self, request: &PlanRequest) -> bool {
+        self.answered || request.step_index == 0 || request.header.flags & PlanRequest::FLAG_HALTED != 0
+    }
+
     /// Writes into `preview` the pattern from `request`'s cycle and state, with the footsteps of
     /// `command`, the command in force.
     pub fn plan_once(&mut self, request: &PlanRequest, command: Option<CommandInForce>, preview: &mut Preview) {
@@ -153,8 +167,9 @@ impl CommandedWalk {
         let halted = request.header.flags & PlanRequest::FLAG_HALTED != 0;
         if halted && self.halted_at != Some(request.pattern_cycle) {
             self.halted_at = Some(request.pattern_cycle);
-            self.halt(t);
+            self.halt(t, &request.stance, request.step_index, request.steps_completed);
         }
+        self.answered = true;
         self.update(t, command);
         // The halt was handled here: the walking pattern does not re-time this walk.
         let mut request = *request;
@@ -250,7 +265,7 @@ impl CommandedWalk {
             }
         }
         self.stats.replans += 1;
-        self.stats.steps_planned = self.first_step + self.steps() as u32;
+        self.stats.steps_planned = self.first_step + self.steps() as u32 - self.aborted;
         self.relayout();
     }
 
@@ -270,25 +285,22 @@ impl CommandedWalk {
         self.pattern.set_timeline(timeline);
     }
 
-    /// The walk halted at pattern time `t`: it ends on the footholds of the swings begun.
-    fn halt(&mut self, t: f64) {
-        if self.steps() == 0 {
-            return;
-        }
-        let keep = self.begun(t, true);
-        self.plan.contacts.truncate(keep + 2);
-        self.placed.truncate(keep + 2);
-        // Standing from `t` on: the steps kept are over (an end at `t` at the latest).
-        self.first_step += keep as u32;
-        let n = self.plan.contacts.len();
-        self.plan.contacts = vec![self.plan.contacts[n - 2].clone(), self.plan.contacts[n - 1].clone()];
-        self.placed = self.placed[n - 2..].to_vec();
-        for p in &mut self.placed {
-            p.velocity = [0.0; 3];
-        }
+    /// The walk halted at pattern time `t` on the soles `stance` (`[LEFT, RIGHT]`, x, y, z and
+    /// yaw, the rt-loop's: the swing in the air put down), the rt-loop at step `step` with
+    /// `completed` steps walked: it ends there, and the command in force starts a new walk from
+    /// that stance, its steps numbered from `step` on (a worker that restarted never planned
+    /// the steps walked), counted from `completed`.
+    fn halt(&mut self, t: f64, stance: &[[f64; 4]; 2], step: u32, completed: u32) {
+        let contact = |foot: Foot, s: &[f64; 4]| Contact::at(foot, Vector3::new(s[0], s[1], s[2]), s[3]);
+        self.plan.contacts = vec![contact(Foot::Left, &stance[0]), contact(Foot::Right, &stance[1])];
+        let [a, b] = [ground_pose(&self.plan.contacts[0]), ground_pose(&self.plan.contacts[1])];
+        let frame = stance_frame(&a, &b);
+        self.placed = vec![Placement::standing(Foot::Left, a, frame), Placement::standing(Foot::Right, b, frame)];
+        self.first_step = step;
+        self.aborted = step.saturating_sub(completed);
         self.start = t;
         self.stats.halts += 1;
-        self.stats.steps_planned = self.first_step;
+        self.stats.steps_planned = self.first_step - self.aborted;
         self.relayout();
         // The command in force starts a new walk from this stance.
         self.applied = None;

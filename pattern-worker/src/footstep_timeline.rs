@@ -27,7 +27,7 @@ use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::{Foot, Plan};
 use robot_model::pendulum::lipm_omega;
 use robot_model::RobotConfig;
-use shm_types::ContactPhase;
+use shm_types::{ContactPhase, PreviewFoothold};
 
 use crate::swing::{min_jerk, Swing};
 
@@ -511,6 +511,26 @@ impl FootstepTimeline {
     pub fn transfer_start(&self, step: u32) -> Option<f64> {
         let k = self.spans.iter().position(|s| s.step == step && matches!(s.segment, Segment::Single { .. }))?;
         self.spans[..k].iter().rev().find(|s| matches!(s.segment, Segment::Transfer { .. })).map(|s| s.start)
+    }
+
+    /// Writes into `out` the footholds of the steps whose single support overlaps `[from, to]`
+    /// [s], in step order; returns how many.
+    pub fn footholds(&self, from: f64, to: f64, out: &mut [PreviewFoothold]) -> usize {
+        let mut n = 0;
+        for span in self.spans.iter().filter(|s| s.end >= from && s.start <= to) {
+            let Segment::Single { swing, .. } = &span.segment else { continue };
+            let Some(slot) = out.get_mut(n) else { break };
+            let pose = |p: &Vector3<f64>, yaw: f64| [p.x, p.y, p.z, yaw];
+            *slot = PreviewFoothold {
+                step: span.step,
+                reserved: 0,
+                takeoff: pose(&swing.start, swing.yaw[0]),
+                landing: pose(&swing.end, swing.yaw[1]),
+                single_support: span.end - span.start,
+            };
+            n += 1;
+        }
+        n
     }
 
     /// Number of steps.

@@ -112,6 +112,8 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     };
     let mut live_command: Option<CommandInForce> = None;
     let (mut commands_received, mut commands_rejected) = (0u64, 0u64);
+    // Requests a walk on command restarted mid-walk left unanswered.
+    let mut unanswered = 0u64;
     let mut answered = 0u64;
     // Previews the loan or the send of which failed (dropped: the rt-loop holds its last one).
     let mut publish_failures = 0u64;
@@ -135,6 +137,14 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
                 }
                 live_command =
                     Some(CommandInForce { id: sample.header.seq, velocity: sample.velocity, stop: sample.is_stop() });
+            }
+        }
+        // A walk on command restarted mid-walk waits for the walk to halt (its preview runs
+        // out) before it answers.
+        if let Walk::OnCommand(w) = &walk {
+            if !w.can_answer(&request) {
+                unanswered += 1;
+                continue;
             }
         }
         let command = if live.is_some() {
@@ -177,6 +187,7 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
                     "source": if live.is_some() { "live" } else { "script" },
                     "commands_received": commands_received,
                     "commands_rejected": commands_rejected,
+                    "requests_unanswered": unanswered,
                     "walks": c.walks,
                     "replans": c.replans,
                     "steps_planned": c.steps_planned,

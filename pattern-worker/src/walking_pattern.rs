@@ -219,6 +219,8 @@ impl WalkingPattern {
                 s.dcm[2] = s.com[2];
             }
         }
+        let end = t0 + preview.sample_count as f64 * CONTROL_PERIOD_S;
+        preview.foothold_count = self.timeline.footholds(t0, end, &mut preview.footholds) as u32;
         preview.request_seq = request.header.seq;
         preview.start_cycle = request.cycle;
         preview.sample_period_ns = CONTROL_PERIOD_NS;

@@ -409,6 +409,16 @@ impl HaltLanding {
         self.foot
     }
 
+    /// Whether the follower confirmed the touchdown.
+    pub fn has_touched_down(&self) -> bool {
+        self.touchdown.is_some()
+    }
+
+    /// The foothold the foot is put down on (world).
+    pub fn foothold(&self) -> &Isometry3<f64> {
+        &self.landing
+    }
+
     /// Height of the foothold [m].
     pub fn ground_height(&self) -> f64 {
         self.landing.translation.z

@@ -231,21 +231,13 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             .ok_or(RtLoopError::MissingFrames)?;
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
-    // Each step's takeoff and landing footholds (world) and single-support duration [s], for a
-    // halt in a single support to put its swing foot down.
-    let footholds: Vec<(nalgebra::Isometry3<f64>, nalgebra::Isometry3<f64>, f64)> =
-        plan.as_ref().map_or_else(Vec::new, |plan| {
-            plan.steps()
-                .iter()
-                .map(|step| {
-                    (plan.contacts[step.contact - 2].pose(), plan.contacts[step.contact].pose(), step.single_support)
-                })
-                .collect()
-        });
+    // A halt in a single support puts its swing foot down on a foothold of the preview in use.
     let mut walk = WalkSupervisor::new(
         plan.map(|_| FootstepFollower::new(crate::contact_switching::Params::for_mass(model.total_mass))),
-        footholds,
     );
+    if scenario.on_command() {
+        walk = walk.landing_every_swing();
+    }
     let mut previews_in_use =
         PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
     let mut command = JointCommand::zeroed();
@@ -438,7 +430,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                 && controller.dcm_error().is_some_and(|e| e.norm() < RESUME_DCM_ERROR_M)
                 && feet.is_some_and(|state| (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight))
         });
-        walk.halt_if_ran_out(&reference, cycle, &estimate.feet, &estimate.dcm);
+        walk.halt_if_ran_out(&reference, previews_in_use.footholds(), cycle, &estimate.feet, &estimate.dcm);
         // Pattern time, and the soles as the observer measures them (through the support foot and
         // the heading).
         let pattern_t = walk.pattern_cycle(cycle) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
@@ -499,6 +491,8 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             request.cycle = cycle;
             request.pattern_cycle = pattern_cycle;
             request.header.flags = if halted { PlanRequest::FLAG_HALTED } else { 0 };
+            request.stance = if halted { walk.halted_stance() } else { [[0.0; 4]; 2] };
+            request.steps_completed = walk.steps_completed();
             match reference.sample {
                 Some(s) => {
                     request.com = s.com;

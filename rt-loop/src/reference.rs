@@ -10,7 +10,7 @@
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use iceoryx2::sample::Sample;
-use shm_types::{Preview, PreviewSample};
+use shm_types::{Preview, PreviewFoothold, PreviewSample};
 
 type PreviewSampleRef = Sample<ipc::Service, Preview, ()>;
 
@@ -71,6 +71,14 @@ impl PreviewTracker {
             if p.start_cycle + self.latency_cycles <= cycle {
                 self.current = self.pending.take();
             }
+        }
+    }
+
+    /// The footholds of the preview in use (none before the first).
+    pub fn footholds(&self) -> &[PreviewFoothold] {
+        match &self.current {
+            Some(p) => &p.footholds[..(p.foothold_count as usize).min(p.footholds.len())],
+            None => &[],
         }
     }
 

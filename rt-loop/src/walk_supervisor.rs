@@ -13,12 +13,17 @@
 use std::fmt;
 
 use nalgebra::{Isometry3, Vector3};
-use shm_types::{PreviewSample, LEFT, RIGHT};
+use shm_types::{PreviewFoothold, PreviewSample, LEFT, RIGHT};
 
 use crate::footstep_follower::{FootState, FootstepFollower, HaltLanding};
 use crate::reference::Reference;
 use crate::stats::RunStats;
 use crate::wrench_distribution::Foot;
+
+/// The rotation by `yaw` about the vertical.
+fn yaw(yaw: f64) -> nalgebra::UnitQuaternion<f64> {
+    nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+}
 
 /// Where the walk is.
 // One value for the run, held in place: boxing the resting reference would allocate in the loop.
@@ -137,15 +142,16 @@ impl fmt::Display for WalkFault {
     }
 }
 
-/// A step's takeoff and landing footholds (world) and its single-support duration [s].
-pub type Foothold = (Isometry3<f64>, Isometry3<f64>, f64);
-
 /// The walk's state and its history over a run.
 pub struct WalkSupervisor {
     state: WalkState,
     follower: Option<FootstepFollower>,
-    /// Each step's footholds, for a halt in a single support to put its swing foot down.
-    footholds: Vec<Foothold>,
+    /// The soles the walk stands on since its last halt, `[LEFT, RIGHT]` (x, y, z, yaw in the
+    /// previews' frame), for the plan requests.
+    halted_stance: [[f64; 4]; 2],
+    /// Whether a halt puts every swing in the air down (a walk on command: its worker goes on
+    /// from a stance, and cannot finish a swing held in the air).
+    land_every_swing: bool,
     /// Cycles the walk stood halted before it resumed.
     paused_cycles: u64,
     /// Control cycles of the first halt, the first resumption and the first hardware fault.
@@ -159,12 +165,13 @@ pub struct WalkSupervisor {
 }
 
 impl WalkSupervisor {
-    /// The supervisor of a walk along `footholds` with `follower`, or of a stand (`None`).
-    pub fn new(follower: Option<FootstepFollower>, footholds: Vec<Foothold>) -> Self {
+    /// The supervisor of a walk with `follower`, or of a stand (`None`).
+    pub fn new(follower: Option<FootstepFollower>) -> Self {
         Self {
             state: if follower.is_some() { WalkState::Walking } else { WalkState::Standing },
             follower,
-            footholds,
+            halted_stance: [[0.0; 4]; 2],
+            land_every_swing: false,
             paused_cycles: 0,
             halted_at: None,
             resumed_at: None,
@@ -205,6 +212,30 @@ impl WalkSupervisor {
             WalkState::Halted { pattern_cycle, .. } => Some((pattern_cycle, true)),
             _ => Some((self.pattern_cycle(cycle), false)),
         }
+    }
+
+    /// This supervisor with every swing in the air put down at a halt, on its landing foothold
+    /// unless it had just lifted (a walk on command). By default a swing whose DCM the support
+    /// foot captures is held in the air, and the plan's walk finishes it when it resumes.
+    pub fn landing_every_swing(mut self) -> Self {
+        self.land_every_swing = true;
+        self
+    }
+
+    /// Steps whose touchdown the follower confirmed (0 for a stand).
+    pub fn steps_completed(&self) -> u32 {
+        let walked = self.follower.as_ref().map_or(0, |f| f.steps_completed);
+        // A swing put back where it took off counted a touchdown that is no step (retracted
+        // when the walk resumes).
+        let back =
+            matches!(&self.state, WalkState::Halted { landing: Some(l), .. } if l.went_back() && l.has_touched_down());
+        walked.saturating_sub(u32::from(back))
+    }
+
+    /// The soles the walk stands on since its last halt, `[LEFT, RIGHT]` (x, y, z, yaw in the
+    /// previews' frame).
+    pub fn halted_stance(&self) -> [[f64; 4]; 2] {
+        self.halted_stance
     }
 
     fn pattern_t(&self, cycle: u64) -> f64 {
@@ -254,7 +285,15 @@ impl WalkSupervisor {
     /// foothold when that foot cannot capture the DCM, back onto its takeoff foothold when it has
     /// just lifted (held a few millimetres up, it touches the ground as the robot sways);
     /// otherwise it is held where it is.
-    pub fn halt_if_ran_out(&mut self, reference: &Reference, cycle: u64, feet: &[Foot; 2], dcm: &Vector3<f64>) {
+    /// `footholds` are those of the preview in use (a swing in the air is put down on its own).
+    pub fn halt_if_ran_out(
+        &mut self,
+        reference: &Reference,
+        footholds: &[PreviewFoothold],
+        cycle: u64,
+        feet: &[Foot; 2],
+        dcm: &Vector3<f64>,
+    ) {
         if !matches!(self.state, WalkState::Walking) || !(reference.held || self.hardware_fault_at.is_some()) {
             return;
         }
@@ -263,11 +302,16 @@ impl WalkSupervisor {
         let pattern_cycle = self.pattern_cycle(cycle);
         let pattern_t = self.pattern_t(cycle);
         let landing = f.swing_in_air().and_then(|(foot, step)| {
-            let &(takeoff, landing, single_support) = self.footholds.get((step as usize).checked_sub(1)?)?;
+            let foothold = footholds.iter().find(|f| f.step == step)?;
+            let pose = |p: &[f64; 4]| Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), yaw(p[3]));
+            let (takeoff, landing, single_support) =
+                (pose(&foothold.takeoff), pose(&foothold.landing), foothold.single_support);
             let back = if !HaltLanding::captures(&feet[1 - foot], dcm) {
                 false
             } else if sample.phase_remaining > (1.0 - HaltLanding::JUST_LIFTED) * single_support {
                 true
+            } else if self.land_every_swing {
+                false
             } else {
                 return None;
             };
@@ -285,6 +329,16 @@ impl WalkSupervisor {
             Some((l, from)) => (Some(l), from),
             None => (None, pattern_cycle),
         };
+        // The stance the walk goes on from: the sample's soles, the swing's put down on its
+        // foothold.
+        for f in 0..2 {
+            let p = sample.sole_position[f];
+            self.halted_stance[f] = [p[0], p[1], p[2], sample.sole_yaw[f]];
+        }
+        if let Some(l) = &landing {
+            let t = l.foothold().translation.vector;
+            self.halted_stance[l.foot()] = [t.x, t.y, t.z, robot_model::stance::yaw_of(l.foothold())];
+        }
         self.state = WalkState::Halted { rest: resting(sample, state), pattern_cycle, since_cycle: cycle, landing };
         self.halted_at.get_or_insert(cycle);
     }
@@ -452,12 +506,12 @@ mod tests {
 
     #[test]
     fn a_stand_never_halts_and_asks_for_control_time() {
-        let mut walk = WalkSupervisor::new(None, Vec::new());
+        let mut walk = WalkSupervisor::new(None);
         let reference =
             Reference { sample: Some(PreviewSample::zeroed()), age_cycles: 0, held: true, start_cycle: Some(0) };
         walk.hardware_fault(7);
         let foot = Foot { pose: Isometry3::identity(), x: [-0.1, 0.1], y: [-0.05, 0.05] };
-        walk.halt_if_ran_out(&reference, 10, &[foot, foot], &Vector3::zeros());
+        walk.halt_if_ran_out(&reference, &[], 10, &[foot, foot], &Vector3::zeros());
         assert!(matches!(walk.state(), WalkState::Standing));
         assert_eq!(walk.request_pattern_cycle(12), Some((12, false)));
         assert!(walk.held_reference().is_none());
@@ -492,12 +546,14 @@ mod tests {
     /// halted there (preview run out) with the DCM at `dcm`; returns it and the halt's cycle.
     fn halted_in_the_air(start: u64, dcm: Vector3<f64>) -> (WalkSupervisor, u64) {
         let follower = FootstepFollower::new(crate::contact_switching::Params::for_mass(40.0));
-        let footholds = vec![(
-            Isometry3::translation(TAKEOFF.x, TAKEOFF.y, 0.0),
-            Isometry3::translation(LANDING.x, LANDING.y, 0.0),
-            0.8,
-        )];
-        let mut walk = WalkSupervisor::new(Some(follower), footholds);
+        let footholds = [PreviewFoothold {
+            step: 1,
+            reserved: 0,
+            takeoff: [TAKEOFF.x, TAKEOFF.y, 0.0, 0.0],
+            landing: [LANDING.x, LANDING.y, 0.0, 0.0],
+            single_support: 0.8,
+        }];
+        let mut walk = WalkSupervisor::new(Some(follower));
         let t0 = start as f64 * DT;
         let measured =
             [Isometry3::translation(LEFT_SOLE.x, LEFT_SOLE.y, 0.0), Isometry3::translation(TAKEOFF.x, TAKEOFF.y, 0.0)];
@@ -510,7 +566,7 @@ mod tests {
         }
         let halt = start + 4;
         let reference = Reference { sample: Some(last), age_cycles: 400, held: true, start_cycle: Some(0) };
-        walk.halt_if_ran_out(&reference, halt, &[sole(LEFT_SOLE), sole(TAKEOFF)], &dcm);
+        walk.halt_if_ran_out(&reference, &footholds, halt, &[sole(LEFT_SOLE), sole(TAKEOFF)], &dcm);
         (walk, halt)
     }
 

@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 6;
+pub const ABI_VERSION: u32 = 7;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -231,11 +231,16 @@ pub struct PlanRequest {
     pub reserved: u32,
     /// Index of the footstep being executed (0: initial stance).
     pub step_index: u32,
-    /// Padding, zero.
-    pub reserved2: u32,
+    /// Steps whose touchdown the rt-loop confirmed (a swing put back where it took off at a
+    /// halt is not one).
+    pub steps_completed: u32,
     /// Pattern time of the request [control periods], from which the worker plans: the control
     /// cycle less the cycles the walk stood halted (it stands still while halted).
     pub pattern_cycle: u64,
+    /// While [`PlanRequest::FLAG_HALTED`]: the soles the halted walk stands on, `[LEFT, RIGHT]`,
+    /// position [m] and yaw [rad] in the frame of the previews (a walk on command goes on from
+    /// them, also with a worker that restarted and never planned them).
+    pub stance: [[f64; 4]; 2],
 }
 
 impl PlanRequest {
@@ -255,8 +260,9 @@ impl PlanRequest {
             phase: ContactPhase::DoubleSupport.raw(),
             reserved: 0,
             step_index: 0,
-            reserved2: 0,
+            steps_completed: 0,
             pattern_cycle: 0,
+            stance: [[0.0; 4]; 2],
         }
     }
 }
@@ -346,10 +352,40 @@ pub struct Preview {
     pub sample_period_ns: u64,
     /// Number of samples in use.
     pub sample_count: u32,
-    /// Padding, zero.
-    pub reserved: u32,
+    /// Number of [`Preview::footholds`] in use.
+    pub foothold_count: u32,
+    /// The footholds of the steps whose single support overlaps the preview, in step order: a
+    /// halt puts a swing in the air down on one of them.
+    pub footholds: [PreviewFoothold; PREVIEW_FOOTHOLDS],
     /// The samples.
     pub samples: [PreviewSample; PREVIEW_CAPACITY],
+}
+
+/// Footholds a [`Preview`] carries: steps whose single support lies within its 2 s.
+pub const PREVIEW_FOOTHOLDS: usize = 8;
+
+/// A step's takeoff and landing footholds.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrp4::PreviewFoothold")]
+pub struct PreviewFoothold {
+    /// The step ([`PreviewSample::step`] of its single support).
+    pub step: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// Where the swing foot takes off: position [m] and yaw [rad].
+    pub takeoff: [f64; 4],
+    /// Where it lands: position [m] and yaw [rad].
+    pub landing: [f64; 4],
+    /// Duration of the single support [s].
+    pub single_support: f64,
+}
+
+impl PreviewFoothold {
+    /// No step.
+    pub const fn zeroed() -> Self {
+        Self { step: 0, reserved: 0, takeoff: [0.0; 4], landing: [0.0; 4], single_support: 0.0 }
+    }
 }
 
 impl Preview {
@@ -361,7 +397,8 @@ impl Preview {
             start_cycle: 0,
             sample_period_ns: 0,
             sample_count: 0,
-            reserved: 0,
+            foothold_count: 0,
+            footholds: [PreviewFoothold::zeroed(); PREVIEW_FOOTHOLDS],
             samples: [PreviewSample::zeroed(); PREVIEW_CAPACITY],
         }
     }

@@ -236,3 +236,23 @@ fn a_sixty_second_drive_changing_command_every_two_seconds_walks_without_a_fall(
     let end = track.last().unwrap().1;
     assert!(path > 10.0 && end[0].hypot(end[1]) > 4.0, "path {path:.2} m, ended at {end:?}");
 }
+
+#[test]
+fn a_walk_on_command_whose_worker_restarts_mid_walk_halts_on_its_footholds_and_walks_on() {
+    let s = run_walk("command_kill_worker_lmpc.toml", "command_kill_worker");
+    assert_eq!(s["fell"], false, "{:?}", faults(&s));
+    assert_eq!(s["worker_restarts"], 1);
+    let command = &s["processes"]["pattern_worker"]["command"];
+    // The restarted worker waited for the halt, then planned from the stance it was given.
+    assert!(command["requests_unanswered"].as_u64().unwrap() > 0, "{command}");
+    assert_eq!(command["halts"], 1);
+    assert!(
+        faults(&s).iter().any(|f| f.contains("swing foot was put down on a foothold") && f.contains("resumed at")),
+        "{:?}",
+        faults(&s)
+    );
+    let steps = s["steps_planned"].as_u64().unwrap();
+    assert!(steps >= 10, "{steps} steps");
+    assert_eq!(s["steps_completed"], steps);
+    assert_eq!(s["goal_reached"], true, "final feet {:?} m from the goal", feet_from_goal(&s));
+}
