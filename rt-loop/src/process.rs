@@ -602,6 +602,14 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             t.phase = s.phase;
             t.step = s.step;
         }
+        // The footholds ahead, from the step in progress on.
+        t.planned_foothold_steps = [0; shm_types::PLANNED_FOOTHOLDS];
+        let step = reference.sample.map_or(0, |s| s.step);
+        let ahead = previews_in_use.footholds().iter().filter(|f| f.step >= step);
+        for (k, f) in ahead.take(shm_types::PLANNED_FOOTHOLDS).enumerate() {
+            t.planned_footholds[k] = f.landing;
+            t.planned_foothold_steps[k] = f.step;
+        }
         if let Some(state) = foot_state.as_ref() {
             for f in [shm_types::LEFT, shm_types::RIGHT] {
                 t.foot_support[f] = u32::from(state.contact[f]);

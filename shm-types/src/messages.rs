@@ -558,7 +558,17 @@ pub struct Telemetry {
     /// Compute time of the stabilizer's parts [ns]: DCM feedback, wrench distribution,
     /// admittance, IK (zero without stabilizer).
     pub stabilizer_ns: [u32; 4],
+    /// The next footholds of the preview in use, from the step in progress on: landing position
+    /// [m] and yaw [rad] in the previews' frame (a walk on command re-plans them).
+    pub planned_footholds: [[f64; 4]; PLANNED_FOOTHOLDS],
+    /// The step of each of [`Telemetry::planned_footholds`], 0 where there is none.
+    pub planned_foothold_steps: [u32; PLANNED_FOOTHOLDS],
+    /// Padding, zero.
+    pub reserved: u32,
 }
+
+/// Footholds a [`Telemetry`] sample shows ahead.
+pub const PLANNED_FOOTHOLDS: usize = 3;
 
 impl Telemetry {
     /// A sample with every quantity zero.
@@ -621,6 +631,9 @@ impl Telemetry {
             zmp_saturated: 0,
             dcm_error_valid: 0,
             stabilizer_ns: [0; 4],
+            planned_footholds: [[0.0; 4]; PLANNED_FOOTHOLDS],
+            planned_foothold_steps: [0; PLANNED_FOOTHOLDS],
+            reserved: 0,
         }
     }
 }

@@ -221,6 +221,16 @@ fn walking_on_command_starts_at_the_limit_speed_stops_side_by_side_and_turns_fro
     assert!((dx.hypot(dy) - 0.137).abs() < 0.02, "feet {:.3} m apart", dx.hypot(dy));
     let yaw = (-dx).atan2(dy);
     assert!((yaw - 1.2).abs() < 0.1, "the stance turned {yaw:.3} rad");
+    // Every step was in the telemetry's planned footholds before it was walked.
+    let messages = tools::logger::read_json_messages(&dir.join("run.mcap")).expect("the log is a finalized MCAP file");
+    let mut shown = std::collections::BTreeSet::new();
+    for t in messages.get("/telemetry").expect("telemetry logged") {
+        for k in 0..shm_types::PLANNED_FOOTHOLDS {
+            shown.insert(t["planned_foothold_steps"][k].as_u64().unwrap());
+        }
+    }
+    shown.remove(&0);
+    assert_eq!(shown, (1..=11).collect(), "steps shown ahead");
 }
 
 #[test]

@@ -253,6 +253,8 @@ fn telemetry<S: Sink>(t: &Telemetry, s: &mut S) {
     s.field("com_offset", &t.com_offset);
     s.field("dcm_error", &t.dcm_error);
     s.field("zmp_support_margin", &t.zmp_support_margin);
+    s.field("planned_footholds", &t.planned_footholds);
+    s.field("planned_foothold_steps", &t.planned_foothold_steps);
     s.field("zmp_saturated", &t.zmp_saturated);
     s.field("dcm_error_valid", &t.dcm_error_valid);
     s.field("foot_support", &t.foot_support);

@@ -4,7 +4,8 @@
 //! * `zmp_dcm_sagittal`, `zmp_dcm_lateral`: desired (the stabilizer's, or the reference without
 //!   one) and measured ZMP, reference and measured DCM, against time, with the support limits
 //!   along the axis (as Figure 1 of the stair-climbing talk);
-//! * `top_view`: the soles in contact, the ZMP and CoM paths, seen from above;
+//! * `top_view`: the soles in contact, the footholds the previews planned (dashed), the ZMP and CoM
+//!   paths, seen from above;
 //! * `foot_forces`: vertical force of each foot;
 //! * `com_height`: estimated (and, in simulation, true) CoM height;
 //! * `compute_histogram`: per-stage compute time of the rt-loop cycle;
@@ -307,13 +308,35 @@ pub fn plot(mcap: &Path, out: &Path, config: &RobotConfig) -> Result<Vec<PathBuf
             ));
         }
     }
+    // The footholds the previews planned, each distinct one once (dashed; a walk on command
+    // re-plans them): sole rectangles centred on the planned sole centre.
+    let (sx, sy) = (config.feet.sole_x, config.feet.left_sole_y);
+    let half_width = 0.5 * (sy[1] - sy[0]);
+    let mut planned = std::collections::BTreeSet::new();
+    for t in telemetry {
+        for k in 0..shm_types::PLANNED_FOOTHOLDS {
+            if t["planned_foothold_steps"][k].as_u64().unwrap_or(0) == 0 {
+                continue;
+            }
+            let f = &t["planned_footholds"][k];
+            let (x, y, yaw) = (vec_at(f, 0), vec_at(f, 1), vec_at(f, 3));
+            if !planned.insert(((x * 200.0).round() as i64, (y * 200.0).round() as i64, (yaw * 100.0).round() as i64)) {
+                continue;
+            }
+            let (c, s) = (yaw.cos(), yaw.sin());
+            let rect = [(sx[0], -half_width), (sx[1], -half_width), (sx[1], half_width), (sx[0], half_width)];
+            let mut pts: Vec<(f64, f64)> = rect.iter().map(|&(a, b)| (x + c * a - s * b, y + s * a + c * b)).collect();
+            pts.push(pts[0]);
+            outlines.push(series("planned foothold", RGBColor(127, 127, 127), pts, true));
+        }
+    }
     let xy = |key: &str| telemetry.iter().map(|t| (vec_at(&t[key], 0), vec_at(&t[key], 1))).collect::<Vec<_>>();
     outlines.push(series("ZMP", RGBColor(31, 119, 180), xy("zmp"), false));
     outlines.push(series("CoM", RGBColor(255, 127, 14), xy("com"), false));
     files.extend(line_chart(
         out,
         "top_view",
-        &format!("Top view: soles, ZMP and CoM{run}"),
+        &format!("Top view: soles, planned footholds, ZMP and CoM{run}"),
         "x [m]",
         "y [m]",
         &outlines,
