@@ -7,7 +7,7 @@
 //! leading foot only (the left foot for a walk to the left or a left turn), twice over, and the
 //! trailing foot then lands back beside it, parallel: the feet open and close, never cross, and a
 //! turning foot turns away from the other one, so the toes do not meet. The command is scaled
-//! into the ellipsoid of the configuration's limits ([`bounded_velocity`]), and each step's velocity
+//! into the ellipsoid of the configuration's limits ([`WalkCommandConfig::bounded`]), and each step's velocity
 //! differs from the last one's by at most the configuration's acceleration times `T`. A step is
 //! then kept within the reach of the support foot (forward, backward, the width between the
 //! soles, the yaw); the frame follows the foot that was actually placed. A zero velocity steps in
@@ -86,20 +86,6 @@ fn side(foot: Foot) -> f64 {
     }
 }
 
-/// `v` `[vx, vy, wz]` scaled into the ellipsoid of the limits `c` (whose semi-axes are the
-/// limits: forward or backward, sideways, turning): at most one axis at its limit at a time. A
-/// step forward at the limit and sideways at the limit at once (0.3 m forward and 0.2 m out in
-/// one step of the leading foot) was out of the leg's reach: the foot stayed above the ground
-/// and the robot fell (the 60 s drive, after a turn).
-pub fn bounded_velocity(c: &WalkCommandConfig, v: [f64; 3]) -> [f64; 3] {
-    let axis = |x: f64, lo: f64, hi: f64| if x >= 0.0 { x / hi.max(1e-9) } else { -x / lo.max(1e-9) };
-    let n = axis(v[0], c.max_backward, c.max_forward)
-        .hypot(axis(v[1], c.max_lateral, c.max_lateral))
-        .hypot(axis(v[2], c.max_turn, c.max_turn));
-    let k = if n > 1.0 { 1.0 / n } else { 1.0 };
-    v.map(|x| x * k)
-}
-
 /// The step after `support` (the last foot placed) for the commanded velocity `target`
 /// `[vx, vy, wz]`, or for a stop (`target` ignored): the other foot swings.
 pub fn next_step(limits: &StepLimits, support: &Placement, target: [f64; 3], stop: bool) -> Placement {
@@ -110,7 +96,7 @@ pub fn next_step(limits: &StepLimits, support: &Placement, target: [f64; 3], sto
     let velocity = if stop {
         [0.0; 3]
     } else {
-        let bounded = bounded_velocity(c, target);
+        let bounded = c.bounded(target);
         let mut v = [0.0; 3];
         for k in 0..3 {
             let dv = c.max_acceleration[k] * t;
@@ -212,21 +198,7 @@ mod tests {
                 assert!(dv <= l.command.max_acceleration[k] * l.period + 1e-12, "axis {k}: {dv}");
             }
         }
-        assert_eq!(steps.last().unwrap().velocity, bounded_velocity(&l.command, [0.3, -0.1, 0.3]));
-    }
-
-    #[test]
-    fn commands_are_scaled_into_the_ellipsoid_of_the_limits() {
-        let c = WalkCommandConfig::default();
-        assert_eq!(bounded_velocity(&c, [0.3, 0.0, 0.0]), [0.3, 0.0, 0.0]);
-        assert_eq!(bounded_velocity(&c, [-0.15, 0.0, 0.0]), [-0.15, 0.0, 0.0]);
-        let v = bounded_velocity(&c, [0.3, -0.05, 0.0]);
-        let r = 0.5f64.sqrt();
-        assert!((v[0] - 0.3 * r).abs() < 1e-12 && (v[1] + 0.05 * r).abs() < 1e-12, "{v:?}");
-        let v = bounded_velocity(&c, [1.0, 1.0, 1.0]);
-        let n = (v[0] / 0.3).hypot(v[1] / 0.05).hypot(v[2] / 0.3);
-        assert!((n - 1.0).abs() < 1e-12 && v[0] == v[1] && v[1] == v[2], "{v:?}");
-        assert_eq!(bounded_velocity(&c, [0.1, 0.02, 0.1]), [0.1, 0.02, 0.1]);
+        assert_eq!(steps.last().unwrap().velocity, l.command.bounded([0.3, -0.1, 0.3]));
     }
 
     #[test]

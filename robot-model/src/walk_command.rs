@@ -89,6 +89,20 @@ impl WalkCommandConfig {
         check_range(file, "walk_command.steps_ahead", f64::from(self.steps_ahead), 2.0, 10.0, "steps")
     }
 
+    /// `v` `[vx, vy, wz]` scaled into the ellipsoid of the limits (whose semi-axes are the
+    /// limits: forward or backward, sideways, turning): at most one axis at its limit at a time. A
+    /// step forward at the limit and sideways at the limit at once (0.3 m forward and 0.2 m out in
+    /// one step of the leading foot) was out of the leg's reach: the foot stayed above the ground
+    /// and the robot fell (the 60 s drive, after a turn).
+    pub fn bounded(&self, v: [f64; 3]) -> [f64; 3] {
+        let axis = |x: f64, lo: f64, hi: f64| if x >= 0.0 { x / hi.max(1e-9) } else { -x / lo.max(1e-9) };
+        let n = axis(v[0], self.max_backward, self.max_forward)
+            .hypot(axis(v[1], self.max_lateral, self.max_lateral))
+            .hypot(axis(v[2], self.max_turn, self.max_turn));
+        let k = if n > 1.0 { 1.0 / n } else { 1.0 };
+        v.map(|x| x * k)
+    }
+
     /// Checks a scenario's commands against these limits: times increasing within `duration`,
     /// velocities within the limits, a stop without a velocity. `file` names the scenario.
     pub fn check_commands(&self, file: &str, commands: &[WalkCommand], duration: f64) -> Result<(), ConfigError> {
@@ -151,5 +165,19 @@ mod tests {
         assert_eq!(err.key, "command[0].stop");
         let fine = [command(1.0, 0.3), WalkCommand { stop: true, ..command(2.0, 0.0) }];
         assert!(limits.check_commands("s.toml", &fine, 10.0).is_ok());
+    }
+
+    #[test]
+    fn commands_are_scaled_into_the_ellipsoid_of_the_limits() {
+        let c = WalkCommandConfig::default();
+        assert_eq!(c.bounded([0.3, 0.0, 0.0]), [0.3, 0.0, 0.0]);
+        assert_eq!(c.bounded([-0.15, 0.0, 0.0]), [-0.15, 0.0, 0.0]);
+        let v = c.bounded([0.3, -0.05, 0.0]);
+        let r = 0.5f64.sqrt();
+        assert!((v[0] - 0.3 * r).abs() < 1e-12 && (v[1] + 0.05 * r).abs() < 1e-12, "{v:?}");
+        let v = c.bounded([1.0, 1.0, 1.0]);
+        let n = (v[0] / 0.3).hypot(v[1] / 0.05).hypot(v[2] / 0.3);
+        assert!((n - 1.0).abs() < 1e-12 && v[0] == v[1] && v[1] == v[2], "{v:?}");
+        assert_eq!(c.bounded([0.1, 0.02, 0.1]), [0.1, 0.02, 0.1]);
     }
 }

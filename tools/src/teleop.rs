@@ -11,7 +11,8 @@
 //! Each change is published once, with the next sequence number; the service keeps the newest
 //! for a worker that starts later. The service has a single publisher: a second `stack teleop`
 //! on a domain is refused. Velocities are held to the robot configuration's `[walk_command]`
-//! limits here, and scaled into their ellipsoid by the worker.
+//! limits axis by axis, and what is sent (and shown) is scaled into their ellipsoid, as the worker
+//! walks it.
 
 use std::fmt;
 use std::io::{BufRead, Read, Write};
@@ -180,6 +181,11 @@ pub fn run(domain: &str, limits: &WalkCommandConfig) -> Result<TeleopReport, Tel
         message.header = Header::new();
         message.header.seq = report.sent + 1;
         message.header.publish_mono_ns = rt_support::clock::monotonic_ns();
+        // What the worker walks: the command scaled into the limits' ellipsoid.
+        let input = match input {
+            Input::Walk(v) => Input::Walk(limits.bounded(v)),
+            other => other,
+        };
         match input {
             Input::Walk(v) => message.velocity = v,
             Input::Stop | Input::Quit => message.header.flags = WalkCommandMessage::FLAG_STOP,
