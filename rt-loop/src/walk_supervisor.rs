@@ -545,6 +545,12 @@ mod tests {
     /// A walk whose right foot lifted off for step 1 at cycle `start` and swung 4 cycles, then
     /// halted there (preview run out) with the DCM at `dcm`; returns it and the halt's cycle.
     fn halted_in_the_air(start: u64, dcm: Vector3<f64>) -> (WalkSupervisor, u64) {
+        halted_after(start, 4, dcm, false)
+    }
+
+    /// [`halted_in_the_air`] after `swung` cycles of swing, with every swing put down at a halt
+    /// when `land_every_swing` (a walk on command).
+    fn halted_after(start: u64, swung: u64, dcm: Vector3<f64>, land_every_swing: bool) -> (WalkSupervisor, u64) {
         let follower = FootstepFollower::new(crate::contact_switching::Params::for_mass(40.0));
         let footholds = [PreviewFoothold {
             step: 1,
@@ -554,17 +560,20 @@ mod tests {
             single_support: 0.8,
         }];
         let mut walk = WalkSupervisor::new(Some(follower));
+        if land_every_swing {
+            walk = walk.landing_every_swing();
+        }
         let t0 = start as f64 * DT;
         let measured =
             [Isometry3::translation(LEFT_SOLE.x, LEFT_SOLE.y, 0.0), Isometry3::translation(TAKEOFF.x, TAKEOFF.y, 0.0)];
         let mut stats = RunStats::new();
         let mut last = PreviewSample::zeroed();
-        for cycle in start..start + 4 {
+        for cycle in start..start + swung {
             let t = cycle as f64 * DT;
             last = left_support(t0, t);
             walk.follow(&last, t, false, true, [WEIGHT, 0.0], measured, &mut stats);
         }
-        let halt = start + 4;
+        let halt = start + swung;
         let reference = Reference { sample: Some(last), age_cycles: 400, held: true, start_cycle: Some(0) };
         walk.halt_if_ran_out(&reference, &footholds, halt, &[sole(LEFT_SOLE), sole(TAKEOFF)], &dcm);
         (walk, halt)
@@ -581,6 +590,21 @@ mod tests {
             walk.follow(&PreviewSample::zeroed(), t, false, true, fz, measured, &mut stats);
         }
         walk.held_reference().expect("halted")
+    }
+
+    #[test]
+    fn mid_swing_over_its_support_a_plans_swing_is_held_in_the_air_and_a_commanded_one_put_down() {
+        // 0.25 s into the 0.8 s swing, the DCM over the left sole.
+        let over_support = Vector3::new(0.0, 0.07, 0.0);
+        let (walk, _) = halted_after(0, 50, over_support, false);
+        assert!(matches!(*walk.state(), WalkState::Halted { landing: None, .. }), "held in the air");
+        let (walk, _) = halted_after(0, 50, over_support, true);
+        let WalkState::Halted { landing: Some(landing), .. } = *walk.state() else { panic!("not put down") };
+        assert!(!landing.went_back());
+        // The stance the walk on command goes on from: the left sole, the right on its landing.
+        let stance = walk.halted_stance();
+        assert_eq!(stance[1], [LANDING.x, LANDING.y, 0.0, 0.0]);
+        assert_eq!(stance[0], [LEFT_SOLE.x, LEFT_SOLE.y, 0.0, 0.0]);
     }
 
     #[test]
