@@ -12,9 +12,10 @@
 //! script looked up at the request's control time ([`scripted`], so that a lockstep run is
 //! deterministic), or the newest one `stack teleop` published.
 //!
-//! A halt (the rt-loop's preview ran out) ends the walk on the footholds of the swings that had
-//! begun; once the rt-loop asks again from rest, a walk command in force starts a new walk from
-//! there.
+//! A halt (the rt-loop's preview ran out) ends the walk on the stance the halted requests give
+//! (the rt-loop puts every swing in the air down); once the rt-loop asks again from rest, a walk
+//! command in force starts a new walk from there. A worker restarted mid-walk answers nothing
+//! until then ([`CommandedWalk::can_answer`]).
 
 use nalgebra::Vector3;
 use robot_model::footstep_plan::{Contact, Foot, Plan, ReachLimits};
@@ -34,7 +35,7 @@ pub struct CommandStats {
     pub walks: u32,
     /// Times the footsteps ahead were placed again.
     pub replans: u64,
-    /// Steps planned over the run (begun or ahead).
+    /// Steps planned over the run (begun or ahead; a swing put back at a halt not counted).
     pub steps_planned: u32,
     /// Largest planned step velocity, each axis `[vx, vy, wz]` in absolute value.
     pub velocity_max: [f64; 3],
@@ -95,6 +96,13 @@ fn ground_pose(contact: &Contact) -> GroundPose {
     GroundPose { x: contact.position[0], y: contact.position[1], yaw: contact.yaw }
 }
 
+/// The placements of a stance's two contacts, at rest in the stance's frame.
+fn standing_placements(stance: &[Contact]) -> Vec<Placement> {
+    let [a, b] = [ground_pose(&stance[0]), ground_pose(&stance[1])];
+    let frame = stance_frame(&a, &b);
+    vec![Placement::standing(stance[0].foot, a, frame), Placement::standing(stance[1].foot, b, frame)]
+}
+
 impl CommandedWalk {
     /// The walk on command from the stance and gait of `gait` (a plan of its initial stance
     /// only), for `model` with `config`, planned by `generator`.
@@ -108,11 +116,7 @@ impl CommandedWalk {
             width,
             period: gait.single_support_duration + gait.double_support_duration,
         };
-        let frame = stance_frame(&a, &b);
-        let placed = vec![
-            Placement::standing(plan.contacts[0].foot, a, frame),
-            Placement::standing(plan.contacts[1].foot, b, frame),
-        ];
+        let placed = standing_placements(&plan.contacts);
         let pattern = WalkingPattern::new(&plan, config, generator);
         Self {
             plan,
@@ -138,7 +142,7 @@ impl CommandedWalk {
 
     /// What the walk on command did.
     pub fn stats(&self) -> CommandStats {
-        self.stats
+        CommandStats { steps_planned: self.first_step + self.steps() as u32 - self.aborted, ..self.stats }
     }
 
     /// Where the walk ends: the midpoint of its final stance, once the last command handed in
@@ -157,15 +161,14 @@ impl CommandedWalk {
     /// rt-loop's preview then runs out, the walk halts on its footholds, and the halted requests
     /// give the stance to go on from.
     pub fn can_answer(&self, request: &PlanRequest) -> bool {
-        self.answered || request.step_index == 0 || request.header.flags & PlanRequest::FLAG_HALTED != 0
+        self.answered || request.step_index == 0 || request.is_halted()
     }
 
     /// Writes into `preview` the pattern from `request`'s cycle and state, with the footsteps of
     /// `command`, the command in force.
     pub fn plan_once(&mut self, request: &PlanRequest, command: Option<CommandInForce>, preview: &mut Preview) {
         let t = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
-        let halted = request.header.flags & PlanRequest::FLAG_HALTED != 0;
-        if halted && self.halted_at != Some(request.pattern_cycle) {
+        if request.is_halted() && self.halted_at != Some(request.pattern_cycle) {
             self.halted_at = Some(request.pattern_cycle);
             self.halt(t, &request.stance, request.step_index, request.steps_completed);
         }
@@ -182,15 +185,12 @@ impl CommandedWalk {
         self.plan.contacts.len() - 2
     }
 
-    /// Steps of the walk whose double support (`swing` false) or single support (`swing` true)
-    /// has begun by `t`.
-    fn begun(&self, t: f64, swing: bool) -> usize {
+    /// Steps of the walk whose double support has begun by `t`.
+    fn begun(&self, t: f64) -> usize {
         let timeline = self.pattern.timeline();
         (0..self.steps())
             .take_while(|&s| {
-                let step = self.first_step + s as u32 + 1;
-                let start = if swing { timeline.swing_start(step) } else { timeline.transfer_start(step) };
-                start.is_some_and(|start| start <= t + 1e-9)
+                timeline.transfer_start(self.first_step + s as u32 + 1).is_some_and(|start| start <= t + 1e-9)
             })
             .count()
     }
@@ -207,7 +207,7 @@ impl CommandedWalk {
             }
             return;
         }
-        let begun = self.begun(t, false);
+        let begun = self.begun(t);
         let ahead = self.steps() - begun;
         let wanted = self.limits.command.steps_ahead as usize + 1;
         if index != self.applied || (walk.is_some() && ahead < wanted) {
@@ -233,10 +233,7 @@ impl CommandedWalk {
         if lead.is_some_and(|lead| stance[0].foot != lead) {
             stance.swap(0, 1);
         }
-        let [a, b] = [ground_pose(&stance[0]), ground_pose(&stance[1])];
-        let frame = stance_frame(&a, &b);
-        self.placed =
-            vec![Placement::standing(stance[0].foot, a, frame), Placement::standing(stance[1].foot, b, frame)];
+        self.placed = standing_placements(&stance);
         self.plan.contacts = stance.to_vec();
         self.start = t.max(WALK_START_S);
         self.stats.walks += 1;
@@ -265,7 +262,6 @@ impl CommandedWalk {
             }
         }
         self.stats.replans += 1;
-        self.stats.steps_planned = self.first_step + self.steps() as u32 - self.aborted;
         self.relayout();
     }
 
@@ -293,14 +289,11 @@ impl CommandedWalk {
     fn halt(&mut self, t: f64, stance: &[[f64; 4]; 2], step: u32, completed: u32) {
         let contact = |foot: Foot, s: &[f64; 4]| Contact::at(foot, Vector3::new(s[0], s[1], s[2]), s[3]);
         self.plan.contacts = vec![contact(Foot::Left, &stance[0]), contact(Foot::Right, &stance[1])];
-        let [a, b] = [ground_pose(&self.plan.contacts[0]), ground_pose(&self.plan.contacts[1])];
-        let frame = stance_frame(&a, &b);
-        self.placed = vec![Placement::standing(Foot::Left, a, frame), Placement::standing(Foot::Right, b, frame)];
+        self.placed = standing_placements(&self.plan.contacts);
         self.first_step = step;
         self.aborted = step.saturating_sub(completed);
         self.start = t;
         self.stats.halts += 1;
-        self.stats.steps_planned = self.first_step - self.aborted;
         self.relayout();
         // The command in force starts a new walk from this stance.
         self.applied = None;
@@ -424,7 +417,7 @@ mod tests {
         let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
         run(&mut walk, &commands, 5.0);
         let before = walk.contacts().to_vec();
-        let begun = walk.begun(5.0, false);
+        let begun = walk.begun(5.0);
         run_from(&mut walk, &commands, 5.0, 5.2);
         let after = walk.contacts();
         assert_eq!(&after[..begun + 2], &before[..begun + 2]);

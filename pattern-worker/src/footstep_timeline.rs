@@ -500,14 +500,8 @@ impl FootstepTimeline {
         self.com_height
     }
 
-    /// Start of the single support of step `step` (numbered as in the preview: 1 is the first
-    /// swing), `None` for a step the timeline does not have.
-    pub fn swing_start(&self, step: u32) -> Option<f64> {
-        self.spans.iter().find(|s| s.step == step && matches!(s.segment, Segment::Single { .. })).map(|s| s.start)
-    }
-
     /// Start of the double support before the single support of step `step` (numbered as in the
-    /// preview), `None` for a step the timeline does not have.
+    /// preview: 1 is the first swing), `None` for a step the timeline does not have.
     pub fn transfer_start(&self, step: u32) -> Option<f64> {
         let k = self.spans.iter().position(|s| s.step == step && matches!(s.segment, Segment::Single { .. }))?;
         self.spans[..k].iter().rev().find(|s| matches!(s.segment, Segment::Transfer { .. })).map(|s| s.start)

@@ -181,7 +181,7 @@ impl WalkingPattern {
         let t0 = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
         // The walk stands halted at rest there: the rest of it is re-timed to go on from rest
         // (once per halt).
-        if request.header.flags & PlanRequest::FLAG_HALTED != 0 && self.resumed_from != Some(request.pattern_cycle) {
+        if request.is_halted() && self.resumed_from != Some(request.pattern_cycle) {
             self.resumed_from = Some(request.pattern_cycle);
             let rest = Vector2::new(request.com[0], request.com[1]);
             if self.timeline.resume_at(t0, &rest, self.resume_transfer) {

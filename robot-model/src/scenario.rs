@@ -823,7 +823,7 @@ impl Scenario {
                     &file,
                     "plan",
                     format!(
-                        "{}: {} contacts; a walk on command ([[command]]) takes only its initial stance and gait from the plan (2 contacts)",
+                        "{}: {} contacts; a walk on command ([[command]] or live_commands) takes only its initial stance and gait from the plan (2 contacts)",
                         plan.source.display(),
                         plan.contacts.len()
                     ),

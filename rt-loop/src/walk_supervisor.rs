@@ -20,11 +20,6 @@ use crate::reference::Reference;
 use crate::stats::RunStats;
 use crate::wrench_distribution::Foot;
 
-/// The rotation by `yaw` about the vertical.
-fn yaw(yaw: f64) -> nalgebra::UnitQuaternion<f64> {
-    nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
-}
-
 /// Where the walk is.
 // One value for the run, held in place: boxing the resting reference would allocate in the loop.
 #[allow(clippy::large_enum_variant)]
@@ -303,7 +298,7 @@ impl WalkSupervisor {
         let pattern_t = self.pattern_t(cycle);
         let landing = f.swing_in_air().and_then(|(foot, step)| {
             let foothold = footholds.iter().find(|f| f.step == step)?;
-            let pose = |p: &[f64; 4]| Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), yaw(p[3]));
+            let pose = |p: &[f64; 4]| robot_model::stance::flat_pose(Vector3::new(p[0], p[1], p[2]), p[3]);
             let (takeoff, landing, single_support) =
                 (pose(&foothold.takeoff), pose(&foothold.landing), foothold.single_support);
             let back = if !HaltLanding::captures(&feet[1 - foot], dcm) {

@@ -248,6 +248,11 @@ impl PlanRequest {
     /// preview ran out): the worker re-times the rest of the walk to go on from rest there.
     pub const FLAG_HALTED: u32 = 1;
 
+    /// Whether [`PlanRequest::FLAG_HALTED`] is set.
+    pub fn is_halted(&self) -> bool {
+        self.header.flags & Self::FLAG_HALTED != 0
+    }
+
     /// A request at cycle 0 with every state zero.
     pub const fn zeroed() -> Self {
         Self {

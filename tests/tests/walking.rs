@@ -31,13 +31,7 @@ fn run_walk(scenario: &str, test: &str) -> Value {
 /// Runs a walk with a log; returns the summary and the ground-truth base height [m] at `t` [s].
 fn run_logged_walk(scenario: &str, test: &str, t: f64) -> (Value, f64) {
     let (s, dir) = run_checked(scenario, test, true);
-    let messages = tools::logger::read_json_messages(&dir.join("run.mcap")).expect("the log is a finalized MCAP file");
-    let truth = messages.get("/ground_truth").expect("ground truth logged");
-    let at = truth
-        .iter()
-        .find(|m| f(&m["time_s"]) >= t - 1e-9)
-        .unwrap_or_else(|| panic!("{scenario}: no ground truth at {t} s"));
-    (s, f(&at["base_position"][2]))
+    (s, base_at(&base_track(&dir), t)[2])
 }
 
 fn f(v: &Value) -> f64 {
