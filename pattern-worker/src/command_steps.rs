@@ -110,15 +110,22 @@ pub fn next_step(limits: &StepLimits, support: &Placement, target: [f64; 3], sto
     let middle = GroundPose { yaw: support.frame.yaw + 0.5 * dyaw, ..support.frame }.moved(dx, dy, 0.0);
     let frame = GroundPose { yaw: support.frame.yaw + dyaw, ..middle };
     let wanted = frame.moved(0.0, s * 0.5 * limits.width, 0.0);
-    // Within reach of the support foot, the feet apart and not toed in.
+    let pose = within_reach(limits, &support.pose, foot, &wanted);
+    let frame = pose.moved(0.0, -s * 0.5 * limits.width, 0.0);
+    Placement { foot, pose, frame, velocity }
+}
+
+/// `wanted`, a landing of `foot`, brought within reach of the other foot standing at `support`:
+/// forward and backward, the width between the soles (the feet apart, never crossed), and the
+/// yaw (turned away from the support foot only: not toed in).
+pub fn within_reach(limits: &StepLimits, support: &GroundPose, foot: Foot, wanted: &GroundPose) -> GroundPose {
+    let s = side(foot);
     let r = &limits.reach;
-    let (rx, ry, ryaw) = support.pose.relative(&wanted);
+    let (rx, ry, ryaw) = support.relative(wanted);
     let rx = rx.clamp(-r.max_backward, r.max_forward);
     let ry = s * (s * ry).clamp(r.min_width, r.max_width);
     let ryaw = s * (s * ryaw).clamp(0.0, r.max_yaw);
-    let pose = support.pose.moved(rx, ry, ryaw);
-    let frame = pose.moved(0.0, -s * 0.5 * limits.width, 0.0);
-    Placement { foot, pose, frame, velocity }
+    support.moved(rx, ry, ryaw)
 }
 
 /// Whether `a` and `b` stand side by side, parallel, `width` apart (within 1 cm and 0.02 rad).

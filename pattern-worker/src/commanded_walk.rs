@@ -17,16 +17,23 @@
 //! command in force starts a new walk from there. A worker restarted mid-walk answers nothing
 //! until then ([`CommandedWalk::can_answer`]).
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use robot_model::footstep_plan::{Contact, Foot, Plan, ReachLimits};
 use robot_model::scenario::{Generator, CONTROL_PERIOD_S};
 use robot_model::walk_command::{command_at, WalkCommand};
 use robot_model::{Model, RobotConfig};
 use shm_types::{PlanRequest, Preview};
 
-use crate::command_steps::{next_step, GroundPose, Placement, StepLimits};
+use crate::command_steps::{next_step, within_reach, GroundPose, Placement, StepLimits};
 use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
+use crate::step_adjustment::landing_move;
+use crate::swing::{LandingMove, MAX_LANDING_MOVES};
 use crate::walking_pattern::{PatternStats, WalkingPattern};
+
+/// Shortest time left of a swing's horizontal motion in which its landing may still move [s].
+const MIN_MOVE_TIME_S: f64 = 0.1;
+/// Smallest landing move made [m]: below it the ankles are left the error.
+const MIN_MOVE_M: f64 = 0.005;
 
 /// What the walk on command did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -41,6 +48,10 @@ pub struct CommandStats {
     pub velocity_max: [f64; 3],
     /// Halts that ended a walk.
     pub halts: u32,
+    /// Moves of a swing's landing to catch a DCM error ("Stepping to recover").
+    pub landing_moves: u32,
+    /// Longest of those moves [m].
+    pub landing_move_max: f64,
 }
 
 /// The command a request is planned with.
@@ -83,6 +94,13 @@ pub struct CommandedWalk {
     halted_at: Option<u64>,
     /// Whether a request was answered.
     answered: bool,
+    /// Whether the swing's landing moves to catch a DCM error the ankles cannot.
+    adjust_steps: bool,
+    /// The velocity the steps ahead follow, `None` for a stop.
+    velocity: Option<[f64; 3]>,
+    /// The step whose landing moved, and its moves.
+    moved_step: Option<u32>,
+    moves: Vec<LandingMove>,
     stats: CommandStats,
 }
 
@@ -131,8 +149,19 @@ impl CommandedWalk {
             stopping: true,
             halted_at: None,
             answered: false,
+            adjust_steps: true,
+            velocity: None,
+            moved_step: None,
+            moves: Vec::with_capacity(MAX_LANDING_MOVES),
             stats: CommandStats::default(),
         }
+    }
+
+    /// The same walk, its swings' landings moved to catch DCM errors (`true`, the default) or
+    /// never (the scenario's `adjust_steps`).
+    pub fn adjusting_steps(mut self, adjust: bool) -> Self {
+        self.adjust_steps = adjust;
+        self
     }
 
     /// The walking pattern's counters.
@@ -177,7 +206,72 @@ impl CommandedWalk {
         // The halt was handled here: the walking pattern does not re-time this walk.
         let mut request = *request;
         request.header.flags &= !PlanRequest::FLAG_HALTED;
+        if let Some(error) = request.dcm_error().filter(|_| self.adjust_steps) {
+            // The error beyond the band of an undisturbed walk.
+            let band = self.config.walk_command.dcm_error_band;
+            let error = Vector2::from_fn(|i, _| error[i].signum() * (error[i].abs() - band[i]).max(0.0));
+            if self.adjust(t, &error) {
+                // Planned from the measured DCM (less the band): the pattern catches it on the
+                // moved landing, and the stabilizer's error starts again from the band.
+                let omega = self.pattern.timeline().omega();
+                request.com_velocity[0] += omega * error.x;
+                request.com_velocity[1] += omega * error.y;
+            }
+        }
         self.pattern.plan_once(&request, preview);
+    }
+
+    /// Moves the landing of the swing in progress at `t` by what the DCM error `error` will
+    /// have become at its touchdown beyond what the ankles catch ([`landing_move`]), within
+    /// the support foot's reach, and places the steps after it again; returns whether it moved.
+    fn adjust(&mut self, t: f64, error: &Vector2<f64>) -> bool {
+        let timeline = self.pattern.timeline();
+        let Some((step, start, end, swing)) = timeline.single_support_at(t) else { return false };
+        // Not before the foot has lifted (the error measured as the weight leaves it swings with
+        // the transfer, back and forth: moves made then went both ways, 0.3 m), nor too late to
+        // move the foot sideways: it descends, or is about to.
+        let lifted = t - start >= swing.takeoff;
+        if !lifted || start + swing.horizontal_end() - t < MIN_MOVE_TIME_S || swing.move_count >= MAX_LANDING_MOVES {
+            return false;
+        }
+        let Some(s) = step.checked_sub(self.first_step + 1).map(|s| s as usize).filter(|&s| s < self.steps()) else {
+            return false;
+        };
+        let instant = timeline.at(t);
+        let wanted = landing_move(
+            error,
+            &instant.zmp.xy(),
+            &instant.zmp_box,
+            timeline.omega(),
+            end - t,
+            self.plan.double_support_duration,
+            self.config.walk_command.ankle_share,
+        );
+        if wanted.norm() < MIN_MOVE_M {
+            return false;
+        }
+        let c = s + 2;
+        let landing = self.placed[c];
+        let target = GroundPose { x: landing.pose.x + wanted.x, y: landing.pose.y + wanted.y, ..landing.pose };
+        let pose = within_reach(&self.limits, &self.placed[c - 1].pose, landing.foot, &target);
+        let delta = Vector2::new(pose.x - landing.pose.x, pose.y - landing.pose.y);
+        if delta.norm() < MIN_MOVE_M {
+            return false;
+        }
+        if self.moved_step != Some(step) {
+            self.moved_step = Some(step);
+            self.moves.clear();
+        }
+        self.moves.push(LandingMove { t: t - start, delta: [delta.x, delta.y] });
+        self.stats.landing_moves += 1;
+        self.stats.landing_move_max = self.stats.landing_move_max.max(delta.norm());
+        // The walk goes on from the moved landing: its frame moves with it.
+        let frame = GroundPose { x: landing.frame.x + delta.x, y: landing.frame.y + delta.y, ..landing.frame };
+        self.placed[c] = Placement { pose, frame, ..landing };
+        self.plan.contacts[c].position[0] = pose.x;
+        self.plan.contacts[c].position[1] = pose.y;
+        self.place_ahead(s + 1, self.velocity);
+        true
     }
 
     /// Steps of the walk in progress.
@@ -199,6 +293,7 @@ impl CommandedWalk {
         let index = command.map(|c| c.id);
         let walk = command.filter(|c| !c.stop).map(|c| c.velocity);
         self.stopping = walk.is_none();
+        self.velocity = walk;
         let standing = self.steps() == 0 || t >= self.pattern.timeline().end();
         if standing {
             if let Some(v) = walk {
@@ -235,6 +330,7 @@ impl CommandedWalk {
         }
         self.placed = standing_placements(&stance);
         self.plan.contacts = stance.to_vec();
+        self.moved_step = None;
         self.start = t.max(WALK_START_S);
         self.stats.walks += 1;
         self.place_ahead(0, Some(v));
@@ -276,8 +372,11 @@ impl CommandedWalk {
     }
 
     fn relayout(&mut self) {
-        let timeline =
+        let mut timeline =
             FootstepTimeline::starting(&self.plan, &self.config, CONTROL_PERIOD_S, self.start, self.first_step);
+        if let Some(step) = self.moved_step {
+            timeline.set_landing_moves(step, &self.moves);
+        }
         self.pattern.set_timeline(timeline);
     }
 
@@ -290,6 +389,7 @@ impl CommandedWalk {
         let contact = |foot: Foot, s: &[f64; 4]| Contact::at(foot, Vector3::new(s[0], s[1], s[2]), s[3]);
         self.plan.contacts = vec![contact(Foot::Left, &stance[0]), contact(Foot::Right, &stance[1])];
         self.placed = standing_placements(&self.plan.contacts);
+        self.moved_step = None;
         self.first_step = step;
         self.aborted = step.saturating_sub(completed);
         self.start = t;
@@ -462,5 +562,91 @@ mod tests {
             }
         }
         assert!((turned - 4.2).abs() < 0.35, "turned {turned} rad");
+    }
+
+    #[test]
+    fn a_dcm_error_beyond_the_ankles_moves_the_landing_of_the_swing_in_progress_only() {
+        let (plan, model, config) = gait();
+        let commands = [command(1.0, [0.2, 0.0, 0.0])];
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+        let samples = run(&mut walk, &commands, 6.0);
+        let before = walk.contacts().to_vec();
+        let (step, start, end, swing) = walk.pattern.timeline().single_support_at(6.0).expect("a single support");
+        assert!(6.0 - start > 0.2 && end - 6.0 > 0.3, "mid-swing");
+        // Pushed leftwards, the left foot swinging: the error beyond the band and the ankles.
+        let last = samples.last().unwrap();
+        let mut request = PlanRequest::zeroed();
+        request.cycle = 1200;
+        request.pattern_cycle = 1200;
+        request.com = last.com;
+        request.com_velocity = last.com_velocity;
+        request.com_acceleration = last.com_acceleration;
+        request.step_index = step;
+        request.header.flags = PlanRequest::FLAG_DCM_ERROR;
+        request.dcm_error = [0.0, 0.06];
+        let mut preview = Box::new(Preview::zeroed());
+        walk.plan_once(&request, scripted(&commands, 6.0), &mut preview);
+        let after = walk.contacts();
+        let c = (step - 1 + 2) as usize;
+        assert_eq!(after[c].foot, Foot::Left);
+        // 4.5 cm beyond the band, 0.4 s before the touchdown: some 0.25 m out, within reach.
+        let moved = after[c].position[1] - before[c].position[1];
+        let reach = walk.limits.reach.max_width - (after[c].position[1] - after[c - 1].position[1]);
+        assert!(moved > 0.2 && reach > -1e-9, "moved {moved} m, {reach} m of reach left");
+        // Planned from the DCM measured (less the band).
+        let xi = last.com[1] + last.com_velocity[1] / preview.samples[0].omega;
+        assert!((preview.samples[0].dcm[1] - (xi + 0.045)).abs() < 1e-9);
+        assert_eq!(after[c].position[0], before[c].position[0], "not forward: no forward error");
+        assert_eq!(&after[..c], &before[..c], "the footholds walked on stay");
+        // The preview's foothold of that step is the moved one, and the swing goes on from where it was.
+        let foothold = preview.footholds[..preview.foothold_count as usize].iter().find(|f| f.step == step).unwrap();
+        assert!((foothold.landing[1] - after[c].position[1]).abs() < 1e-12);
+        assert!((foothold.takeoff[1] - swing.start.y).abs() < 1e-12);
+        let old = swing.at(6.0 - start).position;
+        let new = preview.samples[0].sole_position[0];
+        assert!((old.y - new[1]).abs() < 1e-9 && (old.x - new[0]).abs() < 1e-9, "{old:?} then {new:?}");
+        assert_eq!(walk.stats().landing_moves, 1);
+        // The next step is placed from the moved one: the walk goes on beside it.
+        assert!((after[c + 1].position[1] - after[c].position[1] + 0.137).abs() < 0.01);
+        // And the pattern walks it on from the DCM measured, within its constraints, to a stop.
+        let stop_at = [command(1.0, [0.2, 0.0, 0.0]), stop(8.0)];
+        request.header.flags = 0;
+        let mut last = preview.samples[0];
+        for cycle in (1220..2800).step_by(20) {
+            let next = preview.samples[20];
+            request.com = next.com;
+            request.com_velocity = next.com_velocity;
+            request.com_acceleration = next.com_acceleration;
+            request.cycle = cycle;
+            request.pattern_cycle = cycle;
+            walk.plan_once(&request, scripted(&stop_at, cycle as f64 * CONTROL_PERIOD_S), &mut preview);
+            last = preview.samples[0];
+        }
+        assert_eq!(walk.pattern_stats().lmpc_fallbacks, 0, "the terminal constraints held");
+        let goal = walk.goal().expect("stopped");
+        assert!((last.dcm[0] - goal.x).hypot(last.dcm[1] - goal.y) < 0.01, "{last:?} for {goal:?}");
+    }
+
+    #[test]
+    fn a_dcm_error_within_the_band_of_an_undisturbed_walk_moves_nothing() {
+        let (plan, model, config) = gait();
+        let commands = [command(1.0, [0.2, 0.0, 0.0])];
+        let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+        let samples = run(&mut walk, &commands, 6.0);
+        let before = walk.contacts().to_vec();
+        let last = samples.last().unwrap();
+        let mut request = PlanRequest::zeroed();
+        (request.cycle, request.pattern_cycle) = (1200, 1200);
+        (request.com, request.com_velocity, request.com_acceleration) = (last.com, last.com_velocity, last.com_acceleration);
+        request.header.flags = PlanRequest::FLAG_DCM_ERROR;
+        // 4 cm forward and 1.5 cm sideways: the band's edge.
+        request.dcm_error = [0.04, 0.015];
+        let mut preview = Box::new(Preview::zeroed());
+        walk.plan_once(&request, scripted(&commands, 6.0), &mut preview);
+        assert_eq!(walk.contacts(), &before[..]);
+        assert_eq!(walk.stats().landing_moves, 0);
+        // Planned from the reference, not from the DCM measured.
+        let xi = last.com[1] + last.com_velocity[1] / preview.samples[0].omega;
+        assert!((preview.samples[0].dcm[1] - xi).abs() < 1e-9);
     }
 }

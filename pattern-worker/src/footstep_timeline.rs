@@ -29,7 +29,7 @@ use robot_model::pendulum::lipm_omega;
 use robot_model::RobotConfig;
 use shm_types::{ContactPhase, PreviewFoothold};
 
-use crate::swing::{min_jerk, Swing};
+use crate::swing::{min_jerk, LandingMove, Swing};
 
 /// Standing time before the plan's first double support [s].
 pub const WALK_START_S: f64 = 1.0;
@@ -525,6 +525,25 @@ impl FootstepTimeline {
             n += 1;
         }
         n
+    }
+
+    /// The single support in progress at `t` [s]: its step, start and end [s] and swing.
+    pub fn single_support_at(&self, t: f64) -> Option<(u32, f64, f64, Swing)> {
+        let span = self.spans.iter().rev().find(|s| t >= s.start)?;
+        match span.segment {
+            Segment::Single { swing, .. } if t < span.end => Some((span.step, span.start, span.end, swing)),
+            _ => None,
+        }
+    }
+
+    /// Gives the swing of step `step` the landing moves `moves` ([`Swing::with_moves`]; its
+    /// landing is the plan's, already moved).
+    pub fn set_landing_moves(&mut self, step: u32, moves: &[LandingMove]) {
+        for span in self.spans.iter_mut().filter(|s| s.step == step) {
+            if let Segment::Single { swing, .. } = &mut span.segment {
+                *swing = swing.with_moves(moves);
+            }
+        }
     }
 
     /// Number of steps.

@@ -24,6 +24,7 @@ pub mod lmpc_generator;
 pub mod pendulum_harness;
 pub mod process;
 pub mod standing;
+pub mod step_adjustment;
 pub mod swing;
 pub mod vhip_generator;
 pub mod walking_pattern;

@@ -98,7 +98,9 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     let mut walk = match scenario.footstep_plan(&robot, &model)? {
         None => Walk::Standing,
         Some(plan) if scenario.on_command() => {
-            Walk::OnCommand(Box::new(CommandedWalk::new(&plan, &model, &robot, scenario.generator)))
+            Walk::OnCommand(Box::new(
+                CommandedWalk::new(&plan, &model, &robot, scenario.generator).adjusting_steps(scenario.adjust_steps),
+            ))
         }
         Some(plan) => Walk::Plan(Box::new(WalkingPattern::new(&plan, &robot, scenario.generator))),
     };
@@ -193,6 +195,8 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
                     "steps_planned": c.steps_planned,
                     "halts": c.halts,
                     "velocity_max": c.velocity_max,
+                    "landing_moves": c.landing_moves,
+                    "landing_move_max_m": c.landing_move_max,
                     "goal": w.goal().map(|g| [g.x, g.y, g.z]),
                 })
             }

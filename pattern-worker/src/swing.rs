@@ -21,6 +21,18 @@ use nalgebra::Vector3;
 pub const TAKEOFF_FRACTION: f64 = robot_model::footstep_plan::DEFAULT_TAKEOFF_FRACTION;
 /// Shortest time over which a sole pitch changes, as a share of the swing.
 pub const MIN_PITCH_FRACTION: f64 = 0.1;
+/// Most moves of one swing's landing ([`Swing::with_moves`]).
+pub const MAX_LANDING_MOVES: usize = 6;
+
+/// A move of a swing's landing made during the swing: from `t` [s after takeoff] on, the landing
+/// is `delta` further (horizontally) [m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandingMove {
+    /// Time of the move, from takeoff [s].
+    pub t: f64,
+    /// How far the landing moved, `(x, y)` [m].
+    pub delta: [f64; 2],
+}
 
 /// Quintic with zero velocity and acceleration at both ends, from 0 to 1 over s in [0, 1]:
 /// value, first and second derivative with respect to s.
@@ -65,6 +77,10 @@ pub struct Swing {
     pub landing_pitch: f64,
     /// Distance from the sole centre back to the heel edge [m], the pivot of the landing pitch.
     pub heel: f64,
+    /// Moves of the landing during the swing (the first `move_count`), included in `end`.
+    pub moves: [LandingMove; MAX_LANDING_MOVES],
+    /// Moves in `moves`.
+    pub move_count: usize,
 }
 
 /// Position, velocity and acceleration of the sole, and its yaw, at a time of the swing.
@@ -99,7 +115,25 @@ impl Swing {
             toe: 0.0,
             landing_pitch: 0.0,
             heel: 0.0,
+            moves: [LandingMove { t: 0.0, delta: [0.0; 2] }; MAX_LANDING_MOVES],
+            move_count: 0,
         }
+    }
+
+    /// The same swing whose landing `end` was reached by `moves` made during the swing (at most
+    /// [`MAX_LANDING_MOVES`], the rest ignored): before a move the sole goes where the landing
+    /// was then, and each move is blended in from its time to the end of the horizontal motion
+    /// by a quintic with zero velocity and acceleration at both ends, so that the sole's
+    /// position, velocity and acceleration stay continuous across a move.
+    pub fn with_moves(mut self, moves: &[LandingMove]) -> Self {
+        self.move_count = moves.len().min(MAX_LANDING_MOVES);
+        self.moves[..self.move_count].copy_from_slice(&moves[..self.move_count]);
+        self
+    }
+
+    /// Time from takeoff at which the horizontal motion ends (the landing phase begins) [s].
+    pub fn horizontal_end(&self) -> f64 {
+        self.duration.max(1e-6) - self.landing
     }
 
     /// The same swing lifting over `takeoff` and landing over `landing` [s] (the plan's
@@ -152,7 +186,19 @@ impl Swing {
         let span = (big_t - t0 - t1).max(1e-6);
         let (h, hd, hdd) = ramp(t, t0, span);
         let (a, ad, add) = if t0 > 0.0 { ramp(t, 0.0, t0) } else { (1.0, 0.0, 0.0) };
-        let dxy = self.end - self.start;
+        // The landing planned at takeoff, and the moves blended in since.
+        let mut first_end = self.end;
+        let mut moved = [Vector3::zeros(); 3];
+        for m in &self.moves[..self.move_count] {
+            let d = Vector3::new(m.delta[0], m.delta[1], 0.0);
+            first_end -= d;
+            let from = m.t.max(t0);
+            let (v, vd, vdd) = ramp(t, from, (big_t - t1 - from).max(1e-6));
+            moved[0] += d * v;
+            moved[1] += d * vd;
+            moved[2] += d * vdd;
+        }
+        let dxy = first_end - self.start;
         let (sy0, cy0) = self.yaw[0].sin_cos();
         let o = &self.takeoff_offset;
         let offset = Vector3::new(cy0 * o.x - sy0 * o.y, sy0 * o.x + cy0 * o.y, o.z);
@@ -207,17 +253,17 @@ impl Swing {
                 self.start.x + dxy.x * h + offset.x * w + fwd * cy0,
                 self.start.y + dxy.y * h + offset.y * w + fwd * sy0,
                 z + offset.z * w + up,
-            ),
+            ) + moved[0],
             velocity: Vector3::new(
                 dxy.x * hd + offset.x * wd + fwdd * cy0,
                 dxy.y * hd + offset.y * wd + fwdd * sy0,
                 zd + offset.z * wd + upd,
-            ),
+            ) + moved[1],
             acceleration: Vector3::new(
                 dxy.x * hdd + offset.x * wdd + fwddd * cy0,
                 dxy.y * hdd + offset.y * wdd + fwddd * sy0,
                 zdd + offset.z * wdd + updd,
-            ),
+            ) + moved[2],
             yaw,
             pitch: p - q,
         }
@@ -370,6 +416,37 @@ mod tests {
             let acc = (c.velocity - a.velocity) / (2.0 * h);
             assert!((v - b.velocity).norm() < 1e-5, "t = {t}: {v:?} vs {:?}", b.velocity);
             assert!((acc - b.acceleration).norm() < 1e-3, "t = {t}: {acc:?} vs {:?}", b.acceleration);
+        }
+    }
+
+    #[test]
+    fn a_landing_moved_mid_swing_is_reached_without_a_jump() {
+        let before = stair_step().with_phases(0.3, 0.2);
+        let moves = [LandingMove { t: 0.5, delta: [0.05, 0.12] }, LandingMove { t: 0.8, delta: [-0.02, 0.03] }];
+        let mut after = before;
+        after.end += Vector3::new(0.03, 0.15, 0.0);
+        let after = after.with_moves(&moves);
+        // Until the first move the swing is the one planned; it lands on the moved landing.
+        for k in 0..=50 {
+            let t = k as f64 * 0.01;
+            assert!((after.at(t).position - before.at(t).position).norm() < 1e-12, "t = {t}");
+        }
+        assert!((after.at(after.duration).position - after.end).norm() < 1e-12);
+        assert!(after.at(after.horizontal_end()).velocity.xy().norm() < 1e-9, "at rest horizontally when it descends");
+        // Continuous across each move: position, velocity and acceleration.
+        let h = 1e-7;
+        for m in &moves {
+            let (a, b) = (after.at(m.t - h), after.at(m.t + h));
+            assert!((a.position - b.position).norm() < 1e-6, "{m:?}");
+            assert!((a.velocity - b.velocity).norm() < 1e-4, "{m:?}");
+            assert!((a.acceleration - b.acceleration).norm() < 1e-2, "{m:?}");
+        }
+        // And the derivatives are those of the positions.
+        for k in 1..140 {
+            let t = k as f64 * 0.01 + 0.003;
+            let (a, b, c) = (after.at(t - 1e-6), after.at(t), after.at(t + 1e-6));
+            assert!(((c.position - a.position) / 2e-6 - b.velocity).norm() < 1e-5, "t = {t}");
+            assert!(((c.velocity - a.velocity) / 2e-6 - b.acceleration).norm() < 1e-3, "t = {t}");
         }
     }
 }

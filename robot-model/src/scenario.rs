@@ -554,6 +554,10 @@ pub struct Scenario {
     /// the robot stands until the first.
     #[serde(default)]
     pub live_commands: bool,
+    /// Whether a walk on command moves its next footstep to catch a DCM error its ankles cannot
+    /// (docs/walking.md, "Stepping to recover"); true by default, false to compare without.
+    #[serde(default = "default_true")]
+    pub adjust_steps: bool,
     /// Robot configuration, relative to the scenario file; none: the shipped HRP-4C one.
     pub robot: Option<PathBuf>,
     /// HAL backend.
@@ -584,6 +588,10 @@ pub struct Scenario {
     /// The file the scenario was read from (set by the loader).
     #[serde(skip)]
     pub source: PathBuf,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 fn default_generator() -> Generator {
@@ -744,6 +752,13 @@ impl Scenario {
                 file,
                 "command",
                 "a walk on command needs `plan`: a plan of its initial stance only, which gives its gait",
+            ));
+        }
+        if !self.adjust_steps && !self.on_command() {
+            return Err(ConfigError::new(
+                file,
+                "adjust_steps",
+                "only a walk on command ([[command]] or live_commands) moves its footsteps; a plan's are fixed",
             ));
         }
         if let Some(t) = &self.tuning {

@@ -61,6 +61,18 @@ pub struct WalkCommandConfig {
     /// Footsteps planned past the one in progress (2..=10): the horizon of the walking pattern
     /// (1.6 s for the LMPC) must see the next footholds.
     pub steps_ahead: u32,
+    /// Share of the ankles' reach (the ZMP's room in the support sole, from its reference
+    /// towards the error) a walk on command counts on to bring a DCM error back before it moves
+    /// the next footstep instead (0..=1; docs/walking.md, "Stepping to recover"). 0 moves the
+    /// footstep at the smallest error, 1 only once the ankles alone cannot catch it.
+    pub ankle_share: f64,
+    /// DCM error left to the ankles, forward and sideways [m] (each 0..=0.2): only an error
+    /// beyond it moves a footstep. Sideways 1.5 cm: undisturbed (lockstep, noisy sensors, one
+    /// cycle of latency, 0.2 m/s) the error stays within 0.6 cm. Forward 0.1 m: the error swings
+    /// by up to 4 cm at the step frequency and back (it does not diverge), and with a 4 cm band
+    /// forward moves made forward pushes worse (10.2 N s survived in mid-swing against 13.3 N s
+    /// without moving), so a forward push is the ankles' and the next step's, up to about 13 N s.
+    pub dcm_error_band: [f64; 2],
 }
 
 impl Default for WalkCommandConfig {
@@ -72,6 +84,8 @@ impl Default for WalkCommandConfig {
             max_turn: 0.3,
             max_acceleration: [0.3, 0.2, 0.6],
             steps_ahead: 3,
+            ankle_share: 0.5,
+            dcm_error_band: [0.1, 0.015],
         }
     }
 }
@@ -86,7 +100,12 @@ impl WalkCommandConfig {
         for (k, a) in self.max_acceleration.iter().enumerate() {
             check_range(file, &format!("walk_command.max_acceleration[{k}]"), *a, 0.01, 5.0, "")?;
         }
-        check_range(file, "walk_command.steps_ahead", f64::from(self.steps_ahead), 2.0, 10.0, "steps")
+        check_range(file, "walk_command.steps_ahead", f64::from(self.steps_ahead), 2.0, 10.0, "steps")?;
+        check_range(file, "walk_command.ankle_share", self.ankle_share, 0.0, 1.0, "")?;
+        for (k, b) in self.dcm_error_band.iter().enumerate() {
+            check_range(file, &format!("walk_command.dcm_error_band[{k}]"), *b, 0.0, 0.2, "m")?;
+        }
+        Ok(())
     }
 
     /// `v` `[vx, vy, wz]` scaled into the ellipsoid of the limits (whose semi-axes are the

@@ -492,6 +492,10 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             request.pattern_cycle = pattern_cycle;
             request.header.flags = if halted { PlanRequest::FLAG_HALTED } else { 0 };
             request.stance = if halted { walk.halted_stance() } else { [[0.0; 4]; 2] };
+            if let Some(e) = controller.dcm_error() {
+                request.header.flags |= PlanRequest::FLAG_DCM_ERROR;
+                request.dcm_error = [e.x, e.y];
+            }
             request.steps_completed = walk.steps_completed();
             match reference.sample {
                 Some(s) => {

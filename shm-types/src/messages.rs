@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the binary layout of every message. Bumped whenever a field changes, so that a
 /// process built from another revision refuses the data instead of misreading it.
-pub const ABI_VERSION: u32 = 7;
+pub const ABI_VERSION: u32 = 8;
 
 /// Largest number of actuated joints a message can carry. HRP-4 has 34 body joints once the face
 /// and hand joints are fixed; 48 leaves room for other robots of the family.
@@ -241,12 +241,17 @@ pub struct PlanRequest {
     /// position [m] and yaw [rad] in the frame of the previews (a walk on command goes on from
     /// them, also with a worker that restarted and never planned them).
     pub stance: [[f64; 4]; 2],
+    /// While [`PlanRequest::FLAG_DCM_ERROR`]: the rt-loop's DCM error at the request, measured
+    /// less reference, horizontal [m] (a walk on command moves its next footstep by it).
+    pub dcm_error: [f64; 2],
 }
 
 impl PlanRequest {
     /// Set in `header.flags` while the walk stands halted at rest at `pattern_cycle` (its
     /// preview ran out): the worker re-times the rest of the walk to go on from rest there.
     pub const FLAG_HALTED: u32 = 1;
+    /// Set in `header.flags` when [`PlanRequest::dcm_error`] holds the stabilizer's DCM error.
+    pub const FLAG_DCM_ERROR: u32 = 2;
 
     /// Whether [`PlanRequest::FLAG_HALTED`] is set.
     pub fn is_halted(&self) -> bool {
@@ -268,7 +273,13 @@ impl PlanRequest {
             steps_completed: 0,
             pattern_cycle: 0,
             stance: [[0.0; 4]; 2],
+            dcm_error: [0.0; 2],
         }
+    }
+
+    /// The rt-loop's DCM error at the request, when it sent one.
+    pub fn dcm_error(&self) -> Option<[f64; 2]> {
+        (self.header.flags & Self::FLAG_DCM_ERROR != 0).then_some(self.dcm_error)
     }
 }
 
