@@ -637,7 +637,8 @@ mod tests {
         let last = samples.last().unwrap();
         let mut request = PlanRequest::zeroed();
         (request.cycle, request.pattern_cycle) = (1200, 1200);
-        (request.com, request.com_velocity, request.com_acceleration) = (last.com, last.com_velocity, last.com_acceleration);
+        (request.com, request.com_velocity, request.com_acceleration) =
+            (last.com, last.com_velocity, last.com_acceleration);
         request.header.flags = PlanRequest::FLAG_DCM_ERROR;
         // 4 cm forward and 1.5 cm sideways: the band's edge.
         request.dcm_error = [0.04, 0.015];

@@ -97,11 +97,9 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     let model = robot.load_model()?;
     let mut walk = match scenario.footstep_plan(&robot, &model)? {
         None => Walk::Standing,
-        Some(plan) if scenario.on_command() => {
-            Walk::OnCommand(Box::new(
-                CommandedWalk::new(&plan, &model, &robot, scenario.generator).adjusting_steps(scenario.adjust_steps),
-            ))
-        }
+        Some(plan) if scenario.on_command() => Walk::OnCommand(Box::new(
+            CommandedWalk::new(&plan, &model, &robot, scenario.generator).adjusting_steps(scenario.adjust_steps),
+        )),
         Some(plan) => Walk::Plan(Box::new(WalkingPattern::new(&plan, &robot, scenario.generator))),
     };
     // Live commands: the newest one `stack teleop` published holds.

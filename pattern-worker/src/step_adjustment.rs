@@ -83,7 +83,11 @@ mod tests {
             // The ankles at their share of the room towards the error, each axis.
             let d = Vector2::from_fn(|i, _| {
                 let room = if e[i] >= 0.0 { zmp_box.max[i] - zmp[i] } else { zmp[i] - zmp_box.min[i] };
-                if e[i] == 0.0 { 0.0 } else { e[i].signum() * share * room }
+                if e[i] == 0.0 {
+                    0.0
+                } else {
+                    e[i].signum() * share * room
+                }
             });
             let reached = error_at_touchdown(e, d, tau);
             for i in 0..2 {
@@ -152,7 +156,11 @@ mod tests {
             let m = landing_move(&e, &zmp, &zmp_box, OMEGA, tau, transfer, 0.5);
             let d = Vector2::from_fn(|i, _| {
                 let room = if e[i] >= 0.0 { zmp_box.max[i] - zmp[i] } else { zmp[i] - zmp_box.min[i] };
-                if e[i] == 0.0 { 0.0 } else { e[i].signum() * 0.5 * room }
+                if e[i] == 0.0 {
+                    0.0
+                } else {
+                    e[i].signum() * 0.5 * room
+                }
             });
             // Pushed: the single support with the ankles at their share, then the transfer onto the
             // moved landing (from the ZMP where it was: the transfer is the same shape).
