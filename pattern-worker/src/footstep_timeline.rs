@@ -109,6 +109,9 @@ pub struct Instant {
     pub torso_pitch: f64,
 }
 
+// A single support carries its swing inline (with its landing moves): a timeline holds a few
+// dozen spans, copied when laid out; boxing the swing would only add an allocation per step.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum Segment {
     /// Standing in a stance (both soles fixed).
