@@ -199,4 +199,15 @@ mod tests {
         assert!((n - 1.0).abs() < 1e-12 && v[0] == v[1] && v[1] == v[2], "{v:?}");
         assert_eq!(c.bounded([0.1, 0.02, 0.1]), [0.1, 0.02, 0.1]);
     }
+
+    #[test]
+    fn step_adjustment_settings_out_of_range_are_refused_with_their_key() {
+        let bad = WalkCommandConfig { ankle_share: 1.5, ..WalkCommandConfig::default() };
+        let e = bad.validate("robot.toml").unwrap_err().to_string();
+        assert!(e.contains("walk_command.ankle_share") && e.contains("robot.toml"), "{e}");
+        let bad = WalkCommandConfig { dcm_error_band: [0.1, -0.01], ..WalkCommandConfig::default() };
+        let e = bad.validate("robot.toml").unwrap_err().to_string();
+        assert!(e.contains("walk_command.dcm_error_band[1]"), "{e}");
+        assert!(WalkCommandConfig::default().validate("robot.toml").is_ok());
+    }
 }

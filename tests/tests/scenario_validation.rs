@@ -278,3 +278,13 @@ fn commands_with_a_plan_of_footsteps_or_without_a_plan_are_refused() {
         &["command", "needs `plan`"],
     );
 }
+
+#[test]
+fn turning_step_adjustment_off_outside_a_walk_on_command_is_refused() {
+    let plan = repo_root().join("plans/walk_forward_2m.toml");
+    let text = format!(
+        "name = \"x\"\nduration = 10.0\nmode = \"lockstep\"\nadjust_steps = false\nplan = {:?}\n",
+        plan.display().to_string()
+    );
+    refused("adjust_steps_on_a_plan", &text, &["adjust_steps", "only a walk on command"]);
+}
