@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 pub mod capture_problem;
+pub mod command_source;
 pub mod command_steps;
 pub mod commanded_walk;
 pub mod dual_qp;

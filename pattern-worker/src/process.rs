@@ -13,7 +13,8 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::wake;
 use shm_types::{Header, PlanRequest, Preview};
 
-use crate::commanded_walk::{scripted, CommandInForce, CommandedWalk};
+use crate::command_source::{CommandSource, SourceError};
+use crate::commanded_walk::CommandedWalk;
 use crate::standing;
 use crate::walking_pattern::{PatternStats, WalkingPattern};
 
@@ -36,6 +37,8 @@ pub enum WorkerError {
     Service(ServiceError),
     /// A port could not be created.
     Port(services::PortError),
+    /// The walk-command service could not be opened.
+    Commands(SourceError),
     /// The summary could not be written.
     Summary(String),
 }
@@ -46,6 +49,7 @@ impl fmt::Display for WorkerError {
             Self::Config(e) => write!(f, "{e}"),
             Self::Service(e) => write!(f, "{e}"),
             Self::Port(e) => write!(f, "{e}"),
+            Self::Commands(e) => write!(f, "walk commands: {e}"),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
         }
     }
@@ -56,6 +60,12 @@ impl std::error::Error for WorkerError {}
 impl From<ConfigError> for WorkerError {
     fn from(e: ConfigError) -> Self {
         Self::Config(e)
+    }
+}
+
+impl From<SourceError> for WorkerError {
+    fn from(e: SourceError) -> Self {
+        Self::Commands(e)
     }
 }
 
@@ -102,16 +112,8 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
         )),
         Some(plan) => Walk::Plan(Box::new(WalkingPattern::new(&plan, &robot, scenario.generator))),
     };
-    // Live commands: the newest one `stack teleop` published holds.
-    let live = if scenario.live_commands {
-        let service = services::walk_commands(&node)?;
-        let subscriber = service.subscriber_builder().create().map_err(port_err)?;
-        Some((service, subscriber))
-    } else {
-        None
-    };
-    let mut live_command: Option<CommandInForce> = None;
-    let (mut commands_received, mut commands_rejected) = (0u64, 0u64);
+    // A walk on command's commands: the scenario's script, or the newest `stack teleop` published.
+    let mut commands = CommandSource::of(&scenario, &node)?;
     // Requests a walk on command restarted mid-walk left unanswered.
     let mut unanswered = 0u64;
     let mut answered = 0u64;
@@ -127,18 +129,7 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
             }
         }
         let Some(request) = newest else { continue };
-        if let Some((_, subscriber)) = &live {
-            while let Ok(Some(sample)) = subscriber.receive() {
-                commands_received += 1;
-                // A velocity that is not a number is refused (the last command holds).
-                if !sample.header.is_compatible() || sample.velocity.iter().any(|v| !v.is_finite()) {
-                    commands_rejected += 1;
-                    continue;
-                }
-                live_command =
-                    Some(CommandInForce { id: sample.header.seq, velocity: sample.velocity, stop: sample.is_stop() });
-            }
-        }
+        commands.poll();
         // A walk on command restarted mid-walk waits for the walk to halt (its preview runs
         // out) before it answers.
         if let Walk::OnCommand(w) = &walk {
@@ -147,11 +138,7 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
                 continue;
             }
         }
-        let command = if live.is_some() {
-            live_command
-        } else {
-            scripted(&scenario.command, request.cycle as f64 * robot_model::scenario::CONTROL_PERIOD_S)
-        };
+        let command = commands.at(request.cycle);
         // The preview is planned straight into the loaned shared-memory sample (no copy).
         let published = services::publish_in_place(&preview_publisher, |preview: &mut Preview| {
             preview.header = Header::new();
@@ -183,10 +170,11 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
         let command = match &walk {
             Walk::OnCommand(w) => {
                 let c = w.stats();
+                let source = commands.stats();
                 json!({
-                    "source": if live.is_some() { "live" } else { "script" },
-                    "commands_received": commands_received,
-                    "commands_rejected": commands_rejected,
+                    "source": commands.name(),
+                    "commands_received": source.received,
+                    "commands_rejected": source.rejected,
                     "requests_unanswered": unanswered,
                     "walks": c.walks,
                     "replans": c.replans,
