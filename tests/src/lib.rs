@@ -168,3 +168,17 @@ pub fn assert_no_resources_left(domain: &str) {
     let files = d.leftover_files();
     assert!(files.is_empty(), "files left in domain {domain}: {files:?}");
 }
+
+/// A walk on command walked every one of its `steps` planned in `walks` walks: no fall, no halt,
+/// the feet within 5 cm of where the planner put them, no LMPC failure, no body contact.
+pub fn assert_walked_on_command(s: &Value, steps: u64, walks: u64) {
+    assert_eq!(s["fell"], false, "{:?}", faults(s));
+    assert_eq!(s["steps_planned"], steps);
+    assert_eq!(s["steps_completed"], steps);
+    assert_eq!(s["goal_reached"], true, "final feet {:?} m from the goal", feet_from_goal(s));
+    let command = &s["processes"]["pattern_worker"]["command"];
+    assert_eq!(command["walks"], walks);
+    assert_eq!(command["halts"], 0);
+    assert_eq!(s["processes"]["pattern_worker"]["lmpc_failures"], 0);
+    assert_eq!(s["body_contact_periods"], 0, "{}", s["first_body_contact"]);
+}
