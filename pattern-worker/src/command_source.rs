@@ -3,12 +3,11 @@
 //! deterministic), or the stack's walk-command service, the newest command `stack teleop`
 //! published holding.
 
-use iceoryx2::node::Node;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
-use robot_model::scenario::{Scenario, CONTROL_PERIOD_S};
+use robot_model::scenario::CONTROL_PERIOD_S;
 use robot_model::walk_command::WalkCommand;
-use shm_types::services::{self, PortError, ServiceError};
+use shm_types::services::{self, PortError};
 use shm_types::WalkCommandMessage;
 
 use crate::commanded_walk::{scripted, CommandInForce};
@@ -21,26 +20,6 @@ pub struct SourceStats {
     /// Commands refused: another ABI, or a velocity that is not a number (the last one holds).
     pub rejected: u64,
 }
-
-/// Errors setting up a live source.
-#[derive(Debug)]
-pub enum SourceError {
-    /// The service could not be opened.
-    Service(ServiceError),
-    /// Its subscriber could not be created.
-    Port(PortError),
-}
-
-impl std::fmt::Display for SourceError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Service(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for SourceError {}
 
 /// The command source of a walk on command.
 pub enum CommandSource {
@@ -60,13 +39,9 @@ pub enum CommandSource {
 }
 
 impl CommandSource {
-    /// The source of `scenario` (`live_commands`, or its script) on `node`.
-    pub fn of(scenario: &Scenario, node: &Node<ipc::Service>) -> Result<Self, SourceError> {
-        if !scenario.live_commands {
-            return Ok(Self::Script(scenario.command.clone()));
-        }
-        let service = services::walk_commands(node).map_err(SourceError::Service)?;
-        let subscriber = service.subscriber_builder().create().map_err(|e| SourceError::Port(e.into()))?;
+    /// A live source on the walk-command `service`.
+    pub fn live(service: services::PubSub<WalkCommandMessage>) -> Result<Self, PortError> {
+        let subscriber = service.subscriber_builder().create().map_err(PortError::from)?;
         Ok(Self::Live { _service: service, subscriber, newest: None, stats: SourceStats::default() })
     }
 

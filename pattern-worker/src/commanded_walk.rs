@@ -88,15 +88,14 @@ pub struct CommandedWalk {
     aborted: u32,
     /// The command the footsteps ahead follow.
     applied: Option<u64>,
-    /// Whether the last command handed in was a stop (or none came).
-    stopping: bool,
     /// Pattern cycle of the last halt handled.
     halted_at: Option<u64>,
     /// Whether a request was answered.
     answered: bool,
     /// Whether the swing's landing moves to catch a DCM error the ankles cannot.
     adjust_steps: bool,
-    /// The velocity the steps ahead follow, `None` for a stop.
+    /// The velocity the steps ahead follow: `None` when the last command handed in was a stop (or
+    /// none came).
     velocity: Option<[f64; 3]>,
     /// The step whose landing moved, and its moves.
     moved_step: Option<u32>,
@@ -146,7 +145,6 @@ impl CommandedWalk {
             first_step: 0,
             aborted: 0,
             applied: None,
-            stopping: true,
             halted_at: None,
             answered: false,
             adjust_steps: true,
@@ -177,7 +175,7 @@ impl CommandedWalk {
     /// Where the walk ends: the midpoint of its final stance, once the last command handed in
     /// is a stop (or none came); `None` while it walks on.
     pub fn goal(&self) -> Option<Vector3<f64>> {
-        self.stopping.then(|| self.plan.goal())
+        self.velocity.is_none().then(|| self.plan.goal())
     }
 
     /// The contacts of the walk in progress (its stance first).
@@ -292,7 +290,6 @@ impl CommandedWalk {
     fn update(&mut self, t: f64, command: Option<CommandInForce>) {
         let index = command.map(|c| c.id);
         let walk = command.filter(|c| !c.stop).map(|c| c.velocity);
-        self.stopping = walk.is_none();
         self.velocity = walk;
         let standing = self.steps() == 0 || t >= self.pattern.timeline().end();
         if standing {
@@ -441,6 +438,13 @@ mod tests {
         run_from(walk, script, 0.0, end)
     }
 
+    /// `request` made at `cycle` from the state of the preview sample `sample`.
+    fn follow(request: &mut PlanRequest, sample: &shm_types::PreviewSample, cycle: u64) {
+        (request.cycle, request.pattern_cycle) = (cycle, cycle);
+        (request.com, request.com_velocity, request.com_acceleration) =
+            (sample.com, sample.com_velocity, sample.com_acceleration);
+    }
+
     /// [`run`] from `from` [s] (the CoM at rest at the origin there).
     fn run_from(
         walk: &mut CommandedWalk,
@@ -454,15 +458,11 @@ mod tests {
         let mut used = Vec::new();
         let mut cycle = (from / CONTROL_PERIOD_S).round() as u64;
         while (cycle as f64) * CONTROL_PERIOD_S < end {
-            request.cycle = cycle;
-            request.pattern_cycle = cycle;
+            (request.cycle, request.pattern_cycle) = (cycle, cycle);
             walk.plan_once(&request, scripted(script, cycle as f64 * CONTROL_PERIOD_S), &mut preview);
             used.extend_from_slice(&preview.samples[..20]);
-            let next = preview.samples[20];
-            request.com = next.com;
-            request.com_velocity = next.com_velocity;
-            request.com_acceleration = next.com_acceleration;
             cycle += 20;
+            follow(&mut request, &preview.samples[20], cycle);
         }
         used
     }
@@ -576,11 +576,7 @@ mod tests {
         // Pushed leftwards, the left foot swinging: the error beyond the band and the ankles.
         let last = samples.last().unwrap();
         let mut request = PlanRequest::zeroed();
-        request.cycle = 1200;
-        request.pattern_cycle = 1200;
-        request.com = last.com;
-        request.com_velocity = last.com_velocity;
-        request.com_acceleration = last.com_acceleration;
+        follow(&mut request, last, 1200);
         request.step_index = step;
         request.header.flags = PlanRequest::FLAG_DCM_ERROR;
         request.dcm_error = [0.0, 0.06];
@@ -613,12 +609,7 @@ mod tests {
         request.header.flags = 0;
         let mut last = preview.samples[0];
         for cycle in (1220..2800).step_by(20) {
-            let next = preview.samples[20];
-            request.com = next.com;
-            request.com_velocity = next.com_velocity;
-            request.com_acceleration = next.com_acceleration;
-            request.cycle = cycle;
-            request.pattern_cycle = cycle;
+            follow(&mut request, &preview.samples[20], cycle);
             walk.plan_once(&request, scripted(&stop_at, cycle as f64 * CONTROL_PERIOD_S), &mut preview);
             last = preview.samples[0];
         }
@@ -636,9 +627,7 @@ mod tests {
         let before = walk.contacts().to_vec();
         let last = samples.last().unwrap();
         let mut request = PlanRequest::zeroed();
-        (request.cycle, request.pattern_cycle) = (1200, 1200);
-        (request.com, request.com_velocity, request.com_acceleration) =
-            (last.com, last.com_velocity, last.com_acceleration);
+        follow(&mut request, last, 1200);
         request.header.flags = PlanRequest::FLAG_DCM_ERROR;
         // 4 cm forward and 1.5 cm sideways: the band's edge.
         request.dcm_error = [0.04, 0.015];

@@ -429,8 +429,7 @@ impl FootstepTimeline {
 
     /// The instant `t` [s] of the pattern.
     pub fn at(&self, t: f64) -> Instant {
-        let k = self.spans.iter().rposition(|s| t >= s.start).unwrap_or(0);
-        let span = &self.spans[k];
+        let span = self.span_at(t);
         let s = if span.end.is_finite() { ((t - span.start) / (span.end - span.start)).clamp(0.0, 1.0) } else { 0.0 };
         let mut soles = span.soles;
         let (phase, zmp, zmp_box, lfr) = match span.segment {
@@ -530,9 +529,14 @@ impl FootstepTimeline {
         n
     }
 
+    /// The span in progress at `t` [s] (the first, standing, before it).
+    fn span_at(&self, t: f64) -> &Span {
+        self.spans.iter().rev().find(|s| t >= s.start).unwrap_or(&self.spans[0])
+    }
+
     /// The single support in progress at `t` [s]: its step, start and end [s] and swing.
     pub fn single_support_at(&self, t: f64) -> Option<(u32, f64, f64, Swing)> {
-        let span = self.spans.iter().rev().find(|s| t >= s.start)?;
+        let span = self.span_at(t);
         match span.segment {
             Segment::Single { swing, .. } if t < span.end => Some((span.step, span.start, span.end, swing)),
             _ => None,

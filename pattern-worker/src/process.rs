@@ -13,7 +13,7 @@ use shm_types::services::{self, Domain, ServiceError};
 use shm_types::wake;
 use shm_types::{Header, PlanRequest, Preview};
 
-use crate::command_source::{CommandSource, SourceError};
+use crate::command_source::CommandSource;
 use crate::commanded_walk::CommandedWalk;
 use crate::standing;
 use crate::walking_pattern::{PatternStats, WalkingPattern};
@@ -37,8 +37,6 @@ pub enum WorkerError {
     Service(ServiceError),
     /// A port could not be created.
     Port(services::PortError),
-    /// The walk-command service could not be opened.
-    Commands(SourceError),
     /// The summary could not be written.
     Summary(String),
 }
@@ -49,7 +47,6 @@ impl fmt::Display for WorkerError {
             Self::Config(e) => write!(f, "{e}"),
             Self::Service(e) => write!(f, "{e}"),
             Self::Port(e) => write!(f, "{e}"),
-            Self::Commands(e) => write!(f, "walk commands: {e}"),
             Self::Summary(e) => write!(f, "cannot write summary: {e}"),
         }
     }
@@ -60,12 +57,6 @@ impl std::error::Error for WorkerError {}
 impl From<ConfigError> for WorkerError {
     fn from(e: ConfigError) -> Self {
         Self::Config(e)
-    }
-}
-
-impl From<SourceError> for WorkerError {
-    fn from(e: SourceError) -> Self {
-        Self::Commands(e)
     }
 }
 
@@ -113,7 +104,11 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
         Some(plan) => Walk::Plan(Box::new(WalkingPattern::new(&plan, &robot, scenario.generator))),
     };
     // A walk on command's commands: the scenario's script, or the newest `stack teleop` published.
-    let mut commands = CommandSource::of(&scenario, &node)?;
+    let mut commands = if scenario.live_commands {
+        CommandSource::live(services::walk_commands(&node)?).map_err(port_err)?
+    } else {
+        CommandSource::Script(scenario.command.clone())
+    };
     // Requests a walk on command restarted mid-walk left unanswered.
     let mut unanswered = 0u64;
     let mut answered = 0u64;
