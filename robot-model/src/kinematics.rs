@@ -116,11 +116,27 @@ fn joint_axis_world(model: &Model, data: &Data, link: usize) -> Option<(usize, b
     Some((index, prismatic, pose.rotation * axis.into_inner(), pose.translation.vector))
 }
 
+/// The columns of [`frame_jacobian`] for `link` that can be non-zero, ascending: the base's six
+/// and one per actuated joint between the root and `link`. The others are zero in every
+/// configuration, which lets a least-squares problem skip them.
+pub fn chain_columns(model: &Model, link: usize) -> Vec<usize> {
+    let mut columns: Vec<usize> = (0..6).collect();
+    let mut current = Some(link);
+    while let Some(l) = current {
+        if let Some(index) = model.links[l].joint.index() {
+            columns.push(6 + index);
+        }
+        current = model.links[l].parent;
+    }
+    columns[6..].sort_unstable();
+    columns
+}
+
 /// Jacobian (6 x [`Model::dof`]) of the point `local` of `link` (rows: linear velocity of the
 /// point, angular velocity of the link, world frame), after [`forward_kinematics`].
 pub fn frame_jacobian(model: &Model, data: &Data, link: usize, local: &Vector3<f64>, out: &mut Matrix6xX<f64>) {
     debug_assert_eq!(out.ncols(), model.dof());
-    out.fill(0.0);
+    out.as_mut_slice().fill(0.0);
     let p = point_position(data, link, local);
     let base = data.link_poses[0].translation.vector;
     let r = p - base;
@@ -156,7 +172,7 @@ pub fn frame_jacobian(model: &Model, data: &Data, link: usize, local: &Vector3<f
 /// Jacobian (3 x [`Model::dof`]) of the centre of mass, after [`forward_kinematics`].
 pub fn com_jacobian(model: &Model, data: &Data, out: &mut Matrix3xX<f64>) {
     debug_assert_eq!(out.ncols(), model.dof());
-    out.fill(0.0);
+    out.as_mut_slice().fill(0.0);
     let total = data.subtree_mass[0];
     if total <= 0.0 {
         return;
@@ -203,6 +219,37 @@ mod tests {
         let q2 = q.iter().zip(&v[6..]).map(|(qi, vi)| qi + vi * eps).collect();
         let _ = model;
         (Isometry3::from_parts(Translation3::from(pos), rot), q2)
+    }
+
+    #[test]
+    fn frame_jacobian_is_zero_outside_the_chain_columns() {
+        let model = hrp4c();
+        let mut data = Data::new(&model);
+        let mut jac = Matrix6xX::zeros(model.dof());
+        for name in ["LeftFootCenter", "R_WRIST_R_LINK", "CHEST_Y_LINK", "BODY"] {
+            let link = model.link(name).unwrap();
+            let columns = chain_columns(&model, link);
+            assert!(columns.windows(2).all(|w| w[0] < w[1]), "{name}: {columns:?} not ascending");
+            let mut seen = vec![false; model.dof()];
+            for seed in 0..5 {
+                let (base, q) = random_configuration(&model, seed);
+                forward_kinematics(&model, &mut data, &base, &q);
+                frame_jacobian(&model, &data, link, &Vector3::new(0.03, -0.02, 0.05), &mut jac);
+                for (c, seen) in seen.iter_mut().enumerate() {
+                    let norm = jac.column(c).norm();
+                    if !columns.contains(&c) {
+                        assert_eq!(norm, 0.0, "{name}: column {c} outside the chain is {norm}");
+                    }
+                    *seen |= norm > 0.0;
+                }
+            }
+            // Every listed column moves the frame somewhere: the list is the chain, not all.
+            for &c in &columns {
+                assert!(seen[c], "{name}: column {c} listed but never non-zero");
+            }
+            let joints = if name == "BODY" { 0 } else { 1 };
+            assert!(columns.len() >= 6 + joints, "{name}: {columns:?}");
+        }
     }
 
     #[test]

@@ -13,6 +13,11 @@ pub const PIVOT_TOLERANCE: f64 = 1e-14;
 /// matrix `a`; the upper triangle and the rest of `a` are left as they were. False if the block is
 /// not positive definite ([`PIVOT_TOLERANCE`]) or not finite.
 pub fn cholesky_in_place<R: Dim, C: Dim, S: RawStorageMut<f64, R, C>>(a: &mut Matrix<f64, R, C, S>, k: usize) -> bool {
+    // Column by column (left-looking): the pivot from row j of L, then the column below it as
+    // the original minus one multiple of each earlier column, divided by the pivot. Every inner
+    // loop runs down a column, contiguous in nalgebra's column-major storage; each entry's sum is
+    // taken in the same order as in the row-by-row form, so the factor is the same to the bit
+    // (the active-set solvers built on it take the same steps).
     for j in 0..k {
         let mut s = a[(j, j)];
         for p in 0..j {
@@ -23,12 +28,14 @@ pub fn cholesky_in_place<R: Dim, C: Dim, S: RawStorageMut<f64, R, C>>(a: &mut Ma
         }
         let l = s.sqrt();
         a[(j, j)] = l;
-        for i in (j + 1)..k {
-            let mut s = a[(i, j)];
-            for p in 0..j {
-                s -= a[(i, p)] * a[(j, p)];
+        for p in 0..j {
+            let ljp = a[(j, p)];
+            for i in (j + 1)..k {
+                a[(i, j)] -= a[(i, p)] * ljp;
             }
-            a[(i, j)] = s / l;
+        }
+        for i in (j + 1)..k {
+            a[(i, j)] /= l;
         }
     }
     true

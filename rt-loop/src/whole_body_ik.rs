@@ -12,11 +12,15 @@
 //! robot), and clamped to the joint limits. Workspace preallocated at construction: a step never
 //! touches the heap.
 
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix3xX, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 use robot_model::linalg::{cholesky_in_place, cholesky_solve};
 use robot_model::{kinematics, Data, Model, RobotConfig};
 
 pub use robot_model::stabilizer::IkParams as Params;
+
+/// Indices of [`WholeBodyIk`]'s frame tasks' column lists after the two feet.
+const PELVIS: usize = 2;
+const CHEST: usize = 3;
 
 /// Targets of one step, in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,16 +39,33 @@ pub struct Targets {
 }
 
 /// The IK with its control model and workspace.
+///
+/// The velocity columns split in two: the *frame* columns (the base and every joint on a frame
+/// task's chain: legs, chest) and the *free* ones (arms, neck), which only the CoM task, the
+/// posture and the damping reach. The free ones are eliminated in closed form (their block is
+/// diagonal plus the CoM's rank-3 term: Woodbury), which leaves a 20 x 20 system instead of
+/// 36 x 36 for the Cholesky; the solution is the dense least squares' (unit-tested against it).
 #[derive(Debug, Clone)]
 pub struct WholeBodyIk {
     data: Data,
     soles: [usize; 2],
     chest: usize,
+    /// `(column, position among the frame columns)` of each frame task's Jacobian columns that
+    /// can be non-zero, `[LEFT, RIGHT, PELVIS, CHEST]`.
+    chains: [Vec<(usize, usize)>; 4],
+    /// The frame columns, ascending, and the free ones.
+    frame_columns: Vec<usize>,
+    free_columns: Vec<usize>,
     jac: Matrix6xX<f64>,
     jac_com: Matrix3xX<f64>,
+    /// The normal matrix and right-hand side over the frame columns.
     normal: DMatrix<f64>,
     rhs: DVector<f64>,
-    scratch: DVector<f64>,
+    /// Per free column: its diagonal (posture and damping) and right-hand side.
+    free_diagonal: Vec<f64>,
+    free_rhs: Vec<f64>,
+    /// The velocity over all columns.
+    solution: DVector<f64>,
     posture: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
@@ -60,15 +81,28 @@ impl WholeBodyIk {
     /// posture task pulling towards `q`.
     pub fn new(model: &Model, config: &RobotConfig, chest: &str, base: Isometry3<f64>, q: &[f64]) -> Option<Self> {
         let dof = model.dof();
+        let soles = [model.link(&config.feet.left_sole)?, model.link(&config.feet.right_sole)?];
+        let chest = model.link(chest)?;
+        let columns = [soles[0], soles[1], 0, chest].map(|link| kinematics::chain_columns(model, link));
+        let frame_columns: Vec<usize> = (0..dof).filter(|c| columns.iter().any(|chain| chain.contains(c))).collect();
+        let free_columns: Vec<usize> = (0..dof).filter(|c| !frame_columns.contains(c)).collect();
+        let position = |c: usize| frame_columns.iter().position(|&f| f == c).expect("a chain column is a frame column");
+        let chains = columns.map(|chain| chain.into_iter().map(|c| (c, position(c))).collect());
+        let (m, f) = (frame_columns.len(), free_columns.len());
         Some(Self {
             data: Data::new(model),
-            soles: [model.link(&config.feet.left_sole)?, model.link(&config.feet.right_sole)?],
-            chest: model.link(chest)?,
+            soles,
+            chest,
+            chains,
+            frame_columns,
+            free_columns,
             jac: Matrix6xX::zeros(dof),
             jac_com: Matrix3xX::zeros(dof),
-            normal: DMatrix::zeros(dof, dof),
-            rhs: DVector::zeros(dof),
-            scratch: DVector::zeros(6),
+            normal: DMatrix::zeros(m, m),
+            rhs: DVector::zeros(m),
+            free_diagonal: vec![0.0; f],
+            free_rhs: vec![0.0; f],
+            solution: DVector::zeros(dof),
             posture: q.to_vec(),
             lower: model.joints.iter().map(|j| j.lower).collect(),
             upper: model.joints.iter().map(|j| j.upper).collect(),
@@ -92,22 +126,31 @@ impl WholeBodyIk {
         )
     }
 
-    /// Adds `w |J v - target|^2` for the rows `rows` of the frame Jacobian in `self.jac`.
-    fn add_frame_rows(&mut self, first_row: usize, rows: usize, w: f64, target: &Vector3<f64>) {
-        let j = self.jac.rows(first_row, rows);
-        self.normal.gemm_tr(w, &j, &j, 1.0);
-        for k in 0..rows {
-            self.scratch[k] = target[k];
+    /// Adds `w |J v - target|^2` for the three rows from `first_row` of the frame Jacobian in
+    /// `self.jac`, over the columns of `chain` (the others are zero: [`kinematics::chain_columns`]),
+    /// to the lower triangle of the normal matrix (all that the Cholesky reads) and to its
+    /// right-hand side.
+    fn add_frame_rows(&mut self, chain: usize, first_row: usize, w: f64, target: &Vector3<f64>) {
+        let columns = &self.chains[chain];
+        for (i, &(b, rb)) in columns.iter().enumerate() {
+            let jb = self.jac.fixed_view::<3, 1>(first_row, b).into_owned();
+            self.rhs[rb] += w * jb.dot(target);
+            for &(a, ra) in &columns[i..] {
+                self.normal[(ra, rb)] += w * self.jac.fixed_view::<3, 1>(first_row, a).dot(&jb);
+            }
         }
-        let t = self.scratch.rows(0, rows);
-        self.rhs.gemv_tr(w, &j, &t, 1.0);
+    }
+
+    /// The CoM Jacobian's column `c`.
+    fn com_column(&self, c: usize) -> Vector3<f64> {
+        self.jac_com.fixed_view::<3, 1>(0, c).into_owned()
     }
 
     /// One step of `dt` [s] towards `targets`; returns the joint command. Allocation-free.
     pub fn step(&mut self, model: &Model, params: &Params, targets: &Targets, dt: f64) -> &[f64] {
         kinematics::forward_kinematics(model, &mut self.data, &self.base, &self.q);
-        self.normal.fill(0.0);
-        self.rhs.fill(0.0);
+        self.normal.as_mut_slice().fill(0.0);
+        self.rhs.as_mut_slice().fill(0.0);
         let zero = Vector3::zeros();
         // Feet: full pose.
         for f in 0..2 {
@@ -116,35 +159,81 @@ impl WholeBodyIk {
             kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
             let dp = (targets.feet[f].translation.vector - pose.translation.vector) * params.gain;
             let dr = (targets.feet[f].rotation * pose.rotation.inverse()).scaled_axis() * params.gain;
-            self.add_frame_rows(0, 3, params.w_foot, &dp);
-            self.add_frame_rows(3, 3, params.w_foot, &dr);
+            self.add_frame_rows(f, 0, params.w_foot, &dp);
+            self.add_frame_rows(f, 3, params.w_foot, &dr);
         }
         // Pelvis and chest: orientation only.
-        for (link, target, w) in [(0, targets.pelvis, params.w_pelvis), (self.chest, targets.chest, params.w_chest)] {
+        for (chain, link, target, w) in
+            [(PELVIS, 0, targets.pelvis, params.w_pelvis), (CHEST, self.chest, targets.chest, params.w_chest)]
+        {
             kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
             let dr = (target * self.data.link_poses[link].rotation.inverse()).scaled_axis() * params.gain;
-            self.add_frame_rows(3, 3, w, &dr);
+            self.add_frame_rows(chain, 3, w, &dr);
         }
-        // CoM.
+        // CoM, posture and damping. The free columns' block is D + w Jf' Jf (D diagonal), so by
+        // Woodbury, with H = Jf D^-1 Jf' and K = (I / w + H)^-1, eliminating them leaves the CoM
+        // task on the frame columns with the weight W = w I - w^2 (H - H K H) and the target
+        // dc - Jf y, y the free block's solution for its own right-hand side.
         kinematics::com_jacobian(model, &self.data, &mut self.jac_com);
         let dc = targets.com_velocity + (targets.com - self.data.com) * params.gain;
-        self.normal.gemm_tr(params.w_com, &self.jac_com, &self.jac_com, 1.0);
-        self.rhs.gemv_tr(params.w_com, &self.jac_com, &dc, 1.0);
-        // Posture and damping.
-        let n = model.joint_count();
-        for k in 0..n {
-            self.normal[(6 + k, 6 + k)] += params.w_posture;
-            self.rhs[6 + k] -= params.w_posture * params.posture_gain * (self.q[k] - self.posture[k]);
+        let w = params.w_com;
+        let diagonal = |c: usize| params.damping + if c >= 6 { params.w_posture } else { 0.0 };
+        let posture_rhs = |ik: &Self, c: usize| {
+            if c >= 6 {
+                -params.w_posture * params.posture_gain * (ik.q[c - 6] - ik.posture[c - 6])
+            } else {
+                0.0
+            }
+        };
+        let mut h = Matrix3::zeros();
+        let mut u = Vector3::zeros();
+        for (i, &c) in self.free_columns.iter().enumerate() {
+            let j = self.com_column(c);
+            let d = diagonal(c);
+            let b = w * j.dot(&dc) + posture_rhs(self, c);
+            self.free_diagonal[i] = d;
+            self.free_rhs[i] = b;
+            h += j * j.transpose() / d;
+            u += j * (b / d);
         }
-        for k in 0..model.dof() {
-            self.normal[(k, k)] += params.damping;
+        let Some(k) = (Matrix3::identity() / w + h).try_inverse() else {
+            return &self.q;
+        };
+        let weight = Matrix3::identity() * w - (h - h * k * h) * (w * w);
+        let target = dc - (u - h * (k * u));
+        let m = self.frame_columns.len();
+        for rb in 0..m {
+            let b = self.frame_columns[rb];
+            let jb = self.com_column(b);
+            let wb = weight * jb;
+            self.rhs[rb] += w * jb.dot(&target) + posture_rhs(self, b);
+            self.normal[(rb, rb)] += diagonal(b);
+            for ra in rb..m {
+                self.normal[(ra, rb)] += self.com_column(self.frame_columns[ra]).dot(&wb);
+            }
         }
-        let dof = self.normal.nrows();
-        if !cholesky_in_place(&mut self.normal, dof) {
+        if !cholesky_in_place(&mut self.normal, m) {
             return &self.q;
         }
-        cholesky_solve(&self.normal, dof, &mut self.rhs);
-        let v = &self.rhs;
+        cholesky_solve(&self.normal, m, &mut self.rhs);
+        // Back to the free columns: v_f = (D + w Jf' Jf)^-1 (b_f - w Jf' Jr v_r), by Woodbury.
+        let mut z = Vector3::zeros();
+        for (rb, &b) in self.frame_columns.iter().enumerate() {
+            self.solution[b] = self.rhs[rb];
+            z += self.com_column(b) * (w * self.rhs[rb]);
+        }
+        let mut t = Vector3::zeros();
+        for (i, &c) in self.free_columns.iter().enumerate() {
+            let j = self.com_column(c);
+            self.free_rhs[i] -= j.dot(&z);
+            t += j * (self.free_rhs[i] / self.free_diagonal[i]);
+        }
+        let s = k * t;
+        for (i, &c) in self.free_columns.iter().enumerate() {
+            self.solution[c] = (self.free_rhs[i] - self.com_column(c).dot(&s)) / self.free_diagonal[i];
+        }
+        let v = &self.solution;
+        let n = model.joint_count();
         // Scale to the velocity limits, then integrate the control model.
         let mut scale: f64 = 1.0;
         for k in 0..n {
@@ -169,6 +258,7 @@ impl WholeBodyIk {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robot_model::Data;
 
     fn setup() -> (Model, RobotConfig, WholeBodyIk) {
         let config = RobotConfig::hrp4c_defaults().unwrap();
@@ -182,6 +272,87 @@ mod tests {
     fn targets_now(ik: &mut WholeBodyIk, model: &Model) -> Targets {
         let (com, feet, pelvis, chest) = ik.current(model);
         Targets { com, com_velocity: Vector3::zeros(), feet, pelvis, chest }
+    }
+
+    /// The step's velocity against the same weighted least squares written densely (every task
+    /// row stacked over all 36 columns) and solved by nalgebra's own Cholesky.
+    #[test]
+    fn a_step_solves_the_dense_weighted_least_squares() {
+        let (model, _, mut ik) = setup();
+        let params = Params::hrp4_defaults();
+        let mut targets = targets_now(&mut ik, &model);
+        targets.com += Vector3::new(0.004, -0.003, -0.002);
+        targets.feet[0].translation.vector += Vector3::new(0.002, 0.001, 0.003);
+        targets.feet[1].rotation = UnitQuaternion::from_euler_angles(0.01, -0.02, 0.005) * targets.feet[1].rotation;
+        targets.chest = UnitQuaternion::from_euler_angles(0.0, 0.03, 0.0) * targets.chest;
+        targets.com_velocity = Vector3::new(0.01, 0.0, 0.0);
+        for _ in 0..3 {
+            ik.step(&model, &params, &targets, 0.005);
+        }
+        let (base, q) = (ik.base, ik.q.clone());
+        // Dense normal equations at (base, q).
+        let dof = model.dof();
+        let mut data = Data::new(&model);
+        kinematics::forward_kinematics(&model, &mut data, &base, &q);
+        let mut normal = DMatrix::<f64>::zeros(dof, dof);
+        let mut rhs = DVector::<f64>::zeros(dof);
+        let mut jac = Matrix6xX::zeros(dof);
+        let mut add = |j: DMatrix<f64>, e: DVector<f64>, w: f64| {
+            normal += w * j.transpose() * &j;
+            rhs += w * j.transpose() * e;
+        };
+        let soles = [model.link("LeftFootCenter").unwrap(), model.link("RightFootCenter").unwrap()];
+        for (f, &sole) in soles.iter().enumerate() {
+            let pose = data.link_poses[sole];
+            kinematics::frame_jacobian(&model, &data, sole, &Vector3::zeros(), &mut jac);
+            let dp = (targets.feet[f].translation.vector - pose.translation.vector) * params.gain;
+            let dr = (targets.feet[f].rotation * pose.rotation.inverse()).scaled_axis() * params.gain;
+            let e = DVector::from_iterator(6, dp.iter().chain(dr.iter()).copied());
+            add(DMatrix::from_iterator(6, dof, jac.iter().copied()), e, params.w_foot);
+        }
+        let chest = model.link("CHEST_Y_LINK").unwrap();
+        for (link, target, w) in [(0, targets.pelvis, params.w_pelvis), (chest, targets.chest, params.w_chest)] {
+            kinematics::frame_jacobian(&model, &data, link, &Vector3::zeros(), &mut jac);
+            let dr = (target * data.link_poses[link].rotation.inverse()).scaled_axis() * params.gain;
+            add(
+                DMatrix::from_iterator(3, dof, jac.rows(3, 3).iter().copied()),
+                DVector::from_column_slice(dr.as_slice()),
+                w,
+            );
+        }
+        let mut jac_com = Matrix3xX::zeros(dof);
+        kinematics::com_jacobian(&model, &data, &mut jac_com);
+        let dc = targets.com_velocity + (targets.com - data.com) * params.gain;
+        add(
+            DMatrix::from_iterator(3, dof, jac_com.iter().copied()),
+            DVector::from_column_slice(dc.as_slice()),
+            params.w_com,
+        );
+        for k in 0..model.joint_count() {
+            normal[(6 + k, 6 + k)] += params.w_posture;
+            rhs[6 + k] -= params.w_posture * params.posture_gain * (q[k] - ik.posture[k]);
+        }
+        for k in 0..dof {
+            normal[(k, k)] += params.damping;
+        }
+        let v = normal.cholesky().expect("positive definite").solve(&rhs);
+        for (k, j) in model.joints.iter().enumerate() {
+            assert!(
+                v[6 + k].abs() < j.velocity,
+                "{}: {} beyond its velocity limit: the step would scale",
+                j.name,
+                v[6 + k]
+            );
+        }
+        // One more step from (base, q): the joints move by v dt.
+        let dt = 0.005;
+        ik.step(&model, &params, &targets, dt);
+        for k in 0..model.joint_count() {
+            let step = (ik.q[k] - q[k]) / dt;
+            assert!((step - v[6 + k]).abs() < 1e-9, "joint {k}: {step} against {}", v[6 + k]);
+        }
+        let lin = (ik.base.translation.vector - base.translation.vector) / dt;
+        assert!((lin - Vector3::new(v[0], v[1], v[2])).norm() < 1e-9, "base {lin} against {}", v.rows(0, 3));
     }
 
     #[test]
