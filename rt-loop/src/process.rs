@@ -6,6 +6,7 @@
 //! the one exception is lockstep, where simulated time stands still and the loop waits (bounded in
 //! wall time) for the preview whose modelled latency is due, so that the run stays deterministic.
 
+use iceoryx2::port::update_connections::UpdateConnections;
 use robot_model::pendulum::lipm_omega;
 use std::fmt;
 use std::time::Duration;
@@ -39,6 +40,9 @@ const MIN_WAIT_NS: u64 = 50_000;
 /// Wall time the lockstep loop waits for a preview that is due before it declares the worker
 /// unresponsive and carries on with the last preview.
 const LOCKSTEP_PREVIEW_WAIT: Duration = Duration::from_millis(500);
+/// The same for the first preview of a worker the supervisor restarted (it loads the model and
+/// plans from scratch first); below the lockstep HAL's 2 s watchdog on commands.
+const LOCKSTEP_RESTART_WAIT: Duration = Duration::from_millis(1500);
 
 /// Errors that stop the rt-loop before its loop starts.
 #[derive(Debug)]
@@ -167,6 +171,8 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     let telemetry_publisher = telemetry.publisher_builder().create().map_err(port_err)?;
     let command_event = services::commands_event(&node)?;
     let command_notifier = command_event.notifier_builder().create().map_err(port_err)?;
+    let restart_event = services::worker_restarts_event(&node)?;
+    let restart_listener = restart_event.listener_builder().create().map_err(port_err)?;
 
     let mut stats = RunStats::new();
     let report = rt_setup::apply(&rt_setup::RtSettings {
@@ -247,6 +253,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     let mut last_seq = 0u64;
     let mut pending_request_cycle: Option<u64> = None;
     let mut worker_unresponsive = false;
+    let mut awaiting_restarted_worker = false;
     let mut heap_base = alloc_counter::heap_allocations();
     let mut pool_base = alloc_counter::pool_allocations();
     let period_ns = CONTROL_PERIOD_NS;
@@ -393,32 +400,42 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         let t_observer = clock::monotonic_ns();
 
         // 3. Reference. In lockstep, the preview requested L cycles ago is due now: wait for it
-        // (simulated time stands still) unless the worker is known to be unresponsive.
+        // (simulated time stands still) unless the worker is known to be unresponsive. Once the
+        // supervisor says it restarted the worker, time waits for the new worker's first answer
+        // (up to `LOCKSTEP_RESTART_WAIT`), so that where the walk resumes does not depend on how
+        // long the process took to start on this machine.
         previews_in_use.poll(&preview_subscriber, cycle);
+        if lockstep && worker_unresponsive && wake::take(&restart_listener) == wake::Woken::Notified {
+            worker_unresponsive = false;
+            awaiting_restarted_worker = true;
+            stats.worker_restart_waits += 1;
+        }
         let mut lockstep_wait_ns = 0;
         if let Some(requested) = pending_request_cycle {
             if lockstep && cycle >= requested + u64::from(scenario.rt.preview_latency_cycles) {
                 if !previews_in_use.has_answer_to(requested) && !worker_unresponsive {
+                    let limit = if awaiting_restarted_worker { LOCKSTEP_RESTART_WAIT } else { LOCKSTEP_PREVIEW_WAIT };
                     let wait_start = clock::monotonic_ns();
                     while !previews_in_use.has_answer_to(requested) {
-                        if clock::monotonic_ns() - wait_start > LOCKSTEP_PREVIEW_WAIT.as_nanos() as u64
+                        if clock::monotonic_ns() - wait_start > limit.as_nanos() as u64
                             || signals::termination_requested()
                         {
                             worker_unresponsive = true;
                             stats.worker_timeouts += 1;
                             break;
                         }
+                        // A worker that subscribed after the request was sent gets it from the
+                        // service's history when the publisher updates its connections.
+                        let _ = plan_publisher.update_connections();
                         let _ = wake::wait(&preview_listener, Duration::from_millis(5));
                         previews_in_use.poll(&preview_subscriber, cycle);
                     }
                     // Simulated time stood still while waiting: not compute time.
                     lockstep_wait_ns = clock::monotonic_ns() - wait_start;
+                    awaiting_restarted_worker = false;
                 }
                 pending_request_cycle = None;
             }
-        }
-        if worker_unresponsive && previews_in_use.has_answer_to(request.cycle) {
-            worker_unresponsive = false;
         }
         let mut reference = previews_in_use.reference(cycle);
         // The walk: resumed when a worker is back and the robot at rest, halted when the
@@ -870,6 +887,7 @@ fn finish(
         value["max_base_tilt_deg"] = json!(stats.max_base_tilt.to_degrees());
         value["stiffness_probe"] = json!(stats.stiffness_probe);
         value["com_calibration"] = json!(stats.com_calibration);
+        value["worker_restart_waits"] = json!(stats.worker_restart_waits);
         let p = &stats.publish_failures;
         value["publish_failures"] =
             json!({"commands": p.commands, "plan_requests": p.plan_requests, "telemetry": p.telemetry});

@@ -93,6 +93,8 @@ pub struct RunStats {
     pub baseline_wake_latency: LatencyHistogram,
     /// Times the lockstep loop waited in vain for a preview (worker unresponsive).
     pub worker_timeouts: u64,
+    /// Times the lockstep loop held simulated time for a worker the supervisor restarted.
+    pub worker_restart_waits: u64,
     /// Walking: steps of the plan, `None` without a plan.
     pub steps_planned: Option<u32>,
     /// Walking: touchdowns of planned swings.

@@ -50,6 +50,9 @@ pub const TELEMETRY: &str = "hrp4/telemetry";
 pub const HAL_STATUS: &str = "hrp4/hal_status";
 /// Simulation ground truth, loopback HAL to logger and tests (never to the controller).
 pub const GROUND_TRUTH: &str = "hrp4/ground_truth";
+/// A pattern worker restarted, supervisor to rt-loop (an event only: in lockstep, simulated time
+/// then waits for the new worker's first preview instead of running on while it starts).
+pub const WORKER_RESTARTS: &str = "hrp4/worker_restarts";
 
 /// Walk commands, `stack teleop` to pattern worker (and logger).
 pub const WALK_COMMANDS: &str = "hrp4/walk_commands";
@@ -381,6 +384,11 @@ pub fn plan_requests_event(node: &Node<ipc::Service>) -> Result<Event, ServiceEr
 /// previews at once (the one in use, the next one, and one being received).
 pub fn previews(node: &Node<ipc::Service>) -> Result<PubSub<Preview>, ServiceError> {
     open_pubsub(node, PREVIEWS, Qos { buffer: 2, history: 1, max_subscribers: 4, borrowed: 3 })
+}
+
+/// The event of a restarted pattern worker ([`WORKER_RESTARTS`]).
+pub fn worker_restarts_event(node: &Node<ipc::Service>) -> Result<Event, ServiceError> {
+    open_event(node, WORKER_RESTARTS)
 }
 
 /// Wake-up event of a new preview (used by the rt-loop in lockstep only, to model the worker's

@@ -166,6 +166,8 @@ fn a_worker_dead_until_the_preview_runs_out_halts_the_walk_at_rest_and_the_walk_
     let resumed = f(&walking["walking_resumed_at_s"]);
     assert!(resumed > 8.0 && resumed < 9.5, "resumed at {resumed} s");
     assert_eq!(s["processes"]["pattern_worker"]["resumes"], 1);
+    // Simulated time waited for the restarted worker (not the machine's process start-up).
+    assert_eq!(s["processes"]["rt_loop"]["worker_restart_waits"], 1);
     assert_walked_to_the_goal(&s, "lmpc", 11);
 }
 

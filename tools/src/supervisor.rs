@@ -304,6 +304,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let telemetry_subscriber = telemetry.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
     let status = services::hal_status(&node).map_err(|e| RunError::Io(e.to_string()))?;
     let status_subscriber = status.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
+    let restarts = services::worker_restarts_event(&node).map_err(|e| RunError::Io(e.to_string()))?;
+    let restart_notifier = restarts.notifier_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
 
     // The logger first, and connected, before anything publishes: a subscriber that connects
     // later would make the rt-loop set up a connection (and allocate) inside its loop.
@@ -478,6 +480,8 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
                 match launcher.spawn(Role::Worker, worker_generation) {
                     Ok(p) => {
                         procs.push(p);
+                        // The rt-loop (lockstep) holds simulated time until the new worker answers.
+                        let _ = restart_notifier.notify();
                         report.worker_restarts += 1;
                         report.faults.push(format!(
                             "pattern-worker restarted at t={sim_time:.3} s (stale resources of {removed} dead node(s) removed)"
@@ -509,8 +513,10 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     progress.finish_and_clear();
     drop(telemetry_subscriber);
     drop(status_subscriber);
+    drop(restart_notifier);
     drop(telemetry);
     drop(status);
+    drop(restarts);
     drop(node);
     // Killed processes leave their nodes behind: remove them, then the domain's counter segment.
     domain.release();
