@@ -345,6 +345,10 @@ impl DcmStabilizer {
                 nominal.rotation * UnitQuaternion::from_euler_angles(r.x, r.y, 0.0),
             );
         }
+        if let Some(rebase) = walking.and_then(|w| w.rebase) {
+            // The follower re-based its frame on the world: the control model moves with it.
+            self.ik.base = rebase * self.ik.base;
+        }
         let command = self.ik.step(model, &params.ik, &targets, dt);
         q.copy_from_slice(command);
         let t4 = clock::monotonic_ns();

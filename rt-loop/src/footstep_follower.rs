@@ -21,6 +21,10 @@
 //!   and a yaw), so that the real robot goes where the plan says although position servos under
 //!   load do not reach their commands and a support foot may slip (the landing yaw is the
 //!   observer's, whose heading the IMU keeps: `anchor_estimate`).
+//! * In a double support on two landed feet the control model is re-based on the world
+//!   ([`FootState::rebase`]: its base and the held targets moved by the inverse offset, which
+//!   changes no joint angle), so that the offset holds the current stance's errors only and does
+//!   not pile up over a long walk.
 //! * The two feet's offsets differ (each foot's servo errors and slips), so the swing foot,
 //!   mapped with the support foot's, would jump at lift-off by their difference: the swing starts
 //!   from where its target was and that difference fades out smoothly by the planned landing.
@@ -54,6 +58,11 @@ pub struct FootState {
     /// A single support has begun but its swing foot, still loaded, is held on the ground until
     /// it is unloaded ([`Params::max_liftoff_delay`]): the weight is still moving.
     pub holding_liftoff: bool,
+    /// The control model's frame was re-based on the world this cycle: the rigid motion (a yaw
+    /// and a horizontal translation) that takes its old coordinates to the new ones, which the
+    /// controller applies to its control model before its step. `targets` and `offset` are in
+    /// the new coordinates already.
+    pub rebase: Option<Isometry3<f64>>,
 }
 
 impl FootState {
@@ -324,6 +333,22 @@ impl FootstepFollower {
                 self.swing = None;
             }
         }
+        // Both feet landed, no swing: re-base the control model on the world. The offset takes up
+        // every step's placement and yaw error and would grow without bound over a long walk
+        // (1.85 m and 0.94 rad after 290 steps back and forth); moving the whole control model
+        // (its base and the held foot targets) by the inverse offset changes no joint angle and
+        // brings the offset back to the identity, so that it only ever holds one stance's errors.
+        let mut offset = offset;
+        let mut rebase = None;
+        let both_landed = self.landed[LEFT].is_some() && self.landed[RIGHT].is_some();
+        if self.swing.is_none() && phase == ContactPhase::DoubleSupport && both_landed {
+            let r = offset.inverse();
+            for landed in self.landed.iter_mut().flatten() {
+                landed.0 = r * landed.0;
+            }
+            offset = Isometry3::identity();
+            rebase = Some(r);
+        }
         let mut anchors = targets;
         for f in [LEFT, RIGHT] {
             if let Some((target, landing)) = self.landed[f] {
@@ -346,6 +371,7 @@ impl FootstepFollower {
             anchors,
             offset,
             holding_liftoff,
+            rebase,
         };
         self.last = Some(state);
         Some(state)
@@ -620,6 +646,68 @@ mod tests {
         let state = state.unwrap();
         assert!((state.offset.translation.x + 0.01).abs() < 1e-12, "{:?}", state.offset);
         assert!((state.targets[LEFT].translation.x - 0.39).abs() < 1e-12);
+    }
+
+    /// Two steps that each land 1 cm ahead of their targets, then a double support: the control
+    /// model's frame is re-based on the world (the offset back to the identity, the held targets
+    /// moved rigidly, their relative pose kept), so the offset does not pile up step after step.
+    #[test]
+    fn a_double_support_on_two_landed_feet_re_bases_the_control_model_on_the_world() {
+        let (mut f, _) = lifted_off();
+        let weight = WEIGHT;
+        let mut t = 0.79;
+        // The right foot lands at x = 0.21 for its target 0.2.
+        let mut measured = [pose([0.0, 0.07, 0.0], 0.0, 0.0), pose([0.21, -0.07, 0.0], 0.0, 0.0)];
+        for _ in 0..3 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [weight / 2.0; 2], measured);
+            t += DT;
+        }
+        assert_eq!(f.steps_completed, 1);
+        // The left foot swings to x = 0.4 and lands at 0.41 (the offset of the right foot, -1 cm,
+        // takes its target to 0.39: it lands 2 cm ahead of that).
+        let mut s = sample(ContactPhase::RightSupport, 2, 0.8, 0.0);
+        s.sole_position[LEFT] = [0.4, 0.07, 0.0];
+        s.left_foot_ratio = 0.0;
+        let start = t;
+        while f.steps_completed < 2 && t < start + 1.2 {
+            s.phase_remaining = (start + 0.8 - t).max(0.0);
+            let down = t - start > 0.75;
+            if down {
+                measured[LEFT] = pose([0.41, 0.07, 0.0], 0.0, 0.0);
+            }
+            let fz = if down { [weight / 2.0; 2] } else { [0.0, weight] };
+            f.update(t, &s, fz, measured);
+            t += DT;
+        }
+        assert_eq!(f.steps_completed, 2, "the left foot landed");
+        let before = *f.last().unwrap();
+        assert!(before.offset.translation.vector.norm() > 0.005, "an offset to re-base: {:?}", before.offset);
+        let relative = before.targets[LEFT].inverse() * before.targets[RIGHT];
+        // A double support on both landed feet.
+        let mut ds = sample(ContactPhase::DoubleSupport, 2, 0.2, 0.0);
+        ds.sole_position[LEFT] = [0.4, 0.07, 0.0];
+        let state = f.update(t, &ds, [weight / 2.0; 2], measured).unwrap();
+        let rebase = state.rebase.expect("re-based");
+        assert!((rebase.translation.vector + before.offset.translation.vector).norm() < 1e-3, "{rebase:?}");
+        assert_eq!(state.offset, Isometry3::identity());
+        for foot in [LEFT, RIGHT] {
+            let moved = rebase * before.targets[foot];
+            assert!((moved.translation.vector - state.targets[foot].translation.vector).norm() < 1e-12);
+        }
+        let kept = state.targets[LEFT].inverse() * state.targets[RIGHT];
+        assert!(
+            (kept.translation.vector - relative.translation.vector).norm() < 1e-12,
+            "the feet keep their relative pose"
+        );
+        // The offset is the two feet's blended by the observer's weight of the cycle before, which
+        // moves from the single support's (all on the right foot) to the double support's (half):
+        // the next cycle re-bases by that change only, and then, the weight held, by nothing.
+        let next = f.update(t + DT, &ds, [weight / 2.0; 2], measured).unwrap();
+        let change = next.rebase.expect("still in the double support");
+        assert!(change.translation.vector.norm() < 0.01, "{change:?}");
+        let held = f.update(t + 2.0 * DT, &ds, [weight / 2.0; 2], measured).unwrap();
+        let none = held.rebase.expect("still in the double support");
+        assert!(none.translation.vector.norm() < 1e-12 && none.rotation.angle() < 1e-12, "{none:?}");
     }
 
     #[test]
