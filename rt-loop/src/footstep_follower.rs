@@ -548,6 +548,20 @@ mod tests {
         (f, t)
     }
 
+    /// [`lifted_off`], then the right foot touches down at the end of its swing, measured at
+    /// `measured`: the follower, its last state and the time after.
+    fn right_landed(measured: [Isometry3<f64>; 2]) -> (FootstepFollower, FootState, f64) {
+        let (mut f, _) = lifted_off();
+        let mut t = 0.79;
+        let mut state = None;
+        for _ in 0..3 {
+            state = f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [WEIGHT / 2.0; 2], measured);
+            t += DT;
+        }
+        assert_eq!(f.steps_completed, 1);
+        (f, state.expect("walking"), t)
+    }
+
     #[test]
     fn the_standing_pattern_is_not_followed() {
         assert!(follower().update(0.0, &PreviewSample::zeroed(), [200.0; 2], ORIGIN).is_none());
@@ -618,18 +632,10 @@ mod tests {
 
     #[test]
     fn a_foot_measured_ahead_of_its_target_anchors_the_observer_there_and_shifts_the_next_targets() {
-        let (mut f, _) = lifted_off();
         let weight = WEIGHT;
         // The right foot lands 1 cm further forward than its target (x = 0.2).
         let measured = [pose([0.0, 0.07, 0.0], 0.0, 0.0), pose([0.21, -0.07, 0.0], 0.0, 0.0)];
-        let mut t = 0.79;
-        let mut state = None;
-        for _ in 0..3 {
-            state = f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [weight / 2.0; 2], measured);
-            t += DT;
-        }
-        let state = state.unwrap();
-        assert_eq!(f.steps_completed, 1);
+        let (mut f, state, t) = right_landed(measured);
         // The control model's foot stays at its target; the observer anchors on the measurement.
         assert!((state.targets[RIGHT].translation.x - 0.2).abs() < 1e-12);
         assert!((state.anchors[RIGHT].translation.x - 0.21).abs() < 1e-12);
@@ -653,16 +659,10 @@ mod tests {
     /// moved rigidly, their relative pose kept), so the offset does not pile up step after step.
     #[test]
     fn a_double_support_on_two_landed_feet_re_bases_the_control_model_on_the_world() {
-        let (mut f, _) = lifted_off();
         let weight = WEIGHT;
-        let mut t = 0.79;
         // The right foot lands at x = 0.21 for its target 0.2.
         let mut measured = [pose([0.0, 0.07, 0.0], 0.0, 0.0), pose([0.21, -0.07, 0.0], 0.0, 0.0)];
-        for _ in 0..3 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [weight / 2.0; 2], measured);
-            t += DT;
-        }
-        assert_eq!(f.steps_completed, 1);
+        let (mut f, _, mut t) = right_landed(measured);
         // The left foot swings to x = 0.4 and lands at 0.41 (the offset of the right foot, -1 cm,
         // takes its target to 0.39: it lands 2 cm ahead of that).
         let mut s = sample(ContactPhase::RightSupport, 2, 0.8, 0.0);
@@ -792,14 +792,8 @@ mod tests {
         // The right foot lands 1 cm ahead of its target and turned by -0.05 rad (the robot
         // slipped in yaw): the left foot's next target, in the control model, is where the plan
         // puts it relative to where the right foot really is.
-        let (mut f, _) = lifted_off();
         let measured = [pose([0.0, 0.07, 0.0], 0.0, 0.0), pose([0.21, -0.07, 0.0], 0.0, -0.05)];
-        let mut t = 0.79;
-        for _ in 0..3 {
-            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [WEIGHT / 2.0; 2], measured);
-            t += DT;
-        }
-        assert_eq!(f.steps_completed, 1);
+        let (mut f, _, t) = right_landed(measured);
         let mut s = sample(ContactPhase::RightSupport, 2, 0.8, 0.0);
         s.sole_position[LEFT] = [0.4, 0.07, 0.05];
         s.sole_yaw[LEFT] = 0.1;
