@@ -437,6 +437,9 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
                 pending_request_cycle = None;
             }
         }
+        if worker_unresponsive && previews_in_use.has_answer_to(request.cycle) {
+            worker_unresponsive = false;
+        }
         let mut reference = previews_in_use.reference(cycle);
         // The walk: resumed when a worker is back and the robot at rest, halted when the
         // preview runs out or the HAL reports a hardware fault, the follower's contacts and foot
