@@ -61,8 +61,7 @@ pub struct WholeBodyIk {
     /// The normal matrix and right-hand side over the frame columns.
     normal: DMatrix<f64>,
     rhs: DVector<f64>,
-    /// Per free column: its diagonal (posture and damping) and right-hand side.
-    free_diagonal: Vec<f64>,
+    /// Per free column: its right-hand side.
     free_rhs: Vec<f64>,
     /// The velocity over all columns.
     solution: DVector<f64>,
@@ -100,7 +99,6 @@ impl WholeBodyIk {
             jac_com: Matrix3xX::zeros(dof),
             normal: DMatrix::zeros(m, m),
             rhs: DVector::zeros(m),
-            free_diagonal: vec![0.0; f],
             free_rhs: vec![0.0; f],
             solution: DVector::zeros(dof),
             posture: q.to_vec(),
@@ -191,7 +189,6 @@ impl WholeBodyIk {
             let j = self.com_column(c);
             let d = diagonal(c);
             let b = w * j.dot(&dc) + posture_rhs(self, c);
-            self.free_diagonal[i] = d;
             self.free_rhs[i] = b;
             h += j * j.transpose() / d;
             u += j * (b / d);
@@ -226,11 +223,11 @@ impl WholeBodyIk {
         for (i, &c) in self.free_columns.iter().enumerate() {
             let j = self.com_column(c);
             self.free_rhs[i] -= j.dot(&z);
-            t += j * (self.free_rhs[i] / self.free_diagonal[i]);
+            t += j * (self.free_rhs[i] / diagonal(c));
         }
         let s = k * t;
         for (i, &c) in self.free_columns.iter().enumerate() {
-            self.solution[c] = (self.free_rhs[i] - self.com_column(c).dot(&s)) / self.free_diagonal[i];
+            self.solution[c] = (self.free_rhs[i] - self.com_column(c).dot(&s)) / diagonal(c);
         }
         let v = &self.solution;
         let n = model.joint_count();
