@@ -106,8 +106,11 @@ pub fn generate(spec: &SimSpec<'_>, root_pose: &Isometry3<f64>) -> String {
     let _ = writeln!(xml, "  <compiler angle=\"radian\" autolimits=\"true\" inertiafromgeom=\"false\" boundmass=\"1e-6\" boundinertia=\"1e-9\"/>");
     let _ = writeln!(
         xml,
-        "  <option timestep=\"{}\" gravity=\"{gravity}\" integrator=\"implicitfast\" cone=\"pyramidal\" iterations=\"{}\"/>",
-        sim.timestep, sim.solver_iterations
+        "  <option timestep=\"{}\" gravity=\"{gravity}\" integrator=\"implicitfast\" cone=\"{}\" impratio=\"{}\" iterations=\"{}\"/>",
+        sim.timestep,
+        sim.friction_cone.mjcf_name(),
+        sim.impratio,
+        sim.solver_iterations
     );
     let _ = writeln!(xml, "  <worldbody>");
     if spec.floor {

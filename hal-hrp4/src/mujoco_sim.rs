@@ -826,6 +826,46 @@ mod tests {
     }
 
     #[test]
+    fn a_sole_loaded_well_below_its_friction_limit_holds_on_the_ground() {
+        // A steady sideways force on the waist, a tenth of what the soles' friction holds: the
+        // soles must hold. MuJoCo's soft contact lets them slip slowly unless friction is
+        // stiffened (`friction_cone`, `impratio`): with MuJoCo's defaults they move about 6 mm
+        // in these 3 s, at a steady rate, and the 30-minute soak crept 0.9 m; with the shipped
+        // contact 0.04 mm (docs/simulation.md, "Contacts"). The bound, 0.1 mm in 3 s, would be
+        // 6 cm over the soak's 1800 one-second steps.
+        let (model, mut config) = robot();
+        let q0 = config.half_sitting_posture(&model);
+        let weight = model.total_mass * GRAVITY;
+        let lateral = 0.1 * config.simulation.friction * weight;
+        let creep = |config: &RobotConfig| {
+            let push = Push { t: 0.5, force: [0.0, lateral, 0.0], duration: 10.0, link: "BODY".into() };
+            let mut sim =
+                MujocoSim::new(&model, config, &SimOptions { pushes: vec![push], ..Default::default() }).unwrap();
+            hold(&mut sim, &q0, 1.5);
+            let at = |sim: &MujocoSim| sim.sole_sites.map(|s| sim.site_pose(s).translation.vector);
+            let before = at(&sim);
+            hold(&mut sim, &q0, 3.0);
+            let after = at(&sim);
+            assert!(sim.fall_time_ns().is_none());
+            (0..2).map(|f| (after[f] - before[f]).xy().norm()).fold(0.0, f64::max)
+        };
+        let shipped = creep(&config);
+        config.simulation.friction_cone = robot_model::config::FrictionCone::Pyramidal;
+        config.simulation.impratio = 1.0;
+        let mujoco_defaults = creep(&config);
+        eprintln!(
+            "sole creep in 3 s under a {lateral:.0} N sideways force: {:.3} mm (shipped), {:.3} mm (MuJoCo's defaults)",
+            shipped * 1e3,
+            mujoco_defaults * 1e3
+        );
+        assert!(shipped < 0.1e-3, "the soles crept {shipped} m");
+        assert!(
+            mujoco_defaults > 20.0 * shipped,
+            "MuJoCo's defaults creep {mujoco_defaults} m, the shipped {shipped} m"
+        );
+    }
+
+    #[test]
     fn stiffer_servos_deflect_less_under_the_same_load() {
         let (model, config) = robot();
         let q0 = config.half_sitting_posture(&model);

@@ -252,6 +252,29 @@ pub enum CommandInterpolation {
     Velocity,
 }
 
+/// The friction cone MuJoCo's constraint solver uses for every contact (docs/simulation.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrictionCone {
+    /// Four facets per contact (MuJoCo's default): cheaper, and anisotropic (more friction
+    /// along the diagonals).
+    #[default]
+    Pyramidal,
+    /// The Coulomb cone itself; with `impratio` well above 1, a loaded foot below its friction
+    /// limit holds instead of creeping.
+    Elliptic,
+}
+
+impl FrictionCone {
+    /// The name MuJoCo's `<option cone>` takes.
+    pub fn mjcf_name(self) -> &'static str {
+        match self {
+            Self::Pyramidal => "pyramidal",
+            Self::Elliptic => "elliptic",
+        }
+    }
+}
+
 /// Parameters of the physics simulation of the robot (the loopback HAL).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -262,6 +285,14 @@ pub struct SimulationConfig {
     pub solver_iterations: u32,
     /// Sliding friction coefficient of the feet and the scene.
     pub friction: f64,
+    /// The contacts' friction cone ([`FrictionCone`]; absent: MuJoCo's default, pyramidal).
+    #[serde(default)]
+    pub friction_cone: FrictionCone,
+    /// MuJoCo's `impratio`: how much stiffer than the normal force the friction force reacts to
+    /// a slip (1 to 1000; absent: MuJoCo's default, 1, with which a loaded foot creeps on the
+    /// soft contact model).
+    #[serde(default = "default_impratio")]
+    pub impratio: f64,
     /// MuJoCo `solref` of the foot contacts: time constant [s], damping ratio.
     pub foot_solref: [f64; 2],
     /// MuJoCo `solimp` of the foot contacts: dmin, dmax, width [m].
@@ -281,6 +312,10 @@ pub struct SimulationConfig {
     /// Servo groups, first match wins.
     #[serde(default)]
     pub servo_groups: Vec<ServoGroup>,
+}
+
+fn default_impratio() -> f64 {
+    1.0
 }
 
 impl SimulationConfig {
@@ -373,6 +408,7 @@ impl RobotConfig {
         cfg.safety.validate(file)?;
         cfg.walk_command.validate(file)?;
         check_range(file, "simulation.servo_delay", cfg.simulation.servo_delay, 0.0, 0.05, "s")?;
+        check_range(file, "simulation.impratio", cfg.simulation.impratio, 1.0, 1000.0, "")?;
         for (key, [lo, hi]) in [
             ("feet.sole_x", cfg.feet.sole_x),
             ("feet.left_sole_y", cfg.feet.left_sole_y),
