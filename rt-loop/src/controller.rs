@@ -5,10 +5,12 @@
 
 use nalgebra::Vector2;
 use robot_model::Model;
+use rt_support::component::Component;
 use shm_types::{PreviewSample, SensorFrame, Telemetry};
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::footstep_follower::FootState;
+use crate::stats::RunStats;
 use crate::stiffness_probe::ProbeState;
 
 /// What a controller sees in one cycle.
@@ -49,5 +51,48 @@ pub trait Controller {
     /// The stiffness probe's state, for a controller that measures the legs.
     fn stiffness_probe(&self) -> Option<ProbeState> {
         None
+    }
+}
+
+/// The control stage of the cycle: the controller chosen at start, run on valid frames only (a
+/// rejected frame holds the last command), and the DCM error it reports.
+pub struct Control {
+    /// The controller.
+    pub controller: Box<dyn Controller>,
+    processed: bool,
+}
+
+impl Control {
+    /// The stage over `controller` (from the registry, [`crate::controllers`]).
+    pub fn new(controller: Box<dyn Controller>) -> Self {
+        Self { controller, processed: false }
+    }
+}
+
+impl Component<Telemetry, RunStats> for Control {
+    /// The cycle's input, whether the frame is valid, and the command to write.
+    type Input<'a> = (CycleInput<'a>, bool, &'a mut [f64]);
+    type Output = ();
+
+    fn process(&mut self, (input, valid, q): (CycleInput<'_>, bool, &mut [f64])) {
+        self.processed = valid;
+        if valid {
+            self.controller.process(&input, q);
+        }
+    }
+
+    fn postprocess(&self, t: &mut Telemetry, stats: &mut RunStats) {
+        self.controller.postprocess(t);
+        // DCM error against the reference.
+        let dcm_error = self.controller.dcm_error();
+        t.dcm_error_valid = u32::from(dcm_error.is_some() && self.processed);
+        t.dcm_error = dcm_error.map_or([0.0; 2], Into::into);
+        if let (Some(e), true) = (dcm_error, self.processed) {
+            stats.record_dcm_error(e.norm());
+        }
+    }
+
+    fn stop(&mut self, stats: &mut RunStats) {
+        stats.stiffness_probe = self.controller.stiffness_probe();
     }
 }

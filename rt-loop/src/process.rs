@@ -6,43 +6,36 @@
 //! the one exception is lockstep, where simulated time stands still and the loop waits (bounded in
 //! wall time) for the preview whose modelled latency is due, so that the run stays deterministic.
 
-use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ipc;
 use robot_model::pendulum::lipm_omega;
 use std::fmt;
-use std::time::Duration;
 
 use robot_model::scenario::{Clock, Mode, Scenario, CONTROL_PERIOD_NS};
 use robot_model::stance::{self, Stance};
 use robot_model::{ConfigError, Model};
-use rt_support::{alloc_counter, child_process::ChildArgs, clock, rt_setup, signals};
+use rt_support::component::Component;
+use rt_support::{child_process::ChildArgs, clock, rt_setup, signals};
 use serde_json::json;
 use shm_types::services::{self, Domain, ServiceError};
-use shm_types::wake;
-use shm_types::{
-    ContactPhase, JointCommand, PlanRequest, PreviewSample, SensorFrame, Telemetry, LEFT, MAX_JOINTS, RIGHT,
-};
+use shm_types::{ContactPhase, JointCommand, PreviewSample, SensorFrame, Telemetry, LEFT, MAX_JOINTS, RIGHT};
 
 use crate::anchor_estimate::AnchorEstimate;
-use crate::controller::CycleInput;
+use crate::controller::{Control, CycleInput};
+pub use crate::cycle_meter::WARMUP_CYCLES;
+use crate::cycle_meter::{CycleMeter, Stamps};
 use crate::footstep_follower::FootstepFollower;
-use crate::reference::PreviewTracker;
-use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
-use crate::stats::{percentiles_us, RunStats, STALLS_LISTED};
+use crate::observer::{Observer, ObserverInput};
+use crate::plan_link::{PlanLink, RequestInput, WorkerPorts};
+use crate::sensor_intake::{FirstFrame, Intake, SensorIntake, SENSOR_TIMEOUT};
+use crate::sensor_watchdog::SensorWatchdog;
+use crate::stats::{percentiles_us, RunStats};
 use crate::support_area;
 use crate::walk_supervisor::WalkSupervisor;
-
-/// Cycles before allocation counting starts (first connections, first samples).
-pub const WARMUP_CYCLES: u64 = 50;
-/// Wall time without a sensor frame after which the rt-loop gives up on the HAL.
-const SENSOR_TIMEOUT: Duration = Duration::from_secs(3);
-/// Shortest wait for a sensor frame [ns] (a miss was just counted, or is due).
-const MIN_WAIT_NS: u64 = 50_000;
-/// Wall time the lockstep loop waits for a preview that is due before it declares the worker
-/// unresponsive and carries on with the last preview.
-const LOCKSTEP_PREVIEW_WAIT: Duration = Duration::from_millis(500);
-/// The same for the first preview of a worker the supervisor restarted (it loads the model and
-/// plans from scratch first); below the lockstep HAL's 2 s watchdog on commands.
-const LOCKSTEP_RESTART_WAIT: Duration = Duration::from_millis(1500);
 
 /// Errors that stop the rt-loop before its loop starts.
 #[derive(Debug)]
@@ -154,25 +147,16 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     let node = domain.node("rt_loop")?;
     // The sensor subscriber exists before the command publisher: the HAL starts publishing once
     // it sees the command publisher.
-    let sensors = services::sensors(&node)?;
-    let sensor_subscriber =
-        sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
-    let sensor_event = services::sensors_event(&node)?;
-    let sensor_listener = sensor_event.listener_builder().create().map_err(port_err)?;
-    let previews = services::previews(&node)?;
-    let preview_subscriber = previews.subscriber_builder().create().map_err(port_err)?;
-    let preview_event = services::previews_event(&node)?;
-    let preview_listener = preview_event.listener_builder().create().map_err(port_err)?;
-    let plan_requests = services::plan_requests(&node)?;
-    let plan_publisher = plan_requests.publisher_builder().create().map_err(port_err)?;
-    let plan_event = services::plan_requests_event(&node)?;
-    let plan_notifier = plan_event.notifier_builder().create().map_err(port_err)?;
-    let telemetry = services::telemetry(&node)?;
-    let telemetry_publisher = telemetry.publisher_builder().create().map_err(port_err)?;
-    let command_event = services::commands_event(&node)?;
-    let command_notifier = command_event.notifier_builder().create().map_err(port_err)?;
-    let restart_event = services::worker_restarts_event(&node)?;
-    let restart_listener = restart_event.listener_builder().create().map_err(port_err)?;
+    let ports = Ports::open(&node)?;
+    let mut intake = SensorIntake::new(
+        ports.sensors,
+        ports.sensor_event,
+        clock_source,
+        lockstep,
+        SensorWatchdog::new(&model, &robot.safety),
+    );
+    let mut plan_link =
+        PlanLink::new(ports.worker, lockstep, scenario.rt.preview_latency_cycles, scenario.rt.replan_every_cycles);
 
     let mut stats = RunStats::new();
     let report = rt_setup::apply(&rt_setup::RtSettings {
@@ -189,27 +173,15 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     if !lockstep && scenario.rt.baseline_cycles > 0 {
         baseline_loop(scenario.rt.baseline_cycles, &mut stats.baseline_wake_latency);
     }
-    let commands = services::commands(&node)?;
-    let command_publisher = commands.publisher_builder().create().map_err(port_err)?;
+    let mut output = CommandOutput::open(&node, n, ports.telemetry, ports.command_event)?;
 
     // First valid frame: the controller starts from it.
-    let mut frame;
-    let wait_start = clock::monotonic_ns();
-    loop {
-        if let Ok(Some(sample)) = sensor_subscriber.receive() {
-            if sample.header.is_compatible() && sample.is_finite() && sample.joint_count as usize == n {
-                frame = *sample;
-                break;
-            }
-        }
-        if signals::termination_requested() {
-            return finish(options, &scenario, &report, stats, StopReason::Signal);
-        }
-        if clock::monotonic_ns() - wait_start > SENSOR_TIMEOUT.as_nanos() as u64 {
-            return Err(RtLoopError::NoSensorFrame);
-        }
-        let _ = wake::wait(&sensor_listener, Duration::from_millis(10));
+    match intake.first_frame(n) {
+        FirstFrame::Received => {}
+        FirstFrame::Signal => return finish(options, &scenario, &report, stats, StopReason::Signal),
+        FirstFrame::TimedOut => return Err(RtLoopError::NoSensorFrame),
     }
+    let frame = *intake.frame();
     let plan = scenario.footstep_plan(&robot, &model)?;
     let mut estimate = AnchorEstimate::new(&model, &robot);
     if let Some(plan) = &plan {
@@ -232,9 +204,11 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     }
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
     estimate.set_com_calibration(&stabilizer_params.dcm);
-    let mut controller =
+    let controller =
         crate::controllers::controller(scenario.stabilizer, &model, &robot, &estimate, &frame, stabilizer_params)
             .ok_or(RtLoopError::MissingFrames)?;
+    let mut control = Control::new(controller);
+    let mut observer = Observer::new(estimate);
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
     stats.walking_goal = plan.as_ref().map(|plan| plan.goal().into());
     // A halt in a single support puts its swing foot down on a foothold of the preview in use.
@@ -244,514 +218,251 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     if scenario.on_command() {
         walk = walk.landing_every_swing();
     }
-    let mut previews_in_use =
-        PreviewTracker::new(if lockstep { u64::from(scenario.rt.preview_latency_cycles) } else { 0 });
-    let mut command = JointCommand::zeroed();
-    command.joint_count = n as u32;
-    let mut telemetry_sample = Telemetry::zeroed();
-    let mut request = PlanRequest::zeroed();
-    let mut last_seq = 0u64;
-    let mut pending_request_cycle: Option<u64> = None;
-    let mut worker_unresponsive = false;
-    let mut awaiting_restarted_worker = false;
-    let mut heap_base = alloc_counter::heap_allocations();
-    let mut pool_base = alloc_counter::pool_allocations();
-    let period_ns = CONTROL_PERIOD_NS;
-    let mut next_deadline = clock::monotonic_ns() + period_ns;
-    let mut have_frame = true; // the first frame is processed in the first cycle
-    let mut last_frame_wall = clock::monotonic_ns();
-    let mut miss_window_start = last_frame_wall;
-    // Deadline misses the clock counted while waiting for the current frame (real time).
-    let mut missed_in_wait = 0u64;
-    let mut cycle = 0u64;
-    let mut watchdog = SensorWatchdog::new(&model, &robot.safety);
-    let mut safe_mode_at: Option<f64> = None;
+    let mut meter = CycleMeter::new(lockstep, CONTROL_PERIOD_NS);
     let mut safe_reference = PreviewSample::zeroed();
     let mut reference_sample_before: Option<PreviewSample> = None;
+    let mut cycle = 0u64;
 
+    meter.start();
+    intake.start();
     let stop = loop {
-        // 1. Wait for and read the newest sensor frame.
-        let mut wake_latency = 0u64;
-        match clock_source {
-            Clock::Hal => {
-                // Two system calls per frame (`ppoll`, `recvfrom`: shm_types::wake).
-                let mut waited = false;
-                while !have_frame {
-                    while let Ok(Some(sample)) = sensor_subscriber.receive() {
-                        if sample.header.seq <= last_seq {
-                            stats.out_of_order_frames += 1;
-                            continue;
-                        }
-                        frame = *sample;
-                        have_frame = true;
-                    }
-                    if have_frame {
-                        if !waited {
-                            // Read before its notification was waited for: take it, or it
-                            // would end the next wait at once.
-                            let _ = wake::take(&sensor_listener);
-                        }
-                        break;
-                    }
-                    if signals::termination_requested() {
-                        break;
-                    }
-                    let now = clock::monotonic_ns();
-                    if now - last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
-                        break;
-                    }
-                    // Real time: a frame missing for 1.5 periods is a deadline miss and a sensor
-                    // fault.
-                    if !lockstep && now - miss_window_start > period_ns * 3 / 2 {
-                        stats.deadline_misses += 1;
-                        missed_in_wait += 1;
-                        miss_window_start = now;
-                        watchdog.missing_frames(1);
-                    }
-                    // Until the frame comes or would be a miss: one wait per frame on time.
-                    let miss_at = miss_window_start + period_ns * 3 / 2 + 1;
-                    let timeout = miss_at.saturating_sub(now).max(MIN_WAIT_NS);
-                    let _ = wake::wait(&sensor_listener, Duration::from_nanos(timeout));
-                    waited = true;
-                }
-            }
-            Clock::Own => {
-                clock::sleep_until_ns(next_deadline);
-                wake_latency = clock::monotonic_ns().saturating_sub(next_deadline);
-                next_deadline += period_ns;
-                // Woken a period or more late (the process was stopped or starved): those
-                // periods are missed, and the clock skips them instead of catching up.
-                if !lockstep && wake_latency >= period_ns {
-                    let skipped = wake_latency / period_ns;
-                    next_deadline += skipped * period_ns;
-                    stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, wake_latency + period_ns, skipped, 0);
-                }
-                // The HAL notifies every frame; this clock does not wait for it, so drain it.
-                let _ = wake::take(&sensor_listener);
-                while let Ok(Some(sample)) = sensor_subscriber.receive() {
-                    if sample.header.seq <= last_seq {
-                        stats.out_of_order_frames += 1;
-                        continue;
-                    }
-                    frame = *sample;
-                    have_frame = true;
-                }
-                if !have_frame && clock::monotonic_ns() - last_frame_wall > period_ns * 3 / 2 {
-                    stats.deadline_misses += 1;
-                    watchdog.missing_frames(1);
-                }
-            }
-        }
-        if signals::termination_requested() {
-            break StopReason::Signal;
-        }
-        let t_wake = clock::monotonic_ns();
-        let cpu_wake = if lockstep { clock::thread_cpu_ns() } else { 0 };
-        if !have_frame {
-            if t_wake - last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
-                break StopReason::SensorTimeout;
-            }
-            continue;
-        }
-        have_frame = false;
-        // Real time, HAL clock: the periods since the previous cycle without one are misses (a
-        // stopped or starved loop counts none while it is stopped).
-        if !lockstep && clock_source == Clock::Hal && cycle > 0 {
-            let gap = t_wake - last_frame_wall;
-            let periods = ((gap + period_ns / 2) / period_ns).saturating_sub(1);
-            stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, gap, periods, missed_in_wait);
-        }
-        missed_in_wait = 0;
-        last_frame_wall = t_wake;
-        miss_window_start = t_wake;
-        let hal_to_rt = t_wake.saturating_sub(frame.header.publish_mono_ns);
-        if clock_source == Clock::Hal {
-            wake_latency = hal_to_rt;
-        }
-        if last_seq != 0 && frame.header.seq > last_seq + 1 {
-            let skipped = frame.header.seq - last_seq - 1;
-            stats.frames_skipped += skipped;
-            // In lockstep a sequence gap is a frame that never came; in real time missing
-            // frames are counted by the clock above (a gap there is a frame the loop was too
-            // late for).
-            if lockstep {
-                watchdog.missing_frames(skipped);
-            }
-        }
-        last_seq = frame.header.seq;
-        let valid = watchdog.check(&frame).0 == FrameCheck::Valid;
+        // 1. Wait for and read the newest sensor frame, checked by the watchdog.
+        let woken = match intake.process((cycle, &mut stats)) {
+            Intake::Frame(woken) => woken,
+            Intake::Retry => continue,
+            Intake::Stop(reason) => break reason,
+        };
+        let frame = *intake.frame();
+        let valid = woken.valid;
         if valid && frame.header.flags & SensorFrame::FLAG_HARDWARE_FAULT != 0 {
             walk.hardware_fault(cycle);
         }
-        if watchdog.safe_mode && safe_mode_at.is_none() {
-            // Latched by this frame or by the frames missing before it.
-            safe_mode_at = Some(frame.header.stamp_ns as f64 * 1e-9);
-            safe_reference = standing_reference(&estimate, reference_sample_before);
+        if woken.entered_safe_mode {
+            safe_reference = standing_reference(&observer.estimate, reference_sample_before);
         }
         let t_read = clock::monotonic_ns();
 
         // 2. Estimate (walking: anchored on the soles on the ground, as last commanded).
-        if valid {
-            if let Some(state) = walk.feet() {
-                estimate.set_anchor(state.anchors, state.anchor_weight_left());
-            }
-            estimate.update(&model, &frame);
-        }
+        observer.process(ObserverInput { model: &model, frame: &frame, valid, feet: walk.feet() });
+        let estimate = &observer.estimate;
         let t_observer = clock::monotonic_ns();
 
-        // 3. Reference. In lockstep, the preview requested L cycles ago is due now: wait for it
-        // (simulated time stands still) unless the worker is known to be unresponsive. Once the
-        // supervisor says it restarted the worker, time waits for the new worker's first answer
-        // (up to `LOCKSTEP_RESTART_WAIT`), so that where the walk resumes does not depend on how
-        // long the process took to start on this machine.
-        previews_in_use.poll(&preview_subscriber, cycle);
-        if lockstep && worker_unresponsive && wake::take(&restart_listener) == wake::Woken::Notified {
-            worker_unresponsive = false;
-            awaiting_restarted_worker = true;
-            stats.worker_restart_waits += 1;
-        }
-        let mut lockstep_wait_ns = 0;
-        if let Some(requested) = pending_request_cycle {
-            if lockstep && cycle >= requested + u64::from(scenario.rt.preview_latency_cycles) {
-                if !previews_in_use.has_answer_to(requested) && !worker_unresponsive {
-                    let limit = if awaiting_restarted_worker { LOCKSTEP_RESTART_WAIT } else { LOCKSTEP_PREVIEW_WAIT };
-                    let wait_start = clock::monotonic_ns();
-                    while !previews_in_use.has_answer_to(requested) {
-                        if clock::monotonic_ns() - wait_start > limit.as_nanos() as u64
-                            || signals::termination_requested()
-                        {
-                            worker_unresponsive = true;
-                            stats.worker_timeouts += 1;
-                            break;
-                        }
-                        // A worker that subscribed after the request was sent gets it from the
-                        // service's history when the publisher updates its connections.
-                        let _ = plan_publisher.update_connections();
-                        let _ = wake::wait(&preview_listener, Duration::from_millis(5));
-                        previews_in_use.poll(&preview_subscriber, cycle);
-                    }
-                    // Simulated time stood still while waiting: not compute time.
-                    lockstep_wait_ns = clock::monotonic_ns() - wait_start;
-                    awaiting_restarted_worker = false;
-                }
-                pending_request_cycle = None;
-            }
-        }
-        if worker_unresponsive && previews_in_use.has_answer_to(request.cycle) {
-            worker_unresponsive = false;
-        }
-        let mut reference = previews_in_use.reference(cycle);
-        // The walk: resumed when a worker is back and the robot at rest, halted when the
-        // preview runs out or the HAL reports a hardware fault, the follower's contacts and foot
-        // targets from the preview's phase and soles.
-        walk.resume_if_answered(&reference, watchdog.safe_mode, cycle, |feet| {
+        // 3. Reference: the preview in use (in lockstep the one due, waited for), then the walk:
+        // resumed when a worker is back and the robot at rest, halted when the preview runs out or
+        // the HAL reports a hardware fault, the follower's contacts and foot targets from the
+        // preview's phase and soles.
+        let mut reference = plan_link.process((cycle, &mut stats));
+        let safe_mode = intake.safe_mode();
+        walk.resume_if_answered(&reference, safe_mode, cycle, |feet| {
             let weight = model.total_mass * robot_model::pendulum::GRAVITY;
-            controller.balances()
-                && controller.dcm_error().is_some_and(|e| e.norm() < RESUME_DCM_ERROR_M)
+            control.controller.balances()
+                && control.controller.dcm_error().is_some_and(|e| e.norm() < RESUME_DCM_ERROR_M)
                 && feet.is_some_and(|state| (0..2).all(|f| state.contact[f] || estimate.foot_force_z[f] < 0.1 * weight))
         });
-        walk.halt_if_ran_out(&reference, previews_in_use.footholds(), cycle, &estimate.feet, &estimate.dcm);
+        walk.halt_if_ran_out(&reference, plan_link.previews().footholds(), cycle, &estimate.feet, &estimate.dcm);
         // Pattern time, and the soles as the observer measures them (through the support foot and
         // the heading).
         let pattern_t = walk.pattern_cycle(cycle) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-        let measured = [estimate.feet[shm_types::LEFT].pose, estimate.feet[shm_types::RIGHT].pose];
-        let foot_state = match reference.sample.as_ref() {
-            Some(sample) => {
-                walk.follow(sample, pattern_t, watchdog.safe_mode, valid, estimate.foot_force_z, measured, &mut stats)
-            }
-            None => None,
-        };
+        let measured = [estimate.feet[LEFT].pose, estimate.feet[RIGHT].pose];
+        let feet = walk.step(
+            reference.sample.as_ref(),
+            pattern_t,
+            safe_mode,
+            valid,
+            estimate.foot_force_z,
+            measured,
+            &mut stats,
+        );
         if let Some(stop) = walk.held_reference() {
             reference.sample = Some(stop);
             reference.held = true;
         }
-        if watchdog.safe_mode {
+        if safe_mode {
             reference.sample = Some(safe_reference);
             reference.held = true;
         }
         reference_sample_before = reference.sample;
+        plan_link.set_in_use(reference);
         // The attitude filter takes the reference's CoM acceleration as the IMU's (next cycle).
-        estimate.set_expected_acceleration(
+        observer.estimate.set_expected_acceleration(
             reference.sample.map_or(nalgebra::Vector3::zeros(), |s| nalgebra::Vector3::from(s.com_acceleration)),
         );
+        let estimate = &observer.estimate;
         let t_reference = clock::monotonic_ns();
 
         // 4-7. Control (rejected frames: hold the last command).
-        if valid {
-            let input = CycleInput {
-                model: &model,
-                frame: &frame,
-                estimate: &estimate,
-                reference: reference.sample.as_ref(),
-                feet: foot_state.as_ref(),
-                dt: robot_model::scenario::CONTROL_PERIOD_S,
-            };
-            controller.process(&input, &mut command.q[..n]);
-        }
+        let input = CycleInput {
+            model: &model,
+            frame: &frame,
+            estimate,
+            reference: reference.sample.as_ref(),
+            feet: feet.as_ref(),
+            dt: robot_model::scenario::CONTROL_PERIOD_S,
+        };
+        control.process((input, valid, output.joints_mut()));
         let t_control = clock::monotonic_ns();
 
-        // 8. Publish the command, echoing the frame it answers.
+        // 8. Publish the command, echoing the frame it answers, then the plan request.
         let last = frame.header.flags & SensorFrame::FLAG_LAST != 0;
-        command.header.seq = cycle + 1;
-        command.header.stamp_ns = frame.header.stamp_ns;
-        command.header.flags = if last { JointCommand::FLAG_LAST } else { 0 };
-        command.sensor_seq = frame.header.seq;
-        command.header.publish_mono_ns = clock::monotonic_ns();
-        if !services::publish(&command_publisher, command) {
-            stats.publish_failures.commands += 1;
-        }
-        let _ = command_notifier.notify();
+        output.publish_command(cycle, &frame, last, &mut stats);
         let t_command = clock::monotonic_ns();
+        let request = RequestInput {
+            cycle,
+            stamp_ns: frame.header.stamp_ns,
+            publish_mono_ns: t_command,
+            walk: &walk,
+            dcm_error: control.controller.dcm_error(),
+            reference: reference.sample.as_ref(),
+            estimate,
+        };
+        plan_link.request(&request, &mut stats);
 
-        let due = cycle.is_multiple_of(u64::from(scenario.rt.replan_every_cycles));
-        if let Some((pattern_cycle, halted)) = walk.request_pattern_cycle(cycle).filter(|_| due) {
-            request.header.seq += 1;
-            request.header.stamp_ns = frame.header.stamp_ns;
-            request.header.publish_mono_ns = t_command;
-            request.cycle = cycle;
-            request.pattern_cycle = pattern_cycle;
-            request.header.flags = if halted { PlanRequest::FLAG_HALTED } else { 0 };
-            request.stance = if halted { walk.halted_stance() } else { [[0.0; 4]; 2] };
-            if let Some(e) = controller.dcm_error() {
-                request.header.flags |= PlanRequest::FLAG_DCM_ERROR;
-                request.dcm_error = [e.x, e.y];
-            }
-            request.steps_completed = walk.steps_completed();
-            match reference.sample {
-                Some(s) => {
-                    request.com = s.com;
-                    request.com_velocity = s.com_velocity;
-                    request.com_acceleration = s.com_acceleration;
-                    request.zmp = s.zmp;
-                    request.phase = s.phase;
-                    request.step_index = s.step;
-                }
-                None => {
-                    request.com = estimate.com.into();
-                    request.zmp = [estimate.com.x, estimate.com.y, 0.0];
-                    request.phase = ContactPhase::DoubleSupport.raw();
-                }
-            }
-            if !services::publish(&plan_publisher, request) {
-                stats.publish_failures.plan_requests += 1;
-            }
-            let _ = plan_notifier.notify();
-            if pending_request_cycle.is_none() {
-                pending_request_cycle = Some(cycle);
-            }
-        }
-
-        // Statistics and telemetry.
-        if cycle + 1 == WARMUP_CYCLES {
-            // Warm-up is over: from now on small allocations come from the preallocated pool
-            // and any call into the system heap is counted against the loop.
-            alloc_counter::activate_pool();
-            heap_base = alloc_counter::heap_allocations();
-            pool_base = alloc_counter::pool_allocations();
-        }
-        if cycle >= WARMUP_CYCLES {
-            stats.heap_allocations_in_loop = alloc_counter::heap_allocations() - heap_base;
-            if stats.heap_allocations_in_loop > 0 && stats.first_heap_allocation_cycle.is_none() {
-                stats.first_heap_allocation_cycle = Some(cycle);
-            }
-            stats.pool_allocations_in_loop = alloc_counter::pool_allocations() - pool_base;
-        }
-        let compute = t_command - t_wake - lockstep_wait_ns;
-        if compute > period_ns {
-            stats.compute_overruns += 1;
-            if !lockstep {
-                stats.deadline_misses += 1;
-            }
-        }
-        // In lockstep, simulated time waits for the command, so wall time says nothing about
-        // the deadline (and must not make the run depend on the machine's load): the cycle
-        // misses it when its own CPU time exceeds the period.
-        if lockstep && clock::thread_cpu_ns() - cpu_wake > period_ns {
-            stats.deadline_misses += 1;
-        }
-        stats.cycles += 1;
-        stats.compute.record(compute);
-        let stage_ns = [
-            t_read - t_wake,
-            t_observer - t_read,
-            t_reference - t_observer - lockstep_wait_ns,
-            t_control - t_reference,
-            t_command - t_control,
-        ];
-        for (h, ns) in stats.stages.iter_mut().zip(stage_ns) {
-            h.record(ns);
-        }
-        stats.wake_latency.record(wake_latency);
-        stats.hal_to_rt.record(hal_to_rt);
-        stats
-            .sensor_to_command
-            .record(t_command.saturating_sub(frame.header.publish_mono_ns).saturating_sub(lockstep_wait_ns));
-
-        let t = &mut telemetry_sample;
-        t.header.seq = cycle + 1;
-        t.header.stamp_ns = frame.header.stamp_ns;
-        t.cycle = cycle;
-        t.sensor_seq = frame.header.seq;
-        t.deadline_misses = stats.deadline_misses;
-        t.rejected_frames = watchdog.rejected();
-        t.sensor_faults = watchdog.faults;
-        t.safe_mode = u32::from(watchdog.safe_mode);
-        t.sensor_fault_streak = watchdog.streak;
-        t.heap_allocations_in_loop = stats.heap_allocations_in_loop;
-        t.pool_allocations_in_loop = stats.pool_allocations_in_loop;
-        t.wake_latency_ns = wake_latency;
-        t.hal_to_rt_ns = hal_to_rt;
-        t.compute_ns = compute;
-        t.stages.read_ns = (t_read - t_wake) as u32;
-        t.stages.observer_ns = (t_observer - t_read) as u32;
-        t.stages.reference_ns = (t_reference - t_observer - lockstep_wait_ns) as u32;
-        t.stages.control_ns = (t_control - t_reference) as u32;
-        t.stages.publish_ns = (t_command - t_control) as u32;
-        t.preview_age_cycles = reference.age_cycles;
-        t.reference_held = u32::from(reference.held);
-        t.com = estimate.com.into();
-        t.com_velocity = estimate.com_velocity.into();
-        t.dcm = estimate.dcm.into();
-        t.zmp = estimate.zmp.into();
-        for f in [shm_types::LEFT, shm_types::RIGHT] {
-            t.sole_position[f] = estimate.feet[f].pose.translation.vector.into();
-            t.sole_yaw[f] = estimate.feet[f].pose.rotation.euler_angles().2;
-            t.foot_force_z[f] = estimate.foot_force_z[f];
-            t.foot_contact[f] = u32::from(estimate.contact[f]);
-        }
-        if let Some(s) = reference.sample {
-            t.com_ref = s.com;
-            t.dcm_ref = s.dcm;
-            t.zmp_ref = s.zmp;
-            t.phase = s.phase;
-            t.step = s.step;
-        }
-        // The footholds ahead, from the step in progress on.
-        t.planned_foothold_steps = [0; shm_types::PLANNED_FOOTHOLDS];
-        let step = reference.sample.map_or(0, |s| s.step);
-        let ahead = previews_in_use.footholds().iter().filter(|f| f.step >= step);
-        for (k, f) in ahead.take(shm_types::PLANNED_FOOTHOLDS).enumerate() {
-            t.planned_footholds[k] = f.landing;
-            t.planned_foothold_steps[k] = f.step;
-        }
-        if let Some(state) = foot_state.as_ref() {
-            for f in [shm_types::LEFT, shm_types::RIGHT] {
-                t.foot_support[f] = u32::from(state.contact[f]);
-                t.sole_target[f] = state.targets[f].translation.vector.into();
-            }
-            let o = &state.offset;
-            t.frame_offset = [o.translation.x, o.translation.y, o.rotation.euler_angles().2];
-        }
-        t.base_tilt = estimate.tilt;
-        t.base_position = estimate.base.translation.vector.into();
-        let r = estimate.base.rotation;
-        t.base_orientation = [r.w, r.i, r.j, r.k];
-        if valid {
-            stats.max_base_tilt = stats.max_base_tilt.max(estimate.tilt[0].hypot(estimate.tilt[1]));
-        }
-        controller.postprocess(t);
-        t.foot_wrench = frame.foot_wrench;
-        // DCM error against the reference, and ZMP saturation at the support edge.
-        let dcm_error = controller.dcm_error();
-        t.dcm_error_valid = u32::from(dcm_error.is_some() && valid);
-        t.dcm_error = dcm_error.map_or([0.0; 2], Into::into);
-        if let (Some(e), true) = (dcm_error, valid) {
-            stats.record_dcm_error(e.norm());
-        }
-        t.zmp_support_margin = 0.0;
-        t.zmp_saturated = 0;
-        if let (Some(area), true) = (estimate.support.as_ref(), valid) {
-            let margin = area.signed_distance(&nalgebra::Vector2::new(estimate.zmp.x, estimate.zmp.y));
-            t.zmp_support_margin = margin;
-            t.zmp_saturated = u32::from(margin < support_area::SATURATION_MARGIN_M);
-            stats.record_zmp_margin(margin, t.zmp_saturated != 0);
-        }
-        t.header.publish_mono_ns = clock::monotonic_ns();
-        if !services::publish(&telemetry_publisher, *t) {
-            stats.publish_failures.telemetry += 1;
-        }
+        // Statistics and telemetry: each stage writes its own part.
+        let stamps = Stamps {
+            wake: woken.t_wake,
+            cpu_wake: woken.cpu_wake,
+            read: t_read,
+            observer: t_observer,
+            reference: t_reference,
+            control: t_control,
+            command: t_command,
+            waited: plan_link.waited_ns(),
+            frame_published: frame.header.publish_mono_ns,
+        };
+        meter.process((cycle, stamps, &mut stats));
+        stats.wake_latency.record(woken.wake_latency);
+        stats.hal_to_rt.record(woken.hal_to_rt);
+        let t = output.telemetry(cycle, &frame);
+        intake.postprocess(t, &mut stats);
+        meter.postprocess(t, &mut stats);
+        plan_link.postprocess(t, &mut stats);
+        observer.postprocess(t, &mut stats);
+        walk.postprocess(t);
+        control.postprocess(t, &mut stats);
+        output.publish_telemetry(&mut stats);
 
         if last {
             break StopReason::Completed;
         }
         cycle += 1;
     };
-    alloc_counter::deactivate_pool();
-    stats.pool_high_water = alloc_counter::pool_high_water();
-    if stats.worker_timeouts > 0 {
-        stats
-            .faults
-            .push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
-    }
-    for stall in stats.stalls.iter().take(stats.stall_count as usize) {
-        stats.faults.push(format!(
-            "rt-loop: stalled {} periods ({:.1} ms) before t={:.3} s; counted as deadline misses",
-            stall.periods,
-            stall.ns as f64 * 1e-6,
-            stall.at_s
-        ));
-    }
-    if stats.stall_count > STALLS_LISTED as u64 {
-        stats.faults.push(format!("rt-loop: {} more stalls", stats.stall_count - STALLS_LISTED as u64));
-    }
-    let p = stats.publish_failures;
-    for (n, what) in
-        [(p.commands, "joint commands"), (p.plan_requests, "plan requests"), (p.telemetry, "telemetry samples")]
-    {
-        if n > 0 {
-            stats
-                .faults
-                .push(format!("rt-loop: {n} {what} could not be published (shared-memory loan or send failed)"));
-        }
-    }
-    if stop == StopReason::SensorTimeout {
-        stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
-    }
-    if let Some(t) = safe_mode_at {
-        stats.safe_mode_at_s = Some(t);
-        stats.faults.push(format!(
-            "rt-loop: safe mode at t={t:.3} s after {} consecutive faulty sensor cycles (last: {}); \
-             preview no longer followed, balancing over the current support",
-            watchdog.safe_mode_streak, watchdog.safe_mode_cause
-        ));
-    }
-    if watchdog.non_finite > 0 {
-        stats.faults.push(format!(
-            "rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held",
-            watchdog.non_finite
-        ));
-    }
-    if watchdog.implausible > 0 {
-        stats.faults.push(format!(
-            "rt-loop: {} sensor frames rejected as implausible (spikes); last command held",
-            watchdog.implausible
-        ));
-    }
-    if watchdog.frozen > 0 {
-        stats.faults.push(format!(
-            "rt-loop: sensor stream frozen: {} frames bit-identical to their predecessors, not used",
-            watchdog.frozen
-        ));
-    }
-    if stats.out_of_order_frames > 0 {
-        stats.faults.push(format!(
-            "rt-loop: {} sensor frames out of sequence (not newer than the last) ignored",
-            stats.out_of_order_frames
-        ));
-    }
+    // Stalls happen only in real time and worker timeouts only in lockstep, so the order of the
+    // two stages' faults does not matter.
+    meter.stop(&mut stats);
+    plan_link.stop(&mut stats);
+    output.stop(&mut stats);
+    intake.stop(&mut stats);
     for fault in walk.finish(&mut stats) {
         stats.faults.push(fault.to_string());
     }
-    stats.stiffness_probe = controller.stiffness_probe();
-    stats.com_calibration = Some(estimate.com_calibration());
-    stats.rejected_frames = watchdog.rejected();
-    stats.sensor_faults = watchdog.faults;
-    stats.sensor_frames_missing = watchdog.missing;
-    stats.sensor_frames_frozen = watchdog.frozen;
-    stats.sensor_frames_implausible = watchdog.implausible;
-    stats.previews_received = previews_in_use.received;
-    stats.preview_age_max_cycles = (previews_in_use.received > 0).then_some(previews_in_use.age_max_cycles);
+    control.stop(&mut stats);
+    observer.stop(&mut stats);
     finish(options, &scenario, &report, stats, stop)
+}
+
+/// The rt-loop's ports, opened before its components are built.
+struct Ports {
+    sensors: Subscriber<ipc::Service, SensorFrame, ()>,
+    sensor_event: Listener<ipc::Service>,
+    worker: WorkerPorts,
+    telemetry: Publisher<ipc::Service, Telemetry, ()>,
+    command_event: Notifier<ipc::Service>,
+}
+
+impl Ports {
+    /// Every port but the command publisher, which announces the loop to the HAL and is opened
+    /// last ([`CommandOutput::open`]).
+    fn open(node: &Node<ipc::Service>) -> Result<Self, RtLoopError> {
+        let sensors = services::sensors(node)?;
+        let sensors = sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
+        let sensor_event = services::sensors_event(node)?.listener_builder().create().map_err(port_err)?;
+        let previews = services::previews(node)?.subscriber_builder().create().map_err(port_err)?;
+        let preview_event = services::previews_event(node)?.listener_builder().create().map_err(port_err)?;
+        let requests = services::plan_requests(node)?.publisher_builder().create().map_err(port_err)?;
+        let request_event = services::plan_requests_event(node)?.notifier_builder().create().map_err(port_err)?;
+        let telemetry = services::telemetry(node)?.publisher_builder().create().map_err(port_err)?;
+        let command_event = services::commands_event(node)?.notifier_builder().create().map_err(port_err)?;
+        let restarts = services::worker_restarts_event(node)?.listener_builder().create().map_err(port_err)?;
+        Ok(Self {
+            sensors,
+            sensor_event,
+            worker: WorkerPorts { previews, preview_event, requests, request_event, restarts },
+            telemetry,
+            command_event,
+        })
+    }
+}
+
+/// The last stage of the cycle: the joint command and the telemetry sample, published.
+struct CommandOutput {
+    commands: Publisher<ipc::Service, JointCommand, ()>,
+    command_event: Notifier<ipc::Service>,
+    telemetry: Publisher<ipc::Service, Telemetry, ()>,
+    command: JointCommand,
+    sample: Telemetry,
+}
+
+impl CommandOutput {
+    fn open(
+        node: &Node<ipc::Service>,
+        joint_count: usize,
+        telemetry: Publisher<ipc::Service, Telemetry, ()>,
+        command_event: Notifier<ipc::Service>,
+    ) -> Result<Self, RtLoopError> {
+        let commands = services::commands(node)?.publisher_builder().create().map_err(port_err)?;
+        let mut command = JointCommand::zeroed();
+        command.joint_count = joint_count as u32;
+        Ok(Self { commands, command_event, telemetry, command, sample: Telemetry::zeroed() })
+    }
+
+    /// The command's joint positions, which the controller writes.
+    fn joints_mut(&mut self) -> &mut [f64] {
+        let n = self.command.joint_count as usize;
+        &mut self.command.q[..n]
+    }
+
+    fn publish_command(&mut self, cycle: u64, frame: &SensorFrame, last: bool, stats: &mut RunStats) {
+        let command = &mut self.command;
+        command.header.seq = cycle + 1;
+        command.header.stamp_ns = frame.header.stamp_ns;
+        command.header.flags = if last { JointCommand::FLAG_LAST } else { 0 };
+        command.sensor_seq = frame.header.seq;
+        command.header.publish_mono_ns = clock::monotonic_ns();
+        if !services::publish(&self.commands, *command) {
+            stats.publish_failures.commands += 1;
+        }
+        let _ = self.command_event.notify();
+    }
+
+    /// The cycle's telemetry sample, for the stages to write their parts into.
+    fn telemetry(&mut self, cycle: u64, frame: &SensorFrame) -> &mut Telemetry {
+        let t = &mut self.sample;
+        t.header.seq = cycle + 1;
+        t.header.stamp_ns = frame.header.stamp_ns;
+        t.cycle = cycle;
+        t
+    }
+
+    fn publish_telemetry(&mut self, stats: &mut RunStats) {
+        self.sample.header.publish_mono_ns = clock::monotonic_ns();
+        if !services::publish(&self.telemetry, self.sample) {
+            stats.publish_failures.telemetry += 1;
+        }
+    }
+
+    /// Every message that could not be published, as a fault.
+    fn stop(&mut self, stats: &mut RunStats) {
+        let p = stats.publish_failures;
+        for (n, what) in
+            [(p.commands, "joint commands"), (p.plan_requests, "plan requests"), (p.telemetry, "telemetry samples")]
+        {
+            if n > 0 {
+                stats
+                    .faults
+                    .push(format!("rt-loop: {n} {what} could not be published (shared-memory loan or send failed)"));
+            }
+        }
+    }
 }
 
 /// The reference of safe mode: standing over the centre of the current support (the feet in

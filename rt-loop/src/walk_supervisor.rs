@@ -13,7 +13,7 @@
 use std::fmt;
 
 use nalgebra::{Isometry3, Vector3};
-use shm_types::{PreviewFoothold, PreviewSample, LEFT, RIGHT};
+use shm_types::{PreviewFoothold, PreviewSample, Telemetry, LEFT, RIGHT};
 
 use crate::footstep_follower::{FootState, FootstepFollower, HaltLanding};
 use crate::reference::Reference;
@@ -157,6 +157,8 @@ pub struct WalkSupervisor {
     resume_refused: bool,
     /// The walk resumed after a swing had been put down at a halt.
     resumed_after_landing: bool,
+    /// This cycle's contacts and foot targets (`None` without a reference or a plan).
+    cycle_feet: Option<FootState>,
 }
 
 impl WalkSupervisor {
@@ -173,6 +175,37 @@ impl WalkSupervisor {
             hardware_fault_at: None,
             resume_refused: false,
             resumed_after_landing: false,
+            cycle_feet: None,
+        }
+    }
+
+    /// The contacts and foot targets of this cycle: [`Self::follow`] the reference's sample, or
+    /// none without one.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        sample: Option<&PreviewSample>,
+        pattern_t: f64,
+        safe_mode: bool,
+        valid: bool,
+        fz: [f64; 2],
+        measured: [Isometry3<f64>; 2],
+        stats: &mut RunStats,
+    ) -> Option<FootState> {
+        self.cycle_feet = sample.and_then(|s| self.follow(s, pattern_t, safe_mode, valid, fz, measured, stats));
+        self.cycle_feet
+    }
+
+    /// The walk's part of the cycle's telemetry: the follower's contacts, sole targets and the
+    /// control model's frame offset.
+    pub fn postprocess(&self, t: &mut Telemetry) {
+        if let Some(state) = self.cycle_feet.as_ref() {
+            for f in [shm_types::LEFT, shm_types::RIGHT] {
+                t.foot_support[f] = u32::from(state.contact[f]);
+                t.sole_target[f] = state.targets[f].translation.vector.into();
+            }
+            let o = &state.offset;
+            t.frame_offset = [o.translation.x, o.translation.y, o.rotation.euler_angles().2];
         }
     }
 

@@ -1,7 +1,7 @@
 //! Real-time platform layer of the stack (the "pal" of iceoryx2's layering): monotonic clock and
 //! absolute-deadline sleeps, real-time set-up (CPU pinning, SCHED_FIFO, `mlockall`, prefaulting),
-//! termination signals, an allocation-free latency histogram, and the counting global allocator
-//! with its real-time block pool.
+//! termination signals, an allocation-free latency histogram, the counting global allocator
+//! with its real-time block pool, and the lifecycle of a cyclic component.
 //!
 //! Nothing here allocates after construction, so every function may be called from the
 //! real-time loop.
@@ -23,6 +23,7 @@
 pub mod alloc_counter;
 pub mod child_process;
 pub mod clock;
+pub mod component;
 pub mod fs;
 pub mod histogram;
 pub mod rt_setup;
