@@ -4,6 +4,7 @@
 use rt_support::{alloc_counter, clock, component::Component};
 use shm_types::Telemetry;
 
+use crate::fault::Fault;
 use crate::stats::{RunStats, STALLS_LISTED};
 
 /// Cycles before allocation counting starts (first connections, first samples).
@@ -127,15 +128,14 @@ impl Component<Telemetry, RunStats> for CycleMeter {
         alloc_counter::deactivate_pool();
         stats.pool_high_water = alloc_counter::pool_high_water();
         for stall in stats.stalls.iter().take(stats.stall_count as usize) {
-            stats.faults.push(format!(
-                "rt-loop: stalled {} periods ({:.1} ms) before t={:.3} s; counted as deadline misses",
-                stall.periods,
-                stall.ns as f64 * 1e-6,
-                stall.at_s
-            ));
+            stats.faults.push(Fault::Stall {
+                periods: stall.periods,
+                ms: stall.ns as f64 * 1e-6,
+                before_s: stall.at_s,
+            });
         }
         if stats.stall_count > STALLS_LISTED as u64 {
-            stats.faults.push(format!("rt-loop: {} more stalls", stats.stall_count - STALLS_LISTED as u64));
+            stats.faults.push(Fault::MoreStalls { count: stats.stall_count - STALLS_LISTED as u64 });
         }
     }
 }

@@ -21,6 +21,7 @@ pub mod cycle_meter;
 pub mod dcm_feedback;
 pub mod dcm_stabilizer;
 pub mod dense_qp;
+pub mod fault;
 pub mod footstep_follower;
 pub mod hold_posture;
 pub mod observer;

@@ -20,6 +20,7 @@ use rt_support::{clock, component::Component, signals};
 use shm_types::{services, wake, ContactPhase, PlanRequest, Preview, PreviewSample, Telemetry, PLANNED_FOOTHOLDS};
 
 use crate::anchor_estimate::AnchorEstimate;
+use crate::fault::Fault;
 use crate::reference::{PreviewTracker, Reference};
 use crate::stats::RunStats;
 use crate::walk_supervisor::WalkSupervisor;
@@ -231,9 +232,7 @@ impl Component<Telemetry, RunStats> for PlanLink {
 
     fn stop(&mut self, stats: &mut RunStats) {
         if stats.worker_timeouts > 0 {
-            stats
-                .faults
-                .push(format!("rt-loop: the worker did not answer in time {} times (lockstep)", stats.worker_timeouts));
+            stats.faults.push(Fault::WorkerTimeouts { count: stats.worker_timeouts });
         }
         stats.previews_received = self.previews.received;
         stats.preview_age_max_cycles = (self.previews.received > 0).then_some(self.previews.age_max_cycles);

@@ -28,6 +28,7 @@ use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Control, CycleInput};
 pub use crate::cycle_meter::WARMUP_CYCLES;
 use crate::cycle_meter::{CycleMeter, Stamps};
+use crate::fault::{Fault, Message};
 use crate::footstep_follower::FootstepFollower;
 use crate::observer::{Observer, ObserverInput};
 use crate::plan_link::{PlanLink, RequestInput, WorkerPorts};
@@ -35,7 +36,7 @@ use crate::sensor_intake::{FirstFrame, Intake, SensorIntake, SENSOR_TIMEOUT};
 use crate::sensor_watchdog::SensorWatchdog;
 use crate::stats::{percentiles_us, RunStats};
 use crate::support_area;
-use crate::walk_supervisor::WalkSupervisor;
+use crate::walk_supervisor::{FollowInput, WalkSupervisor};
 
 /// Errors that stop the rt-loop before its loop starts.
 #[derive(Debug)]
@@ -262,17 +263,14 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         walk.halt_if_ran_out(&reference, plan_link.previews().footholds(), cycle, &estimate.feet, &estimate.dcm);
         // Pattern time, and the soles as the observer measures them (through the support foot and
         // the heading).
-        let pattern_t = walk.pattern_cycle(cycle) as f64 * robot_model::scenario::CONTROL_PERIOD_S;
-        let measured = [estimate.feet[LEFT].pose, estimate.feet[RIGHT].pose];
-        let feet = walk.step(
-            reference.sample.as_ref(),
-            pattern_t,
+        let input = FollowInput {
+            pattern_t: walk.pattern_cycle(cycle) as f64 * robot_model::scenario::CONTROL_PERIOD_S,
             safe_mode,
             valid,
-            estimate.foot_force_z,
-            measured,
-            &mut stats,
-        );
+            fz: estimate.foot_force_z,
+            measured: [estimate.feet[LEFT].pose, estimate.feet[RIGHT].pose],
+        };
+        let feet = walk.follow(reference.sample.as_ref(), &input, &mut stats);
         if let Some(stop) = walk.held_reference() {
             reference.sample = Some(stop);
             reference.held = true;
@@ -353,7 +351,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     output.stop(&mut stats);
     intake.stop(&mut stats);
     for fault in walk.finish(&mut stats) {
-        stats.faults.push(fault.to_string());
+        stats.faults.push(Fault::Walk(fault));
     }
     control.stop(&mut stats);
     observer.stop(&mut stats);
@@ -453,13 +451,11 @@ impl CommandOutput {
     /// Every message that could not be published, as a fault.
     fn stop(&mut self, stats: &mut RunStats) {
         let p = stats.publish_failures;
-        for (n, what) in
-            [(p.commands, "joint commands"), (p.plan_requests, "plan requests"), (p.telemetry, "telemetry samples")]
+        for (count, message) in
+            [(p.commands, Message::Command), (p.plan_requests, Message::PlanRequest), (p.telemetry, Message::Telemetry)]
         {
-            if n > 0 {
-                stats
-                    .faults
-                    .push(format!("rt-loop: {n} {what} could not be published (shared-memory loan or send failed)"));
+            if count > 0 {
+                stats.faults.push(Fault::PublishFailed { message, count });
             }
         }
     }
@@ -593,7 +589,7 @@ fn finish(
                 "sched_fifo": report.fifo,
                 "memory_locked": report.memory_locked,
             },
-            "faults": stats.faults,
+            "faults": stats.faults.iter().map(ToString::to_string).collect::<Vec<_>>(),
         });
         // Beside the object literal: one more key there exceeds the macro's recursion limit.
         value["longest_stall_ms"] = json!(stats.longest_stall_ns as f64 * 1e-6);

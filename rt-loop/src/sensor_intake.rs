@@ -11,6 +11,7 @@ use robot_model::scenario::{Clock, CONTROL_PERIOD_NS};
 use rt_support::{clock, component::Component, signals};
 use shm_types::{wake, SensorFrame, Telemetry};
 
+use crate::fault::Fault;
 use crate::process::StopReason;
 use crate::sensor_watchdog::{FrameCheck, SensorWatchdog};
 use crate::stats::RunStats;
@@ -301,39 +302,23 @@ impl Component<Telemetry, RunStats> for SensorIntake {
     fn stop(&mut self, stats: &mut RunStats) {
         let w = &self.watchdog;
         if self.timed_out {
-            stats.faults.push(format!("rt-loop: no sensor frame for {} s; stopped", SENSOR_TIMEOUT.as_secs()));
+            stats.faults.push(Fault::SensorTimeout { seconds: SENSOR_TIMEOUT.as_secs() });
         }
         if let Some(t) = self.safe_mode_at {
             stats.safe_mode_at_s = Some(t);
-            stats.faults.push(format!(
-                "rt-loop: safe mode at t={t:.3} s after {} consecutive faulty sensor cycles (last: {}); \
-                 preview no longer followed, balancing over the current support",
-                w.safe_mode_streak, w.safe_mode_cause
-            ));
+            stats.faults.push(Fault::SafeMode { at_s: t, streak: w.safe_mode_streak, cause: w.safe_mode_cause });
         }
         if w.non_finite > 0 {
-            stats.faults.push(format!(
-                "rt-loop: {} sensor frames rejected (non-finite or wrong ABI); last command held",
-                w.non_finite
-            ));
+            stats.faults.push(Fault::NonFiniteFrames { count: w.non_finite });
         }
         if w.implausible > 0 {
-            stats.faults.push(format!(
-                "rt-loop: {} sensor frames rejected as implausible (spikes); last command held",
-                w.implausible
-            ));
+            stats.faults.push(Fault::ImplausibleFrames { count: w.implausible });
         }
         if w.frozen > 0 {
-            stats.faults.push(format!(
-                "rt-loop: sensor stream frozen: {} frames bit-identical to their predecessors, not used",
-                w.frozen
-            ));
+            stats.faults.push(Fault::FrozenFrames { count: w.frozen });
         }
         if stats.out_of_order_frames > 0 {
-            stats.faults.push(format!(
-                "rt-loop: {} sensor frames out of sequence (not newer than the last) ignored",
-                stats.out_of_order_frames
-            ));
+            stats.faults.push(Fault::OutOfOrderFrames { count: stats.out_of_order_frames });
         }
         stats.rejected_frames = w.rejected();
         stats.sensor_faults = w.faults;

@@ -136,7 +136,7 @@ pub struct RunStats {
     /// outside), `None` without contact.
     pub zmp_margin_min: Option<f64>,
     /// Faults observed, one line each (written outside the loop's hot path, once per fault).
-    pub faults: Vec<String>,
+    pub faults: Vec<crate::fault::Fault>,
 }
 
 fn us(ns: u64) -> f64 {

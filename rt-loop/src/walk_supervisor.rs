@@ -137,6 +137,21 @@ impl fmt::Display for WalkFault {
     }
 }
 
+/// What the walk's cycle measures, for [`WalkSupervisor::follow`].
+#[derive(Debug, Clone, Copy)]
+pub struct FollowInput {
+    /// Pattern time [s].
+    pub pattern_t: f64,
+    /// Whether the watchdog holds the loop in safe mode.
+    pub safe_mode: bool,
+    /// Whether the cycle's frame was accepted.
+    pub valid: bool,
+    /// The measured normal forces of the feet [N].
+    pub fz: [f64; 2],
+    /// The soles as the observer measures them.
+    pub measured: [Isometry3<f64>; 2],
+}
+
 /// The walk's state and its history over a run.
 pub struct WalkSupervisor {
     state: WalkState,
@@ -177,23 +192,6 @@ impl WalkSupervisor {
             resumed_after_landing: false,
             cycle_feet: None,
         }
-    }
-
-    /// The contacts and foot targets of this cycle: [`Self::follow`] the reference's sample, or
-    /// none without one.
-    #[allow(clippy::too_many_arguments)]
-    pub fn step(
-        &mut self,
-        sample: Option<&PreviewSample>,
-        pattern_t: f64,
-        safe_mode: bool,
-        valid: bool,
-        fz: [f64; 2],
-        measured: [Isometry3<f64>; 2],
-        stats: &mut RunStats,
-    ) -> Option<FootState> {
-        self.cycle_feet = sample.and_then(|s| self.follow(s, pattern_t, safe_mode, valid, fz, measured, stats));
-        self.cycle_feet
     }
 
     /// The walk's part of the cycle's telemetry: the follower's contacts, sole targets and the
@@ -371,21 +369,27 @@ impl WalkSupervisor {
         self.halted_at.get_or_insert(cycle);
     }
 
-    /// The contacts and foot targets of this cycle at pattern time `pattern_t` from the preview's
-    /// `sample`, the measured normal forces `fz` and soles `measured`: the follower's, frozen
-    /// while the walk rests, in safe mode or on a rejected frame (`valid` false); a halted swing
-    /// follows its landing. A missed touchdown stops the walk.
-    #[allow(clippy::too_many_arguments)]
+    /// The contacts and foot targets of this cycle from the preview's `sample` (none before the
+    /// first preview) and the cycle's measurements ([`FollowInput`]): the follower's, frozen while
+    /// the walk rests, in safe mode or on a rejected frame; a halted swing follows its landing. A
+    /// missed touchdown stops the walk. The telemetry ([`Self::postprocess`]) shows them.
     pub fn follow(
         &mut self,
-        sample: &PreviewSample,
-        pattern_t: f64,
-        safe_mode: bool,
-        valid: bool,
-        fz: [f64; 2],
-        measured: [Isometry3<f64>; 2],
+        sample: Option<&PreviewSample>,
+        input: &FollowInput,
         stats: &mut RunStats,
     ) -> Option<FootState> {
+        self.cycle_feet = sample.and_then(|s| self.follow_sample(s, input, stats));
+        self.cycle_feet
+    }
+
+    fn follow_sample(
+        &mut self,
+        sample: &PreviewSample,
+        input: &FollowInput,
+        stats: &mut RunStats,
+    ) -> Option<FootState> {
+        let FollowInput { pattern_t, safe_mode, valid, fz, measured } = *input;
         let f = self.follower.as_mut()?;
         let landing = match self.state {
             WalkState::Halted { landing, .. } => landing.filter(|_| !safe_mode && valid),
@@ -599,7 +603,8 @@ mod tests {
         for cycle in start..start + swung {
             let t = cycle as f64 * DT;
             last = left_support(t0, t);
-            walk.follow(&last, t, false, true, [WEIGHT, 0.0], measured, &mut stats);
+            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz: [WEIGHT, 0.0], measured };
+            walk.follow(Some(&last), &input, &mut stats);
         }
         let halt = start + swung;
         let reference = Reference { sample: Some(last), age_cycles: 400, held: true, start_cycle: Some(0) };
@@ -615,7 +620,8 @@ mod tests {
         for cycle in from..to {
             let t = walk.pattern_cycle(cycle) as f64 * DT;
             let fz = if t >= touch { [WEIGHT / 2.0; 2] } else { [WEIGHT, 0.0] };
-            walk.follow(&PreviewSample::zeroed(), t, false, true, fz, measured, &mut stats);
+            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz, measured };
+            walk.follow(Some(&PreviewSample::zeroed()), &input, &mut stats);
         }
         walk.held_reference().expect("halted")
     }
