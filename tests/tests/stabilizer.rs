@@ -162,19 +162,21 @@ fn the_vhip_stabilizer_stands_with_noise_and_survives_pushes_below_its_limits() 
 
 #[test]
 fn standing_the_height_strategy_survives_a_forward_push_the_3d_law_does_not() {
-    // 16.6 N s forward at the waist: the DCM stabilizer's limit is 16.1 N s; the 4D law with the
-    // height strategy (the CoM height target moved by its vertical acceleration, the vertical
-    // DCM row light) survives up to 16.9 N s (push-limit, 2026-12-15). [tuning] reason: the
+    // 16.2 N s forward at the waist, between the two limits (`stack push-limit`, 0.1 N s
+    // resolution, 2026-12-23, with the soles that hold of docs/robustness.md cause 11): the DCM
+    // stabilizer's is 15.8 N s, the 4D law's with the height strategy (the CoM height target
+    // moved by its vertical acceleration, the vertical DCM row light) 16.4 N s. With the creeping
+    // soles before they were 16.1 and 16.9, and this test pushed 16.6 N s. [tuning] reason: the
     // height strategy is not the robot's default (it loses the VHIP staircase,
     // docs/stabilizers.md); this is what it does standing.
-    let s = pushed_run("push_recovery_dcm.toml", "forward", 16.6, "");
-    assert_eq!(s["fell"], true, "the 3D law falls at 16.6 N s");
+    let s = pushed_run("push_recovery_dcm.toml", "forward", 16.2, "");
+    assert_eq!(s["fell"], true, "the 3D law falls at 16.2 N s");
     let s = pushed_run(
         "push_recovery_vhip.toml",
         "forward",
-        16.6,
+        16.2,
         "\n[tuning.vhip]\nheight_strategy = true\nw_dcm = [1.0, 1.0, 1e-3]\n",
     );
-    assert_eq!(s["fell"], false, "the height strategy survives 16.6 N s: {s}");
+    assert_eq!(s["fell"], false, "the height strategy survives 16.2 N s: {s}");
     assert_eq!(s["stabilizer"], "vhip");
 }
