@@ -20,7 +20,8 @@ use robot_model::stance::{self, Stance};
 use robot_model::{ConfigError, Model};
 use rt_support::component::Component;
 use rt_support::{child_process::ChildArgs, clock, rt_setup, signals};
-use serde_json::json;
+use serde::Serialize;
+use serde_json::{json, Value};
 use shm_types::services::{self, Domain, ServiceError};
 use shm_types::{ContactPhase, JointCommand, PreviewSample, SensorFrame, Telemetry, LEFT, MAX_JOINTS, RIGHT};
 
@@ -34,7 +35,7 @@ use crate::observer::{Observer, ObserverInput};
 use crate::plan_link::{PlanLink, RequestInput, WorkerPorts};
 use crate::sensor_intake::{FirstFrame, Intake, SensorIntake, SENSOR_TIMEOUT};
 use crate::sensor_watchdog::SensorWatchdog;
-use crate::stats::{percentiles_us, RunStats};
+use crate::stats::{percentiles_us, PublishFailures, RunStats};
 use crate::support_area;
 use crate::walk_supervisor::{FollowInput, WalkSupervisor};
 
@@ -522,7 +523,152 @@ fn finish(
     stop: StopReason,
 ) -> Result<RunStats, RtLoopError> {
     if let Some(path) = &options.summary_out {
-        let mut histograms = stage_map(&stats, bins, "stage_");
+        let summary = RtLoopSummary::new(scenario, report, &stats, stop);
+        let bytes = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
+        rt_support::fs::write_atomically(path, &bytes)
+            .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;
+    }
+    Ok(stats)
+}
+
+/// The rt-loop's run summary (`--summary FILE`): one JSON object, this struct's fields as keys
+/// (docs/running.md, "The summary").
+#[derive(Debug, Serialize)]
+pub struct RtLoopSummary {
+    /// Why the loop stopped ([`StopReason`]).
+    pub stop: String,
+    /// `lockstep` or `realtime`.
+    pub mode: &'static str,
+    /// What paced the loop: `hal` (the sensor frames) or `own` (its clock).
+    pub clock: &'static str,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Deadline misses ([`RunStats::deadline_misses`]).
+    pub deadline_misses: u64,
+    /// Sensor frames not used.
+    pub rejected_frames: u64,
+    /// Faulty sensor cycles (rejected or missing frames).
+    pub sensor_faults: u64,
+    /// Frames missing.
+    pub sensor_frames_missing: u64,
+    /// Frames frozen.
+    pub sensor_frames_frozen: u64,
+    /// Frames implausible.
+    pub sensor_frames_implausible: u64,
+    /// When safe mode latched [s].
+    pub safe_mode_at_s: Option<f64>,
+    /// Sensor frames never seen (sequence gaps).
+    pub frames_skipped: u64,
+    /// Cycles whose compute exceeded the period.
+    pub compute_overruns: u64,
+    /// Frames not newer than the last, ignored.
+    pub out_of_order_frames: u64,
+    /// System-heap calls of the loop after warm-up (0: the allocation-free loop).
+    pub heap_allocations_in_loop: u64,
+    /// The cycle of the first one.
+    pub first_heap_allocation_cycle: Option<u64>,
+    /// The largest of them [bytes].
+    pub largest_heap_request_in_loop_bytes: usize,
+    /// Allocations served by the preallocated pool after warm-up.
+    pub pool_allocations_in_loop: u64,
+    /// The pool's high water [blocks].
+    pub pool_high_water_blocks: usize,
+    /// Cycles before allocation counting starts.
+    pub warmup_cycles: u64,
+    /// Compute time per cycle [us]: count, p50, p99, p999, max.
+    pub cycle_compute_us: Value,
+    /// The same per stage (read, observer, reference, control, publish).
+    pub stage_compute_us: Value,
+    /// Wake-up latency [us].
+    pub wake_latency_us: Value,
+    /// From the HAL's publication to the wake-up [us].
+    pub hal_to_rt_us: Value,
+    /// From the HAL's publication to the command's [us].
+    pub sensor_to_command_us: Value,
+    /// The bare sleep loop's wake-up latency before the run [us] (real time).
+    pub baseline_wake_latency_us: Value,
+    /// Every histogram's non-empty bins [ns], for merging runs.
+    pub histograms_ns: Value,
+    /// Lockstep waits for the worker that timed out.
+    pub worker_timeouts: u64,
+    /// DCM error, RMS [m] over the valid cycles with a reference.
+    pub dcm_error_rms_m: Option<f64>,
+    /// Its maximum [m].
+    pub dcm_error_max_m: Option<f64>,
+    /// The cycles counted.
+    pub dcm_error_cycles: u64,
+    /// Share of contact cycles with the measured ZMP within the margin of the support's edge.
+    pub zmp_saturation_ratio: Option<f64>,
+    /// That margin [m].
+    pub zmp_saturation_margin_m: f64,
+    /// The smallest signed distance of the measured ZMP to the support's edge [m].
+    pub zmp_margin_min_m: Option<f64>,
+    /// Previews received.
+    pub previews_received: u64,
+    /// The walk, when the scenario has a plan or commands.
+    pub walking: Option<WalkingSummary>,
+    /// Largest age of the preview in use [cycles].
+    pub preview_age_max_cycles: Option<u32>,
+    /// What the real-time set-up achieved.
+    pub rt_setup: RtSetupSummary,
+    /// The faults' texts ([`crate::fault::Fault`]).
+    pub faults: Vec<String>,
+    /// The longest stall [ms] (real time).
+    pub longest_stall_ms: f64,
+    /// Stalls of two periods or more.
+    pub stalls: u64,
+    /// Largest estimated base tilt [deg].
+    pub max_base_tilt_deg: f64,
+    /// The stabilizer's stiffness probe at the end.
+    pub stiffness_probe: Option<crate::stiffness_probe::ProbeState>,
+    /// The CoM calibration at the end.
+    pub com_calibration: Option<crate::com_calibration::CalibrationState>,
+    /// Lockstep holds for a restarted worker's first preview.
+    pub worker_restart_waits: u64,
+    /// Messages that could not be published, by service.
+    pub publish_failures: PublishFailures,
+}
+
+/// The walk's part of [`RtLoopSummary`].
+#[derive(Debug, Serialize)]
+pub struct WalkingSummary {
+    /// Steps of the plan (or planned on command).
+    pub steps_planned: u32,
+    /// Touchdowns.
+    pub steps_completed: u32,
+    /// Touchdowns before their window.
+    pub early_touchdowns: u32,
+    /// Touchdowns after it.
+    pub late_touchdowns: u32,
+    /// Swing feet that touched the ground on the way.
+    pub scuffs: u32,
+    /// When the walk halted or stopped [s].
+    pub walking_stopped_at_s: Option<f64>,
+    /// When it resumed [s].
+    pub walking_resumed_at_s: Option<f64>,
+    /// The plan's goal (x, y, yaw).
+    pub goal: Option<[f64; 3]>,
+    /// Mean landing error (x, y) [m].
+    pub landing_error_mean_m: Option<[f64; 2]>,
+    /// Largest landing error [m].
+    pub landing_error_max_m: f64,
+}
+
+/// The real-time set-up's part of [`RtLoopSummary`].
+#[derive(Debug, Serialize)]
+pub struct RtSetupSummary {
+    /// The core the loop was pinned to.
+    pub pinned_core: Option<usize>,
+    /// Whether it runs SCHED_FIFO.
+    pub sched_fifo: bool,
+    /// Whether its memory is locked.
+    pub memory_locked: bool,
+}
+
+impl RtLoopSummary {
+    /// The summary of a run that stopped for `stop`.
+    pub fn new(scenario: &Scenario, report: &rt_setup::RtSetupReport, stats: &RunStats, stop: StopReason) -> Self {
+        let mut histograms = stage_map(stats, bins, "stage_");
         for (name, h) in [
             ("compute", &stats.compute),
             ("wake_latency", &stats.wake_latency),
@@ -532,78 +678,70 @@ fn finish(
         ] {
             histograms[name] = bins(h);
         }
-        let walking = stats.steps_planned.map(|steps_planned| {
-            json!({
-                "steps_planned": steps_planned,
-                "steps_completed": stats.steps_completed,
-                "early_touchdowns": stats.early_touchdowns,
-                "late_touchdowns": stats.late_touchdowns,
-                "scuffs": stats.scuffs,
-                "walking_stopped_at_s": stats.walking_stopped_at_s,
-                "walking_resumed_at_s": stats.walking_resumed_at_s,
-                "goal": stats.walking_goal,
-                "landing_error_mean_m": stats.landing_error_mean(),
-                "landing_error_max_m": stats.landing_error_max,
-            })
+        let walking = stats.steps_planned.map(|steps_planned| WalkingSummary {
+            steps_planned,
+            steps_completed: stats.steps_completed,
+            early_touchdowns: stats.early_touchdowns,
+            late_touchdowns: stats.late_touchdowns,
+            scuffs: stats.scuffs,
+            walking_stopped_at_s: stats.walking_stopped_at_s,
+            walking_resumed_at_s: stats.walking_resumed_at_s,
+            goal: stats.walking_goal,
+            landing_error_mean_m: stats.landing_error_mean(),
+            landing_error_max_m: stats.landing_error_max,
         });
-        let mut value = json!({
-            "stop": format!("{stop:?}"),
-            "mode": scenario.mode_name(),
-            "clock": if scenario.mode == Mode::Lockstep || scenario.rt.clock == Clock::Hal { "hal" } else { "own" },
-            "cycles": stats.cycles,
-            "deadline_misses": stats.deadline_misses,
-            "rejected_frames": stats.rejected_frames,
-            "sensor_faults": stats.sensor_faults,
-            "sensor_frames_missing": stats.sensor_frames_missing,
-            "sensor_frames_frozen": stats.sensor_frames_frozen,
-            "sensor_frames_implausible": stats.sensor_frames_implausible,
-            "safe_mode_at_s": stats.safe_mode_at_s,
-            "frames_skipped": stats.frames_skipped,
-            "compute_overruns": stats.compute_overruns,
-            "out_of_order_frames": stats.out_of_order_frames,
-            "heap_allocations_in_loop": stats.heap_allocations_in_loop,
-            "first_heap_allocation_cycle": stats.first_heap_allocation_cycle,
-            "largest_heap_request_in_loop_bytes": rt_support::alloc_counter::largest_heap_request_while_active(),
-            "pool_allocations_in_loop": stats.pool_allocations_in_loop,
-            "pool_high_water_blocks": stats.pool_high_water,
-            "warmup_cycles": WARMUP_CYCLES,
-            "cycle_compute_us": percentiles_us(&stats.compute),
-            "stage_compute_us": stage_map(&stats, percentiles_us, ""),
-            "wake_latency_us": percentiles_us(&stats.wake_latency),
-            "hal_to_rt_us": percentiles_us(&stats.hal_to_rt),
-            "sensor_to_command_us": percentiles_us(&stats.sensor_to_command),
-            "baseline_wake_latency_us": percentiles_us(&stats.baseline_wake_latency),
-            "histograms_ns": histograms,
-            "worker_timeouts": stats.worker_timeouts,
-            "dcm_error_rms_m": stats.dcm_error_rms(),
-            "dcm_error_max_m": (stats.dcm_error_cycles > 0).then_some(stats.dcm_error_max),
-            "dcm_error_cycles": stats.dcm_error_cycles,
-            "zmp_saturation_ratio": stats.zmp_saturation_ratio(),
-            "zmp_saturation_margin_m": support_area::SATURATION_MARGIN_M,
-            "zmp_margin_min_m": stats.zmp_margin_min,
-            "previews_received": stats.previews_received,
-            "walking": walking,
-            "preview_age_max_cycles": stats.preview_age_max_cycles,
-            "rt_setup": {
-                "pinned_core": report.pinned_core,
-                "sched_fifo": report.fifo,
-                "memory_locked": report.memory_locked,
+        let hal_clock = scenario.mode == Mode::Lockstep || scenario.rt.clock == Clock::Hal;
+        Self {
+            stop: format!("{stop:?}"),
+            mode: scenario.mode_name(),
+            clock: if hal_clock { "hal" } else { "own" },
+            cycles: stats.cycles,
+            deadline_misses: stats.deadline_misses,
+            rejected_frames: stats.rejected_frames,
+            sensor_faults: stats.sensor_faults,
+            sensor_frames_missing: stats.sensor_frames_missing,
+            sensor_frames_frozen: stats.sensor_frames_frozen,
+            sensor_frames_implausible: stats.sensor_frames_implausible,
+            safe_mode_at_s: stats.safe_mode_at_s,
+            frames_skipped: stats.frames_skipped,
+            compute_overruns: stats.compute_overruns,
+            out_of_order_frames: stats.out_of_order_frames,
+            heap_allocations_in_loop: stats.heap_allocations_in_loop,
+            first_heap_allocation_cycle: stats.first_heap_allocation_cycle,
+            largest_heap_request_in_loop_bytes: rt_support::alloc_counter::largest_heap_request_while_active(),
+            pool_allocations_in_loop: stats.pool_allocations_in_loop,
+            pool_high_water_blocks: stats.pool_high_water,
+            warmup_cycles: WARMUP_CYCLES,
+            cycle_compute_us: percentiles_us(&stats.compute),
+            stage_compute_us: stage_map(stats, percentiles_us, ""),
+            wake_latency_us: percentiles_us(&stats.wake_latency),
+            hal_to_rt_us: percentiles_us(&stats.hal_to_rt),
+            sensor_to_command_us: percentiles_us(&stats.sensor_to_command),
+            baseline_wake_latency_us: percentiles_us(&stats.baseline_wake_latency),
+            histograms_ns: histograms,
+            worker_timeouts: stats.worker_timeouts,
+            dcm_error_rms_m: stats.dcm_error_rms(),
+            dcm_error_max_m: (stats.dcm_error_cycles > 0).then_some(stats.dcm_error_max),
+            dcm_error_cycles: stats.dcm_error_cycles,
+            zmp_saturation_ratio: stats.zmp_saturation_ratio(),
+            zmp_saturation_margin_m: support_area::SATURATION_MARGIN_M,
+            zmp_margin_min_m: stats.zmp_margin_min,
+            previews_received: stats.previews_received,
+            walking,
+            preview_age_max_cycles: stats.preview_age_max_cycles,
+            rt_setup: RtSetupSummary {
+                pinned_core: report.pinned_core,
+                sched_fifo: report.fifo,
+                memory_locked: report.memory_locked,
             },
-            "faults": stats.faults.iter().map(ToString::to_string).collect::<Vec<_>>(),
-        });
-        // Beside the object literal: one more key there exceeds the macro's recursion limit.
-        value["longest_stall_ms"] = json!(stats.longest_stall_ns as f64 * 1e-6);
-        value["stalls"] = json!(stats.stall_count);
-        value["max_base_tilt_deg"] = json!(stats.max_base_tilt.to_degrees());
-        value["stiffness_probe"] = json!(stats.stiffness_probe);
-        value["com_calibration"] = json!(stats.com_calibration);
-        value["worker_restart_waits"] = json!(stats.worker_restart_waits);
-        let p = &stats.publish_failures;
-        value["publish_failures"] =
-            json!({"commands": p.commands, "plan_requests": p.plan_requests, "telemetry": p.telemetry});
-        let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
-        rt_support::fs::write_atomically(path, &bytes)
-            .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;
+            faults: stats.faults.iter().map(ToString::to_string).collect(),
+            longest_stall_ms: stats.longest_stall_ns as f64 * 1e-6,
+            stalls: stats.stall_count,
+            max_base_tilt_deg: stats.max_base_tilt.to_degrees(),
+            stiffness_probe: stats.stiffness_probe,
+            com_calibration: stats.com_calibration,
+            worker_restart_waits: stats.worker_restart_waits,
+            publish_failures: stats.publish_failures,
+        }
     }
-    Ok(stats)
 }

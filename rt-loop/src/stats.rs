@@ -5,7 +5,7 @@ use rt_support::LatencyHistogram;
 use serde_json::{json, Value};
 
 /// Messages the rt-loop could not publish, by service.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct PublishFailures {
     /// Joint commands (each one a period the HAL held the previous command).
     pub commands: u64,
