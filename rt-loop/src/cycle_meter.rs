@@ -33,30 +33,34 @@ pub struct Stamps {
     pub frame_published: u64,
 }
 
-/// The meter: the allocation counters' bases, the last cycle's stamps and compute time.
+/// The meter: the allocation counters' bases, the last cycle's stage times and compute time.
 pub struct CycleMeter {
     lockstep: bool,
     period_ns: u64,
     heap_base: u64,
     pool_base: u64,
-    stamps: Stamps,
+    /// The last cycle's stages [ns] ([`Stamps::stage_ns`]).
+    stages: [u64; 5],
     compute: u64,
 }
 
 impl CycleMeter {
     /// A meter of a loop with period `period_ns`.
     pub fn new(lockstep: bool, period_ns: u64) -> Self {
-        Self { lockstep, period_ns, heap_base: 0, pool_base: 0, stamps: Stamps::default(), compute: 0 }
+        Self { lockstep, period_ns, heap_base: 0, pool_base: 0, stages: [0; 5], compute: 0 }
     }
+}
 
+impl Stamps {
+    /// Time in each stage [ns]: read, observer, reference (less the wait for the worker),
+    /// control, publish.
     fn stage_ns(&self) -> [u64; 5] {
-        let s = &self.stamps;
         [
-            s.read - s.wake,
-            s.observer - s.read,
-            s.reference - s.observer - s.waited,
-            s.control - s.reference,
-            s.command - s.control,
+            self.read - self.wake,
+            self.observer - self.read,
+            self.reference - self.observer - self.waited,
+            self.control - self.reference,
+            self.command - self.control,
         ]
     }
 }
@@ -72,7 +76,7 @@ impl Component<Telemetry, RunStats> for CycleMeter {
     }
 
     fn process(&mut self, (cycle, stamps, stats): (u64, Stamps, &mut RunStats)) {
-        self.stamps = stamps;
+        self.stages = stamps.stage_ns();
         if cycle + 1 == WARMUP_CYCLES {
             // Warm-up is over: from now on small allocations come from the preallocated pool and
             // any call into the system heap is counted against the loop.
@@ -103,7 +107,7 @@ impl Component<Telemetry, RunStats> for CycleMeter {
         }
         stats.cycles += 1;
         stats.compute.record(compute);
-        for (h, ns) in stats.stages.iter_mut().zip(self.stage_ns()) {
+        for (h, ns) in stats.stages.iter_mut().zip(self.stages) {
             h.record(ns);
         }
         stats
@@ -115,7 +119,7 @@ impl Component<Telemetry, RunStats> for CycleMeter {
         t.heap_allocations_in_loop = stats.heap_allocations_in_loop;
         t.pool_allocations_in_loop = stats.pool_allocations_in_loop;
         t.compute_ns = self.compute;
-        let [read, observer, reference, control, publish] = self.stage_ns();
+        let [read, observer, reference, control, publish] = self.stages;
         t.stages.read_ns = read as u32;
         t.stages.observer_ns = observer as u32;
         t.stages.reference_ns = reference as u32;

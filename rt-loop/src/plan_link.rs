@@ -70,7 +70,6 @@ pub struct PlanLink {
     previews: PreviewTracker,
     request: PlanRequest,
     lockstep: bool,
-    latency_cycles: u64,
     replan_every_cycles: u64,
     pending_request_cycle: Option<u64>,
     worker_unresponsive: bool,
@@ -90,7 +89,6 @@ impl PlanLink {
             previews: PreviewTracker::new(if lockstep { u64::from(latency_cycles) } else { 0 }),
             request: PlanRequest::zeroed(),
             lockstep,
-            latency_cycles: u64::from(latency_cycles),
             replan_every_cycles: u64::from(replan_every_cycles),
             pending_request_cycle: None,
             worker_unresponsive: false,
@@ -119,7 +117,7 @@ impl PlanLink {
     /// stands still) unless the worker is known to be unresponsive.
     fn wait_for_due_preview(&mut self, cycle: u64, stats: &mut RunStats) {
         let Some(requested) = self.pending_request_cycle else { return };
-        if !self.lockstep || cycle < requested + self.latency_cycles {
+        if !self.lockstep || cycle < requested + self.previews.latency_cycles() {
             return;
         }
         if !self.previews.has_answer_to(requested) && !self.worker_unresponsive {

@@ -27,8 +27,7 @@ use shm_types::{ContactPhase, JointCommand, PreviewSample, SensorFrame, Telemetr
 
 use crate::anchor_estimate::AnchorEstimate;
 use crate::controller::{Control, CycleInput};
-pub use crate::cycle_meter::WARMUP_CYCLES;
-use crate::cycle_meter::{CycleMeter, Stamps};
+use crate::cycle_meter::{CycleMeter, Stamps, WARMUP_CYCLES};
 use crate::fault::{Fault, Message};
 use crate::footstep_follower::FootstepFollower;
 use crate::observer::{Observer, ObserverInput};
@@ -329,8 +328,6 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             frame_published: frame.header.publish_mono_ns,
         };
         meter.process((cycle, stamps, &mut stats));
-        stats.wake_latency.record(woken.wake_latency);
-        stats.hal_to_rt.record(woken.hal_to_rt);
         let t = output.telemetry(cycle, &frame);
         intake.postprocess(t, &mut stats);
         meter.postprocess(t, &mut stats);

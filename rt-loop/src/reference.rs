@@ -47,6 +47,11 @@ impl PreviewTracker {
         Self { current: None, pending: None, latency_cycles, received: 0, age_max_cycles: 0, rejected: 0 }
     }
 
+    /// The modelled worker latency `L` [cycles] (0 in real time).
+    pub fn latency_cycles(&self) -> u64 {
+        self.latency_cycles
+    }
+
     /// Takes every preview that has arrived (the newest becomes the pending one) and makes the
     /// pending one current once usable at `cycle`. Allocation-free.
     pub fn poll(&mut self, subscriber: &Subscriber<ipc::Service, Preview, ()>, cycle: u64) {

@@ -294,6 +294,8 @@ impl Component<Telemetry, RunStats> for SensorIntake {
         if let Some(w) = self.last_wake {
             t.wake_latency_ns = w.wake_latency;
             t.hal_to_rt_ns = w.hal_to_rt;
+            stats.wake_latency.record(w.wake_latency);
+            stats.hal_to_rt.record(w.hal_to_rt);
         }
         t.foot_wrench = self.frame.foot_wrench;
     }
