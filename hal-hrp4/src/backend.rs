@@ -2,9 +2,54 @@
 //! behind the same calls ([`Backend`]: the robot's I/O), and what only a simulation adds
 //! ([`SimulationProbe`]).
 
+use std::fmt;
+
 use shm_types::{GroundTruth, SensorFrame};
 
+use crate::fault::HalFault;
+use crate::iob::IobError;
+use crate::mujoco_sim::SimError;
+
+/// Why a backend could not start or stop; each names its backend's own error.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BackendError {
+    /// The MuJoCo simulation could not be built.
+    Sim(SimError),
+    /// The robot's I/O library could not be opened, refused the servo-on sequence, or refused to
+    /// be released at the end.
+    Iob(IobError),
+}
+
+impl fmt::Display for BackendError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Sim(e) => write!(f, "{e}"),
+            Self::Iob(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for BackendError {}
+
+impl From<SimError> for BackendError {
+    fn from(e: SimError) -> Self {
+        Self::Sim(e)
+    }
+}
+
+impl From<IobError> for BackendError {
+    fn from(e: IobError) -> Self {
+        Self::Iob(e)
+    }
+}
+
 /// A source of sensor frames and a sink of joint commands, advanced one control period at a time.
+///
+/// Its lifecycle: a fallible constructor starts it ([`crate::mujoco_sim::MujocoSim::new`],
+/// [`crate::iob::IobBackend::open`], each with its typed error, [`BackendError`]); then, every
+/// period, [`Self::step`] (on the robot: the wait for its period), [`Self::read_sensors`] and
+/// [`Self::write_command`]; at the end [`Self::stop`]. What went wrong meanwhile is reported as
+/// [`HalFault`]s ([`Self::take_fault`]) and counters ([`Self::report`]), which reach the summary.
 pub trait Backend {
     /// Number of actuated joints, in the model's order.
     fn joint_count(&self) -> usize;
@@ -29,8 +74,9 @@ pub trait Backend {
     fn time_ns(&self) -> u64;
 
     /// A hardware fault found since the last call (a servo alarm, a joint's power lost, a hot
-    /// driver), one line each, where the backend polls the hardware (the robot).
-    fn take_fault(&mut self) -> Option<String> {
+    /// driver, a missed I/O signal), one at a time, where the backend polls the hardware (the
+    /// robot).
+    fn take_fault(&mut self) -> Option<HalFault> {
         None
     }
 
@@ -40,10 +86,16 @@ pub trait Backend {
         false
     }
 
-    /// What the backend found and did at start (the robot's probed features), for the summary.
+    /// What the backend found and did at start (the robot's probed features) and its failure
+    /// counters (reads and I/O signals that failed), for the summary.
     fn report(&self) -> Option<serde_json::Value> {
         None
     }
+
+    /// Ends the run, after the last period: releases the hardware (the robot's library unlocked
+    /// and closed; the servos stay on, since switching them off would drop a standing robot). A
+    /// second call does nothing.
+    fn stop(&mut self) -> Result<(), BackendError>;
 
     /// What only a simulation knows (its ground truth, falls, body contacts); `None` on the
     /// robot.

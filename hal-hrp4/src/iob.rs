@@ -56,7 +56,8 @@ use std::time::Instant;
 use robot_model::calibration::Calibration;
 use shm_types::{SensorFrame, LEFT, RIGHT};
 
-use crate::backend::Backend;
+use crate::backend::{Backend, BackendError};
+use crate::fault::{HalFault, HardwareFault};
 
 const TRUE: c_int = 1;
 const ON: c_int = 1;
@@ -122,7 +123,7 @@ struct Api {
 }
 
 /// Errors of the iob backend; each names the library.
-#[derive(Debug)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum IobError {
     /// The library could not be loaded.
     Load(PathBuf, String),
@@ -146,6 +147,8 @@ pub enum IobError {
     Signal(PathBuf, i64, i32),
     /// The robot moved (or is not level, or a foot is loaded) during a calibration.
     Calibration(PathBuf, String),
+    /// `unlock_iob` or `close_iob` returned something else than TRUE at the end of the run.
+    Release(PathBuf, &'static str, i64),
 }
 
 impl fmt::Display for IobError {
@@ -188,6 +191,9 @@ impl fmt::Display for IobError {
                 p.display()
             ),
             Self::Calibration(p, why) => write!(f, "{}: calibration refused: {why}", p.display()),
+            Self::Release(p, s, r) => {
+                write!(f, "{}: `{s}` returned {r} at the end of the run, expected TRUE (1)", p.display())
+            }
         }
     }
 }
@@ -326,7 +332,7 @@ pub struct IobBackend {
     pub read_failures: u64,
     ramp: Option<GainRamp>,
     /// Faults found and not yet taken, and whether any was found.
-    faults: Vec<String>,
+    faults: Vec<HalFault>,
     faulted: bool,
     /// Per iob joint: a fault already reported (alarm, power, temperature).
     reported: Vec<[bool; 3]>,
@@ -350,6 +356,14 @@ fn optional<T: Copy>(library: &libloading::Library, name: &'static str) -> Optio
 }
 
 /// `Ok` when the iob call `name` returned TRUE, else the error naming the call and its value.
+fn expect_true_at_end(path: &Path, name: &'static str, ret: c_int) -> Result<(), IobError> {
+    if ret == TRUE {
+        Ok(())
+    } else {
+        Err(IobError::Release(path.to_path_buf(), name, i64::from(ret)))
+    }
+}
+
 fn expect_true(path: &Path, name: &'static str, ret: c_int) -> Result<(), IobError> {
     if ret == TRUE {
         Ok(())
@@ -409,6 +423,8 @@ fn load(path: &Path) -> Result<(libloading::Library, Api), IobError> {
 /// function pointers of `api` point into the library, which is dropped after the calls.
 struct Session {
     api: Api,
+    /// `open_iob` succeeded and `close_iob` was not called yet.
+    open: bool,
     locked: bool,
     _library: libloading::Library,
 }
@@ -422,7 +438,7 @@ impl Session {
             api.size(joints, force_sensors, imu);
         }
         expect_true(path, "open_iob", unsafe { (api.open_iob)() })?;
-        Ok(Self { api, locked: false, _library: library })
+        Ok(Self { api, open: true, locked: false, _library: library })
     }
 
     /// `lock_iob`: `Ok` when this process now holds the lock (a lock refused is not ours to
@@ -434,14 +450,29 @@ impl Session {
     }
 }
 
+impl Session {
+    /// Ends the session: `unlock_iob` (when this process holds the lock) and `close_iob`, each
+    /// checked; a second call does nothing.
+    fn close(&mut self, path: &Path) -> Result<(), IobError> {
+        if !self.open {
+            return Ok(());
+        }
+        self.open = false;
+        let unlocked = if std::mem::take(&mut self.locked) {
+            expect_true_at_end(path, "unlock_iob", unsafe { (self.api.unlock_iob)() })
+        } else {
+            Ok(())
+        };
+        let closed = expect_true_at_end(path, "close_iob", unsafe { (self.api.close_iob)() });
+        unlocked.and(closed)
+    }
+}
+
 impl Drop for Session {
     fn drop(&mut self) {
-        unsafe {
-            if self.locked {
-                (self.api.unlock_iob)();
-            }
-            (self.api.close_iob)();
-        }
+        // A session ended by `Backend::stop` is closed already; one dropped on an error path
+        // (servo-on refused) has nobody to report a failure to.
+        let _ = self.close(Path::new(""));
     }
 }
 
@@ -677,41 +708,33 @@ impl IobBackend {
         }
     }
 
-    fn joint_label(&self, j: usize) -> String {
-        match self.options.joint_names.get(j).filter(|n| !n.is_empty()) {
-            Some(name) => format!("iob joint {j} ({name})"),
-            None => format!("iob joint {j}"),
-        }
-    }
-
     /// Polls the servo alarms, power states and driver temperatures (where supported); a new
     /// fault is recorded once per joint and kind.
     fn poll_status(&mut self) {
         let t = self.time_ns() as f64 * 1e-9;
         for j in 0..self.angles.len() {
-            let mut found: [Option<String>; 3] = [None, None, None];
+            let mut found: [Option<HardwareFault>; 3] = [None, None, None];
             if self.features.servo_alarm {
                 if let Some(a) = self.session.api.state(self.session.api.read_servo_alarm, j).filter(|&a| a != 0) {
-                    found[0] = Some(format!("servo alarm {}", alarm_names(a)));
+                    found[0] = Some(HardwareFault::ServoAlarm(a));
                 }
             }
             if self.features.power_state && self.session.api.state(self.session.api.read_power_state, j) == Some(0) {
-                found[1] = Some("power off".to_string());
+                found[1] = Some(HardwareFault::PowerOff);
             }
             if let (true, Some(f)) = (self.features.driver_temperature, self.session.api.read_driver_temperature) {
                 let mut v: c_uchar = 0;
                 if unsafe { f(j as c_int, &mut v) } == TRUE && f64::from(v) > self.options.max_driver_temperature {
-                    found[2] = Some(format!(
-                        "driver temperature {v} deg C above {} deg C",
-                        self.options.max_driver_temperature
-                    ));
+                    found[2] =
+                        Some(HardwareFault::DriverTemperature { celsius: v, max: self.options.max_driver_temperature });
                 }
             }
-            for (kind, what) in found.into_iter().enumerate() {
-                if let (Some(what), false) = (what, self.reported[j][kind]) {
+            for (kind, fault) in found.into_iter().enumerate() {
+                if let (Some(fault), false) = (fault, self.reported[j][kind]) {
                     self.reported[j][kind] = true;
                     self.faulted = true;
-                    self.faults.push(format!("hal: {what} on {} at t={t:.3} s", self.joint_label(j)));
+                    let name = self.options.joint_names.get(j).cloned().unwrap_or_default();
+                    self.faults.push(HalFault::Hardware { fault, joint: j, name, t });
                 }
             }
         }
@@ -844,10 +867,7 @@ impl Backend for IobBackend {
             self.signal_failures += 1;
             if self.signal_failures == 1 {
                 let t = self.time_ns() as f64 * 1e-9;
-                self.faults.push(format!(
-                    "hal: wait_for_iob_signal did not return {} at t={t:.3} s",
-                    self.options.signal_success
-                ));
+                self.faults.push(HalFault::SignalMissed { expected: self.options.signal_success, t });
             }
         }
         self.periods += 1;
@@ -865,7 +885,7 @@ impl Backend for IobBackend {
         self.periods * self.options.period_ns
     }
 
-    fn take_fault(&mut self) -> Option<String> {
+    fn take_fault(&mut self) -> Option<HalFault> {
         (!self.faults.is_empty()).then(|| self.faults.remove(0))
     }
 
@@ -875,6 +895,10 @@ impl Backend for IobBackend {
 
     fn report(&self) -> Option<serde_json::Value> {
         Some(IobBackend::report(self))
+    }
+
+    fn stop(&mut self) -> Result<(), BackendError> {
+        self.session.close(&self.path).map_err(BackendError::Iob)
     }
 }
 

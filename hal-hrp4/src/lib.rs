@@ -13,9 +13,12 @@
 
 pub mod backend;
 pub mod command_hold;
+pub mod command_intake;
+pub mod fault;
 pub mod iob;
 pub mod mjcf;
 pub mod mujoco_sim;
 pub mod process;
 pub mod safety_filter;
 pub mod sensor_model;
+pub mod sensor_output;

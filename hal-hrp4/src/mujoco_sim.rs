@@ -21,7 +21,8 @@ use robot_model::stance::StandingPosture;
 use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
 
-use crate::backend::{Backend, BodyContacts, SimulationProbe};
+use crate::backend::{Backend, BackendError, BodyContacts, SimulationProbe};
+use crate::fault::HalFault;
 use crate::command_hold::Segment;
 use crate::mjcf::{self, ModelError, SimSpec};
 
@@ -32,10 +33,10 @@ const FALL_TILT_RAD: f64 = std::f64::consts::FRAC_PI_4;
 const START_CLEARANCE: f64 = 0.0005;
 
 /// Errors when building the simulation.
-#[derive(Debug)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum SimError {
-    /// MuJoCo refused the generated model.
-    Model(String),
+    /// MuJoCo refused the generated model (MuJoCo's own error).
+    Model(mujoco_rs::error::MjModelError),
     /// An element the backend needs is missing from the compiled model.
     Missing(String),
     /// A pushed link does not exist.
@@ -195,7 +196,7 @@ impl MujocoSim {
             floor: options.floor,
         };
         let xml = mjcf::generate(&spec, &root_pose);
-        let mj = MjModel::from_xml_string(&xml).map_err(|e| SimError::Model(format!("{e:?}")))?;
+        let mj = MjModel::from_xml_string(&xml).map_err(SimError::Model)?;
         let id = |kind: MjtObjBase, name: &str, what: &str| {
             mj.name_to_id(kind, name).ok_or_else(|| SimError::Missing(format!("{what} {name:?}")))
         };
@@ -538,11 +539,11 @@ impl Backend for MujocoSim {
         self.time_ns
     }
 
-    fn take_fault(&mut self) -> Option<String> {
+    fn take_fault(&mut self) -> Option<HalFault> {
         match self.servo_alarm.as_mut() {
             Some((at, reported)) if !*reported && self.time_ns >= *at => {
                 *reported = true;
-                Some(format!("hal: servo alarm at t={:.3} s (injected)", self.time_ns as f64 * 1e-9))
+                Some(HalFault::ServoAlarmInjected { t: self.time_ns as f64 * 1e-9 })
             }
             _ => None,
         }
@@ -554,6 +555,11 @@ impl Backend for MujocoSim {
 
     fn simulation(&self) -> Option<&dyn SimulationProbe> {
         Some(self)
+    }
+
+    fn stop(&mut self) -> Result<(), BackendError> {
+        // A simulation holds no hardware: its memory goes with it.
+        Ok(())
     }
 }
 

@@ -2,7 +2,8 @@
 //! simulation and on the mock iob library (`iob-mock`, loaded through the robot's code path).
 //! What the HAL's loop relies on: frames of the right size with finite readings, time advancing
 //! one control period per step, a held command holding the posture, a commanded joint reaching
-//! its target, no fault on a healthy robot, and the simulation probe only where there is one.
+//! its target, no fault on a healthy robot, the simulation probe only where there is one, and a
+//! clean stop.
 
 use hal_hrp4::backend::Backend;
 use hal_hrp4::iob::{IobBackend, IobOptions};
@@ -59,6 +60,10 @@ fn conformance(backend: &mut dyn Backend, model: &Model, simulated: bool) {
         assert!(truth.base_position.iter().all(|v| v.is_finite()) && truth.base_position[2] > 0.3, "{truth:?}");
         assert!(sim.fall_time_ns().is_none());
     }
+    // The end of the run: a healthy backend stops (the robot's library unlocked and closed, each
+    // call checked), and a second stop does nothing.
+    assert_eq!(backend.stop(), Ok(()));
+    assert_eq!(backend.stop(), Ok(()));
 }
 
 fn model() -> (RobotConfig, Model) {

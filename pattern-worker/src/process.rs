@@ -2,14 +2,13 @@
 //! priority on the other core. It may allocate and may be slow; the rt-loop never waits for it in
 //! real time.
 
-use std::fmt;
 use std::time::{Duration, Instant};
 
 use robot_model::scenario::Scenario;
-use robot_model::ConfigError;
 use rt_support::{child_process::ChildArgs, rt_setup, signals, LatencyHistogram};
-use serde_json::json;
-use shm_types::services::{self, Domain, ServiceError};
+use rt_support::child_process::{write_summary, ChildError};
+use serde::Serialize;
+use shm_types::services::{self, Domain};
 use shm_types::wake;
 use shm_types::{Header, PlanRequest, Preview};
 
@@ -28,46 +27,69 @@ enum Walk {
     OnCommand(Box<CommandedWalk>),
 }
 
-/// Errors that stop the worker.
-#[derive(Debug)]
-pub enum WorkerError {
-    /// Invalid scenario or robot configuration.
-    Config(ConfigError),
-    /// Shared memory could not be set up.
-    Service(ServiceError),
-    /// A port could not be created.
-    Port(services::PortError),
-    /// The summary could not be written.
-    Summary(String),
+/// Errors that stop the worker: only those every child shares.
+pub type WorkerError = ChildError<std::convert::Infallible>;
+
+/// The worker's summary (`--summary-out`).
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkerSummary {
+    /// The scenario's generator, or `standing` without a plan.
+    pub generator: &'static str,
+    /// A walk on command: its commands and the footsteps it placed (the rt-loop knows only the
+    /// stance); `null` for a walk of a plan.
+    pub command: Option<CommandSummary>,
+    /// LMPC solves whose terminal constraints had to be softened.
+    pub lmpc_fallbacks: u64,
+    /// LMPC solves that failed (foot-guided control planned the preview instead).
+    pub lmpc_failures: u64,
+    /// Foot-guided (and VHIP) samples whose ZMP had to be clamped into the box.
+    pub zmp_clamped_samples: u64,
+    /// VHIP capture problems solved.
+    pub capture_solves: u64,
+    /// VHIP capture problems without a solution (foot-guided control at constant height planned
+    /// the preview instead).
+    pub capture_failures: u64,
+    /// Largest residual of the vertical boundedness condition over the capture solutions [m/s].
+    pub capture_residual_max: f64,
+    /// Walks re-timed to resume from rest after a halt.
+    pub resumes: u64,
+    /// Previews published.
+    pub previews_published: u64,
+    /// Previews the loan or the send of which failed (dropped: the rt-loop holds its last one).
+    pub preview_publish_failures: u64,
+    /// Median time to plan one preview [us].
+    pub solve_us_p50: f64,
+    /// Longest time to plan one preview [us].
+    pub solve_us_max: f64,
 }
 
-impl fmt::Display for WorkerError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Config(e) => write!(f, "{e}"),
-            Self::Service(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "{e}"),
-            Self::Summary(e) => write!(f, "cannot write summary: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for WorkerError {}
-
-impl From<ConfigError> for WorkerError {
-    fn from(e: ConfigError) -> Self {
-        Self::Config(e)
-    }
-}
-
-impl From<ServiceError> for WorkerError {
-    fn from(e: ServiceError) -> Self {
-        Self::Service(e)
-    }
-}
-
-fn port_err(e: impl Into<services::PortError>) -> WorkerError {
-    WorkerError::Port(e.into())
+/// What a walk on command did.
+#[derive(Debug, Clone, Serialize)]
+pub struct CommandSummary {
+    /// Where the commands came from: `script` (the scenario's `[[command]]`) or `live`.
+    pub source: &'static str,
+    /// Commands received (a live source only).
+    pub commands_received: u64,
+    /// Commands refused: another ABI, or a velocity that is not a number.
+    pub commands_rejected: u64,
+    /// Requests a walk restarted mid-walk left unanswered.
+    pub requests_unanswered: u64,
+    /// Walks started from standing.
+    pub walks: u32,
+    /// Times the footsteps ahead were placed again.
+    pub replans: u64,
+    /// Steps planned over the run (begun or ahead; a swing put back at a halt not counted).
+    pub steps_planned: u32,
+    /// Halts that ended a walk.
+    pub halts: u32,
+    /// Largest planned step velocity, each axis `[vx, vy, wz]` in absolute value.
+    pub velocity_max: [f64; 3],
+    /// Moves of a swing's landing to catch a DCM error.
+    pub landing_moves: u32,
+    /// Largest landing move [m].
+    pub landing_move_max_m: f64,
+    /// The stance the walk stopped in (its goal), or none while it walks on.
+    pub goal: Option<[f64; 3]>,
 }
 
 /// Runs the worker until SIGINT/SIGTERM.
@@ -79,13 +101,13 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     let domain = Domain::new(&options.domain)?;
     let node = domain.node("pattern_worker")?;
     let requests = services::plan_requests(&node)?;
-    let request_subscriber = requests.subscriber_builder().create().map_err(port_err)?;
+    let request_subscriber = requests.subscriber_builder().create()?;
     let request_event = services::plan_requests_event(&node)?;
-    let request_listener = request_event.listener_builder().create().map_err(port_err)?;
+    let request_listener = request_event.listener_builder().create()?;
     let previews = services::previews(&node)?;
-    let preview_publisher = previews.publisher_builder().create().map_err(port_err)?;
+    let preview_publisher = previews.publisher_builder().create()?;
     let preview_event = services::previews_event(&node)?;
-    let preview_notifier = preview_event.notifier_builder().create().map_err(port_err)?;
+    let preview_notifier = preview_event.notifier_builder().create()?;
 
     let report = rt_setup::apply(&rt_setup::RtSettings {
         core: Some(robot.rt.worker_core),
@@ -105,7 +127,7 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
     };
     // A walk on command's commands: the scenario's script, or the newest `stack teleop` published.
     let mut commands = if scenario.live_commands {
-        CommandSource::live(services::walk_commands(&node)?).map_err(port_err)?
+        CommandSource::live(services::walk_commands(&node)?)?
     } else {
         CommandSource::Script(scenario.command.clone())
     };
@@ -155,52 +177,46 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
         }
         let _ = preview_notifier.notify();
     }
-    if let Some(path) = &options.summary_out {
-        let stats = match &walk {
-            Walk::Standing => PatternStats::default(),
-            Walk::Plan(w) => w.stats(),
-            Walk::OnCommand(w) => w.pattern_stats(),
-        };
-        // A walk on command reports its footsteps (the rt-loop knows only the stance).
-        let command = match &walk {
-            Walk::OnCommand(w) => {
-                let c = w.stats();
-                let source = commands.stats();
-                json!({
-                    "source": commands.name(),
-                    "commands_received": source.received,
-                    "commands_rejected": source.rejected,
-                    "requests_unanswered": unanswered,
-                    "walks": c.walks,
-                    "replans": c.replans,
-                    "steps_planned": c.steps_planned,
-                    "halts": c.halts,
-                    "velocity_max": c.velocity_max,
-                    "landing_moves": c.landing_moves,
-                    "landing_move_max_m": c.landing_move_max,
-                    "goal": w.goal().map(|g| [g.x, g.y, g.z]),
-                })
-            }
-            _ => serde_json::Value::Null,
-        };
-        let value = json!({
-            "generator": if matches!(walk, Walk::Standing) { "standing" } else { scenario.generator_name() },
-            "command": command,
-            "lmpc_fallbacks": stats.lmpc_fallbacks,
-            "lmpc_failures": stats.lmpc_failures,
-            "zmp_clamped_samples": stats.zmp_clamped,
-            "capture_solves": stats.capture_solves,
-            "capture_failures": stats.capture_failures,
-            "capture_residual_max": stats.capture_residual_max,
-            "resumes": stats.resumes,
-            "previews_published": answered,
-            "preview_publish_failures": publish_failures,
-            "solve_us_p50": solve.quantile(0.5) as f64 / 1000.0,
-            "solve_us_max": solve.max() as f64 / 1000.0,
-        });
-        let bytes = serde_json::to_vec_pretty(&value).expect("a JSON value serialises");
-        rt_support::fs::write_atomically(path, &bytes)
-            .map_err(|e| WorkerError::Summary(format!("{}: {e}", path.display())))?;
-    }
+    let stats = match &walk {
+        Walk::Standing => PatternStats::default(),
+        Walk::Plan(w) => w.stats(),
+        Walk::OnCommand(w) => w.pattern_stats(),
+    };
+    let command = match &walk {
+        Walk::OnCommand(w) => {
+            let (c, source) = (w.stats(), commands.stats());
+            Some(CommandSummary {
+                source: commands.name(),
+                commands_received: source.received,
+                commands_rejected: source.rejected,
+                requests_unanswered: unanswered,
+                walks: c.walks,
+                replans: c.replans,
+                steps_planned: c.steps_planned,
+                halts: c.halts,
+                velocity_max: c.velocity_max,
+                landing_moves: c.landing_moves,
+                landing_move_max_m: c.landing_move_max,
+                goal: w.goal().map(|g| [g.x, g.y, g.z]),
+            })
+        }
+        _ => None,
+    };
+    let summary = WorkerSummary {
+        generator: if matches!(walk, Walk::Standing) { "standing" } else { scenario.generator_name() },
+        command,
+        lmpc_fallbacks: stats.lmpc_fallbacks,
+        lmpc_failures: stats.lmpc_failures,
+        zmp_clamped_samples: stats.zmp_clamped,
+        capture_solves: stats.capture_solves,
+        capture_failures: stats.capture_failures,
+        capture_residual_max: stats.capture_residual_max,
+        resumes: stats.resumes,
+        previews_published: answered,
+        preview_publish_failures: publish_failures,
+        solve_us_p50: solve.quantile(0.5) as f64 / 1000.0,
+        solve_us_max: solve.max() as f64 / 1000.0,
+    };
+    write_summary(options, &summary)?;
     Ok(answered)
 }

@@ -17,12 +17,13 @@ use std::fmt;
 
 use robot_model::scenario::{Clock, Mode, Scenario, CONTROL_PERIOD_NS};
 use robot_model::stance::{self, Stance};
-use robot_model::{ConfigError, Model};
+use robot_model::Model;
 use rt_support::component::Component;
-use rt_support::{child_process::ChildArgs, clock, rt_setup, signals};
+use rt_support::child_process::{write_summary, ChildArgs, ChildError};
+use rt_support::{clock, rt_setup, signals};
 use serde::Serialize;
 use serde_json::{json, Value};
-use shm_types::services::{self, Domain, ServiceError};
+use shm_types::services::{self, Domain};
 use shm_types::{ContactPhase, JointCommand, PreviewSample, SensorFrame, Telemetry, LEFT, MAX_JOINTS, RIGHT};
 
 use crate::anchor_estimate::AnchorEstimate;
@@ -38,15 +39,13 @@ use crate::stats::{percentiles_us, PublishFailures, RunStats};
 use crate::support_area;
 use crate::walk_supervisor::{FollowInput, WalkSupervisor};
 
-/// Errors that stop the rt-loop before its loop starts.
+/// Errors that stop the rt-loop before its loop starts: those every child shares, and its own
+/// ([`SetupError`]).
+pub type RtLoopError = ChildError<SetupError>;
+
+/// What stops the rt-loop before its loop starts, besides its configuration and ports.
 #[derive(Debug)]
-pub enum RtLoopError {
-    /// Invalid scenario or robot configuration.
-    Config(ConfigError),
-    /// Shared memory could not be set up.
-    Service(ServiceError),
-    /// A port could not be created.
-    Port(services::PortError),
+pub enum SetupError {
     /// No valid first sensor frame arrived.
     NoSensorFrame,
     /// The model has more joints than the messages carry.
@@ -54,8 +53,6 @@ pub enum RtLoopError {
     /// The stabilizer's frames (soles, chest) named by the robot configuration are not links of
     /// the model.
     MissingFrames,
-    /// The summary could not be written.
-    Summary(String),
     /// The robot does not stand in the plan's initial stance.
     StanceMismatch {
         /// The plan's stance.
@@ -65,16 +62,12 @@ pub enum RtLoopError {
     },
 }
 
-impl fmt::Display for RtLoopError {
+impl fmt::Display for SetupError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Config(e) => write!(f, "{e}"),
-            Self::Service(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "{e}"),
             Self::NoSensorFrame => write!(f, "no valid sensor frame within {} s", SENSOR_TIMEOUT.as_secs()),
             Self::TooManyJoints(n) => write!(f, "the model has {n} joints, messages carry at most {MAX_JOINTS}"),
             Self::MissingFrames => write!(f, "the robot configuration's frames are missing from the model"),
-            Self::Summary(e) => write!(f, "cannot write summary: {e}"),
             Self::StanceMismatch { plan, measured } => write!(
                 f,
                 "the robot does not stand in the plan's initial stance (tolerance {} m, {} rad per sole); nothing was commanded\n  plan:     {plan}\n  measured: {measured}",
@@ -83,24 +76,6 @@ impl fmt::Display for RtLoopError {
             ),
         }
     }
-}
-
-impl std::error::Error for RtLoopError {}
-
-impl From<ConfigError> for RtLoopError {
-    fn from(e: ConfigError) -> Self {
-        Self::Config(e)
-    }
-}
-
-impl From<ServiceError> for RtLoopError {
-    fn from(e: ServiceError) -> Self {
-        Self::Service(e)
-    }
-}
-
-fn port_err(e: impl Into<services::PortError>) -> RtLoopError {
-    RtLoopError::Port(e.into())
 }
 
 /// Largest DCM error [m] with which a halted walk resumes (at rest over its support).
@@ -139,7 +114,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     let model: Model = robot.load_model()?;
     let n = model.joint_count();
     if n > MAX_JOINTS {
-        return Err(RtLoopError::TooManyJoints(n));
+        return Err(ChildError::Own(SetupError::TooManyJoints(n)));
     }
     let lockstep = scenario.mode == Mode::Lockstep;
     let clock_source = if lockstep { Clock::Hal } else { scenario.rt.clock };
@@ -180,7 +155,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
     match intake.first_frame(n) {
         FirstFrame::Received => {}
         FirstFrame::Signal => return finish(options, &scenario, &report, stats, StopReason::Signal),
-        FirstFrame::TimedOut => return Err(RtLoopError::NoSensorFrame),
+        FirstFrame::TimedOut => return Err(ChildError::Own(SetupError::NoSensorFrame)),
     }
     let frame = *intake.frame();
     let plan = scenario.footstep_plan(&robot, &model)?;
@@ -197,17 +172,17 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         let measured = Stance { soles: [estimate.feet[LEFT].pose, estimate.feet[RIGHT].pose] };
         let (dp, dyaw) = planned.difference(&measured);
         if dp > stance::MATCH_TOLERANCE_M || dyaw > stance::MATCH_TOLERANCE_RAD {
-            return Err(RtLoopError::StanceMismatch {
+            return Err(ChildError::Own(SetupError::StanceMismatch {
                 plan: format!("{}: {}", plan.source.display(), planned.describe()),
                 measured: measured.describe(),
-            });
+            }));
         }
     }
     let stabilizer_params = scenario.stabilizer_config(&robot)?;
     estimate.set_com_calibration(&stabilizer_params.dcm);
     let controller =
         crate::controllers::controller(scenario.stabilizer, &model, &robot, &estimate, &frame, stabilizer_params)
-            .ok_or(RtLoopError::MissingFrames)?;
+            .ok_or(ChildError::Own(SetupError::MissingFrames))?;
     let mut control = Control::new(controller);
     let mut observer = Observer::new(estimate);
     stats.steps_planned = plan.as_ref().map(|plan| plan.steps().len() as u32);
@@ -370,15 +345,15 @@ impl Ports {
     /// last ([`CommandOutput::open`]).
     fn open(node: &Node<ipc::Service>) -> Result<Self, RtLoopError> {
         let sensors = services::sensors(node)?;
-        let sensors = sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create().map_err(port_err)?;
-        let sensor_event = services::sensors_event(node)?.listener_builder().create().map_err(port_err)?;
-        let previews = services::previews(node)?.subscriber_builder().create().map_err(port_err)?;
-        let preview_event = services::previews_event(node)?.listener_builder().create().map_err(port_err)?;
-        let requests = services::plan_requests(node)?.publisher_builder().create().map_err(port_err)?;
-        let request_event = services::plan_requests_event(node)?.notifier_builder().create().map_err(port_err)?;
-        let telemetry = services::telemetry(node)?.publisher_builder().create().map_err(port_err)?;
-        let command_event = services::commands_event(node)?.notifier_builder().create().map_err(port_err)?;
-        let restarts = services::worker_restarts_event(node)?.listener_builder().create().map_err(port_err)?;
+        let sensors = sensors.subscriber_builder().buffer_size(services::CONTROL_BUFFER).create()?;
+        let sensor_event = services::sensors_event(node)?.listener_builder().create()?;
+        let previews = services::previews(node)?.subscriber_builder().create()?;
+        let preview_event = services::previews_event(node)?.listener_builder().create()?;
+        let requests = services::plan_requests(node)?.publisher_builder().create()?;
+        let request_event = services::plan_requests_event(node)?.notifier_builder().create()?;
+        let telemetry = services::telemetry(node)?.publisher_builder().create()?;
+        let command_event = services::commands_event(node)?.notifier_builder().create()?;
+        let restarts = services::worker_restarts_event(node)?.listener_builder().create()?;
         Ok(Self {
             sensors,
             sensor_event,
@@ -405,7 +380,7 @@ impl CommandOutput {
         telemetry: Publisher<ipc::Service, Telemetry, ()>,
         command_event: Notifier<ipc::Service>,
     ) -> Result<Self, RtLoopError> {
-        let commands = services::commands(node)?.publisher_builder().create().map_err(port_err)?;
+        let commands = services::commands(node)?.publisher_builder().create()?;
         let mut command = JointCommand::zeroed();
         command.joint_count = joint_count as u32;
         Ok(Self { commands, command_event, telemetry, command, sample: Telemetry::zeroed() })
@@ -519,12 +494,7 @@ fn finish(
     stats: RunStats,
     stop: StopReason,
 ) -> Result<RunStats, RtLoopError> {
-    if let Some(path) = &options.summary_out {
-        let summary = RtLoopSummary::new(scenario, report, &stats, stop);
-        let bytes = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
-        rt_support::fs::write_atomically(path, &bytes)
-            .map_err(|e| RtLoopError::Summary(format!("{}: {e}", path.display())))?;
-    }
+    write_summary(options, &RtLoopSummary::new(scenario, report, &stats, stop))?;
     Ok(stats)
 }
 

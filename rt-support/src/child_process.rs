@@ -1,10 +1,88 @@
 //! The command line every child process of the stack shares (`--scenario`, `--domain`,
-//! `--summary-out`), and its `main`: run, report the error on stderr, exit non-zero.
+//! `--summary-out`), the errors they share ([`ChildError`]), the summary they write, and their
+//! `main`: run, report the error on stderr, exit non-zero.
 
+use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
+use robot_model::ConfigError;
+use shm_types::services::{PortError, ServiceError};
+
+/// Why a child process of the stack stopped with an error: what every child can meet (its
+/// configuration, shared memory, its ports, its summary file) and its own errors `E`.
+#[derive(Debug)]
+pub enum ChildError<E> {
+    /// The scenario or the robot configuration is invalid.
+    Config(ConfigError),
+    /// The domain, the node or a service could not be opened.
+    Service(ServiceError),
+    /// A port could not be created (iceoryx2's own error).
+    Port(PortError),
+    /// The summary could not be written: its path and the error.
+    Summary(PathBuf, std::io::Error),
+    /// The process's own error.
+    Own(E),
+}
+
+impl<E: fmt::Display> fmt::Display for ChildError<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "{e}"),
+            Self::Service(e) => write!(f, "{e}"),
+            Self::Port(e) => write!(f, "{e}"),
+            Self::Summary(path, e) => write!(f, "cannot write summary: {}: {e}", path.display()),
+            Self::Own(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl<E: fmt::Debug + fmt::Display> std::error::Error for ChildError<E> {}
+
+impl<E> From<ConfigError> for ChildError<E> {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl<E> From<ServiceError> for ChildError<E> {
+    fn from(e: ServiceError) -> Self {
+        Self::Service(e)
+    }
+}
+
+impl<E> From<PortError> for ChildError<E> {
+    fn from(e: PortError) -> Self {
+        Self::Port(e)
+    }
+}
+
+macro_rules! port_error_from {
+    ($($t:ty),*) => {$(
+        impl<E> From<$t> for ChildError<E> {
+            fn from(e: $t) -> Self {
+                Self::Port(e.into())
+            }
+        }
+    )*};
+}
+
+port_error_from!(
+    iceoryx2::port::publisher::PublisherCreateError,
+    iceoryx2::port::subscriber::SubscriberCreateError,
+    iceoryx2::port::notifier::NotifierCreateError,
+    iceoryx2::port::listener::ListenerCreateError
+);
+
+/// Writes `summary` as pretty JSON to the `--summary-out` of `args` (atomically: a reader never
+/// sees half a file), if there is one.
+pub fn write_summary<T: serde::Serialize, E>(args: &ChildArgs, summary: &T) -> Result<(), ChildError<E>> {
+    let Some(path) = &args.summary_out else { return Ok(()) };
+    let bytes = serde_json::to_vec_pretty(summary)
+        .map_err(|e| ChildError::Summary(path.clone(), std::io::Error::other(e)))?;
+    crate::fs::write_atomically(path, &bytes).map_err(|e| ChildError::Summary(path.clone(), e))
+}
 
 /// Arguments of a child process, as `stack run` passes them.
 #[derive(Debug, Clone, Parser)]

@@ -121,8 +121,10 @@ impl From<iceoryx2::port::listener::ListenerCreateError> for PortError {
 pub enum ServiceError {
     /// The domain name is empty, too long, or holds characters other than `[a-z0-9_]`.
     InvalidDomain(String),
+    /// The node's name is not a valid iceoryx2 node name.
+    NodeName(String, iceoryx2::prelude::SemanticStringError),
     /// The node could not be created.
-    Node(String),
+    Node(iceoryx2::node::NodeCreationFailure),
     /// A publish-subscribe service could not be opened or created.
     PublishSubscribe(&'static str, PublishSubscribeOpenOrCreateError),
     /// An event service could not be opened or created.
@@ -135,9 +137,10 @@ impl fmt::Display for ServiceError {
             Self::InvalidDomain(d) => {
                 write!(f, "invalid domain {d:?}: 1 to 40 characters out of [a-z0-9_]")
             }
+            Self::NodeName(name, e) => write!(f, "invalid iceoryx2 node name {name:?}: {e}"),
             Self::Node(e) => write!(f, "cannot create iceoryx2 node: {e}"),
-            Self::PublishSubscribe(name, e) => write!(f, "cannot open service {name}: {e:?}"),
-            Self::Event(name, e) => write!(f, "cannot open event service {name}: {e:?}"),
+            Self::PublishSubscribe(name, e) => write!(f, "cannot open service {name}: {e}"),
+            Self::Event(name, e) => write!(f, "cannot open event service {name}: {e}"),
         }
     }
 }
@@ -188,13 +191,13 @@ impl Domain {
     /// Creates a node named `node_name` in the domain. The node does not install signal
     /// handlers: each process handles SIGINT and SIGTERM itself.
     pub fn node(&self, node_name: &str) -> Result<Node<ipc::Service>, ServiceError> {
-        let name = NodeName::new(node_name).map_err(|e| ServiceError::Node(format!("{e:?}")))?;
+        let name = NodeName::new(node_name).map_err(|e| ServiceError::NodeName(node_name.to_string(), e))?;
         NodeBuilder::new()
             .name(&name)
             .config(&self.config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| ServiceError::Node(format!("{e:?}")))
+            .map_err(ServiceError::Node)
     }
 
     /// Removes the stale resources of every dead node of the domain (a process killed with

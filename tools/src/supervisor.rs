@@ -50,7 +50,11 @@ pub enum RunError {
     DomainInUse(String, usize),
     /// A child binary is missing.
     MissingBinary(PathBuf),
-    /// Shared memory, spawning or the summary failed.
+    /// Shared memory (the domain, the node or a service) could not be opened.
+    Service(services::ServiceError),
+    /// A port could not be created (iceoryx2's own error).
+    Port(services::PortError),
+    /// Spawning, a file or the summary failed.
     Io(String),
 }
 
@@ -64,6 +68,8 @@ impl std::fmt::Display for RunError {
             Self::MissingBinary(p) => {
                 write!(f, "{} not found: build the workspace first (cargo build --release)", p.display())
             }
+            Self::Service(e) => write!(f, "{e}"),
+            Self::Port(e) => write!(f, "{e}"),
             Self::Io(e) => write!(f, "{e}"),
         }
     }
@@ -75,6 +81,16 @@ impl From<ConfigError> for RunError {
     fn from(e: ConfigError) -> Self {
         Self::Invalid(e)
     }
+}
+
+impl From<services::ServiceError> for RunError {
+    fn from(e: services::ServiceError) -> Self {
+        Self::Service(e)
+    }
+}
+
+fn port_error(e: impl Into<services::PortError>) -> RunError {
+    RunError::Port(e.into())
 }
 
 /// Options of `stack run`.
@@ -299,13 +315,13 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
 
     // The supervisor's own ports exist before the children, so that the rt-loop connects to
     // them during its warm-up.
-    let node = domain.node("stack").map_err(|e| RunError::Io(e.to_string()))?;
-    let telemetry = services::telemetry(&node).map_err(|e| RunError::Io(e.to_string()))?;
-    let telemetry_subscriber = telemetry.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
-    let status = services::hal_status(&node).map_err(|e| RunError::Io(e.to_string()))?;
-    let status_subscriber = status.subscriber_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
-    let restarts = services::worker_restarts_event(&node).map_err(|e| RunError::Io(e.to_string()))?;
-    let restart_notifier = restarts.notifier_builder().create().map_err(|e| RunError::Io(format!("{e:?}")))?;
+    let node = domain.node("stack")?;
+    let telemetry = services::telemetry(&node)?;
+    let telemetry_subscriber = telemetry.subscriber_builder().create().map_err(port_error)?;
+    let status = services::hal_status(&node)?;
+    let status_subscriber = status.subscriber_builder().create().map_err(port_error)?;
+    let restarts = services::worker_restarts_event(&node)?;
+    let restart_notifier = restarts.notifier_builder().create().map_err(port_error)?;
 
     // The logger first, and connected, before anything publishes: a subscriber that connects
     // later would make the rt-loop set up a connection (and allocate) inside its loop.
