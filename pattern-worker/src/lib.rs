@@ -6,8 +6,10 @@
 //! solved by [`dual_qp`]; foot-guided control, [`foot_guided`]; the VHIP's capture problem,
 //! [`capture_problem`]); without a plan the worker answers with [`standing`]. A walk on command
 //! ([`commanded_walk`]) places its footsteps online from the command in force
-//! ([`command_steps`]). [`swing`] gives the swing-foot trajectories, [`pendulum_harness`] closes
-//! each generator's loop on an ideal pendulum.
+//! ([`command_steps`]). [`swing`] gives the swing-foot trajectories. Two harnesses put the
+//! generators on an ideal pendulum: [`pendulum_walk`] walks every generator of the registry along
+//! a footstep plan through the worker's own entry point, with the rt-loop's DCM feedback; and
+//! [`pendulum_harness`], issue 5's benchmark, closes each generator's core on its own schedule.
 
 #![warn(missing_docs)]
 
@@ -23,6 +25,7 @@ pub mod generators;
 pub mod lmpc;
 pub mod lmpc_generator;
 pub mod pendulum_harness;
+pub mod pendulum_walk;
 pub mod process;
 pub mod standing;
 pub mod step_adjustment;

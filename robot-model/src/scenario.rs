@@ -46,6 +46,12 @@ pub enum Generator {
     Vhip,
 }
 
+impl Generator {
+    /// Every generator, in the order above: the harnesses walk each one, so a new generator's name
+    /// goes here too.
+    pub const ALL: [Generator; 3] = [Generator::Lmpc, Generator::FootGuided, Generator::Vhip];
+}
+
 /// Balance stabilizer of the rt-loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
