@@ -22,13 +22,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::PortFactory;
+use iceoryx2::node::Node;
+use iceoryx2::prelude::{ipc, PortFactory};
 use robot_model::scenario::{Mode, Scenario};
 use robot_model::ConfigError;
 use rt_support::child_process::RUN_DIR_PREFIX;
 use rt_support::signals;
 use serde_json::Value;
 use shm_types::services::{self, Domain};
+use shm_types::HalStatus;
 
 use crate::summary::{self, SupervisorReport};
 
@@ -243,6 +245,227 @@ fn read_json(path: &Path) -> Option<Value> {
     std::fs::read(path).ok().and_then(|b| serde_json::from_slice(&b).ok())
 }
 
+/// The stack's processes of one run: the logger (if any) and the worker, rt-loop and HAL.
+struct Children {
+    launcher: Launcher,
+    procs: Vec<Proc>,
+    logger: Option<Proc>,
+    worker_generation: u32,
+    /// Summaries of the workers that died and were restarted, oldest first.
+    worker_summaries: Vec<PathBuf>,
+}
+
+/// What the children's exits in one poll call for.
+#[derive(Debug, Default)]
+struct Exits {
+    /// The worker died (to restart after `faults.worker_restart_after`).
+    worker_died: bool,
+    /// The rt-loop died with an error: the HAL holds the last safe posture.
+    rt_loop_died: bool,
+    /// The HAL died with an error: the run stops, for this reason.
+    stop: Option<String>,
+}
+
+impl Children {
+    /// Starts the logger first, and connected (its subscribers exist once the HAL-status one
+    /// does, `status` counting the supervisor's own), before anything publishes: a subscriber that
+    /// connects later would make the rt-loop set up a connection (and allocate) inside its loop.
+    /// Then the worker, the rt-loop and the HAL. A child that cannot start stops those started.
+    fn start(launcher: Launcher, status: &services::PubSub<HalStatus>) -> Result<Self, RunError> {
+        let mut logger: Option<Proc> = None;
+        if launcher.log.is_some() || launcher.live.is_some() {
+            let p = launcher.spawn(Role::Logger, 0)?;
+            let start = Instant::now();
+            while status.dynamic_config().number_of_subscribers() < 2 {
+                if start.elapsed() > Duration::from_secs(10) {
+                    stop_all(&mut [p]);
+                    return Err(RunError::Io("the logger did not connect within 10 s".into()));
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            logger = Some(p);
+        }
+        let mut procs = Vec::new();
+        for role in [Role::Worker, Role::RtLoop, Role::Hal] {
+            match launcher.spawn(role, 0) {
+                Ok(p) => procs.push(p),
+                Err(e) => {
+                    stop_all(&mut procs);
+                    stop_all(logger.as_mut().map(std::slice::from_mut).unwrap_or_default());
+                    return Err(e);
+                }
+            }
+        }
+        Ok(Self { launcher, procs, logger, worker_generation: 0, worker_summaries: Vec::new() })
+    }
+
+    /// Kills `role` with SIGKILL (the `kill_*_at` faults), if it runs.
+    fn kill(&self, role: Role, sim_time: f64, report: &mut SupervisorReport) {
+        if let Some(child) = self.procs.iter().find(|p| p.role == role && p.status.is_none()).and_then(|p| p.child.as_ref())
+        {
+            send_signal(child, libc::SIGKILL);
+            report.faults.push(format!("{} killed with SIGKILL at t={sim_time:.3} s (injected)", role.binary()));
+        }
+    }
+
+    /// Collects the exits since the last call, with their faults.
+    fn poll(&mut self, sim_time: f64, report: &mut SupervisorReport) -> Exits {
+        let mut exits = Exits::default();
+        for p in self.procs.iter_mut().filter(|p| p.status.is_none()) {
+            let Some(child) = p.child.as_mut() else { continue };
+            let Ok(Some(status)) = child.try_wait() else { continue };
+            p.status = Some(status);
+            match p.role {
+                Role::Worker => {
+                    report.faults.push(format!("pattern-worker died ({}) at t={sim_time:.3} s", describe(&status)));
+                    exits.worker_died = true;
+                }
+                Role::RtLoop if !status.success() => {
+                    report.faults.push(format!(
+                        "rt-loop died ({}) at t={sim_time:.3} s; the HAL holds the last safe posture",
+                        describe(&status)
+                    ));
+                    exits.rt_loop_died = true;
+                }
+                Role::Hal if !status.success() => {
+                    exits.stop = Some(format!(
+                        "{} died ({}) at t={sim_time:.3} s; run stopped",
+                        p.role.binary(),
+                        describe(&status)
+                    ));
+                }
+                _ => {}
+            }
+        }
+        if let Some(p) = self.logger.as_mut().filter(|p| p.status.is_none()) {
+            if let Some(Ok(Some(status))) = p.child.as_mut().map(|c| c.try_wait()) {
+                p.status = Some(status);
+                report.faults.push(format!(
+                    "logger died ({}) at t={sim_time:.3} s; the run goes on unlogged",
+                    describe(&status)
+                ));
+            }
+        }
+        exits
+    }
+
+    /// Whether `role` exited successfully.
+    fn finished(&self, role: Role) -> bool {
+        self.procs.iter().any(|p| p.role == role && p.status.is_some_and(|s| s.success()))
+    }
+
+    /// Starts a new worker (at most [`MAX_WORKER_RESTARTS`] times), once the dead one's stale
+    /// resources are removed from `domain`, and tells the rt-loop with `restarted`.
+    fn restart_worker(
+        &mut self,
+        domain: &Domain,
+        restarted: &iceoryx2::port::notifier::Notifier<iceoryx2::prelude::ipc::Service>,
+        sim_time: f64,
+        report: &mut SupervisorReport,
+    ) {
+        if report.worker_restarts >= MAX_WORKER_RESTARTS {
+            report.faults.push(format!("pattern-worker not restarted: {MAX_WORKER_RESTARTS} restarts already"));
+            return;
+        }
+        let (removed, _) = domain.remove_stale_resources();
+        self.worker_generation += 1;
+        if let Some(old) = self.procs.iter().position(|p| p.role == Role::Worker) {
+            self.worker_summaries.push(self.procs.remove(old).summary_path);
+        }
+        match self.launcher.spawn(Role::Worker, self.worker_generation) {
+            Ok(p) => {
+                self.procs.push(p);
+                // The rt-loop (lockstep) holds simulated time until the new worker answers.
+                let _ = restarted.notify();
+                report.worker_restarts += 1;
+                report.faults.push(format!(
+                    "pattern-worker restarted at t={sim_time:.3} s (stale resources of {removed} dead node(s) removed)"
+                ));
+            }
+            Err(e) => report.faults.push(format!("pattern-worker could not be restarted: {e}")),
+        }
+    }
+
+    /// Stops every child (SIGTERM, then SIGKILL after [`STOP_GRACE`]), the logger last: it drains
+    /// what the others published, then finalizes the file.
+    fn stop(&mut self, report: &mut SupervisorReport) {
+        stop_all(&mut self.procs);
+        if let Some(p) = self.logger.as_mut() {
+            let was_running = p.status.is_none();
+            stop_all(std::slice::from_mut(p));
+            if was_running && !p.status.is_some_and(|s| s.success()) {
+                report.faults.push(format!(
+                    "logger did not finish cleanly ({})",
+                    p.status.as_ref().map(describe).unwrap_or_else(|| "unknown".into())
+                ));
+            }
+        }
+    }
+
+    /// Whether every child but the worker (which may be killed and restarted) exited successfully.
+    fn all_succeeded(&self) -> bool {
+        self.procs.iter().filter(|p| p.role != Role::Worker).all(|p| p.status.is_none_or(|s| s.success()))
+    }
+
+    /// The summaries the children wrote: HAL, rt-loop, worker (the last one that wrote one), logger.
+    fn summaries(&self) -> [Option<Value>; 4] {
+        let of = |role: Role| self.procs.iter().find(|p| p.role == role).and_then(|p| read_json(&p.summary_path));
+        [
+            of(Role::Hal),
+            of(Role::RtLoop),
+            of(Role::Worker).or_else(|| self.worker_summaries.iter().rev().find_map(|p| read_json(p))),
+            self.logger.as_ref().and_then(|p| read_json(&p.summary_path)),
+        ]
+    }
+}
+
+/// The scenario's process faults, due at instants of simulated time: kills, the rogue publisher,
+/// and the worker's restart after its death.
+struct FaultSchedule {
+    kills: Vec<(f64, Role)>,
+    rogue_at: Option<f64>,
+    restart_after: f64,
+    restart_worker_at: Option<f64>,
+}
+
+impl FaultSchedule {
+    fn new(scenario: &Scenario) -> Self {
+        let f = &scenario.faults;
+        let kills = [(f.kill_worker_at, Role::Worker), (f.kill_hal_at, Role::Hal), (f.kill_rt_loop_at, Role::RtLoop)];
+        Self {
+            kills: kills.into_iter().filter_map(|(t, r)| t.map(|t| (t, r))).collect(),
+            rogue_at: f.rogue_publisher_at,
+            restart_after: f.worker_restart_after.unwrap_or(0.0),
+            restart_worker_at: None,
+        }
+    }
+
+    /// Injects the faults due at `sim_time`.
+    fn inject(&mut self, sim_time: f64, children: &Children, node: &Node<ipc::Service>, report: &mut SupervisorReport) {
+        self.kills.retain(|&(t, role)| {
+            let due = sim_time >= t;
+            if due {
+                children.kill(role, sim_time, report);
+            }
+            !due
+        });
+        if self.rogue_at.is_some_and(|t| sim_time >= t) {
+            self.rogue_at = None;
+            report.faults.push(try_rogue_publisher(node, sim_time));
+        }
+    }
+
+    /// The worker died at `sim_time`.
+    fn worker_died(&mut self, sim_time: f64) {
+        self.restart_worker_at = Some(sim_time + self.restart_after);
+    }
+
+    /// Whether the dead worker's restart is due at `sim_time` (once).
+    fn restart_due(&mut self, sim_time: f64) -> bool {
+        self.restart_worker_at.take_if(|t| sim_time >= *t).is_some()
+    }
+}
+
 /// Runs a scenario end to end.
 pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let wall_start = Instant::now();
@@ -250,6 +473,123 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     for w in &warnings {
         eprintln!("warning: {w}");
     }
+    let (launcher, domain, stale_nodes_removed) = prepare(options)?;
+    let mut report =
+        SupervisorReport { domain: launcher.domain.clone(), stale_nodes_removed, ..Default::default() };
+    let run_dir = launcher.run_dir.clone();
+
+    // The supervisor's own ports exist before the children, so that the rt-loop connects to
+    // them during its warm-up.
+    let node = domain.node("stack")?;
+    let telemetry = services::telemetry(&node)?;
+    let telemetry_subscriber = telemetry.subscriber_builder().create().map_err(port_error)?;
+    let status = services::hal_status(&node)?;
+    let status_subscriber = status.subscriber_builder().create().map_err(port_error)?;
+    let restarts = services::worker_restarts_event(&node)?;
+    let restart_notifier = restarts.notifier_builder().create().map_err(port_error)?;
+    let mut children = Children::start(launcher, &status)?;
+
+    let wall_limit = Duration::from_secs_f64(match scenario.mode {
+        Mode::Lockstep => 120.0 + scenario.duration * 2.0,
+        Mode::Realtime => 30.0 + scenario.duration * 1.5,
+    });
+    // A progress bar on a terminal, nothing otherwise (indicatif hides itself when stderr is
+    // not a terminal).
+    let progress = indicatif::ProgressBar::new(scenario.cycles());
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("[{prefix}] {bar:30} t = {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    progress.set_prefix(scenario.name.clone());
+    let (mut sim_time, mut cycles, mut misses) = (0.0f64, 0u64, 0u64);
+    let mut faults = FaultSchedule::new(&scenario);
+    let mut clean = true;
+    let mut rt_loop_died: Option<Instant> = None;
+
+    loop {
+        std::thread::sleep(POLL);
+        while let Ok(Some(s)) = status_subscriber.receive() {
+            sim_time = s.header.stamp_ns as f64 * 1e-9;
+        }
+        while let Ok(Some(t)) = telemetry_subscriber.receive() {
+            cycles = t.cycle + 1;
+            misses = t.deadline_misses;
+        }
+        if signals::termination_requested() {
+            let sig = signals::received_signal();
+            report
+                .faults
+                .push(format!("stack: interrupted by signal {sig} at t={sim_time:.3} s; every process stopped"));
+            clean = false;
+            break;
+        }
+        if wall_start.elapsed() > wall_limit {
+            report.faults.push(format!(
+                "stack: the run did not end within {:.0} s of wall time; stopped",
+                wall_limit.as_secs_f64()
+            ));
+            clean = false;
+            break;
+        }
+        faults.inject(sim_time, &children, &node, &mut report);
+        let exits = children.poll(sim_time, &mut report);
+        if exits.worker_died {
+            faults.worker_died(sim_time);
+        }
+        if exits.rt_loop_died {
+            rt_loop_died = Some(Instant::now());
+            clean = false;
+        }
+        if let Some(reason) = exits.stop {
+            report.faults.push(reason);
+            clean = false;
+            break;
+        }
+        let rt_loop_gone = rt_loop_died.is_some() || children.finished(Role::RtLoop);
+        if children.finished(Role::Hal) && rt_loop_gone {
+            break;
+        }
+        if scenario.mode == Mode::Lockstep && rt_loop_died.is_some_and(|t| t.elapsed() > RT_LOOP_DEATH_HOLD) {
+            report.faults.push(format!(
+                "stack: run stopped {} s after the rt-loop's death (lockstep: time waits for commands)",
+                RT_LOOP_DEATH_HOLD.as_secs()
+            ));
+            break;
+        }
+        if faults.restart_due(sim_time) {
+            children.restart_worker(&domain, &restart_notifier, sim_time, &mut report);
+        }
+        progress.set_position(cycles);
+        progress.set_message(format!(
+            "{sim_time:.2} / {:.2} s | cycles {cycles} | deadline misses {misses} | faults {}",
+            scenario.duration,
+            report.faults.len()
+        ));
+    }
+    children.stop(&mut report);
+    progress.finish_and_clear();
+    drop((telemetry_subscriber, status_subscriber, restart_notifier, telemetry, status, restarts, node));
+    // Killed processes leave their nodes behind: remove them, then the domain's counter segment.
+    domain.release();
+
+    let [hal, rt, worker, logger] = children.summaries();
+    clean &= children.all_succeeded();
+    report.wall_time_s = wall_start.elapsed().as_secs_f64();
+    let summary = summary::build(&scenario, &report, &hal, &rt, &worker, &logger);
+    let _ = std::fs::remove_dir_all(&run_dir);
+    if let Some(path) = &options.summary {
+        let bytes = serde_json::to_vec_pretty(&summary).expect("a JSON value serialises");
+        rt_support::fs::write_atomically(path, &bytes).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+    }
+    Ok(RunOutcome { summary, clean })
+}
+
+/// Everything checked and made before any child starts (a refused run leaves nothing behind):
+/// the child binaries, the domain (its stale resources removed; refused when a stack runs in it),
+/// the log's directory, the live address, and the run directory. Returns the launcher, the domain
+/// and the count of stale nodes removed.
+fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> {
     let scenario_path = std::fs::canonicalize(&options.scenario)
         .map_err(|e| RunError::Io(format!("{}: {e}", options.scenario.display())))?;
     let bin_dir = match &options.bin_dir {
@@ -306,267 +646,20 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let launcher = Launcher {
         bin_dir,
         scenario: scenario_path,
-        domain: domain_name.clone(),
-        run_dir: run_dir.clone(),
+        domain: domain_name,
+        run_dir,
         log,
         live: options.live.clone(),
     };
-    let mut report = SupervisorReport { domain: domain_name.clone(), stale_nodes_removed, ..Default::default() };
-
-    // The supervisor's own ports exist before the children, so that the rt-loop connects to
-    // them during its warm-up.
-    let node = domain.node("stack")?;
-    let telemetry = services::telemetry(&node)?;
-    let telemetry_subscriber = telemetry.subscriber_builder().create().map_err(port_error)?;
-    let status = services::hal_status(&node)?;
-    let status_subscriber = status.subscriber_builder().create().map_err(port_error)?;
-    let restarts = services::worker_restarts_event(&node)?;
-    let restart_notifier = restarts.notifier_builder().create().map_err(port_error)?;
-
-    // The logger first, and connected, before anything publishes: a subscriber that connects
-    // later would make the rt-loop set up a connection (and allocate) inside its loop.
-    let mut logger: Option<Proc> = None;
-    if launcher.log.is_some() || launcher.live.is_some() {
-        let p = launcher.spawn(Role::Logger, 0)?;
-        let start = Instant::now();
-        // The logger opens the HAL-status stream last: once its subscriber is there, all are.
-        while status.dynamic_config().number_of_subscribers() < 2 {
-            if start.elapsed() > Duration::from_secs(10) {
-                let mut v = vec![p];
-                stop_all(&mut v);
-                return Err(RunError::Io("the logger did not connect within 10 s".into()));
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        logger = Some(p);
-    }
-    let mut procs = Vec::new();
-    let mut worker_generation = 0;
-    for role in [Role::Worker, Role::RtLoop, Role::Hal] {
-        match launcher.spawn(role, 0) {
-            Ok(p) => procs.push(p),
-            Err(e) => {
-                stop_all(&mut procs);
-                stop_all(logger.as_mut().map(std::slice::from_mut).unwrap_or_default());
-                return Err(e);
-            }
-        }
-    }
-    let mut worker_summaries: Vec<PathBuf> = vec![];
-
-    let wall_limit = Duration::from_secs_f64(match scenario.mode {
-        Mode::Lockstep => 120.0 + scenario.duration * 2.0,
-        Mode::Realtime => 30.0 + scenario.duration * 1.5,
-    });
-    // A progress bar on a terminal, nothing otherwise (indicatif hides itself when stderr is
-    // not a terminal).
-    let progress = indicatif::ProgressBar::new(scenario.cycles());
-    progress.set_style(
-        indicatif::ProgressStyle::with_template("[{prefix}] {bar:30} t = {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    progress.set_prefix(scenario.name.clone());
-    let (mut sim_time, mut cycles, mut misses) = (0.0f64, 0u64, 0u64);
-    let mut pending_kills: Vec<(f64, Role)> = [
-        (scenario.faults.kill_worker_at, Role::Worker),
-        (scenario.faults.kill_hal_at, Role::Hal),
-        (scenario.faults.kill_rt_loop_at, Role::RtLoop),
-    ]
-    .into_iter()
-    .filter_map(|(t, r)| t.map(|t| (t, r)))
-    .collect();
-    let mut clean = true;
-    let mut rogue_at = scenario.faults.rogue_publisher_at;
-    // When a dead worker is to be restarted [s of simulated time].
-    let mut restart_worker_at: Option<f64> = None;
-    let mut rt_loop_died: Option<Instant> = None;
-
-    loop {
-        std::thread::sleep(POLL);
-        while let Ok(Some(s)) = status_subscriber.receive() {
-            sim_time = s.header.stamp_ns as f64 * 1e-9;
-        }
-        while let Ok(Some(t)) = telemetry_subscriber.receive() {
-            cycles = t.cycle + 1;
-            misses = t.deadline_misses;
-        }
-        if signals::termination_requested() {
-            let sig = signals::received_signal();
-            report
-                .faults
-                .push(format!("stack: interrupted by signal {sig} at t={sim_time:.3} s; every process stopped"));
-            clean = false;
-            break;
-        }
-        if wall_start.elapsed() > wall_limit {
-            report.faults.push(format!(
-                "stack: the run did not end within {:.0} s of wall time; stopped",
-                wall_limit.as_secs_f64()
-            ));
-            clean = false;
-            break;
-        }
-        // Injected kills.
-        pending_kills.retain(|&(t, role)| {
-            if sim_time < t {
-                return true;
-            }
-            if let Some(p) = procs.iter().find(|p| p.role == role && p.status.is_none()) {
-                if let Some(child) = &p.child {
-                    send_signal(child, libc::SIGKILL);
-                    report
-                        .faults
-                        .push(format!("{} killed with SIGKILL at t={sim_time:.3} s (injected)", role.binary()));
-                }
-            }
-            false
-        });
-        if rogue_at.is_some_and(|t| sim_time >= t) {
-            rogue_at = None;
-            report.faults.push(try_rogue_publisher(&node, sim_time));
-        }
-        // Child exits.
-        let mut stop_reason: Option<String> = None;
-        for p in procs.iter_mut().filter(|p| p.status.is_none()) {
-            let Some(child) = p.child.as_mut() else { continue };
-            if let Ok(Some(status)) = child.try_wait() {
-                p.status = Some(status);
-                let ok = status.success();
-                match p.role {
-                    Role::Worker => {
-                        report.faults.push(format!("pattern-worker died ({}) at t={sim_time:.3} s", describe(&status)));
-                        restart_worker_at = Some(sim_time + scenario.faults.worker_restart_after.unwrap_or(0.0));
-                    }
-                    Role::RtLoop if !ok => {
-                        report.faults.push(format!(
-                            "rt-loop died ({}) at t={sim_time:.3} s; the HAL holds the last safe posture",
-                            describe(&status)
-                        ));
-                        rt_loop_died = Some(Instant::now());
-                        clean = false;
-                    }
-                    Role::Hal if !ok => {
-                        stop_reason = Some(format!(
-                            "{} died ({}) at t={sim_time:.3} s; run stopped",
-                            p.role.binary(),
-                            describe(&status)
-                        ));
-                    }
-                    _ => {}
-                }
-            }
-        }
-        if let Some(p) = logger.as_mut().filter(|p| p.status.is_none()) {
-            if let Some(Ok(Some(status))) = p.child.as_mut().map(|c| c.try_wait()) {
-                p.status = Some(status);
-                report.faults.push(format!(
-                    "logger died ({}) at t={sim_time:.3} s; the run goes on unlogged",
-                    describe(&status)
-                ));
-            }
-        }
-        if let Some(reason) = stop_reason {
-            report.faults.push(reason);
-            clean = false;
-            break;
-        }
-        let finished = |role: Role| procs.iter().any(|p| p.role == role && p.status.is_some_and(|s| s.success()));
-        let rt_loop_gone = rt_loop_died.is_some() || finished(Role::RtLoop);
-        if finished(Role::Hal) && rt_loop_gone {
-            break;
-        }
-        if scenario.mode == Mode::Lockstep && rt_loop_died.is_some_and(|t| t.elapsed() > RT_LOOP_DEATH_HOLD) {
-            report.faults.push(format!(
-                "stack: run stopped {} s after the rt-loop's death (lockstep: time waits for commands)",
-                RT_LOOP_DEATH_HOLD.as_secs()
-            ));
-            break;
-        }
-        if restart_worker_at.is_some_and(|t| sim_time >= t) {
-            restart_worker_at = None;
-            if report.worker_restarts >= MAX_WORKER_RESTARTS {
-                report.faults.push(format!("pattern-worker not restarted: {MAX_WORKER_RESTARTS} restarts already"));
-            } else {
-                let (removed, _) = domain.remove_stale_resources();
-                worker_generation += 1;
-                if let Some(old) = procs.iter().position(|p| p.role == Role::Worker) {
-                    worker_summaries.push(procs.remove(old).summary_path);
-                }
-                match launcher.spawn(Role::Worker, worker_generation) {
-                    Ok(p) => {
-                        procs.push(p);
-                        // The rt-loop (lockstep) holds simulated time until the new worker answers.
-                        let _ = restart_notifier.notify();
-                        report.worker_restarts += 1;
-                        report.faults.push(format!(
-                            "pattern-worker restarted at t={sim_time:.3} s (stale resources of {removed} dead node(s) removed)"
-                        ));
-                    }
-                    Err(e) => report.faults.push(format!("pattern-worker could not be restarted: {e}")),
-                }
-            }
-        }
-        progress.set_position(cycles);
-        progress.set_message(format!(
-            "{sim_time:.2} / {:.2} s | cycles {cycles} | deadline misses {misses} | faults {}",
-            scenario.duration,
-            report.faults.len()
-        ));
-    }
-    stop_all(&mut procs);
-    // The logger last: it drains what the others published, then finalizes the file.
-    if let Some(p) = logger.as_mut() {
-        let was_running = p.status.is_none();
-        stop_all(std::slice::from_mut(p));
-        if was_running && !p.status.is_some_and(|s| s.success()) {
-            report.faults.push(format!(
-                "logger did not finish cleanly ({})",
-                p.status.as_ref().map(describe).unwrap_or_else(|| "unknown".into())
-            ));
-        }
-    }
-    progress.finish_and_clear();
-    drop(telemetry_subscriber);
-    drop(status_subscriber);
-    drop(restart_notifier);
-    drop(telemetry);
-    drop(status);
-    drop(restarts);
-    drop(node);
-    // Killed processes leave their nodes behind: remove them, then the domain's counter segment.
-    domain.release();
-
-    let summary_of = |role: Role| procs.iter().find(|p| p.role == role).and_then(|p| read_json(&p.summary_path));
-    let hal = summary_of(Role::Hal);
-    let rt = summary_of(Role::RtLoop);
-    let worker = summary_of(Role::Worker).or_else(|| worker_summaries.iter().rev().find_map(|p| read_json(p)));
-    let logger_report = logger.as_ref().and_then(|p| read_json(&p.summary_path));
-    for p in &procs {
-        if p.role != Role::Worker {
-            if let Some(status) = p.status {
-                if !status.success() && clean {
-                    clean = false;
-                }
-            }
-        }
-    }
-    report.wall_time_s = wall_start.elapsed().as_secs_f64();
-    let summary = summary::build(&scenario, &report, &hal, &rt, &worker, &logger_report);
-    let _ = std::fs::remove_dir_all(&run_dir);
-    if let Some(path) = &options.summary {
-        let bytes = serde_json::to_vec_pretty(&summary).expect("a JSON value serialises");
-        rt_support::fs::write_atomically(path, &bytes).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
-    }
-    Ok(RunOutcome { summary, clean })
+    Ok((launcher, domain, stale_nodes_removed))
 }
 
 /// The `rogue_publisher_at` fault: tries to attach a second publisher to the command service.
-fn try_rogue_publisher(node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>, sim_time: f64) -> String {
+fn try_rogue_publisher(node: &Node<ipc::Service>, sim_time: f64) -> String {
     match services::commands(node) {
         Ok(commands) => match commands.publisher_builder().create() {
             Err(e) => format!(
-                "rogue command publisher refused at t={sim_time:.3} s ({e:?}; the command service allows one publisher)"
+                "rogue command publisher refused at t={sim_time:.3} s ({e}; the command service allows one publisher)"
             ),
             Ok(_) => format!("rogue command publisher ATTACHED at t={sim_time:.3} s: max_publishers not enforced"),
         },
