@@ -1,12 +1,12 @@
-//! QP instances from a folder (the JSON convention of `../shared/bench/qp/README.md`: `P`, `q`,
-//! `G`, `h`, optional `A`, `b`, and the reference `x_opt`, `obj_opt`), solved by the worker's
+//! QP instances from a folder (benchmark inputs the repository does not ship, one JSON object per
+//! instance: `P`, `q`, `G`, `h`, optional `A`, `b`, and the reference `x_opt`, `obj_opt`), solved by the worker's
 //! dual active-set solver (`pattern_worker::dual_qp`): per instance, the median solve time, the
 //! objective error and the solution error, beside the reference timings of the folder's
 //! `TIMINGS.md` when it has them.
 //!
 //! `cargo bench -p stack-benches --bench qp_folder [-- DIR]`; the folder defaults to
-//! `$HRP4_QP_BENCH_DIR`, else `../shared/bench/qp` beside the workspace. Without a folder it says
-//! so and exits 0 (a fresh clone has none).
+//! `$HRP4_QP_BENCH_DIR`, else the development machine's `bench/qp` beside the workspace
+//! (`../shared`). Without a folder it says so and exits 0 (a fresh clone has none).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
