@@ -25,7 +25,9 @@ impl fmt::Display for HardwareFault {
         match self {
             Self::ServoAlarm(bits) => write!(f, "servo alarm {}", crate::iob::alarm_names(*bits)),
             Self::PowerOff => write!(f, "power off"),
-            Self::DriverTemperature { celsius, max } => write!(f, "driver temperature {celsius} deg C above {max} deg C"),
+            Self::DriverTemperature { celsius, max } => {
+                write!(f, "driver temperature {celsius} deg C above {max} deg C")
+            }
         }
     }
 }
@@ -132,7 +134,9 @@ impl fmt::Display for HalFault {
             Self::Hardware { fault, joint, name, t } if name.is_empty() => {
                 write!(f, "hal: {fault} on iob joint {joint} at t={t:.3} s")
             }
-            Self::Hardware { fault, joint, name, t } => write!(f, "hal: {fault} on iob joint {joint} ({name}) at t={t:.3} s"),
+            Self::Hardware { fault, joint, name, t } => {
+                write!(f, "hal: {fault} on iob joint {joint} ({name}) at t={t:.3} s")
+            }
             Self::SignalMissed { expected, t } => {
                 write!(f, "hal: wait_for_iob_signal did not return {expected} at t={t:.3} s")
             }
@@ -183,7 +187,8 @@ mod tests {
 
     #[test]
     fn the_texts_are_those_the_summary_prints() {
-        let hw = |name: &str| HalFault::Hardware { fault: HardwareFault::PowerOff, joint: 3, name: name.into(), t: 1.25 };
+        let hw =
+            |name: &str| HalFault::Hardware { fault: HardwareFault::PowerOff, joint: 3, name: name.into(), t: 1.25 };
         assert_eq!(hw("R_KNEE_P").to_string(), "hal: power off on iob joint 3 (R_KNEE_P) at t=1.250 s");
         assert_eq!(hw("").to_string(), "hal: power off on iob joint 3 at t=1.250 s");
         let hot = HardwareFault::DriverTemperature { celsius: 81, max: 80.0 };

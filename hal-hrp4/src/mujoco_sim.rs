@@ -22,8 +22,8 @@ use robot_model::{kinematics, Data, Model, RobotConfig};
 use shm_types::{SensorFrame, Wrench, LEFT, MAX_JOINTS, RIGHT};
 
 use crate::backend::{Backend, BackendError, BodyContacts, SimulationProbe};
-use crate::fault::HalFault;
 use crate::command_hold::Segment;
+use crate::fault::HalFault;
 use crate::mjcf::{self, ModelError, SimSpec};
 
 /// Fall criteria of docs/design.md §9.

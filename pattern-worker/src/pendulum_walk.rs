@@ -86,7 +86,8 @@ pub fn run(plan: &Plan, config: &RobotConfig, generator: Generator, impulses: &[
         if k % REPLAN_CYCLES == 0 {
             if k > 0 {
                 let s = preview.samples[k - planned_at];
-                (request.com, request.com_velocity, request.com_acceleration) = (s.com, s.com_velocity, s.com_acceleration);
+                (request.com, request.com_velocity, request.com_acceleration) =
+                    (s.com, s.com_velocity, s.com_acceleration);
             }
             request.cycle = k as u64;
             request.pattern_cycle = k as u64;
@@ -95,7 +96,10 @@ pub fn run(plan: &Plan, config: &RobotConfig, generator: Generator, impulses: &[
         }
         let s: PreviewSample = preview.samples[k - planned_at];
         let omega = s.lambda.sqrt();
-        let (xi, xi_ref) = (c + cd / omega, Vector2::new(s.com[0], s.com[1]) + Vector2::new(s.com_velocity[0], s.com_velocity[1]) / omega);
+        let (xi, xi_ref) = (
+            c + cd / omega,
+            Vector2::new(s.com[0], s.com[1]) + Vector2::new(s.com_velocity[0], s.com_velocity[1]) / omega,
+        );
         outcome.dcm_error_max = outcome.dcm_error_max.max((xi - xi_ref).norm());
         let wanted = Vector2::new(s.zmp[0], s.zmp[1]) + (xi - xi_ref) * (1.0 + kp / omega);
         let r = pattern.timeline().at(t).zmp_box.clamp(&wanted);

@@ -5,8 +5,8 @@
 use std::time::{Duration, Instant};
 
 use robot_model::scenario::Scenario;
-use rt_support::{child_process::ChildArgs, rt_setup, signals, LatencyHistogram};
 use rt_support::child_process::{write_summary, ChildError};
+use rt_support::{child_process::ChildArgs, rt_setup, signals, LatencyHistogram};
 use serde::Serialize;
 use shm_types::services::{self, Domain};
 use shm_types::wake;

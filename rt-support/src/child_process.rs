@@ -79,8 +79,8 @@ port_error_from!(
 /// sees half a file), if there is one.
 pub fn write_summary<T: serde::Serialize, E>(args: &ChildArgs, summary: &T) -> Result<(), ChildError<E>> {
     let Some(path) = &args.summary_out else { return Ok(()) };
-    let bytes = serde_json::to_vec_pretty(summary)
-        .map_err(|e| ChildError::Summary(path.clone(), std::io::Error::other(e)))?;
+    let bytes =
+        serde_json::to_vec_pretty(summary).map_err(|e| ChildError::Summary(path.clone(), std::io::Error::other(e)))?;
     crate::fs::write_atomically(path, &bytes).map_err(|e| ChildError::Summary(path.clone(), e))
 }
 

@@ -204,9 +204,11 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     let telemetry_sub =
         telemetry.subscriber_builder().buffer_size(services::TELEMETRY_BUFFER).create().map_err(|x| e(x.into()))?;
     let sensors = services::sensors(&node).map_err(|x| x.to_string())?;
-    let sensors_sub = sensors.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
+    let sensors_sub =
+        sensors.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
     let commands = services::commands(&node).map_err(|x| x.to_string())?;
-    let commands_sub = commands.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
+    let commands_sub =
+        commands.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
     let truth = services::ground_truth(&node).map_err(|x| x.to_string())?;
     let truth_sub = truth.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
     let walk_commands = services::walk_commands(&node).map_err(|x| x.to_string())?;

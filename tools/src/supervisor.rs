@@ -301,7 +301,8 @@ impl Children {
 
     /// Kills `role` with SIGKILL (the `kill_*_at` faults), if it runs.
     fn kill(&self, role: Role, sim_time: f64, report: &mut SupervisorReport) {
-        if let Some(child) = self.procs.iter().find(|p| p.role == role && p.status.is_none()).and_then(|p| p.child.as_ref())
+        if let Some(child) =
+            self.procs.iter().find(|p| p.role == role && p.status.is_none()).and_then(|p| p.child.as_ref())
         {
             send_signal(child, libc::SIGKILL);
             report.faults.push(format!("{} killed with SIGKILL at t={sim_time:.3} s (injected)", role.binary()));
@@ -474,8 +475,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
         eprintln!("warning: {w}");
     }
     let (launcher, domain, stale_nodes_removed) = prepare(options)?;
-    let mut report =
-        SupervisorReport { domain: launcher.domain.clone(), stale_nodes_removed, ..Default::default() };
+    let mut report = SupervisorReport { domain: launcher.domain.clone(), stale_nodes_removed, ..Default::default() };
     let run_dir = launcher.run_dir.clone();
 
     // The supervisor's own ports exist before the children, so that the rt-loop connects to
@@ -643,14 +643,8 @@ fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> 
     // `RUN_DIR_PREFIX<supervisor pid>-<domain>`: what `clean_stale` looks for.
     let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
     std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
-    let launcher = Launcher {
-        bin_dir,
-        scenario: scenario_path,
-        domain: domain_name,
-        run_dir,
-        log,
-        live: options.live.clone(),
-    };
+    let launcher =
+        Launcher { bin_dir, scenario: scenario_path, domain: domain_name, run_dir, log, live: options.live.clone() };
     Ok((launcher, domain, stale_nodes_removed))
 }
 
