@@ -90,6 +90,9 @@ impl Component<Telemetry, RunStats> for Control {
         if let (Some(e), true) = (dcm_error, self.processed) {
             stats.record_dcm_error(e.norm());
         }
+        if self.processed && self.controller.balances() {
+            stats.record_wrench_qp(t.qp_optimal != 0, t.qp_iterations);
+        }
     }
 
     fn stop(&mut self, stats: &mut RunStats) {

@@ -12,7 +12,15 @@
 //! compile time (`N`, `M`), so a solve never touches the heap; a warm start from the previous
 //! working set usually ends in one or two iterations in a control loop.
 //!
-//! Cross-checked against Clarabel on randomised problems (tests below).
+//! Two safeguards keep it from running to its iteration limit: a full step that no constraint
+//! blocks lands on the minimiser of the working set, which is then stationary by construction (a
+//! tolerance on the next step alone fails on rounding once the unknowns are hundreds of newtons);
+//! and a constraint dropped as linearly dependent on the working set (a degenerate vertex) cannot
+//! block again until the point moves, with a blocking test relative to the row's and the step's
+//! norms.
+//!
+//! Cross-checked against Clarabel on randomised problems, degenerate ones, and wrench-distribution
+//! instances of a walk that had reached the limit (tests below).
 
 use nalgebra::{SMatrix, SVector};
 use robot_model::linalg::{cholesky_in_place, cholesky_solve};
@@ -125,6 +133,21 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
                 k += 1;
             }
         }
+        // Row norms, for a blocking test relative to the scale of the row and the step.
+        let mut row_norm = [0.0; M];
+        for (i, n) in row_norm.iter_mut().enumerate() {
+            *n = c.row(i).norm();
+        }
+        // Anti-cycling. A constraint dropped because it is linearly dependent on the working set
+        // (a degenerate vertex: more constraints through the point than variables, as the friction
+        // pyramids' edges meeting at a corner of the support) is excluded from blocking until the
+        // point moves: a step on the working set does not move along it, so only rounding could
+        // make it block, and adding it again would cycle.
+        let mut excluded = [false; M];
+        // After a full step that no constraint blocked, the point is the minimiser on the working
+        // set: the next step is zero but for rounding, which for forces of hundreds of newtons
+        // (the wrench distribution) can stay above any fixed tolerance on the step.
+        let mut on_minimum = false;
         let mut iterations = 0;
         while iterations < MAX_ITERATIONS {
             iterations += 1;
@@ -147,9 +170,11 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
                 rhs[a] = (c.row(w[a]) * pu)[0];
             }
             if k > 0 && !cholesky_in_place(&mut s, k) {
-                // Dependent working set: drop the newest constraint.
+                // Dependent working set: drop the newest constraint, and keep it out.
                 k -= 1;
                 self.active[w[k]] = false;
+                excluded[w[k]] = true;
+                on_minimum = false;
                 continue;
             }
             let mut lambda = rhs;
@@ -161,7 +186,7 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
                 p -= y.column(j) * lambda[j];
             }
             let scale = 1.0 + x.amax();
-            if p.amax() <= 1e-10 * scale {
+            if on_minimum || p.amax() <= 1e-10 * scale {
                 // Stationary on the working set: optimal if every multiplier is non-negative.
                 let mut worst = None;
                 let mut most_negative = -TOL * (1.0 + g.amax());
@@ -177,19 +202,21 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
                         self.active[w[j]] = false;
                         w[j] = w[k - 1];
                         k -= 1;
+                        on_minimum = false;
                     }
                 }
                 continue;
             }
             // Longest feasible step along p.
+            let p_norm = p.norm();
             let mut alpha = 1.0;
             let mut blocking = None;
             for i in 0..M {
-                if self.active[i] {
+                if self.active[i] || excluded[i] {
                     continue;
                 }
                 let cp = (c.row(i) * p)[0];
-                if cp > 1e-14 {
+                if cp > 1e-12 * row_norm[i] * p_norm {
                     let slack = (d[i] - (c.row(i) * x)[0]).max(0.0);
                     let t = slack / cp;
                     if t < alpha {
@@ -199,6 +226,10 @@ impl<const N: usize, const M: usize> DenseQp<N, M> {
                 }
             }
             x += p * alpha;
+            if alpha * p_norm > 1e-14 * scale {
+                excluded = [false; M];
+            }
+            on_minimum = blocking.is_none();
             if let Some(i) = blocking {
                 if k < N {
                     self.active[i] = true;
@@ -303,6 +334,84 @@ mod tests {
             assert!(rel <= 1e-6, "problem {index}: objective {fa} vs Clarabel {fc} (rel {rel:e})");
         }
         eprintln!("max active-set iterations over 1000 problems: {max_iterations}");
+    }
+
+    /// A degenerate problem: every constraint passes through the start `x0` (a vertex where more
+    /// constraints meet than there are variables), with exact and scaled duplicates and sums of
+    /// rows (linearly dependent normals), as the friction pyramids' edges of both feet meet at a
+    /// corner of the support.
+    fn degenerate_problem(rng: &mut Lcg) -> (QpProblem<N, M>, SVector<f64, N>) {
+        let a = SMatrix::<f64, N, N>::from_fn(|_, _| rng.next());
+        let h = a * a.transpose() + SMatrix::<f64, N, N>::identity() * 0.1;
+        let g = SVector::<f64, N>::from_fn(|_, _| 5.0 * rng.next());
+        let mut c = SMatrix::<f64, M, N>::from_fn(|_, _| rng.next());
+        for i in (N / 2)..M {
+            let (j, k) = (i % (N / 2), (i + 1) % (N / 2));
+            let row = match i % 3 {
+                0 => c.row(j).into_owned(),
+                1 => c.row(j) * (0.5 + rng.next().abs()),
+                _ => c.row(j) + c.row(k),
+            };
+            c.set_row(i, &row);
+        }
+        let x0 = SVector::<f64, N>::from_fn(|_, _| rng.next());
+        let d = c * x0;
+        (QpProblem { h, g, c, d }, x0)
+    }
+
+    #[test]
+    fn the_wrench_distributions_instances_that_hit_the_iteration_limit_end_optimal() {
+        // Six solves of the double-support wrench QP of the commanded stop-start walk
+        // (scenarios/walking/command_stop_start_lmpc.toml), with the working set they started from,
+        // that stopped at the iteration limit: after the full step onto the minimiser of the
+        // working set the step stayed at 1e-7 (rounding, with forces of hundreds of newtons),
+        // above the stationarity tolerance, for 100 iterations.
+        let data = include_str!("testdata/wrench_qp_iteration_limit.jsonl");
+        for (index, line) in data.lines().enumerate() {
+            let v: serde_json::Value = serde_json::from_str(line).unwrap();
+            let f = |k: &str| v[k].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>();
+            let problem = QpProblem::<12, 22> {
+                h: SMatrix::from_column_slice(&f("h")),
+                g: SVector::from_column_slice(&f("g")),
+                c: SMatrix::from_column_slice(&f("c")),
+                d: SVector::from_column_slice(&f("d")),
+            };
+            let x0 = SVector::<f64, 12>::from_column_slice(&f("x0"));
+            let mut qp = DenseQp::<12, 22>::new();
+            for (i, a) in v["active"].as_array().unwrap().iter().enumerate() {
+                qp.active[i] = a.as_bool().unwrap();
+            }
+            let r = qp.solve(&problem, &x0);
+            assert_eq!(r.status, QpStatus::Optimal, "instance {index}");
+            assert!(r.iterations <= 10, "instance {index}: {} iterations", r.iterations);
+            let xc = clarabel_oracle(&problem, 1e3);
+            let (fa, fc) = (problem.objective(&r.x), problem.objective(&xc));
+            assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "instance {index}: {fa} vs Clarabel {fc}");
+        }
+    }
+
+    #[test]
+    fn degenerate_vertices_with_dependent_constraints_do_not_cycle() {
+        let mut rng = Lcg(7);
+        let mut qp = DenseQp::<N, M>::new();
+        let (mut max_iterations, mut failed) = (0, 0);
+        for index in 0..1000 {
+            let (problem, x0) = degenerate_problem(&mut rng);
+            qp.reset();
+            let r = qp.solve(&problem, &x0);
+            if r.status != QpStatus::Optimal {
+                failed += 1;
+                continue;
+            }
+            max_iterations = max_iterations.max(r.iterations);
+            assert!(problem.violation(&r.x) <= 1e-8, "problem {index}");
+            let xc = clarabel_oracle(&problem, 1.0);
+            let (fa, fc) = (problem.objective(&r.x), problem.objective(&xc));
+            let rel = (fa - fc).abs() / fc.abs().max(1.0);
+            assert!(rel <= 1e-6, "problem {index}: objective {fa} vs Clarabel {fc} (rel {rel:e})");
+        }
+        eprintln!("degenerate problems: {failed} of 1000 not optimal, max iterations {max_iterations}");
+        assert_eq!(failed, 0, "solves that stopped at the iteration limit");
     }
 
     #[test]

@@ -35,7 +35,7 @@ use crate::observer::{Observer, ObserverInput};
 use crate::plan_link::{PlanLink, RequestInput, WorkerPorts};
 use crate::sensor_intake::{FirstFrame, Intake, SensorIntake, SENSOR_TIMEOUT};
 use crate::sensor_watchdog::SensorWatchdog;
-use crate::stats::{percentiles_us, PublishFailures, RunStats};
+use crate::stats::{percentiles_us, PublishFailures, RunStats, WrenchQpStats};
 use crate::support_area;
 use crate::walk_supervisor::{FollowInput, WalkSupervisor};
 
@@ -564,6 +564,8 @@ pub struct RtLoopSummary {
     pub dcm_error_max_m: Option<f64>,
     /// The cycles counted.
     pub dcm_error_cycles: u64,
+    /// The wrench distribution's QP solves, and those that stopped at the iteration limit.
+    pub wrench_qp: WrenchQpStats,
     /// Share of contact cycles with the measured ZMP within the margin of the support's edge.
     pub zmp_saturation_ratio: Option<f64>,
     /// That margin [m].
@@ -690,6 +692,7 @@ impl RtLoopSummary {
             dcm_error_rms_m: stats.dcm_error_rms(),
             dcm_error_max_m: (stats.dcm_error_cycles > 0).then_some(stats.dcm_error_max),
             dcm_error_cycles: stats.dcm_error_cycles,
+            wrench_qp: stats.wrench_qp,
             zmp_saturation_ratio: stats.zmp_saturation_ratio(),
             zmp_saturation_margin_m: support_area::SATURATION_MARGIN_M,
             zmp_margin_min_m: stats.zmp_margin_min,

@@ -29,6 +29,19 @@ pub struct Stall {
     pub ns: u64,
 }
 
+/// The wrench distribution's QP over a run (a balancing controller's valid cycles): a solve that
+/// stops at its iteration limit returns a feasible point that is not the optimum, and is counted
+/// here rather than lost.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct WrenchQpStats {
+    /// Solves.
+    pub solves: u64,
+    /// Solves that did not end optimal.
+    pub not_optimal: u64,
+    /// Most iterations of one solve.
+    pub iterations_max: u32,
+}
+
 /// Counters and histograms of one run.
 #[derive(Debug, Clone, Default)]
 pub struct RunStats {
@@ -128,6 +141,8 @@ pub struct RunStats {
     pub dcm_error_cycles: u64,
     /// Largest horizontal DCM error [m].
     pub dcm_error_max: f64,
+    /// The wrench distribution's QP solves ([`WrenchQpStats`]).
+    pub wrench_qp: WrenchQpStats,
     /// Cycles with a foot in contact (valid frames).
     pub contact_cycles: u64,
     /// Of those, cycles whose measured ZMP was saturated (see `support_area`).
@@ -182,6 +197,15 @@ impl RunStats {
         self.dcm_error_sq_sum += error * error;
         self.dcm_error_cycles += 1;
         self.dcm_error_max = self.dcm_error_max.max(error);
+    }
+
+    /// Counts one solve of the wrench distribution's QP: whether it ended optimal, and its
+    /// iterations.
+    pub fn record_wrench_qp(&mut self, optimal: bool, iterations: u32) {
+        let q = &mut self.wrench_qp;
+        q.solves += 1;
+        q.not_optimal += u64::from(!optimal);
+        q.iterations_max = q.iterations_max.max(iterations);
     }
 
     /// Counts one touchdown's placement error (x, y) [m].
