@@ -25,7 +25,9 @@
 //! * `HRP4_IOB_MOCK_GYRO_MOTION=A`: a 1 Hz sway of `A` rad/s on the gyro's x axis (a robot that
 //!   moves during a calibration);
 //! * `HRP4_IOB_MOCK_SUSPENDED`: the feet carry no load (the robot hanging);
-//! * `HRP4_IOB_MOCK_SERVO_ON`: the servos are on at `open_iob` (another controller's).
+//! * `HRP4_IOB_MOCK_SERVO_ON`: the servos are on at `open_iob` (another controller's);
+//! * `HRP4_IOB_MOCK_CLOSE_FAILS`: `close_iob` closes but returns FALSE (a library that cannot
+//!   release the robot at the end of a run).
 //!
 //! Return values follow iob.h: `TRUE` (1), `FALSE` (0), `E_ID` (-1) for a bad id.
 
@@ -73,6 +75,8 @@ struct Plant {
     alarm: Option<(f64, usize, c_int)>,
     gyro_motion: f64,
     suspended: bool,
+    /// `close_iob` returns FALSE (after closing).
+    close_fails: bool,
     pgain: Vec<f64>,
     dgain: Vec<f64>,
     pgain_writes: u64,
@@ -155,6 +159,7 @@ pub extern "C" fn open_iob() -> c_int {
         alarm,
         gyro_motion: env("HRP4_IOB_MOCK_GYRO_MOTION").and_then(|v| v.parse().ok()).unwrap_or(0.0),
         suspended: env("HRP4_IOB_MOCK_SUSPENDED").is_some(),
+        close_fails: env("HRP4_IOB_MOCK_CLOSE_FAILS").is_some(),
         pgain: vec![f64::NAN; n],
         dgain: vec![f64::NAN; n],
         pgain_ramped: vec![true; n],
@@ -200,7 +205,11 @@ pub extern "C" fn close_iob() -> c_int {
         });
         let _ = std::fs::write(path, serde_json::to_vec_pretty(&trace).unwrap_or_default());
     }
-    TRUE
+    if p.close_fails {
+        FALSE
+    } else {
+        TRUE
+    }
 }
 
 #[no_mangle]

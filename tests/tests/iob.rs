@@ -423,6 +423,22 @@ fn a_library_without_an_attitude_sensor_runs_on_the_estimated_attitude() {
 }
 
 #[test]
+fn a_library_that_refuses_to_close_is_reported_and_the_run_still_ends_with_its_summary() {
+    // The HAL stops its backend at the end of the run (unlock_iob, close_iob, each checked); a
+    // close_iob that returns FALSE is a typed error the summary lists as a fault, and the run
+    // still writes its summary and leaves nothing behind (run_in checks both).
+    let run = run_on_mock_with("iob_close_fails", "", &half_sitting_angles(), &[("HRP4_IOB_MOCK_CLOSE_FAILS", "1")]);
+    let faults = faults(&run.summary);
+    let closing: Vec<_> = faults.iter().filter(|f| f.starts_with("hal: stopping the backend failed:")).collect();
+    assert_eq!(closing.len(), 1, "{faults:?}");
+    assert!(closing[0].contains("`close_iob` returned 0 at the end of the run"), "{}", closing[0]);
+    let calls = calls(&run.trace);
+    let names: Vec<_> = calls.iter().map(|(n, _)| n.as_str()).collect();
+    let (unlock, close) = (names.iter().position(|n| *n == "unlock_iob"), names.iter().position(|n| *n == "close_iob"));
+    assert!(unlock.is_some() && unlock < close, "unlocked, then closed: {names:?}");
+}
+
+#[test]
 fn on_the_robot_the_hal_holds_the_posture_after_the_supervisor_dies() {
     // `kill -9` of `stack run` 1 s into a 3 s run on the mock iob: the HAL gets SIGTERM from the
     // kernel like every child, but on the robot it goes on to the end of the run holding the last
