@@ -4,6 +4,8 @@
 
 use std::fmt;
 
+use crate::backend::BackendError;
+
 /// What the robot's status polling found on one joint.
 #[derive(Debug, Clone, PartialEq)]
 pub enum HardwareFault {
@@ -86,7 +88,7 @@ pub enum HalFault {
         t: f64,
     },
     /// Stopping the backend failed (the robot's library refused to unlock or close).
-    StopFailed(String),
+    StopFailed(BackendError),
     /// Commands came again after the safety filter had held the posture.
     CommandsResumed {
         /// When [s].
@@ -174,11 +176,6 @@ impl fmt::Display for HalFault {
             }
         }
     }
-}
-
-/// Serialises faults as their texts (the summaries' `faults`).
-pub fn serialize_texts<S: serde::Serializer, T: fmt::Display>(faults: &[T], s: S) -> Result<S::Ok, S::Error> {
-    s.collect_seq(faults.iter().map(ToString::to_string))
 }
 
 #[cfg(test)]

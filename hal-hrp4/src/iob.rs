@@ -356,19 +356,21 @@ fn optional<T: Copy>(library: &libloading::Library, name: &'static str) -> Optio
 }
 
 /// `Ok` when the iob call `name` returned TRUE, else the error naming the call and its value.
-fn expect_true_at_end(path: &Path, name: &'static str, ret: c_int) -> Result<(), IobError> {
-    if ret == TRUE {
-        Ok(())
-    } else {
-        Err(IobError::Release(path.to_path_buf(), name, i64::from(ret)))
-    }
+fn expect_true(path: &Path, name: &'static str, ret: c_int) -> Result<(), IobError> {
+    expect_true_or(path, name, ret, IobError::Call)
 }
 
-fn expect_true(path: &Path, name: &'static str, ret: c_int) -> Result<(), IobError> {
+/// [`expect_true`] with the error `error` (the call's phase: servo-on, or the end of the run).
+fn expect_true_or(
+    path: &Path,
+    name: &'static str,
+    ret: c_int,
+    error: fn(PathBuf, &'static str, i64) -> IobError,
+) -> Result<(), IobError> {
     if ret == TRUE {
         Ok(())
     } else {
-        Err(IobError::Call(path.to_path_buf(), name, i64::from(ret)))
+        Err(error(path.to_path_buf(), name, i64::from(ret)))
     }
 }
 
@@ -448,9 +450,7 @@ impl Session {
         self.locked = true;
         Ok(())
     }
-}
 
-impl Session {
     /// Ends the session: `unlock_iob` (when this process holds the lock) and `close_iob`, each
     /// checked; a second call does nothing.
     fn close(&mut self, path: &Path) -> Result<(), IobError> {
@@ -459,11 +459,11 @@ impl Session {
         }
         self.open = false;
         let unlocked = if std::mem::take(&mut self.locked) {
-            expect_true_at_end(path, "unlock_iob", unsafe { (self.api.unlock_iob)() })
+            expect_true_or(path, "unlock_iob", unsafe { (self.api.unlock_iob)() }, IobError::Release)
         } else {
             Ok(())
         };
-        let closed = expect_true_at_end(path, "close_iob", unsafe { (self.api.close_iob)() });
+        let closed = expect_true_or(path, "close_iob", unsafe { (self.api.close_iob)() }, IobError::Release);
         unlocked.and(closed)
     }
 }

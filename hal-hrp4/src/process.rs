@@ -7,7 +7,6 @@
 //! * Real time: every 5 ms on the wall clock (absolute deadlines, SCHED_FIFO where permitted),
 //!   apply the newest command, step, publish.
 //!
-//!
 //! Each period is a short pipeline of the HAL's parts: the command side ([`CommandIntake`]: the
 //! rt-loop's commands through the safety filter), the backend ([`Backend`]: the robot or its
 //! simulation), the sensor side ([`SensorOutput`]: the frame with the scenario's sensor model and
@@ -115,7 +114,7 @@ pub struct HalSummary {
     /// Whether the run stopped early on SIGINT/SIGTERM.
     pub interrupted: bool,
     /// Faults observed or injected, in order (their texts in the summary).
-    #[serde(serialize_with = "crate::fault::serialize_texts")]
+    #[serde(serialize_with = "rt_support::child_process::serialize_texts")]
     pub faults: Vec<HalFault>,
     /// What the backend probed and did at start (the robot: its features, conventions, gains)
     /// and its failure counters.
@@ -449,7 +448,7 @@ fn serve<B: Backend>(
         summary.faults.push(fault);
     }
     if let Err(e) = plant.stop() {
-        summary.faults.push(HalFault::StopFailed(e.to_string()));
+        summary.faults.push(HalFault::StopFailed(e));
     }
     summary.backend_report = plant.report();
     if summary.publish_failures.sensors > 0 {

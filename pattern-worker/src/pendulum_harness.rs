@@ -194,6 +194,18 @@ pub fn run(controller: &mut dyn Controller) -> Outcome {
     run_with(controller, &IMPULSES)
 }
 
+/// Adds to the CoM velocity `cd` the impulses (time [s], velocity change [m/s]) due at `t`, and
+/// removes them from `impulses`.
+pub fn apply_impulses(impulses: &mut Vec<(f64, [f64; 2])>, t: f64, cd: &mut Vector2<f64>) {
+    impulses.retain(|(at, dv)| {
+        let due = t + 1e-9 >= *at;
+        if due {
+            *cd += Vector2::new(dv[0], dv[1]);
+        }
+        !due
+    });
+}
+
 /// Runs `controller` through the benchmark's schedule with the given CoM velocity impulses.
 pub fn run_with(controller: &mut dyn Controller, impulses: &[(f64, [f64; 2])]) -> Outcome {
     run_from_height(controller, HEIGHT, impulses)
@@ -221,14 +233,7 @@ pub fn run_from_height(controller: &mut dyn Controller, height: f64, impulses: &
     let mut impulses = impulses.to_vec();
     for k in 0..steps {
         let t = k as f64 * DT;
-        impulses.retain(|(ti, dv)| {
-            if t + 1e-9 >= *ti {
-                cd += Vector2::new(dv[0], dv[1]);
-                false
-            } else {
-                true
-            }
-        });
+        apply_impulses(&mut impulses, t, &mut cd);
         let start = std::time::Instant::now();
         let (contact, lambda) = controller.contact(t, &Vector3::new(c.x, c.y, cz), &Vector3::new(cd.x, cd.y, czd), &z);
         z = contact;

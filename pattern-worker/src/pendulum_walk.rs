@@ -17,7 +17,7 @@
 //! schedule is not a footstep plan (a pendulum there steps onto each footstep at once, without a
 //! swing), and it closes each generator's core on the measured state without a stabilizer.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector2;
 use robot_model::footstep_plan::Plan;
 use robot_model::pendulum::lipm_step;
 use robot_model::scenario::{Generator, CONTROL_PERIOD_S};
@@ -25,6 +25,7 @@ use robot_model::stabilizer::DcmFeedbackParams;
 use robot_model::RobotConfig;
 use shm_types::{PlanRequest, Preview, PreviewSample};
 
+use crate::pendulum_harness::apply_impulses;
 use crate::walking_pattern::WalkingPattern;
 
 /// Standing time after the plan's end before the final state is measured [s].
@@ -64,7 +65,7 @@ pub fn run(plan: &Plan, config: &RobotConfig, generator: Generator, impulses: &[
     let end_time = pattern.timeline().end() + SETTLE_S;
     let goal = pattern.timeline().at(end_time).zmp;
     let height = pattern.timeline().com_height();
-    let (mut c, mut cd) = ((start + Vector3::new(0.0, 0.0, height)).xy(), Vector2::zeros());
+    let (mut c, mut cd) = (start.xy(), Vector2::zeros());
     let mut preview = Box::new(Preview::zeroed());
     let mut request = PlanRequest::zeroed();
     request.com = [c.x, c.y, start.z + height];
@@ -75,13 +76,7 @@ pub fn run(plan: &Plan, config: &RobotConfig, generator: Generator, impulses: &[
     let mut impulses = impulses.to_vec();
     for k in 0..periods {
         let t = k as f64 * CONTROL_PERIOD_S;
-        impulses.retain(|(at, dv)| {
-            let due = t + 1e-9 >= *at;
-            if due {
-                cd += Vector2::new(dv[0], dv[1]);
-            }
-            !due
-        });
+        apply_impulses(&mut impulses, t, &mut cd);
         // The worker re-plans from the reference, as the rt-loop requests it.
         if k % REPLAN_CYCLES == 0 {
             if k > 0 {

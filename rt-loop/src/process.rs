@@ -580,8 +580,9 @@ pub struct RtLoopSummary {
     pub preview_age_max_cycles: Option<u32>,
     /// What the real-time set-up achieved.
     pub rt_setup: RtSetupSummary,
-    /// The faults' texts ([`crate::fault::Fault`]).
-    pub faults: Vec<String>,
+    /// The faults, in order (their texts in the summary).
+    #[serde(serialize_with = "rt_support::child_process::serialize_texts")]
+    pub faults: Vec<Fault>,
     /// The longest stall [ms] (real time).
     pub longest_stall_ms: f64,
     /// Stalls of two periods or more.
@@ -704,7 +705,7 @@ impl RtLoopSummary {
                 sched_fifo: report.fifo,
                 memory_locked: report.memory_locked,
             },
-            faults: stats.faults.iter().map(ToString::to_string).collect(),
+            faults: stats.faults.clone(),
             longest_stall_ms: stats.longest_stall_ns as f64 * 1e-6,
             stalls: stats.stall_count,
             max_base_tilt_deg: stats.max_base_tilt.to_degrees(),

@@ -84,6 +84,12 @@ pub fn write_summary<T: serde::Serialize, E>(args: &ChildArgs, summary: &T) -> R
     crate::fs::write_atomically(path, &bytes).map_err(|e| ChildError::Summary(path.clone(), e))
 }
 
+/// Serialises typed faults as their texts, the `faults` of every child's summary (`#[serde(
+/// serialize_with = "rt_support::child_process::serialize_texts")]`).
+pub fn serialize_texts<S: serde::Serializer, T: fmt::Display>(faults: &[T], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(faults.iter().map(ToString::to_string))
+}
+
 /// Arguments of a child process, as `stack run` passes them.
 #[derive(Debug, Clone, Parser)]
 pub struct ChildArgs {

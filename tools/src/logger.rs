@@ -199,23 +199,20 @@ pub fn run(options: &LoggerOptions) -> Result<Value, String> {
     signals::install_termination_handler();
     let domain = Domain::new(&options.domain).map_err(|e| e.to_string())?;
     let node = domain.node("logger").map_err(|e| e.to_string())?;
-    let e = |e: services::PortError| e.to_string();
+    let e = |e: iceoryx2::port::subscriber::SubscriberCreateError| services::PortError::from(e).to_string();
     let telemetry = services::telemetry(&node).map_err(|x| x.to_string())?;
-    let telemetry_sub =
-        telemetry.subscriber_builder().buffer_size(services::TELEMETRY_BUFFER).create().map_err(|x| e(x.into()))?;
+    let telemetry_sub = telemetry.subscriber_builder().buffer_size(services::TELEMETRY_BUFFER).create().map_err(e)?;
     let sensors = services::sensors(&node).map_err(|x| x.to_string())?;
-    let sensors_sub =
-        sensors.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
+    let sensors_sub = sensors.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(e)?;
     let commands = services::commands(&node).map_err(|x| x.to_string())?;
-    let commands_sub =
-        commands.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
+    let commands_sub = commands.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(e)?;
     let truth = services::ground_truth(&node).map_err(|x| x.to_string())?;
-    let truth_sub = truth.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
+    let truth_sub = truth.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(e)?;
     let walk_commands = services::walk_commands(&node).map_err(|x| x.to_string())?;
-    let walk_commands_sub = walk_commands.subscriber_builder().create().map_err(|x| e(x.into()))?;
+    let walk_commands_sub = walk_commands.subscriber_builder().create().map_err(e)?;
     // Opened last: the supervisor waits for this subscriber to know the logger is connected.
     let status = services::hal_status(&node).map_err(|x| x.to_string())?;
-    let status_sub = status.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(|x| e(x.into()))?;
+    let status_sub = status.subscriber_builder().buffer_size(services::LOG_BUFFER).create().map_err(e)?;
 
     let label = options.out.as_ref().map_or("the live view".to_string(), |p| p.display().to_string());
     let mcap = match &options.out {
