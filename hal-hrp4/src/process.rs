@@ -113,6 +113,8 @@ pub struct HalSummary {
     pub wall_time_s: f64,
     /// Whether the run stopped early on SIGINT/SIGTERM.
     pub interrupted: bool,
+    /// The CPUs the HAL may run on, after its set-up (docs/running.md, "Cores").
+    pub cpus: Vec<usize>,
     /// Faults observed or injected, in order (their texts in the summary).
     #[serde(serialize_with = "rt_support::child_process::serialize_texts")]
     pub faults: Vec<HalFault>,
@@ -358,7 +360,7 @@ fn serve<B: Backend>(
     let filter = SafetyFilter::new(model, &first.q[..n], CONTROL_PERIOD_S, robot.safety.stale_command_cycles);
     let mut commands =
         CommandIntake::new(command_subscriber, command_listener, filter, robot.safety.stale_command_cycles);
-    let mut summary = HalSummary { backend, ..Default::default() };
+    let mut summary = HalSummary { backend, cpus: rt_setup::allowed_cpus(), ..Default::default() };
     let cycles = scenario.cycles();
     let wall_start = Instant::now();
     let mut next_deadline = clock::monotonic_ns();

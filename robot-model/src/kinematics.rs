@@ -64,18 +64,24 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, base: &Isometry3<f64>,
         let pose = match link.parent {
             None => *base,
             Some(p) => {
-                let motion = match link.joint {
-                    JointKind::Fixed => Isometry3::identity(),
+                // parent * origin * motion, without the products by identities: a fixed joint's
+                // motion is the identity and a revolute one's has no translation (the same
+                // result to the bit, as x + R 0 = x and q 1 = q exactly).
+                let joint_frame = data.link_poses[p] * link.joint_origin;
+                match link.joint {
+                    JointKind::Fixed => joint_frame,
                     JointKind::Revolute { index, axis } => Isometry3::from_parts(
-                        Translation3::identity(),
-                        UnitQuaternion::from_axis_angle(&axis, q[index]),
+                        joint_frame.translation,
+                        joint_frame.rotation * UnitQuaternion::from_axis_angle(&axis, q[index]),
                     ),
-                    JointKind::Prismatic { index, axis } => Isometry3::from_parts(
-                        Translation3::from(axis.into_inner() * q[index]),
-                        UnitQuaternion::identity(),
-                    ),
-                };
-                data.link_poses[p] * link.joint_origin * motion
+                    JointKind::Prismatic { index, axis } => {
+                        joint_frame
+                            * Isometry3::from_parts(
+                                Translation3::from(axis.into_inner() * q[index]),
+                                UnitQuaternion::identity(),
+                            )
+                    }
+                }
             }
         };
         data.link_poses[i] = pose;
@@ -104,6 +110,7 @@ pub fn point_position(data: &Data, link: usize, local: &Vector3<f64>) -> Vector3
 }
 
 /// World axis and origin of the joint that moves `link`, after [`forward_kinematics`].
+#[inline]
 fn joint_axis_world(model: &Model, data: &Data, link: usize) -> Option<(usize, bool, Vector3<f64>, Vector3<f64>)> {
     let l = &model.links[link];
     let (index, prismatic, axis) = match l.joint {

@@ -63,6 +63,10 @@ pub struct WholeBodyIk {
     rhs: DVector<f64>,
     /// Per free column: its right-hand side.
     free_rhs: Vec<f64>,
+    /// The CoM Jacobian's frame columns, gathered.
+    frame_com: Vec<[f64; 3]>,
+    /// Scratch: one frame task's Jacobian columns, gathered (the longest chain's length).
+    gathered: Vec<[f64; 6]>,
     /// The velocity over all columns.
     solution: DVector<f64>,
     posture: Vec<f64>,
@@ -88,6 +92,7 @@ impl WholeBodyIk {
         let position = |c: usize| frame_columns.iter().position(|&f| f == c).expect("a chain column is a frame column");
         let chains = columns.map(|chain| chain.into_iter().map(|c| (c, position(c))).collect());
         let (m, f) = (frame_columns.len(), free_columns.len());
+        let longest = chains.iter().map(Vec::len).max().unwrap_or(0);
         Some(Self {
             data: Data::new(model),
             soles,
@@ -100,6 +105,8 @@ impl WholeBodyIk {
             normal: DMatrix::zeros(m, m),
             rhs: DVector::zeros(m),
             free_rhs: vec![0.0; f],
+            frame_com: vec![[0.0; 3]; m],
+            gathered: vec![[0.0; 6]; longest],
             solution: DVector::zeros(dof),
             posture: q.to_vec(),
             lower: model.joints.iter().map(|j| j.lower).collect(),
@@ -124,17 +131,43 @@ impl WholeBodyIk {
         )
     }
 
-    /// Adds `w |J v - target|^2` for the three rows from `first_row` of the frame Jacobian in
-    /// `self.jac`, over the columns of `chain` (the others are zero: [`kinematics::chain_columns`]),
-    /// to the lower triangle of the normal matrix (all that the Cholesky reads) and to its
-    /// right-hand side.
-    fn add_frame_rows(&mut self, chain: usize, first_row: usize, w: f64, target: &Vector3<f64>) {
-        let columns = &self.chains[chain];
-        for (i, &(b, rb)) in columns.iter().enumerate() {
-            let jb = self.jac.fixed_view::<3, 1>(first_row, b).into_owned();
-            self.rhs[rb] += w * jb.dot(target);
-            for &(a, ra) in &columns[i..] {
-                self.normal[(ra, rb)] += w * self.jac.fixed_view::<3, 1>(first_row, a).dot(&jb);
+    /// Adds `w |J v - target|^2` for the frame Jacobian in `self.jac`, over the columns of `chain`
+    /// (the others are zero: [`kinematics::chain_columns`]), to the lower triangle of the normal
+    /// matrix (all that the Cholesky reads) and to its right-hand side: the angular rows towards
+    /// `angular`, after the linear rows towards `linear` when `LINEAR` (each entry takes the two
+    /// terms in that order, as two calls of one block each would add them).
+    fn add_frame_rows<const LINEAR: bool>(
+        &mut self,
+        chain: usize,
+        w: f64,
+        linear: &Vector3<f64>,
+        angular: &Vector3<f64>,
+    ) {
+        let Self { chains, jac, normal, rhs, gathered, .. } = self;
+        let columns = &chains[chain];
+        // The chain's columns of the 6-row, column-major Jacobian, side by side.
+        let jac = jac.as_slice();
+        for (g, &(c, _)) in gathered.iter_mut().zip(columns) {
+            g.copy_from_slice(&jac[6 * c..6 * c + 6]);
+        }
+        let gathered = &gathered[..columns.len()];
+        let rows = normal.nrows();
+        let normal = normal.as_mut_slice();
+        let (linear, angular) = ([linear.x, linear.y, linear.z], [angular.x, angular.y, angular.z]);
+        let split = |j: &[f64; 6]| ([j[0], j[1], j[2]], [j[3], j[4], j[5]]);
+        for (i, (jb, &(_, rb))) in gathered.iter().zip(columns).enumerate() {
+            let (bl, ba) = split(jb);
+            if LINEAR {
+                rhs[rb] += w * dot3(&bl, &linear);
+            }
+            rhs[rb] += w * dot3(&ba, &angular);
+            let below = &mut normal[rb * rows..(rb + 1) * rows];
+            for (ja, &(_, ra)) in gathered[i..].iter().zip(&columns[i..]) {
+                let (al, aa) = split(ja);
+                if LINEAR {
+                    below[ra] += w * dot3(&al, &bl);
+                }
+                below[ra] += w * dot3(&aa, &ba);
             }
         }
     }
@@ -157,8 +190,7 @@ impl WholeBodyIk {
             kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
             let dp = (targets.feet[f].translation.vector - pose.translation.vector) * params.gain;
             let dr = (targets.feet[f].rotation * pose.rotation.inverse()).scaled_axis() * params.gain;
-            self.add_frame_rows(f, 0, params.w_foot, &dp);
-            self.add_frame_rows(f, 3, params.w_foot, &dr);
+            self.add_frame_rows::<true>(f, params.w_foot, &dp, &dr);
         }
         // Pelvis and chest: orientation only.
         for (chain, link, target, w) in
@@ -166,7 +198,7 @@ impl WholeBodyIk {
         {
             kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
             let dr = (target * self.data.link_poses[link].rotation.inverse()).scaled_axis() * params.gain;
-            self.add_frame_rows(chain, 3, w, &dr);
+            self.add_frame_rows::<false>(chain, w, &zero, &dr);
         }
         // CoM, posture and damping. The free columns' block is D + w Jf' Jf (D diagonal), so by
         // Woodbury, with H = Jf D^-1 Jf' and K = (I / w + H)^-1, eliminating them leaves the CoM
@@ -199,14 +231,21 @@ impl WholeBodyIk {
         let weight = Matrix3::identity() * w - (h - h * k * h) * (w * w);
         let target = dc - (u - h * (k * u));
         let m = self.frame_columns.len();
+        for (rb, &b) in self.frame_columns.iter().enumerate() {
+            let j = self.com_column(b);
+            self.frame_com[rb] = [j.x, j.y, j.z];
+        }
+        let target = [target.x, target.y, target.z];
         for rb in 0..m {
             let b = self.frame_columns[rb];
-            let jb = self.com_column(b);
-            let wb = weight * jb;
-            self.rhs[rb] += w * jb.dot(&target) + posture_rhs(self, b);
-            self.normal[(rb, rb)] += diagonal(b);
-            for ra in rb..m {
-                self.normal[(ra, rb)] += self.com_column(self.frame_columns[ra]).dot(&wb);
+            let jb = self.frame_com[rb];
+            let wb = weight * Vector3::from(jb);
+            let wb = [wb.x, wb.y, wb.z];
+            self.rhs[rb] += w * dot3(&jb, &target) + posture_rhs(self, b);
+            let below = &mut self.normal.as_mut_slice()[rb * m..(rb + 1) * m];
+            below[rb] += diagonal(b);
+            for (x, ja) in below[rb..].iter_mut().zip(&self.frame_com[rb..]) {
+                *x += dot3(ja, &wb);
             }
         }
         if !cholesky_in_place(&mut self.normal, m) {
@@ -250,6 +289,11 @@ impl WholeBodyIk {
         );
         &self.q
     }
+}
+
+/// `a . b` in nalgebra's order for 3-vectors, `(a0 b0 + a1 b1) + a2 b2`.
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 #[cfg(test)]

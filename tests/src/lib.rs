@@ -95,10 +95,11 @@ pub fn write_scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
     path
 }
 
-/// `stack run SCENARIO --summary DIR/summary.json --domain DOMAIN` as a command.
+/// `stack run SCENARIO --summary DIR/summary.json --domain DOMAIN --share-cores` as a command
+/// (the test harness runs tests side by side, so their stacks share the cores).
 pub fn stack_command(scenario: &Path, summary: &Path, domain: &str) -> Command {
     let mut cmd = Command::new(bin_dir().join("stack"));
-    cmd.arg("run").arg(scenario).arg("--summary").arg(summary).arg("--domain").arg(domain);
+    cmd.arg("run").arg(scenario).arg("--summary").arg(summary).arg("--domain").arg(domain).arg("--share-cores");
     cmd.stdin(Stdio::null());
     cmd
 }

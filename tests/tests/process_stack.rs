@@ -51,6 +51,37 @@ fn a_lockstep_stand_answers_every_sensor_frame_with_exactly_one_command() {
 }
 
 #[test]
+fn a_lockstep_hal_runs_on_the_rt_loop_s_core_unless_the_cores_are_shared() {
+    // The HAL's summary reports the CPUs it was allowed after its set-up.
+    let cpus = |s: &Value| -> Vec<u64> { s["processes"]["hal"]["cpus"].as_array().unwrap().iter().map(u).collect() };
+    let dir = temp_dir("cores");
+    let scenario =
+        write_scenario(&dir, "cores", "name = \"cores\"\nduration = 0.5\nmode = \"lockstep\"\nstabilizer = \"none\"\n");
+    let rt_core = robot_model::RobotConfig::hrp4c_defaults().unwrap().rt.core as u64;
+    let ours: Vec<u64> = rt_support::rt_setup::allowed_cpus().into_iter().map(|c| c as u64).collect();
+
+    // `run_stack` shares the cores (the tests run side by side): the HAL may run on all of ours.
+    let domain_shared = domain("cores_shared");
+    let (output, summary) = run_stack(&scenario, &dir, &domain_shared);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(cpus(&summary.unwrap()), ours);
+
+    // By default the lockstep HAL is started on the rt-loop's core (when this process may use it).
+    let domain_pinned = domain("cores_pinned");
+    let path = dir.join("pinned.json");
+    let status = std::process::Command::new(bin_dir().join("stack"))
+        .args(["run", scenario.to_str().unwrap(), "--domain", &domain_pinned, "--summary", path.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let expected = if ours.contains(&rt_core) { vec![rt_core] } else { ours.clone() };
+    assert_eq!(cpus(&read_summary(&path).unwrap()), expected);
+    assert_no_resources_left(&domain_shared);
+    assert_no_resources_left(&domain_pinned);
+}
+
+#[test]
 fn killing_the_worker_mid_run_leaves_the_rt_loop_running_and_standing() {
     let dir = temp_dir("kill_worker");
     let domain = domain("kill_worker");

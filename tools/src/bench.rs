@@ -112,6 +112,7 @@ fn stack_round(
         bin_dir: bin_dir.clone(),
         log: None,
         live: None,
+        share_cores: false,
     };
     let outcome = supervisor::run(&options).map_err(|e| e.to_string())?;
     if !outcome.clean {

@@ -76,6 +76,10 @@ enum Cmd {
         /// iceoryx2 domain (resource prefix) of this stack; default "hrp4".
         #[arg(long)]
         domain: Option<String>,
+        /// Leave the lockstep HAL free to run on any core (by default it runs on the rt-loop's);
+        /// for runs side by side, as `stack sweep --jobs 2` starts them.
+        #[arg(long)]
+        share_cores: bool,
     },
     /// Drive a walk on command (a scenario with `live_commands = true` run in the same domain):
     /// keys on a terminal (w/s forward-back, a/d left-right, q/e turn, x in place, space stop,
@@ -698,7 +702,7 @@ fn main() -> ExitCode {
             );
             code
         }
-        Cmd::Run { scenario, summary, log, live, domain } => {
+        Cmd::Run { scenario, summary, log, live, domain, share_cores } => {
             let options = RunOptions {
                 scenario,
                 summary,
@@ -706,6 +710,7 @@ fn main() -> ExitCode {
                 bin_dir: std::env::var_os("HRP4_STACK_BIN_DIR").map(PathBuf::from),
                 log,
                 live,
+                share_cores,
             };
             match supervisor::run(&options) {
                 Ok(outcome) => {

@@ -121,6 +121,7 @@ fn trial(
         bin_dir: options.bin_dir.clone(),
         log: None,
         live: None,
+        share_cores: false,
     })
     .map_err(PushSearchError::Run)?;
     let s = &outcome.summary;

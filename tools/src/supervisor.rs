@@ -111,6 +111,12 @@ pub struct RunOptions {
     /// Serve the streams live over the Foxglove WebSocket protocol at this `HOST:PORT`
     /// (crate::live), from the logger.
     pub live: Option<String>,
+    /// Leave the HAL free to run on any core in lockstep. By default a lockstep HAL runs on the
+    /// rt-loop's core (docs/running.md, "Cores"): the two take turns, so the frame and the
+    /// command wake their reader on the same core, and the core does not idle between them.
+    /// Runs side by side (`stack sweep --jobs 2`, the tests) share the cores instead, or every
+    /// run's HAL would crowd onto the one core.
+    pub share_cores: bool,
 }
 
 /// Outcome of a run.
@@ -195,6 +201,8 @@ struct Launcher {
     run_dir: PathBuf,
     log: Option<PathBuf>,
     live: Option<String>,
+    /// The core the HAL is started on (lockstep: the rt-loop's), or `None` to leave it free.
+    hal_core: Option<usize>,
 }
 
 impl Launcher {
@@ -219,12 +227,14 @@ impl Launcher {
         };
         let binary = role.binary();
         let supervisor = std::process::id() as libc::pid_t;
+        let core = self.hal_core.filter(|_| matches!(role, Role::Hal | Role::Logger));
         command.arg("--domain").arg(&self.domain).arg("--summary-out").arg(&summary_path).process_group(0);
         // The child learns of this process's death: SIGTERM from the kernel (each role's
         // termination path: the HAL ends, the rt-loop stops commanding, the worker exits, the
         // logger drains and finalizes). A supervisor that died before the request took effect is
         // caught by the parent check.
-        // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid, _exit).
+        // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid, _exit,
+        // sched_setaffinity).
         unsafe {
             command.pre_exec(move || {
                 if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong) != 0 {
@@ -232,6 +242,11 @@ impl Launcher {
                 }
                 if libc::getppid() != supervisor {
                     libc::_exit(1);
+                }
+                if let Some(core) = core {
+                    // A core that cannot be had leaves the HAL where it is, as the rt-loop's own
+                    // pinning does.
+                    let _ = rt_support::rt_setup::pin_process_to(core);
                 }
                 Ok(())
             });
@@ -474,7 +489,10 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    let (launcher, domain, stale_nodes_removed) = prepare(options)?;
+    let (mut launcher, domain, stale_nodes_removed) = prepare(options)?;
+    if scenario.mode == Mode::Lockstep && !options.share_cores {
+        launcher.hal_core = Some(scenario.robot_config()?.rt.core);
+    }
     let mut report = SupervisorReport { domain: launcher.domain.clone(), stale_nodes_removed, ..Default::default() };
     let run_dir = launcher.run_dir.clone();
 
@@ -643,8 +661,15 @@ fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> 
     // `RUN_DIR_PREFIX<supervisor pid>-<domain>`: what `clean_stale` looks for.
     let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
     std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
-    let launcher =
-        Launcher { bin_dir, scenario: scenario_path, domain: domain_name, run_dir, log, live: options.live.clone() };
+    let launcher = Launcher {
+        bin_dir,
+        scenario: scenario_path,
+        domain: domain_name,
+        run_dir,
+        log,
+        live: options.live.clone(),
+        hal_core: None,
+    };
     Ok((launcher, domain, stale_nodes_removed))
 }
 

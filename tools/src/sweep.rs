@@ -312,9 +312,11 @@ fn write(path: &Path, text: &str) -> Result<(), SweepError> {
 }
 
 /// The command of one run (the `stack` executable, the run's files, its own domain).
-fn command_of(stack: &Path, out: &Path, id: &str, domain_tag: u32) -> Vec<String> {
+/// The `stack run` command of run `id`; with `share_cores` (runs side by side) its HAL may run on
+/// any core (`stack run --share-cores`).
+fn command_of(stack: &Path, out: &Path, id: &str, domain_tag: u32, share_cores: bool) -> Vec<String> {
     let runs = out.join("runs");
-    vec![
+    let mut command = vec![
         stack.display().to_string(),
         "run".into(),
         runs.join(format!("{id}.toml")).display().to_string(),
@@ -322,7 +324,11 @@ fn command_of(stack: &Path, out: &Path, id: &str, domain_tag: u32) -> Vec<String
         runs.join(format!("{id}.json")).display().to_string(),
         "--domain".into(),
         format!("sw{domain_tag}x{id}"),
-    ]
+    ];
+    if share_cores {
+        command.push("--share-cores".into());
+    }
+    command
 }
 
 fn shell_quote(s: &str) -> String {
@@ -346,6 +352,8 @@ pub fn run(options: &SweepOptions) -> Result<Value, SweepError> {
     let out = std::fs::canonicalize(&options.out).map_err(|e| io(&options.out, e))?;
     let stack = std::env::current_exe().map_err(|e| SweepError::Io(format!("the stack executable: {e}")))?;
     let tag = std::process::id();
+    // Runs side by side (more than one job, or commands for another runner) share the cores.
+    let share_cores = options.jobs > 1 || options.emit_jobs.is_some();
     let mut manifest_runs = Vec::with_capacity(runs.len());
     for run in &runs {
         let table = run_table(options.base.as_deref(), &grid, run)?;
@@ -363,7 +371,7 @@ pub fn run(options: &SweepOptions) -> Result<Value, SweepError> {
             "block": run.block,
             "label": run.label(),
             "values": run.values.iter().zip(&run.labels).map(|((k, v), l)| json!({"key": k, "value": l, "raw": v.to_string()})).collect::<Vec<_>>(),
-            "command": command_of(&stack, &out, &run.id, tag),
+            "command": command_of(&stack, &out, &run.id, tag, share_cores),
         }));
     }
     let manifest = json!({
