@@ -116,9 +116,9 @@ pub fn apply(settings: &RtSettings) -> RtSetupReport {
     report
 }
 
-/// Restricts the calling process to `cpu`: a plain `sched_setaffinity(2)` call, async-signal-safe,
-/// so that it may run between `fork` and `exec`.
-pub fn pin_process_to(cpu: usize) -> std::io::Result<()> {
+/// Restricts the calling thread to `cpu` (and what it starts or execs afterwards: between `fork`
+/// and `exec`, the process): a plain `sched_setaffinity(2)` call, async-signal-safe.
+pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
     if cpu >= libc::CPU_SETSIZE as usize {
         return Err(std::io::Error::from_raw_os_error(libc::EINVAL));
     }
@@ -164,5 +164,22 @@ mod tests {
         });
         assert!(report.pinned_core.is_none());
         assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
+    }
+
+    #[test]
+    fn a_thread_pinned_to_one_of_its_cpus_may_run_on_that_one_only() {
+        let cpus = allowed_cpus();
+        assert!(!cpus.is_empty(), "the calling thread runs somewhere");
+        let last = *cpus.last().unwrap();
+        // In a thread of its own: the affinity is the calling thread's.
+        let pinned = std::thread::spawn(move || {
+            pin_to_cpu(last).expect("a CPU of our own set");
+            allowed_cpus()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(pinned, vec![last]);
+        assert_eq!(allowed_cpus(), cpus, "the other threads keep their set");
+        assert!(pin_to_cpu(libc::CPU_SETSIZE as usize).is_err(), "beyond the set's size");
     }
 }

@@ -249,7 +249,7 @@ impl Launcher {
                 if let Some(core) = core {
                     // A core that cannot be had leaves the HAL where it is, as the rt-loop's own
                     // pinning does.
-                    let _ = rt_support::rt_setup::pin_process_to(core);
+                    let _ = rt_support::rt_setup::pin_to_cpu(core);
                 }
                 Ok(())
             });
