@@ -18,12 +18,6 @@ use crate::safety_filter::{SafetyFilter, Staleness, Verdict};
 /// answering (it keeps holding the last safe posture and waiting).
 pub const LOCKSTEP_WATCHDOG: Duration = Duration::from_secs(2);
 
-/// How long the lockstep HAL polls for the answer before it blocks on the command event
-/// (docs/running.md, "Lockstep"): the rt-loop answers in about 30 us, and a HAL that is awake when
-/// the command comes spares both its own wake-up and the rt-loop's notification, which finds the
-/// previous one still pending and sends nothing.
-pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(200);
-
 /// What waiting for the answer to a frame ended with (lockstep).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Answer {
@@ -98,7 +92,6 @@ impl CommandIntake {
 
     /// Waits for the command answering frame `seq` at time `t` [s] (lockstep) and applies it.
     pub fn answer(&mut self, seq: u64, t: f64, summary: &mut HalSummary) -> Answer {
-        let start = Instant::now();
         loop {
             let mut answer: Option<JointCommand> = None;
             while let Ok(Some(sample)) = self.subscriber.receive() {
@@ -126,10 +119,6 @@ impl CommandIntake {
                 summary.faults.push(HalFault::NoLockstepCommand { seq, t, timeout_s: LOCKSTEP_WATCHDOG.as_secs() });
                 self.watchdog_reported = true;
                 return Answer::WatchdogExpired;
-            }
-            if start.elapsed() < LOCKSTEP_SPIN {
-                std::hint::spin_loop();
-                continue;
             }
             let _ = wake::wait(&self.listener, Duration::from_millis(50));
         }
