@@ -201,11 +201,10 @@ struct Launcher {
     run_dir: PathBuf,
     log: Option<PathBuf>,
     live: Option<String>,
-    /// The core the HAL is started on (lockstep: the rt-loop's), or `None` to leave it free.
+    /// The core the HAL is started on (lockstep: the rt-loop's), or `None` to leave it free. The
+    /// logger starts there too when it only drains the streams (no log file, no live view):
+    /// writing MCAP it would take the HAL's time on that core.
     hal_core: Option<usize>,
-    /// Whether the logger starts on the HAL's core too: only when it just drains the streams (no
-    /// log file, no live view); writing MCAP it would take the HAL's time on that core.
-    logger_with_hal: bool,
 }
 
 impl Launcher {
@@ -230,7 +229,8 @@ impl Launcher {
         };
         let binary = role.binary();
         let supervisor = std::process::id() as libc::pid_t;
-        let core = self.hal_core.filter(|_| role == Role::Hal || (role == Role::Logger && self.logger_with_hal));
+        let drains_only = self.log.is_none() && self.live.is_none();
+        let core = self.hal_core.filter(|_| role == Role::Hal || (role == Role::Logger && drains_only));
         command.arg("--domain").arg(&self.domain).arg("--summary-out").arg(&summary_path).process_group(0);
         // The child learns of this process's death: SIGTERM from the kernel (each role's
         // termination path: the HAL ends, the rt-loop stops commanding, the worker exits, the
@@ -495,7 +495,6 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     let (mut launcher, domain, stale_nodes_removed) = prepare(options)?;
     if scenario.mode == Mode::Lockstep && !options.share_cores {
         launcher.hal_core = Some(scenario.robot_config()?.rt.core);
-        launcher.logger_with_hal = launcher.log.is_none() && launcher.live.is_none();
     }
     let mut report = SupervisorReport { domain: launcher.domain.clone(), stale_nodes_removed, ..Default::default() };
     let run_dir = launcher.run_dir.clone();
@@ -673,7 +672,6 @@ fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> 
         log,
         live: options.live.clone(),
         hal_core: None,
-        logger_with_hal: false,
     };
     Ok((launcher, domain, stale_nodes_removed))
 }

@@ -311,9 +311,8 @@ fn write(path: &Path, text: &str) -> Result<(), SweepError> {
     std::fs::write(path, text).map_err(|e| io(path, e))
 }
 
-/// The command of one run (the `stack` executable, the run's files, its own domain).
-/// The `stack run` command of run `id`; with `share_cores` (runs side by side) its HAL may run on
-/// any core (`stack run --share-cores`).
+/// The command of one run (the `stack` executable, the run's files, its own domain); with
+/// `share_cores` (runs side by side) its HAL may run on any core (`stack run --share-cores`).
 fn command_of(stack: &Path, out: &Path, id: &str, domain_tag: u32, share_cores: bool) -> Vec<String> {
     let runs = out.join("runs");
     let mut command = vec![
