@@ -76,3 +76,43 @@ fn stack_teleop_walks_the_robot_in_real_time_and_a_second_teleop_is_refused() {
     assert_eq!(logged[1]["stop"], 1);
     assert_no_resources_left(&domain);
 }
+
+/// On a terminal (a pty, from util-linux's `script`), teleop reads keys one at a time, says
+/// whether it found a gamepad, and a session's keys are sent once each: `w` twice (0.05 then
+/// 0.1 m/s), then Esc stops and quits. This VM has no input devices: the gamepad's absence is
+/// what is checked here, and the keys still drive.
+#[test]
+fn stack_teleop_on_a_terminal_drives_from_the_keys_and_says_whether_a_gamepad_is_there() {
+    let domain = domain("teleop_tty");
+    let stack = bin_dir().join("stack");
+    let command = format!("{} teleop --domain {domain}", stack.display());
+    let mut script = Command::new("script")
+        .args(["-q", "-e", "-c", &command, "/dev/null"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("script (util-linux) runs teleop on a pty");
+    let mut keys = script.stdin.take().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    for key in [b'w', b'w', 0x1b] {
+        if keys.write_all(&[key]).and_then(|()| keys.flush()).is_err() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(400));
+    }
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while script.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    drop(keys);
+    let out = script.wait_with_output().expect("script ends with teleop");
+    // The pty merges teleop's stderr into script's stdout.
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text} {}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("w/s forward-back"), "{text}");
+    assert!(text.contains("gamepad"), "the gamepad's presence or absence is reported: {text}");
+    assert!(text.contains("vx +0.100 m/s"), "two key presses, 0.1 m/s: {text}");
+    assert!(text.contains("3 commands sent"), "{text}");
+    assert_no_resources_left(&domain);
+}

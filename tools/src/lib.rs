@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod foxglove_scene;
+pub mod gamepad;
 pub mod live;
 pub mod log_schema;
 pub mod logger;

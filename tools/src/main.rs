@@ -83,7 +83,9 @@ enum Cmd {
     },
     /// Drive a walk on command (a scenario with `live_commands = true` run in the same domain):
     /// keys on a terminal (w/s forward-back, a/d left-right, q/e turn, x in place, space stop,
-    /// Esc quit), else one `VX VY WZ` or `stop` per line of input (docs/walking.md).
+    /// Esc quit) and a gamepad when one is connected (left stick walks, right stick turns, South
+    /// stop, East in place, Start quit), else one `VX VY WZ` or `stop` per line of input
+    /// (docs/walking.md).
     Teleop {
         /// iceoryx2 domain of the running stack.
         #[arg(long, default_value = shm_types::services::DEFAULT_DOMAIN)]

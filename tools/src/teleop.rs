@@ -5,6 +5,8 @@
 //! * On a terminal: the keys change the velocity by a step (`w`/`s` forward and back, `a`/`d`
 //!   left and right, `q`/`e` turn left and right), `x` steps in place (zero velocity), space
 //!   stops (the feet side by side), Esc or Ctrl-C stops and quits.
+//! * On a terminal, a gamepad drives too, when one is connected ([`crate::gamepad`]: the left
+//!   stick walks, the right stick turns, South stops, East steps in place, Start quits).
 //! * Otherwise (a pipe, a script): one command per line, `VX VY WZ` [m/s, m/s, rad/s] or `stop`;
 //!   end of input quits.
 //!
@@ -20,6 +22,8 @@ use std::io::{BufRead, Read, Write};
 use robot_model::walk_command::WalkCommandConfig;
 use shm_types::services::{self, Domain, PortError, ServiceError};
 use shm_types::{Header, WalkCommandMessage};
+
+use crate::gamepad::{GamepadDriver, Gamepads};
 
 /// Velocity change of one key press: forward, sideways [m/s], turning [rad/s].
 pub const KEY_STEP: [f64; 3] = [0.05, 0.025, 0.05];
@@ -167,9 +171,19 @@ fn describe(input: Input) -> String {
 
 /// Drives the walk of domain `domain` until quit, the end of input or a termination signal,
 /// with `limits`; from the keys when stdin is a terminal, else from lines.
+/// Leaves nothing in shared memory: with no node of the domain left (no stack running), the
+/// domain's management segment iceoryx2 created with teleop's node is removed too.
 pub fn run(domain: &str, limits: &WalkCommandConfig) -> Result<TeleopReport, TeleopError> {
     rt_support::signals::install_termination_handler();
     let domain = Domain::new(domain).map_err(TeleopError::Service)?;
+    let report = session(&domain, limits);
+    // The node is gone with the session.
+    domain.release();
+    report
+}
+
+/// [`run`]'s session on `domain`, its node and publisher dropped at its end.
+fn session(domain: &Domain, limits: &WalkCommandConfig) -> Result<TeleopReport, TeleopError> {
     let node = domain.node(services::TELEOP_NODE).map_err(TeleopError::Service)?;
     let service = services::walk_commands(&node).map_err(TeleopError::Service)?;
     let publisher = service.publisher_builder().create().map_err(|e| TeleopError::Port(e.into()))?;
@@ -202,28 +216,45 @@ pub fn run(domain: &str, limits: &WalkCommandConfig) -> Result<TeleopReport, Tel
     };
     if terminal {
         eprintln!("w/s forward-back, a/d left-right, q/e turn, x in place, space stop, Esc quit");
+        let (mut gamepads, found) = Gamepads::open();
+        eprintln!("{found}");
+        let mut driver = GamepadDriver::new(limits);
         let _raw = RawTerminal::new().map_err(TeleopError::Terminal)?;
         let mut current = Input::Stop;
         let mut byte = [0u8; 1];
         let mut stdin = std::io::stdin();
-        loop {
+        'session: loop {
             if rt_support::signals::termination_requested() {
                 publish(Input::Quit, &mut report);
                 break;
             }
-            match stdin.read(&mut byte) {
-                Ok(1) => {
-                    if let Some(next) = key(current, byte[0], limits) {
-                        publish(next, &mut report);
-                        if next == Input::Quit {
-                            break;
-                        }
-                        current = next;
-                    }
-                }
-                Ok(_) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            // A key, or 0.1 s without one (the terminal's VTIME), then the gamepad's controls
+            // since: what they come to is sent once.
+            let mut next = match stdin.read(&mut byte) {
+                Ok(1) => key(current, byte[0], limits),
+                Ok(_) => None,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => None,
                 Err(e) => return Err(TeleopError::Terminal(e)),
+            };
+            if let Some(input) = next.take() {
+                publish(input, &mut report);
+                if input == Input::Quit {
+                    break;
+                }
+                current = input;
+            }
+            while let Some(control) = gamepads.as_mut().and_then(Gamepads::next_control) {
+                if let Some(input) = driver.update(next.unwrap_or(current), control) {
+                    if input == Input::Quit {
+                        publish(input, &mut report);
+                        break 'session;
+                    }
+                    next = Some(input);
+                }
+            }
+            if let Some(input) = next.filter(|&input| input != current) {
+                publish(input, &mut report);
+                current = input;
             }
         }
     } else {

@@ -1,7 +1,8 @@
 //! Project tasks, run as `cargo xtask <task>` (the cargo-xtask convention): one command each for
 //! what a fresh machine needs.
 //!
-//! * `setup`: fetch MuJoCo when missing (docs/design.md §7): the PyPI wheel `mujoco==3.17.0` ships
+//! * `setup`: check that libudev's development files are there (the gamepad of `stack teleop`),
+//!   and fetch MuJoCo when missing (docs/design.md §7): the PyPI wheel `mujoco==3.17.0` ships
 //!   `libmujoco.so.3.17.0` and its headers; it is downloaded with pip and extracted into the
 //!   git-ignored `third_party/mujoco/` (`lib/`, `include/`), which `.cargo/config.toml` points
 //!   `MUJOCO_DYNAMIC_LINK_DIR` at. Every other task runs it first.
@@ -37,6 +38,13 @@ fn mujoco_dir() -> PathBuf {
 }
 
 fn setup() -> Result<(), String> {
+    // `stack teleop`'s gamepad (gilrs) links libudev: say so before the build fails deep in it.
+    let udev = Command::new("pkg-config").args(["--exists", "libudev"]).status();
+    if !udev.is_ok_and(|s| s.success()) {
+        return Err("libudev's development files are missing (pkg-config finds no `libudev`): \
+                    install them, e.g. `apt-get install libudev-dev pkg-config`"
+            .into());
+    }
     let dir = mujoco_dir();
     let lib = dir.join("lib");
     let versioned = lib.join(format!("libmujoco.so.{MUJOCO_VERSION}"));
