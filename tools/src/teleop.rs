@@ -171,6 +171,7 @@ fn describe(input: Input) -> String {
 
 /// Drives the walk of domain `domain` until quit, the end of input or a termination signal,
 /// with `limits`; from the keys when stdin is a terminal, else from lines.
+///
 /// Leaves nothing in shared memory: with no node of the domain left (no stack running), the
 /// domain's management segment iceoryx2 created with teleop's node is removed too.
 pub fn run(domain: &str, limits: &WalkCommandConfig) -> Result<TeleopReport, TeleopError> {
@@ -230,29 +231,30 @@ fn session(domain: &Domain, limits: &WalkCommandConfig) -> Result<TeleopReport, 
             }
             // A key, or 0.1 s without one (the terminal's VTIME), then the gamepad's controls
             // since: what they come to is sent once.
-            let mut next = match stdin.read(&mut byte) {
+            let pressed = match stdin.read(&mut byte) {
                 Ok(1) => key(current, byte[0], limits),
                 Ok(_) => None,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => None,
                 Err(e) => return Err(TeleopError::Terminal(e)),
             };
-            if let Some(input) = next.take() {
+            if let Some(input) = pressed {
                 publish(input, &mut report);
                 if input == Input::Quit {
                     break;
                 }
                 current = input;
             }
+            let mut pad = None;
             while let Some(control) = gamepads.as_mut().and_then(Gamepads::next_control) {
-                if let Some(input) = driver.update(next.unwrap_or(current), control) {
+                if let Some(input) = driver.update(pad.unwrap_or(current), control) {
                     if input == Input::Quit {
                         publish(input, &mut report);
                         break 'session;
                     }
-                    next = Some(input);
+                    pad = Some(input);
                 }
             }
-            if let Some(input) = next.filter(|&input| input != current) {
+            if let Some(input) = pad.filter(|&input| input != current) {
                 publish(input, &mut report);
                 current = input;
             }
