@@ -42,7 +42,8 @@ impl Params {
     /// Thresholds for a robot of `mass` [kg]: touchdown at 10 % of its weight, liftoff below 5 %,
     /// 2 periods, a 0.15 s landing window, 0.3 s of late descent at 5 cm/s, a loaded foot held
     /// down for at most 0.1 s, swing targets followed at up to 1.2 m/s (the 2 m walk's swings
-    /// peak at about 0.95 m/s).
+    /// peak at about 0.95 m/s; a swing whose landing moves is followed faster:
+    /// [`crate::footstep_follower::FootstepFollower::track_landing`]).
     pub fn for_mass(mass: f64) -> Self {
         let weight = mass * robot_model::pendulum::GRAVITY;
         Self {

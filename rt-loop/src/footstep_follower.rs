@@ -87,6 +87,10 @@ struct Swinging {
     /// From the first cycle in the air: its time [s], and the horizontal translation [m] and yaw
     /// [rad] from the mapped preview target to where the foot's target was ([`Swinging::blend`]).
     blend: Option<(f64, Vector3<f64>, f64)>,
+    /// The landing foothold last seen for this swing, and the speed its moves since the first
+    /// one seen add to the swing's speed cap [m/s].
+    landing: Option<[f64; 4]>,
+    extra_speed: f64,
 }
 
 impl Swinging {
@@ -209,6 +213,23 @@ impl FootstepFollower {
         self.steps_completed = self.steps_completed.saturating_sub(1);
     }
 
+    /// Notes at time `t` [s] the landing foothold `landing` the preview in use gives step
+    /// `step`. When it moved since the last one seen for that step's swing (a walk on command
+    /// moved it to catch a push) by `d` [m], with `tau` [s] left to the planned touchdown, the
+    /// swing's speed cap rises by the peak speed of a quintic move of `d` over `tau`
+    /// (`1.875 d / tau`, `tau` at least 0.1 s): the foot is not held back from the landing it was
+    /// sent to, and an undisturbed swing keeps the cap.
+    pub fn track_landing(&mut self, t: f64, step: u32, landing: Option<[f64; 4]>) {
+        let (Some(s), Some(landing)) = (self.swing.as_mut().filter(|s| s.step == step), landing) else { return };
+        if let Some(last) = s.landing {
+            let d = (landing[0] - last[0]).hypot(landing[1] - last[1]);
+            if d > 1e-6 {
+                s.extra_speed += 1.875 * d / (s.end - t).max(0.1);
+            }
+        }
+        s.landing = Some(landing);
+    }
+
     /// The swing in the air (lifted, not landed): its foot and the preview's step index.
     pub fn swing_in_air(&self) -> Option<(usize, u32)> {
         self.swing.filter(|s| s.monitor.lifted() && !s.monitor.done()).map(|s| (s.foot, s.step))
@@ -257,6 +278,8 @@ impl FootstepFollower {
                     monitor: SwingMonitor::new(self.params, end),
                     end,
                     blend: None,
+                    landing: None,
+                    extra_speed: 0.0,
                 });
                 self.landed[foot] = None;
             }
@@ -298,7 +321,7 @@ impl FootstepFollower {
                     let from = last.targets[f].translation.vector;
                     let to = &mut targets[f].translation.vector;
                     let step = Vector3::new(to.x - from.x, to.y - from.y, 0.0);
-                    let most = self.params.max_swing_speed * robot_model::scenario::CONTROL_PERIOD_S;
+                    let most = (self.params.max_swing_speed + s.extra_speed) * robot_model::scenario::CONTROL_PERIOD_S;
                     if step.norm() > most {
                         let limited = from + step * (most / step.norm());
                         to.x = limited.x;
@@ -785,6 +808,29 @@ mod tests {
         assert!((xs[0] - (before + most)).abs() < 1e-12, "one bounded step: {} from {before}", xs[0]);
         assert!(xs.windows(2).all(|w| w[1] - w[0] <= most + 1e-12));
         assert!((xs[39] - (before + 0.2)).abs() < 1e-12, "reached: {}", xs[39]);
+    }
+
+    #[test]
+    fn a_swing_whose_landing_moves_in_the_air_is_followed_faster() {
+        // The target jumps 0.2 m, as above, 0.78 s before the planned touchdown (at 0.8 s); the
+        // landing foothold of step 1 moved by 0.2 m too, or stayed, or another step's moved.
+        let first_step = |moved: [f64; 4], step: u32| {
+            let (mut f, t) = lifted_off();
+            f.track_landing(t, 1, Some([0.3, -0.07, 0.0, 0.0]));
+            f.track_landing(t, step, Some(moved));
+            let before = f.last().unwrap().targets[RIGHT].translation.x;
+            let mut s = sample(ContactPhase::LeftSupport, 1, 0.4, 0.05);
+            s.sole_position[RIGHT][0] = before + 0.2;
+            (f.update(t, &s, [WEIGHT, 0.0], ORIGIN).unwrap().targets[RIGHT].translation.x - before, t)
+        };
+        let most = Params::for_mass(40.0).max_swing_speed * DT;
+        let (stayed, _) = first_step([0.3, -0.07, 0.0, 0.0], 1);
+        assert!((stayed - most).abs() < 1e-12, "{stayed} for {most}");
+        let (other, _) = first_step([0.5, -0.07, 0.0, 0.0], 2);
+        assert!((other - most).abs() < 1e-12, "another step's landing: {other}");
+        let (moved, t) = first_step([0.5, -0.07, 0.0, 0.0], 1);
+        let faster = most + 1.875 * 0.2 / (0.8 - t) * DT;
+        assert!((moved - faster).abs() < 1e-12, "{moved} for {faster}");
     }
 
     #[test]

@@ -150,6 +150,9 @@ pub struct FollowInput {
     pub fz: [f64; 2],
     /// The soles as the observer measures them.
     pub measured: [Isometry3<f64>; 2],
+    /// The landing foothold of the step in progress, as the preview in use has it (position
+    /// [m] and yaw [rad]).
+    pub landing: Option<[f64; 4]>,
 }
 
 /// The walk's state and its history over a run.
@@ -389,7 +392,7 @@ impl WalkSupervisor {
         input: &FollowInput,
         stats: &mut RunStats,
     ) -> Option<FootState> {
-        let FollowInput { pattern_t, safe_mode, valid, fz, measured } = *input;
+        let FollowInput { pattern_t, safe_mode, valid, fz, measured, landing: step_landing } = *input;
         let f = self.follower.as_mut()?;
         let landing = match self.state {
             WalkState::Halted { landing, .. } => landing.filter(|_| !safe_mode && valid),
@@ -419,6 +422,7 @@ impl WalkSupervisor {
         if safe_mode || !matches!(self.state, WalkState::Walking) || !valid {
             return f.last().copied();
         }
+        f.track_landing(pattern_t, sample.step, step_landing);
         let foot_state = f.update(pattern_t, sample, fz, measured);
         if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
             stats.record_landing_error(error.x, error.y);
@@ -603,7 +607,8 @@ mod tests {
         for cycle in start..start + swung {
             let t = cycle as f64 * DT;
             last = left_support(t0, t);
-            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz: [WEIGHT, 0.0], measured };
+            let input =
+                FollowInput { pattern_t: t, safe_mode: false, valid: true, fz: [WEIGHT, 0.0], measured, landing: None };
             walk.follow(Some(&last), &input, &mut stats);
         }
         let halt = start + swung;
@@ -620,7 +625,7 @@ mod tests {
         for cycle in from..to {
             let t = walk.pattern_cycle(cycle) as f64 * DT;
             let fz = if t >= touch { [WEIGHT / 2.0; 2] } else { [WEIGHT, 0.0] };
-            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz, measured };
+            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz, measured, landing: None };
             walk.follow(Some(&PreviewSample::zeroed()), &input, &mut stats);
         }
         walk.held_reference().expect("halted")

@@ -36,14 +36,15 @@ fn run_pushed_walk(test: &str, t: f64, force: [f64; 3], adjust_steps: bool) -> V
 
 #[test]
 fn a_sideways_push_mid_swing_is_caught_by_moving_the_landing_and_falls_without() {
-    // 8.5 N s leftwards in the left foot's swing (step 5), rightwards in the right foot's (step 6),
-    // each 0.3 s into the 0.8 s single support: beyond the ankles (`stack push-limit` without
-    // stepping: 7.0 and 6.3 N s survived, 7.8 and 7.0 fell; with it 10.9 and 9.4 survived).
-    for (t, force, name) in [(5.9, [0.0, 85.0, 0.0], "push_left"), (6.9, [0.0, -85.0, 0.0], "push_right")] {
+    // 10 N s leftwards in the left foot's swing (step 5), rightwards in the right foot's (step 6),
+    // each 0.3 s into the 0.8 s single support (the test): beyond the ankles (`stack
+    // push-limit` without stepping, 2026-12-23: 6.2 N s survived leftwards, 5.5 rightwards; with
+    // it see docs/walking.md's map).
+    for (t, force, name) in [(5.9, [0.0, 100.0, 0.0], "push_left"), (6.9, [0.0, -100.0, 0.0], "push_right")] {
         let s = run_pushed_walk(&format!("{name}_adjusted"), t, force, true);
         assert_walked_on_command(&s, 9, 1);
         let command = &s["processes"]["pattern_worker"]["command"];
-        // A landing moved out the push's way (by about 0.1 m).
+        // A landing moved out the push's way (by 0.17 to 0.19 m).
         let moved = f(&command["landing_move_max_m"]);
         assert!(command["landing_moves"].as_u64().unwrap() >= 1 && moved > 0.05, "{name}: {command}");
         let soles = &s["processes"]["hal"]["final_sole_positions"];
