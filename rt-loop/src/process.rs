@@ -244,9 +244,7 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
             valid,
             fz: estimate.foot_force_z,
             measured: [estimate.feet[LEFT].pose, estimate.feet[RIGHT].pose],
-            landing: reference.sample.as_ref().and_then(|sample| {
-                plan_link.previews().footholds().iter().find(|f| f.step == sample.step).map(|f| f.landing)
-            }),
+            footholds: plan_link.previews().footholds(),
         };
         let feet = walk.follow(reference.sample.as_ref(), &input, &mut stats);
         if let Some(stop) = walk.held_reference() {

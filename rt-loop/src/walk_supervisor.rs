@@ -139,7 +139,7 @@ impl fmt::Display for WalkFault {
 
 /// What the walk's cycle measures, for [`WalkSupervisor::follow`].
 #[derive(Debug, Clone, Copy)]
-pub struct FollowInput {
+pub struct FollowInput<'a> {
     /// Pattern time [s].
     pub pattern_t: f64,
     /// Whether the watchdog holds the loop in safe mode.
@@ -150,9 +150,8 @@ pub struct FollowInput {
     pub fz: [f64; 2],
     /// The soles as the observer measures them.
     pub measured: [Isometry3<f64>; 2],
-    /// The landing foothold of the step in progress, as the preview in use has it (position
-    /// [m] and yaw [rad]).
-    pub landing: Option<[f64; 4]>,
+    /// The footholds of the preview in use (a swing's landing may move while it is in the air).
+    pub footholds: &'a [PreviewFoothold],
 }
 
 /// The walk's state and its history over a run.
@@ -379,7 +378,7 @@ impl WalkSupervisor {
     pub fn follow(
         &mut self,
         sample: Option<&PreviewSample>,
-        input: &FollowInput,
+        input: &FollowInput<'_>,
         stats: &mut RunStats,
     ) -> Option<FootState> {
         self.cycle_feet = sample.and_then(|s| self.follow_sample(s, input, stats));
@@ -389,10 +388,10 @@ impl WalkSupervisor {
     fn follow_sample(
         &mut self,
         sample: &PreviewSample,
-        input: &FollowInput,
+        input: &FollowInput<'_>,
         stats: &mut RunStats,
     ) -> Option<FootState> {
-        let FollowInput { pattern_t, safe_mode, valid, fz, measured, landing: step_landing } = *input;
+        let FollowInput { pattern_t, safe_mode, valid, fz, measured, footholds } = *input;
         let f = self.follower.as_mut()?;
         let landing = match self.state {
             WalkState::Halted { landing, .. } => landing.filter(|_| !safe_mode && valid),
@@ -422,6 +421,7 @@ impl WalkSupervisor {
         if safe_mode || !matches!(self.state, WalkState::Walking) || !valid {
             return f.last().copied();
         }
+        let step_landing = footholds.iter().find(|h| h.step == sample.step).map(|h| h.landing);
         f.track_landing(pattern_t, sample.step, step_landing);
         let foot_state = f.update(pattern_t, sample, fz, measured);
         if let Some((_, error)) = foot_state.and_then(|s| s.touched_down) {
@@ -607,8 +607,14 @@ mod tests {
         for cycle in start..start + swung {
             let t = cycle as f64 * DT;
             last = left_support(t0, t);
-            let input =
-                FollowInput { pattern_t: t, safe_mode: false, valid: true, fz: [WEIGHT, 0.0], measured, landing: None };
+            let input = FollowInput {
+                pattern_t: t,
+                safe_mode: false,
+                valid: true,
+                fz: [WEIGHT, 0.0],
+                measured,
+                footholds: &[],
+            };
             walk.follow(Some(&last), &input, &mut stats);
         }
         let halt = start + swung;
@@ -625,7 +631,7 @@ mod tests {
         for cycle in from..to {
             let t = walk.pattern_cycle(cycle) as f64 * DT;
             let fz = if t >= touch { [WEIGHT / 2.0; 2] } else { [WEIGHT, 0.0] };
-            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz, measured, landing: None };
+            let input = FollowInput { pattern_t: t, safe_mode: false, valid: true, fz, measured, footholds: &[] };
             walk.follow(Some(&PreviewSample::zeroed()), &input, &mut stats);
         }
         walk.held_reference().expect("halted")
