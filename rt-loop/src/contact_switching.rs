@@ -36,6 +36,10 @@ pub struct Params {
     /// Fastest the swing foot's target moves horizontally [m/s]: a preview that jumps (a walk
     /// resumed after a halt, re-timed) is followed at this speed, not in one period.
     pub max_swing_speed: f64,
+    /// How long a landed foot must carry almost nothing (under half `liftoff_force`) before its
+    /// target is lowered to find the ground again [s] (longer than a touchdown's bounce:
+    /// [`crate::footstep_follower::FootstepFollower`]'s seating).
+    pub reseat_after: f64,
 }
 
 impl Params {
@@ -43,7 +47,8 @@ impl Params {
     /// 2 periods, a 0.15 s landing window, 0.3 s of late descent at 5 cm/s, a loaded foot held
     /// down for at most 0.1 s, swing targets followed at up to 1.2 m/s (the 2 m walk's swings
     /// peak at about 0.95 m/s; a swing whose landing moves is followed faster:
-    /// [`crate::footstep_follower::FootstepFollower::track_landing`]).
+    /// [`crate::footstep_follower::FootstepFollower::track_landing`]), a landed foot lowered
+    /// again after 0.05 s without load (a bounce on the stiffest servos lasts 2 to 3 periods).
     pub fn for_mass(mass: f64) -> Self {
         let weight = mass * robot_model::pendulum::GRAVITY;
         Self {
@@ -55,6 +60,7 @@ impl Params {
             max_liftoff_delay: 0.1,
             descent_speed: 0.05,
             max_swing_speed: 1.2,
+            reseat_after: 0.05,
         }
     }
 }

@@ -8,9 +8,11 @@
 //! * Touchdown (early, on time or late) ends the swing: the foot counts as in contact from then
 //!   on, even while the preview still says single support (early touchdown: double support
 //!   starts now), and it stays where it landed (its target at the touchdown, held until it
-//!   swings again). A foot the preview puts down but that has not touched the ground (late) does
-//!   not count as in contact. A missed touchdown stops walking (the caller stands still over the
-//!   support foot).
+//!   swings again), seated on the ground until it carries the robot alone: lowered onto its
+//!   foothold when it touched down above it, and further while it carries nothing
+//!   ([`FootstepFollower::seat`]). A foot the preview puts down but that has not touched the
+//!   ground (late) does not count as in contact. A missed touchdown stops walking (the caller
+//!   stands still over the support foot).
 //! * Steps completed: touchdowns of the plan's swings.
 //! * Two frames. The preview's targets are in the world (the plan's frame); the observer
 //!   anchors on where each foot *was measured* to land (real odometry, so placement errors do
@@ -115,6 +117,13 @@ pub struct FootstepFollower {
     swing: Option<Swinging>,
     /// Landed feet: control-model target at touchdown, measured pose in the world.
     landed: [Option<(Isometry3<f64>, Isometry3<f64>)>; 2],
+    /// Height of the ground under each landed foot [m] (its landing foothold's) while it is
+    /// seated ([`FootstepFollower::seat`]).
+    ground: [Option<f64>; 2],
+    /// The reference's share of the weight for each seated foot, the cycle before.
+    seat_share: [Option<f64>; 2],
+    /// Cycles each foot has carried almost nothing.
+    unloaded_for: [u32; 2],
     last: Option<FootState>,
     /// Touchdowns of planned swings.
     pub steps_completed: u32,
@@ -147,6 +156,9 @@ impl FootstepFollower {
             params,
             swing: None,
             landed: [None; 2],
+            ground: [None; 2],
+            seat_share: [None; 2],
+            unloaded_for: [0; 2],
             last: None,
             steps_completed: 0,
             early_touchdowns: 0,
@@ -191,6 +203,45 @@ impl FootstepFollower {
         Isometry3::from_parts(Translation3::from(shift), rz)
     }
 
+    /// Seats a landed foot on the ground, at the late descent's speed, from its touchdown until it
+    /// carries the robot alone (the preview's next single support on it) or the reference starts
+    /// to unload it (a foot that swings again first):
+    /// * its held target, when it touched down above its foothold (early, on the swing's
+    ///   descent), is lowered to the foothold's height;
+    /// * once it has carried almost nothing (under half the lift-off force, below the wrench
+    ///   distribution's least force for a foot in contact) for [`Params::reseat_after`] (longer
+    ///   than a touchdown's bounce), it is lowered further, down to the late descent's depth
+    ///   below the foothold.
+    ///
+    /// A sole that met the ground while the body was rolled towards it (the servos giving under
+    /// the load after a push) otherwise rose off the ground again as the body came upright,
+    /// faster than the force-difference control lowered it, and the weight could not move onto it
+    /// (docs/walking.md, "Stepping to recover"). A halt's landing is not seated (it rests lightly
+    /// on the ground while the weight stays on the support foot).
+    fn seat(&mut self, fz: [f64; 2], phase: ContactPhase, left_foot_ratio: f64) {
+        let p = self.params;
+        let step = p.descent_speed * robot_model::scenario::CONTROL_PERIOD_S;
+        let share = [left_foot_ratio, 1.0 - left_foot_ratio];
+        for f in [LEFT, RIGHT] {
+            let alone = matches!((phase, f), (ContactPhase::LeftSupport, LEFT) | (ContactPhase::RightSupport, RIGHT));
+            let unloading = self.seat_share[f].is_some_and(|before| share[f] < before - 1e-9);
+            if alone || unloading {
+                self.ground[f] = None;
+            }
+            self.seat_share[f] = self.ground[f].map(|_| share[f]);
+            self.unloaded_for[f] =
+                if fz[f] < 0.5 * p.liftoff_force { self.unloaded_for[f].saturating_add(1) } else { 0 };
+            if let (Some((target, _)), Some(ground)) = (self.landed[f].as_mut(), self.ground[f]) {
+                let z = &mut target.translation.z;
+                if *z > ground {
+                    *z = (*z - step).max(ground);
+                } else if f64::from(self.unloaded_for[f]) * robot_model::scenario::CONTROL_PERIOD_S >= p.reseat_after {
+                    *z = (*z - step).max(ground - p.descent_speed * p.max_late);
+                }
+            }
+        }
+    }
+
     /// The state of the last update.
     pub fn last(&self) -> Option<&FootState> {
         self.last.as_ref()
@@ -201,6 +252,9 @@ impl FootstepFollower {
     pub fn set_landed_height(&mut self, foot: usize, z: f64) {
         if let Some((_, landing)) = self.landed[foot].as_mut() {
             landing.translation.z = z;
+            // Not seated: the halt's landing moves the weight onto the foot itself, after resting
+            // over the support foot with this one lightly on the ground.
+            self.ground[foot] = None;
             if let Some(last) = self.last.as_mut() {
                 last.anchors[foot].translation.z = z;
             }
@@ -282,6 +336,7 @@ impl FootstepFollower {
                     extra_speed: 0.0,
                 });
                 self.landed[foot] = None;
+                self.ground[foot] = None;
             }
         }
         // Frame offset at the feet on the ground (those of the last cycle: they do not change
@@ -343,7 +398,12 @@ impl FootstepFollower {
                 }
                 if let Event::Touchdown { .. } | Event::LateTouchdown { .. } = event {
                     self.steps_completed += 1;
-                    let position = Self::landing(&planned[f], &measured[f]);
+                    let mut position = Self::landing(&planned[f], &measured[f]);
+                    if let Some(ground) = s.landing.map(|l| l[2]) {
+                        // An early touchdown happens above the foothold (on the arc's descent).
+                        position.translation.z = ground;
+                        self.ground[f] = Some(ground);
+                    }
                     self.landed[f] = Some((targets[f], position));
                     let mut error = measured[f].translation.vector - (offset.inverse() * targets[f]).translation.vector;
                     error.z = 0.0;
@@ -372,6 +432,7 @@ impl FootstepFollower {
             offset = Isometry3::identity();
             rebase = Some(r);
         }
+        self.seat(fz, phase, sample.left_foot_ratio);
         let mut anchors = targets;
         for f in [LEFT, RIGHT] {
             if let Some((target, landing)) = self.landed[f] {
@@ -634,6 +695,105 @@ mod tests {
             .update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.005), [weight * 0.7, weight * 0.3], ORIGIN)
             .unwrap();
         assert!((state.targets[RIGHT].translation.z - 0.02).abs() < 1e-12);
+    }
+
+    /// [`lifted_off`] with step 1's landing foothold on the ground (z 0), then the right foot
+    /// touches down 2 cm above it, 0.1 s early, still in the single support: the follower and
+    /// the time after.
+    fn right_landed_early() -> (FootstepFollower, f64) {
+        let (mut f, _) = lifted_off();
+        let mut t = 0.7;
+        for _ in 0..3 {
+            f.track_landing(t, 1, Some([0.2, -0.07, 0.0, 0.0]));
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.02), [WEIGHT * 0.7, WEIGHT * 0.3], ORIGIN);
+            t += DT;
+        }
+        assert_eq!(f.early_touchdowns, 1);
+        (f, t)
+    }
+
+    #[test]
+    fn a_foot_landed_early_above_its_foothold_is_lowered_onto_it_at_the_descent_speed() {
+        let (mut f, mut t) = right_landed_early();
+        let p = Params::for_mass(40.0);
+        let z = |f: &FootstepFollower| f.last().unwrap().targets[RIGHT].translation.z;
+        let anchor = f.last().unwrap().anchors[RIGHT].translation.z;
+        assert_eq!(anchor, 0.0, "the observer anchors the foot on its foothold, not 2 cm above it");
+        let landed = z(&f);
+        // Loaded (30 % of the weight), the held target goes down by the late descent's speed each
+        // period, to the foothold's height and not beyond.
+        let mut heights = Vec::new();
+        for _ in 0..100 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [WEIGHT * 0.7, WEIGHT * 0.3], ORIGIN);
+            heights.push(z(&f));
+            t += DT;
+        }
+        let step = p.descent_speed * DT;
+        assert!((landed - heights[0] - step).abs() < 1e-12, "{landed} then {}", heights[0]);
+        assert!(heights.windows(2).all(|w| w[1] <= w[0] && w[0] - w[1] <= step + 1e-12));
+        assert_eq!(*heights.last().unwrap(), 0.0);
+    }
+
+    #[test]
+    fn a_seated_foot_that_carries_nothing_is_lowered_further_once_unloaded_long_enough() {
+        let p = Params::for_mass(40.0);
+        let z = |f: &FootstepFollower| f.last().unwrap().targets[RIGHT].translation.z;
+        // Loaded until on its foothold (0.02 m at 0.25 mm a period: 80 periods).
+        let on_foothold = |unloaded: u32| {
+            let (mut f, mut t) = right_landed_early();
+            for _ in 0..80 {
+                f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.8 - t, 0.0), [WEIGHT * 0.7, WEIGHT * 0.3], ORIGIN);
+                t += DT;
+            }
+            assert_eq!(z(&f), 0.0);
+            // The robot rolls away from it: the foot carries nothing for `unloaded` periods.
+            for _ in 0..unloaded {
+                f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.1, 0.0), [WEIGHT, 2.0], ORIGIN);
+                t += DT;
+            }
+            z(&f)
+        };
+        let wait = (p.reseat_after / DT).round() as u32;
+        // A bounce shorter than the wait moves nothing.
+        assert_eq!(on_foothold(wait - 1), 0.0);
+        // Past it, the target goes down at the descent speed.
+        let step = p.descent_speed * DT;
+        assert!((on_foothold(wait + 3) + 4.0 * step).abs() < 1e-12, "{}", on_foothold(wait + 3));
+        // And no deeper than the late descent's depth below the foothold.
+        let depth = p.descent_speed * p.max_late;
+        assert!((on_foothold(wait + 200) + depth).abs() < 1e-12, "{}", on_foothold(wait + 200));
+    }
+
+    #[test]
+    fn a_foot_the_reference_unloads_or_carrying_the_robot_alone_is_no_longer_seated() {
+        let unloaded_after = |next: ContactPhase, ratio: f64| {
+            let (mut f, mut t) = right_landed_early();
+            let mut s = sample(next, 2, 0.5, 0.0);
+            s.left_foot_ratio = ratio;
+            // The reference's share for the right foot falls from 0.5 (or it carries alone),
+            // then the foot carries nothing for 0.5 s.
+            for k in 0..100 {
+                let fz = if k < 2 { [WEIGHT * 0.5; 2] } else { [WEIGHT, 0.0] };
+                f.update(t, &s, fz, ORIGIN);
+                s.left_foot_ratio = (s.left_foot_ratio + 0.01).min(1.0);
+                t += DT;
+            }
+            f.last().unwrap().targets[RIGHT].translation.z
+        };
+        // Lowered from 2 cm to the foothold in a double support whose ratio keeps the right
+        // foot's share; not below it once unloaded by the reference.
+        let (mut f, mut t) = right_landed_early();
+        let mut s = sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0);
+        s.left_foot_ratio = 0.2;
+        for _ in 0..100 {
+            f.update(t, &s, [WEIGHT * 0.7, WEIGHT * 0.3], ORIGIN);
+            t += DT;
+        }
+        assert_eq!(f.last().unwrap().targets[RIGHT].translation.z, 0.0);
+        let unloaded = unloaded_after(ContactPhase::DoubleSupport, 0.5);
+        assert!(unloaded > 0.0, "the unloading reference stops the seating: {unloaded}");
+        let alone = unloaded_after(ContactPhase::RightSupport, 0.0);
+        assert!(alone > 0.0, "a single support on the foot ends it: {alone}");
     }
 
     #[test]
