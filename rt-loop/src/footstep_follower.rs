@@ -169,14 +169,14 @@ impl FootstepFollower {
     }
 
     /// Where a landed foot is in the world: measured horizontally and in yaw, at the plan's
-    /// height and pitch of its landing (the ground is where the plan says; neither the control
-    /// model's offset nor a late descent below the planned landing moves it, else the observer's
-    /// ground would sink by them at every late step).
-    fn landing(planned: &Isometry3<f64>, measured: &Isometry3<f64>) -> Isometry3<f64> {
+    /// pitch of its landing and the height `ground` [m] (the plan's: the ground is where the plan
+    /// says; neither the control model's offset nor a late descent below the planned landing
+    /// moves it, else the observer's ground would sink by them at every late step).
+    fn landing(planned: &Isometry3<f64>, measured: &Isometry3<f64>, ground: f64) -> Isometry3<f64> {
         let (_, pitch, _) = planned.rotation.euler_angles();
         let (_, _, yaw) = measured.rotation.euler_angles();
         let p = measured.translation.vector;
-        pose([p.x, p.y, planned.translation.z], pitch, yaw)
+        pose([p.x, p.y, ground], pitch, yaw)
     }
 
     /// The rigid offset (a yaw and a horizontal translation) that takes the world poses of the
@@ -398,13 +398,11 @@ impl FootstepFollower {
                 }
                 if let Event::Touchdown { .. } | Event::LateTouchdown { .. } = event {
                     self.steps_completed += 1;
-                    let mut position = Self::landing(&planned[f], &measured[f]);
-                    if let Some(ground) = s.landing.map(|l| l[2]) {
-                        // An early touchdown happens above the foothold (on the arc's descent).
-                        position.translation.z = ground;
-                        self.ground[f] = Some(ground);
-                    }
-                    self.landed[f] = Some((targets[f], position));
+                    // The landing foothold's height when the preview gave it (an early touchdown
+                    // happens above it, on the arc's descent), else the sample's.
+                    self.ground[f] = s.landing.map(|l| l[2]);
+                    let ground = self.ground[f].unwrap_or(planned[f].translation.z);
+                    self.landed[f] = Some((targets[f], Self::landing(&planned[f], &measured[f], ground)));
                     let mut error = measured[f].translation.vector - (offset.inverse() * targets[f]).translation.vector;
                     error.z = 0.0;
                     touched_down = Some((f, error));
