@@ -26,7 +26,7 @@ use shm_types::{PlanRequest, Preview};
 
 use crate::command_steps::{next_step, within_reach, GroundPose, Placement, StepLimits};
 use crate::footstep_timeline::{FootstepTimeline, WALK_START_S};
-use crate::step_adjustment::landing_move;
+use crate::step_adjustment::{error_after_shift, landing_move, touchdown_shift};
 use crate::swing::{LandingMove, MAX_LANDING_MOVES};
 use crate::walking_pattern::{PatternStats, WalkingPattern};
 
@@ -34,6 +34,14 @@ use crate::walking_pattern::{PatternStats, WalkingPattern};
 const MIN_MOVE_TIME_S: f64 = 0.1;
 /// Smallest landing move made [m]: below it the ankles are left the error.
 const MIN_MOVE_M: f64 = 0.005;
+/// Least time of horizontal motion left in which a swing may still be re-timed [s]: later, the
+/// foot is about to descend.
+const MIN_RETIME_TIME_S: f64 = 0.02;
+/// Time of horizontal motion a swing re-timed to land sooner keeps [s]: two of the worker's
+/// requests, so that its landing can still move.
+const RETIMED_MOVE_TIME_S: f64 = 0.25;
+/// Smallest change of a touchdown's time made [s] (four control periods).
+const MIN_RETIME_S: f64 = 0.02;
 
 /// What the walk on command did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -52,6 +60,10 @@ pub struct CommandStats {
     pub landing_moves: u32,
     /// Longest of those moves [m].
     pub landing_move_max: f64,
+    /// Swings re-timed to catch a DCM error ("Stepping to recover").
+    pub swings_retimed: u32,
+    /// The largest of those changes of a touchdown's time [s] (negative: sooner).
+    pub retime_max: f64,
 }
 
 /// The command a request is planned with.
@@ -100,6 +112,9 @@ pub struct CommandedWalk {
     /// The step whose landing moved, and its moves.
     moved_step: Option<u32>,
     moves: Vec<LandingMove>,
+    /// The swings of this walk re-timed: `(step, at, by)`
+    /// ([`FootstepTimeline::retime_single_supports`]).
+    retimes: Vec<(u32, f64, f64)>,
     stats: CommandStats,
 }
 
@@ -151,6 +166,7 @@ impl CommandedWalk {
             velocity: None,
             moved_step: None,
             moves: Vec::with_capacity(MAX_LANDING_MOVES),
+            retimes: Vec::new(),
             stats: CommandStats::default(),
         }
     }
@@ -219,55 +235,82 @@ impl CommandedWalk {
         self.pattern.plan_once(&request, preview);
     }
 
-    /// Moves the landing of the swing in progress at `t` by what the DCM error `error` will
-    /// have become at its touchdown beyond what the ankles catch ([`landing_move`]), within
-    /// the support foot's reach, and places the steps after it again; returns whether it moved.
+    /// Adapts the swing in progress at `t` to the DCM error `error`: first its timing, the
+    /// touchdown moved to when the DCM reaches where the plan has it at touchdown
+    /// ([`touchdown_shift`], within `walk_command.step_retime`), then its landing, by what the
+    /// error left will have become at that touchdown beyond what the ankles catch
+    /// ([`landing_move`]), within the support foot's reach; places the steps after it again.
+    /// Returns whether it changed anything.
     fn adjust(&mut self, t: f64, error: &Vector2<f64>) -> bool {
         let timeline = self.pattern.timeline();
         let Some((step, start, end, swing)) = timeline.single_support_at(t) else { return false };
         // Not before the foot has lifted (the error measured as the weight leaves it swings with
-        // the transfer, back and forth: moves made then went both ways, 0.3 m), nor too late to
-        // move the foot sideways: it descends, or is about to.
+        // the transfer, back and forth: moves made then went both ways, 0.3 m), nor once the foot
+        // descends.
         let lifted = t - start >= swing.takeoff;
-        if !lifted || start + swing.horizontal_end() - t < MIN_MOVE_TIME_S || swing.move_count >= MAX_LANDING_MOVES {
+        let left = start + swing.horizontal_end() - t;
+        if !lifted || left < MIN_RETIME_TIME_S {
             return false;
         }
         let Some(s) = step.checked_sub(self.first_step + 1).map(|s| s as usize).filter(|&s| s < self.steps()) else {
             return false;
         };
         let instant = timeline.at(t);
-        let wanted = landing_move(
-            error,
-            &instant.zmp.xy(),
-            &instant.zmp_box,
-            timeline.omega(),
-            end - t,
-            self.plan.double_support_duration,
-            self.config.walk_command.ankle_share,
-        );
-        if wanted.norm() < MIN_MOVE_M {
+        let zmp = instant.zmp.xy();
+        let (omega, transfer, share) =
+            (timeline.omega(), self.plan.double_support_duration, self.config.walk_command.ankle_share);
+        // The timing, once a swing, at most twice as fast as laid out, and sooner only while
+        // `RETIMED_MOVE_TIME_S` of horizontal motion is left after it: the landing must still
+        // catch what the error grows to beyond the model.
+        let way = timeline.dcm(t) - zmp;
+        let [earlier, later] = self.config.walk_command.step_retime;
+        let soonest = (end - t) * (1.0 - RETIMED_MOVE_TIME_S / left).max(0.0);
+        let shift = if swing.retime_by == 0.0 {
+            let shift = touchdown_shift(error, &way, omega, earlier.min(0.5 * (end - t)).min(soonest), later);
+            if shift.abs() >= MIN_RETIME_S { shift } else { 0.0 }
+        } else {
+            0.0
+        };
+        let error = error_after_shift(error, &way, omega, shift);
+        // The landing, while enough of the horizontal motion is left (at the new pace).
+        let left = left * (end + shift - t) / (end - t);
+        let mut delta = Vector2::zeros();
+        let mut pose = self.placed[s + 2].pose;
+        if left >= MIN_MOVE_TIME_S && swing.move_count < MAX_LANDING_MOVES {
+            let wanted = landing_move(&error, &zmp, &instant.zmp_box, omega, end + shift - t, transfer, share);
+            if wanted.norm() >= MIN_MOVE_M {
+                let landing = self.placed[s + 2].pose;
+                let target = GroundPose { x: landing.x + wanted.x, y: landing.y + wanted.y, ..landing };
+                pose = within_reach(&self.limits, &self.placed[s + 1].pose, self.placed[s + 2].foot, &target);
+                delta = Vector2::new(pose.x - landing.x, pose.y - landing.y);
+            }
+        }
+        let moved = delta.norm() >= MIN_MOVE_M;
+        if shift == 0.0 && !moved {
             return false;
         }
-        let c = s + 2;
-        let landing = self.placed[c];
-        let target = GroundPose { x: landing.pose.x + wanted.x, y: landing.pose.y + wanted.y, ..landing.pose };
-        let pose = within_reach(&self.limits, &self.placed[c - 1].pose, landing.foot, &target);
-        let delta = Vector2::new(pose.x - landing.pose.x, pose.y - landing.pose.y);
-        if delta.norm() < MIN_MOVE_M {
-            return false;
+        if shift != 0.0 {
+            self.retimes.push((step, t - start, shift));
+            self.stats.swings_retimed += 1;
+            self.stats.retime_max = if shift.abs() > self.stats.retime_max.abs() { shift } else { self.stats.retime_max };
         }
-        if self.moved_step != Some(step) {
-            self.moved_step = Some(step);
-            self.moves.clear();
+        if moved {
+            if self.moved_step != Some(step) {
+                self.moved_step = Some(step);
+                self.moves.clear();
+            }
+            // On the swing's clock as laid out (the moves are blended in on it).
+            self.moves.push(LandingMove { t: swing.laid_out_time(t - start).0, delta: [delta.x, delta.y] });
+            self.stats.landing_moves += 1;
+            self.stats.landing_move_max = self.stats.landing_move_max.max(delta.norm());
+            // The walk goes on from the moved landing: its frame moves with it.
+            let c = s + 2;
+            let landing = self.placed[c];
+            let frame = GroundPose { x: landing.frame.x + delta.x, y: landing.frame.y + delta.y, ..landing.frame };
+            self.placed[c] = Placement { pose, frame, ..landing };
+            self.plan.contacts[c].position[0] = pose.x;
+            self.plan.contacts[c].position[1] = pose.y;
         }
-        self.moves.push(LandingMove { t: t - start, delta: [delta.x, delta.y] });
-        self.stats.landing_moves += 1;
-        self.stats.landing_move_max = self.stats.landing_move_max.max(delta.norm());
-        // The walk goes on from the moved landing: its frame moves with it.
-        let frame = GroundPose { x: landing.frame.x + delta.x, y: landing.frame.y + delta.y, ..landing.frame };
-        self.placed[c] = Placement { pose, frame, ..landing };
-        self.plan.contacts[c].position[0] = pose.x;
-        self.plan.contacts[c].position[1] = pose.y;
         self.place_ahead(s + 1, self.velocity);
         true
     }
@@ -328,6 +371,7 @@ impl CommandedWalk {
         self.placed = standing_placements(&stance);
         self.plan.contacts = stance.to_vec();
         self.moved_step = None;
+        self.retimes.clear();
         self.start = t.max(WALK_START_S);
         self.stats.walks += 1;
         self.place_ahead(0, Some(v));
@@ -374,6 +418,7 @@ impl CommandedWalk {
         if let Some(step) = self.moved_step {
             timeline.set_landing_moves(step, &self.moves);
         }
+        timeline.retime_single_supports(&self.retimes);
         self.pattern.set_timeline(timeline);
     }
 
@@ -387,6 +432,7 @@ impl CommandedWalk {
         self.plan.contacts = vec![contact(Foot::Left, &stance[0]), contact(Foot::Right, &stance[1])];
         self.placed = standing_placements(&self.plan.contacts);
         self.moved_step = None;
+        self.retimes.clear();
         self.first_step = step;
         self.aborted = step.saturating_sub(completed);
         self.start = t;
@@ -638,5 +684,55 @@ mod tests {
         // Planned from the reference, not from the DCM measured.
         let xi = last.com[1] + last.com_velocity[1] / preview.samples[0].omega;
         assert!((preview.samples[0].dcm[1] - xi).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_dcm_error_early_in_a_swing_brings_its_touchdown_sooner_and_moves_its_landing_less() {
+        let (plan, model, config) = gait();
+        let commands = [command(1.0, [0.2, 0.0, 0.0])];
+        let mut fixed = config.clone();
+        fixed.walk_command.step_retime = [0.0, 0.0];
+        let t = 5.8;
+        let mut outcomes = Vec::new();
+        for config in [&config, &fixed] {
+            let mut walk = CommandedWalk::new(&plan, &model, config, Generator::Lmpc);
+            let samples = run(&mut walk, &commands, t);
+            let before = walk.contacts().to_vec();
+            let (step, start, end, swing) = walk.pattern.timeline().single_support_at(t).expect("a single support");
+            assert!(t - start >= swing.takeoff && start + swing.horizontal_end() - t > 0.3, "early in the swing");
+            // Pushed leftwards, the left foot swinging: 2.5 cm beyond the band.
+            let mut request = PlanRequest::zeroed();
+            follow(&mut request, samples.last().unwrap(), (t / CONTROL_PERIOD_S).round() as u64);
+            request.step_index = step;
+            request.header.flags = PlanRequest::FLAG_DCM_ERROR;
+            request.dcm_error = [0.0, 0.04];
+            let mut preview = Box::new(Preview::zeroed());
+            walk.plan_once(&request, scripted(&commands, t), &mut preview);
+            let c = (step - 1 + 2) as usize;
+            let moved = walk.contacts()[c].position[1] - before[c].position[1];
+            let (_, _, new_end, _) = walk.pattern.timeline().single_support_at(t).unwrap();
+            // The swing goes on from where it was, towards the touchdown the preview now gives.
+            let old = swing.at(t - start).position;
+            let new = preview.samples[0].sole_position[0];
+            assert!((old.y - new[1]).abs() < 1e-9 && (old.x - new[0]).abs() < 1e-9, "{old:?} then {new:?}");
+            assert!((preview.samples[0].phase_remaining - (new_end - t)).abs() < 1e-9);
+            // And the pattern walks on to a stop within its constraints.
+            let stop_at = [command(1.0, [0.2, 0.0, 0.0]), stop(8.0)];
+            request.header.flags = 0;
+            let first = request.cycle;
+            for cycle in (first + 20..2800).step_by(20) {
+                follow(&mut request, &preview.samples[20], cycle);
+                walk.plan_once(&request, scripted(&stop_at, cycle as f64 * CONTROL_PERIOD_S), &mut preview);
+            }
+            assert_eq!(walk.pattern_stats().lmpc_fallbacks, 0, "the terminal constraints held");
+            outcomes.push((moved, new_end - end, walk.stats()));
+        }
+        let [(moved, shift, stats), (moved_fixed, shift_fixed, stats_fixed)] = outcomes[..] else { unreachable!() };
+        // Sooner, within the configuration's 0.2 s, and the landing moved out less far than with
+        // the timing fixed (where the touchdown stays).
+        assert!(shift < -0.05 && shift > -0.2 - 1e-9, "{shift}");
+        assert!(stats.swings_retimed == 1 && (stats.retime_max - shift).abs() < 1e-9, "{stats:?}");
+        assert_eq!((shift_fixed, stats_fixed.swings_retimed), (0.0, 0));
+        assert!(moved > 0.0 && moved < moved_fixed - 0.02, "moved {moved} against {moved_fixed}");
     }
 }

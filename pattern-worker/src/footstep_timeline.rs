@@ -543,6 +543,41 @@ impl FootstepTimeline {
         }
     }
 
+    /// Re-times single supports, each `(step, at, by)`: step `step`'s lands `by` [s] later
+    /// (negative: sooner), its swing re-timed `at` [s after its takeoff] ([`Swing::retimed`]:
+    /// the same path at another pace); everything after each is shifted in time, and the
+    /// reference DCM integrated again. A step without a single support, or whose swing cannot be
+    /// re-timed so, is left as it is. Returns how many were re-timed.
+    pub fn retime_single_supports(&mut self, retimes: &[(u32, f64, f64)]) -> usize {
+        let mut done = 0;
+        for &(step, at, by) in retimes {
+            let single = |s: &Span| s.step == step && matches!(s.segment, Segment::Single { .. });
+            let Some(k) = self.spans.iter().position(single) else { continue };
+            let Segment::Single { swing, swing_foot, zmp, zmp_box } = self.spans[k].segment else { continue };
+            let retimed = swing.retimed(at, by);
+            if retimed == swing {
+                continue;
+            }
+            let pivot = self.spans[k].end;
+            self.spans[k].segment = Segment::Single { swing: retimed, swing_foot, zmp, zmp_box };
+            self.spans[k].end += by;
+            for s in &mut self.spans[k + 1..] {
+                s.start += by;
+                s.end += by;
+            }
+            for c in self.levels.iter_mut().filter(|c| c.start >= pivot - 1e-9) {
+                c.start += by;
+                c.end += by;
+            }
+            self.end += by;
+            done += 1;
+        }
+        if done > 0 {
+            self.integrate_dcm();
+        }
+        done
+    }
+
     /// Gives the swing of step `step` the landing moves `moves` ([`Swing::with_moves`]; its
     /// landing is the plan's, already moved).
     pub fn set_landing_moves(&mut self, step: u32, moves: &[LandingMove]) {
@@ -816,5 +851,44 @@ mod tests {
         assert!(largest < 0.01, "the sole turned {largest} rad in 5 ms");
         let turned = yaws[799] - yaws[0];
         assert!((turned - 0.3).abs() < 1e-9, "turned {turned}");
+    }
+
+    #[test]
+    fn a_single_support_retimed_shifts_the_rest_of_the_walk_and_keeps_the_past() {
+        let (plan, config) = load("walk_forward_2m.toml");
+        let laid = FootstepTimeline::new(&plan, &config, 0.005);
+        let mut tl = laid.clone();
+        let (step, start, end, swing) = laid.single_support_at(laid.transfer_start(3).unwrap() + plan.double_support_duration + 0.1).unwrap();
+        let at = 0.3;
+        for by in [-0.12, 0.1] {
+            let mut tl = laid.clone();
+            assert_eq!(tl.retime_single_supports(&[(step, at, by)]), 1);
+            // Until the re-timing, the same instants.
+            for k in 0..=((start + at) / 0.01) as usize {
+                let t = k as f64 * 0.01;
+                let (a, b) = (tl.at(t), laid.at(t));
+                assert_eq!((a.phase, a.step, a.zmp, a.soles), (b.phase, b.step, b.zmp, b.soles), "t = {t}");
+            }
+            // The touchdown `by` later, and the walk after it as laid out, shifted.
+            let (_, _, new_end, retimed) = tl.single_support_at(start + at).unwrap();
+            assert!((new_end - (end + by)).abs() < 1e-12 && retimed.retime_by == by);
+            assert!((tl.end() - (laid.end() + by)).abs() < 1e-12);
+            for later in step + 1..=laid.steps() {
+                assert!((tl.transfer_start(later).unwrap() - laid.transfer_start(later).unwrap() - by).abs() < 1e-12);
+            }
+            let t = end + 0.5;
+            let (a, b) = (tl.at(t + by), laid.at(t));
+            assert_eq!((a.phase, a.step, a.zmp, a.soles), (b.phase, b.step, b.zmp, b.soles));
+            // The preview's foothold of the step carries its new duration.
+            let mut out = [PreviewFoothold::zeroed(); 2];
+            tl.footholds(start + at, start + at, &mut out);
+            assert_eq!(out[0].step, step);
+            assert!((out[0].single_support - (end - start + by)).abs() < 1e-12);
+            // The reference DCM integrated again over the re-timed walk.
+            assert_dcm_consistent(&tl, 0.1, tl.end());
+        }
+        // A swing that cannot be re-timed so leaves the walk as it is.
+        assert_eq!(tl.retime_single_supports(&[(step, swing.takeoff - 0.05, -0.1), (step, at, 0.0)]), 0);
+        assert_eq!(tl.end(), laid.end());
     }
 }

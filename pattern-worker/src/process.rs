@@ -88,6 +88,10 @@ pub struct CommandSummary {
     pub landing_moves: u32,
     /// Largest landing move [m].
     pub landing_move_max_m: f64,
+    /// Swings re-timed to catch a DCM error.
+    pub swings_retimed: u32,
+    /// The largest of those changes of a touchdown's time [s] (negative: sooner).
+    pub retime_max_s: f64,
     /// The stance the walk stopped in (its goal), or none while it walks on.
     pub goal: Option<[f64; 3]>,
 }
@@ -197,6 +201,8 @@ pub fn run(options: &ChildArgs) -> Result<u64, WorkerError> {
                 velocity_max: c.velocity_max,
                 landing_moves: c.landing_moves,
                 landing_move_max_m: c.landing_move_max,
+                swings_retimed: c.swings_retimed,
+                retime_max_s: c.retime_max,
                 goal: w.goal().map(|g| [g.x, g.y, g.z]),
             })
         }

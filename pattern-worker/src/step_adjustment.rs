@@ -15,6 +15,16 @@
 //! landing, and the walk (re-planned from the measured DCM, the steps after placed from the moved
 //! one) goes on from there as planned, shifted. An error the ankles can bring back to zero by
 //! the touchdown (`|e| <= d (1 - 1 / g)`) moves nothing.
+//!
+//! Before the landing, the timing ([`touchdown_shift`]). With the ZMP held at `z`, the
+//! reference DCM of a single support runs out along a ray from `z`: `xi(t) - z = w
+//! exp(omega (t - t0))`, `w` its way from `z` at `t0`, and the touchdown state it aims at lies on
+//! that ray. A DCM pushed ahead along it by `e` reaches that state `-ln(1 + e.w / |w|^2) /
+//! omega` sooner (held back, later): landing then, on the planned landing, the robot is where the
+//! plan had it at touchdown. A touchdown moved by `s` changes the reference at `t0` to
+//! `z + w exp(-omega s)`, so that the error from it is `e + w (1 - exp(-omega s))`
+//! ([`error_after_shift`]); the shift is the least-squares one, and what is left across the ray
+//! is the landing's to catch.
 
 use nalgebra::Vector2;
 
@@ -44,6 +54,28 @@ pub fn landing_move(
         let d = ankle_share * room.max(0.0);
         gain * e.signum() * (e.abs() * g - d * (g - 1.0)).max(0.0)
     })
+}
+
+/// How much later [s] (negative: sooner) a single support's touchdown should come for the DCM
+/// error `error` [m], the reference DCM `way` [m] from the support's ZMP, with the LIPM's
+/// `omega` [1/s]: the shift after which the error is least ([`error_after_shift`]), within
+/// `earlier` and `later` [s]. An error that sends the DCM back past the ZMP (no touchdown time
+/// reaches the plan's state) asks for `later`; no way (the DCM on its ZMP) shifts nothing.
+pub fn touchdown_shift(error: &Vector2<f64>, way: &Vector2<f64>, omega: f64, earlier: f64, later: f64) -> f64 {
+    let w2 = way.norm_squared();
+    if w2 < 1e-8 {
+        return 0.0;
+    }
+    let q = 1.0 + error.dot(way) / w2;
+    let shift = if q > 0.0 { -q.ln() / omega } else { later };
+    shift.clamp(-earlier.max(0.0), later.max(0.0))
+}
+
+/// The DCM error [m] from the reference of a single support whose touchdown came `shift` [s]
+/// later (negative: sooner), for the error `error` [m] now, the reference DCM `way` [m] from the
+/// support's ZMP: `error + way (1 - exp(-omega shift))`.
+pub fn error_after_shift(error: &Vector2<f64>, way: &Vector2<f64>, omega: f64, shift: f64) -> Vector2<f64> {
+    error + way * (1.0 - (-omega * shift).exp())
 }
 
 #[cfg(test)]
@@ -170,5 +202,55 @@ mod tests {
             // Further than the DCM at touchdown: the DCM runs on ahead of the transfer.
             assert!(m.norm() > error_at_touchdown(e, d, tau).norm());
         }
+    }
+
+    /// The DCM after `duration` [s] on the ZMP `z` from `xi` (integrated in 1e-5 s steps).
+    fn dcm_on(xi: Vector2<f64>, z: Vector2<f64>, duration: f64) -> Vector2<f64> {
+        dcm_after_transfer(xi, z, z, duration)
+    }
+
+    #[test]
+    fn a_dcm_pushed_along_its_way_lands_sooner_where_the_plan_has_it_at_touchdown() {
+        // A single support on z, the reference DCM 4.8 cm out and 6 cm ahead of it, 0.3 s before
+        // the touchdown; the DCM pushed 1.5 cm further along that way.
+        let z = Vector2::new(0.0, -0.07);
+        let way = Vector2::new(0.06, 0.048);
+        let tau = 0.3;
+        let planned = dcm_on(z + way, z, tau);
+        let error = way * (0.015 / way.norm());
+        let shift = touchdown_shift(&error, &way, OMEGA, 0.2, 0.2);
+        assert!(shift < -0.02, "{shift}");
+        // Landing `shift` sooner, the DCM is where the plan had it at touchdown.
+        let reached = dcm_on(z + way + error, z, tau + shift);
+        assert!((reached - planned).norm() < 1e-4, "{reached:?} against {planned:?}");
+        // And the error from the re-timed reference is then zero.
+        assert!(error_after_shift(&error, &way, OMEGA, shift).norm() < 1e-12);
+        // Held back along it, the touchdown comes later, to the same state.
+        let back = -error * 0.5;
+        let shift = touchdown_shift(&back, &way, OMEGA, 0.2, 0.2);
+        assert!(shift > 0.02, "{shift}");
+        let reached = dcm_on(z + way + back, z, tau + shift);
+        assert!((reached - planned).norm() < 1e-4, "{reached:?} against {planned:?}");
+    }
+
+    #[test]
+    fn the_shift_is_bounded_and_leaves_the_error_across_the_way_to_the_landing() {
+        let way = Vector2::new(0.0, 0.05);
+        // Across the way: no shift, the error unchanged.
+        let across = Vector2::new(0.03, 0.0);
+        assert_eq!(touchdown_shift(&across, &way, OMEGA, 0.2, 0.2), 0.0);
+        assert_eq!(error_after_shift(&across, &way, OMEGA, 0.0), across);
+        // A large push ahead: the soonest allowed, and the error left is what a landing move
+        // catches, along the way.
+        let ahead = Vector2::new(0.0, 0.2);
+        let shift = touchdown_shift(&ahead, &way, OMEGA, 0.1, 0.2);
+        assert_eq!(shift, -0.1);
+        let left = error_after_shift(&ahead, &way, OMEGA, shift);
+        assert!(left.y > 0.0 && left.y < ahead.y && left.x == 0.0, "{left:?}");
+        // Sent back past the ZMP: the latest allowed; none allowed: none.
+        assert_eq!(touchdown_shift(&Vector2::new(0.0, -0.06), &way, OMEGA, 0.1, 0.15), 0.15);
+        assert_eq!(touchdown_shift(&ahead, &way, OMEGA, 0.0, 0.0), 0.0);
+        // No way (the DCM on its ZMP): nothing to time.
+        assert_eq!(touchdown_shift(&ahead, &Vector2::zeros(), OMEGA, 0.2, 0.2), 0.0);
     }
 }

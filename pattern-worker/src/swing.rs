@@ -81,6 +81,12 @@ pub struct Swing {
     pub moves: [LandingMove; MAX_LANDING_MOVES],
     /// Moves in `moves`.
     pub move_count: usize,
+    /// A re-timing made during the swing ([`Swing::retimed`]): from `retime_at` [s after
+    /// takeoff] on, the rest of the swing runs at another pace; 0 when not re-timed.
+    pub retime_at: f64,
+    /// How much later the swing lands than laid out [s] (negative: sooner; included in
+    /// `duration`).
+    pub retime_by: f64,
 }
 
 /// Position, velocity and acceleration of the sole, and its yaw, at a time of the swing.
@@ -117,6 +123,8 @@ impl Swing {
             heel: 0.0,
             moves: [LandingMove { t: 0.0, delta: [0.0; 2] }; MAX_LANDING_MOVES],
             move_count: 0,
+            retime_at: 0.0,
+            retime_by: 0.0,
         }
     }
 
@@ -133,7 +141,59 @@ impl Swing {
 
     /// Time from takeoff at which the horizontal motion ends (the landing phase begins) [s].
     pub fn horizontal_end(&self) -> f64 {
-        self.duration.max(1e-6) - self.landing
+        let laid_out = self.laid_out_duration() - self.landing;
+        if self.retime_by == 0.0 {
+            return laid_out;
+        }
+        let at = self.retime_at;
+        at + (laid_out - at) / self.pace()
+    }
+
+    /// The swing's duration as laid out, before a re-timing [s].
+    fn laid_out_duration(&self) -> f64 {
+        (self.duration - self.retime_by).max(1e-6)
+    }
+
+    /// The pace of the swing after its re-timing: laid-out time per time (1 when not re-timed).
+    fn pace(&self) -> f64 {
+        let rest = self.laid_out_duration() - self.retime_at;
+        if self.retime_by == 0.0 || rest <= 0.0 {
+            1.0
+        } else {
+            rest / (rest + self.retime_by)
+        }
+    }
+
+    /// The same swing re-timed at `at` [s after takeoff], during its horizontal motion, to land
+    /// `by` [s] later (negative: sooner): the rest of it, from `at` to the touchdown, runs
+    /// through the same path at the pace `(T - at) / (T + by - at)` (`T` its duration as laid
+    /// out), at most twice as fast. Its position is continuous; its velocity and acceleration
+    /// are scaled from `at` on (by the pace and its square), so they jump at `at`. Landing
+    /// later, the foot is also lifted back up over the rest of its horizontal motion, to the
+    /// apex half-way (a swing re-timed as it descends would otherwise cross the rest of its way,
+    /// its landing moved further, just above the ground). A swing is re-timed once: a second call, one
+    /// outside the horizontal motion, or one faster than that returns it unchanged.
+    pub fn retimed(mut self, at: f64, by: f64) -> Self {
+        let rest = self.duration - at;
+        if self.retime_by != 0.0 || by == 0.0 || at < self.takeoff || at >= self.horizontal_end() || rest + by < 0.5 * rest
+        {
+            return self;
+        }
+        self.retime_at = at;
+        self.retime_by = by;
+        self.duration += by;
+        self
+    }
+
+    /// The time of the swing as laid out, and its pace, at `t` [s after takeoff] of the swing
+    /// as re-timed ([`Swing::retimed`]): the identity, at pace 1, when it was not.
+    pub fn laid_out_time(&self, t: f64) -> (f64, f64) {
+        let at = self.retime_at;
+        if self.retime_by == 0.0 || t <= at {
+            return (t, 1.0);
+        }
+        let pace = self.pace();
+        (at + (t - at) * pace, pace)
     }
 
     /// The same swing lifting over `takeoff` and landing over `landing` [s] (the plan's
@@ -178,7 +238,32 @@ impl Swing {
 
     /// The sole at time `t` [s] from takeoff (clamped to the swing).
     pub fn at(&self, t: f64) -> SwingState {
-        let big_t = self.duration.max(1e-6);
+        let t = t.clamp(0.0, self.duration.max(1e-6));
+        let (tau, pace) = self.laid_out_time(t);
+        let mut state = self.laid_out_at(tau);
+        if pace != 1.0 {
+            state.velocity *= pace;
+            state.acceleration *= pace * pace;
+            let (at, end) = (self.retime_at, self.horizontal_end());
+            if self.retime_by > 0.0 && t < end {
+                // Lifted back up over the rest of the horizontal motion, to the apex half-way.
+                let span = end - at;
+                let middle = self.laid_out_time(at + 0.5 * span).0;
+                let lift = (self.apex - self.laid_out_at(middle).position.z).max(0.0);
+                let u = (t - at) / span;
+                let w = u * (1.0 - u);
+                state.position.z += lift * 16.0 * w * w;
+                state.velocity.z += lift * 32.0 * w * (1.0 - 2.0 * u) / span;
+                state.acceleration.z += lift * 32.0 * (1.0 - 6.0 * w) / (span * span);
+            }
+        }
+        state
+    }
+
+    /// The sole at time `t` [s] from takeoff of the swing as laid out (before a re-timing; the
+    /// moves' times are on that clock).
+    fn laid_out_at(&self, t: f64) -> SwingState {
+        let big_t = self.laid_out_duration();
         let t = t.clamp(0.0, big_t);
         // Horizontal: between the takeoff and landing phases; the takeoff offset reached at the
         // end of the takeoff, blended out over the aerial phase.
@@ -448,5 +533,96 @@ mod tests {
             assert!(((c.position - a.position) / 2e-6 - b.velocity).norm() < 1e-5, "t = {t}");
             assert!(((c.velocity - a.velocity) / 2e-6 - b.acceleration).norm() < 1e-3, "t = {t}");
         }
+    }
+
+    /// A flat step of 0.8 s, 0.3 m forward and 0.1 m out, 4 cm high.
+    fn flat_step() -> Swing {
+        Swing::new(Vector3::new(0.0, -0.07, 0.0), Vector3::new(0.3, 0.03, 0.0), [0.0, 0.1], 0.8, 0.04)
+    }
+
+    #[test]
+    fn a_swing_retimed_sooner_runs_the_rest_of_its_path_faster_and_lands_at_rest() {
+        let laid = flat_step();
+        let (at, by) = (0.3, -0.15);
+        let s = laid.retimed(at, by);
+        assert!((s.duration - 0.65).abs() < 1e-12);
+        let pace = (0.8 - at) / (0.8 + by - at);
+        for k in 0..=650 {
+            let t = k as f64 * 1e-3;
+            // The same path: before `at` as laid out, after it at the laid-out time `pace` ahead.
+            let tau = if t <= at { t } else { at + (t - at) * pace };
+            let (a, b) = (s.at(t), laid.at(tau));
+            assert!((a.position - b.position).norm() < 1e-12, "t = {t}");
+            assert!((a.yaw - b.yaw).abs() < 1e-12, "t = {t}");
+            if t > at {
+                assert!((a.velocity - b.velocity * pace).norm() < 1e-12, "t = {t}");
+            }
+        }
+        // On the landing, at rest, 0.15 s sooner; the horizontal motion ends as much sooner in
+        // proportion.
+        let end = s.at(s.duration);
+        assert!((end.position - laid.end).norm() < 1e-12 && end.velocity.norm() < 1e-12);
+        assert!((s.horizontal_end() - (at + (laid.horizontal_end() - at) / pace)).abs() < 1e-12);
+        assert!(s.at(s.horizontal_end()).velocity.xy().norm() < 1e-9);
+        // The laid-out clock of the re-timed swing.
+        assert_eq!(s.laid_out_time(0.2), (0.2, 1.0));
+        let (tau, p) = s.laid_out_time(0.5);
+        assert!((tau - (at + 0.2 * pace)).abs() < 1e-12 && (p - pace).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_swing_retimed_later_is_lifted_back_up_and_lands_at_rest() {
+        let laid = flat_step();
+        // Re-timed as it descends (0.5 s in, past its apex), 0.15 s later.
+        let (at, by) = (0.5, 0.15);
+        let s = laid.retimed(at, by);
+        assert!((s.duration - 0.95).abs() < 1e-12);
+        let h = 1e-7;
+        assert!((s.at(at - h).position - s.at(at + h).position).norm() < 1e-6, "continuous at the re-timing");
+        // Back up to the apex half-way through the rest of the horizontal motion.
+        let middle = s.at(0.5 * (at + s.horizontal_end())).position.z;
+        assert!((middle - laid.apex).abs() < 1e-12, "{middle}");
+        assert!(middle > laid.at(at).position.z + 0.004);
+        let end = s.at(s.duration);
+        assert!((end.position - laid.end).norm() < 1e-12 && end.velocity.norm() < 1e-12);
+        // The derivatives are those of the positions after the re-timing.
+        for k in 1..44 {
+            let t = at + k as f64 * 0.01 + 0.003;
+            let (a, b, c) = (s.at(t - 1e-6), s.at(t), s.at(t + 1e-6));
+            assert!(((c.position - a.position) / 2e-6 - b.velocity).norm() < 1e-5, "t = {t}");
+            assert!(((c.velocity - a.velocity) / 2e-6 - b.acceleration).norm() < 1e-3, "t = {t}");
+        }
+    }
+
+    #[test]
+    fn a_swing_is_retimed_once_in_its_horizontal_motion_and_at_most_twice_as_fast() {
+        let laid = flat_step();
+        let once = laid.retimed(0.3, -0.1);
+        assert_ne!(once, laid);
+        assert_eq!(once.retimed(0.4, -0.05), once, "a second re-timing");
+        assert_eq!(laid.retimed(0.1, -0.1), laid, "still lifting");
+        assert_eq!(laid.retimed(0.7, -0.05), laid, "descending");
+        assert_eq!(laid.retimed(0.3, -0.3), laid, "faster than twice");
+        assert_eq!(laid.retimed(0.3, 0.0), laid);
+    }
+
+    #[test]
+    fn a_landing_moved_after_a_retiming_is_reached_on_the_new_clock() {
+        let laid = flat_step();
+        let s = laid.retimed(0.3, -0.15);
+        // A move made 0.35 s into the re-timed swing, on the laid-out clock.
+        let (tau, _) = s.laid_out_time(0.35);
+        let mut moved = s;
+        moved.end += Vector3::new(0.0, 0.1, 0.0);
+        let moved = moved.with_moves(&[LandingMove { t: tau, delta: [0.0, 0.1] }]);
+        for k in 0..=350 {
+            let t = k as f64 * 1e-3;
+            assert!((moved.at(t).position - s.at(t).position).norm() < 1e-12, "t = {t}");
+        }
+        let h = 1e-7;
+        assert!((moved.at(0.35 - h).velocity - moved.at(0.35 + h).velocity).norm() < 1e-4);
+        let end = moved.at(moved.duration);
+        assert!((end.position - moved.end).norm() < 1e-12 && end.velocity.norm() < 1e-12);
+        assert!(moved.at(moved.horizontal_end()).velocity.xy().norm() < 1e-9);
     }
 }

@@ -73,6 +73,12 @@ pub struct WalkCommandConfig {
     /// forward moves made forward pushes worse (10.2 N s survived in mid-swing against 13.3 N s
     /// without moving), so a forward push is the ankles' and the next step's, up to about 13 N s.
     pub dcm_error_band: [f64; 2],
+    /// How much sooner and how much later than planned a swing may land to catch a DCM error
+    /// [s] (each 0..=0.4; `[0, 0]`: the timing is never adapted). The touchdown moves to when
+    /// the DCM, pushed ahead on its way to the landing (or held back), reaches where the plan has
+    /// it at touchdown; the landing moves for what is left (docs/walking.md, "Stepping to
+    /// recover").
+    pub step_retime: [f64; 2],
 }
 
 impl Default for WalkCommandConfig {
@@ -86,6 +92,7 @@ impl Default for WalkCommandConfig {
             steps_ahead: 3,
             ankle_share: 0.5,
             dcm_error_band: [0.1, 0.015],
+            step_retime: [0.2, 0.0],
         }
     }
 }
@@ -104,6 +111,9 @@ impl WalkCommandConfig {
         check_range(file, "walk_command.ankle_share", self.ankle_share, 0.0, 1.0, "")?;
         for (k, b) in self.dcm_error_band.iter().enumerate() {
             check_range(file, &format!("walk_command.dcm_error_band[{k}]"), *b, 0.0, 0.2, "m")?;
+        }
+        for (k, r) in self.step_retime.iter().enumerate() {
+            check_range(file, &format!("walk_command.step_retime[{k}]"), *r, 0.0, 0.4, "s")?;
         }
         Ok(())
     }
@@ -208,6 +218,9 @@ mod tests {
         let bad = WalkCommandConfig { dcm_error_band: [0.1, -0.01], ..WalkCommandConfig::default() };
         let e = bad.validate("robot.toml").unwrap_err().to_string();
         assert!(e.contains("walk_command.dcm_error_band[1]"), "{e}");
+        let bad = WalkCommandConfig { step_retime: [0.2, 0.5], ..WalkCommandConfig::default() };
+        let e = bad.validate("robot.toml").unwrap_err().to_string();
+        assert!(e.contains("walk_command.step_retime[1]") && e.contains("0.4"), "{e}");
         assert!(WalkCommandConfig::default().validate("robot.toml").is_ok());
     }
 }

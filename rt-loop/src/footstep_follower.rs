@@ -39,6 +39,10 @@ use shm_types::{ContactPhase, PreviewSample, LEFT, RIGHT};
 
 use crate::contact_switching::{Event, Params, SwingMonitor};
 
+/// Change of a swing's planned end, as the preview gives it, taken for a re-timing [s] (half a
+/// control period: the sample's time left is on the control grid).
+const RETIMED_S: f64 = 0.5 * robot_model::scenario::CONTROL_PERIOD_S;
+
 /// What the controller uses this cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FootState {
@@ -337,6 +341,16 @@ impl FootstepFollower {
                 });
                 self.landed[foot] = None;
                 self.ground[foot] = None;
+            } else if let Some(s) = self.swing.as_mut().filter(|s| s.step == sample.step && !s.monitor.done()) {
+                // The same swing re-timed (a walk on command moved its touchdown to catch a DCM
+                // error): its touchdown window and late descent follow the new end. Its speed cap
+                // stays (raised by its pace, the early pushes of docs/walking.md's sweep fell more
+                // often: 9 of 13 survived 7.5 N s instead of 12).
+                let end = t + sample.phase_remaining;
+                if (end - s.end).abs() > RETIMED_S {
+                    s.end = end;
+                    s.monitor.retime(end);
+                }
             }
         }
         // Frame offset at the feet on the ground (those of the last cycle: they do not change
@@ -795,6 +809,37 @@ mod tests {
     }
 
     #[test]
+    fn a_swing_re_timed_in_the_air_has_its_touchdown_window_and_late_descent_follow() {
+        // Re-timed 0.2 s sooner, to land at 0.6 s: a contact at 0.5 s is its touchdown (the
+        // window of the planned 0.8 s would have taken it for a scuff).
+        let (mut f, mut t) = lifted_off();
+        while t < 0.5 - 1e-9 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.6 - t, 0.02), [WEIGHT, 0.0], ORIGIN);
+            t += DT;
+        }
+        for _ in 0..2 {
+            f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.6 - t, 0.01), [WEIGHT / 2.0; 2], ORIGIN);
+            t += DT;
+        }
+        assert_eq!((f.steps_completed, f.scuffs, f.early_touchdowns), (1, 0, 1));
+        // Re-timed 0.15 s later: still in the air after 0.8 s, the foot follows the plan down
+        // instead of descending below it, and lands at 0.95 s.
+        let (mut f, mut t) = lifted_off();
+        while t < 0.95 - 1e-9 {
+            let z = 0.02 * (0.95 - t) / 0.95;
+            let state = f.update(t, &sample(ContactPhase::LeftSupport, 1, 0.95 - t, z), [WEIGHT, 0.0], ORIGIN).unwrap();
+            assert!((state.targets[RIGHT].translation.z - z).abs() < 1e-12, "t = {t}: no late descent");
+            t += DT;
+        }
+        for _ in 0..2 {
+            f.update(t, &sample(ContactPhase::DoubleSupport, 1, 0.2, 0.0), [WEIGHT / 2.0; 2], ORIGIN);
+            t += DT;
+        }
+        assert_eq!(f.steps_completed, 1);
+        assert!(f.missed_at.is_none());
+    }
+
+    #[test]
     fn a_late_foot_descends_and_a_missed_touchdown_stops_walking() {
         let (mut f, _) = lifted_off();
         let weight = WEIGHT;
@@ -828,6 +873,7 @@ mod tests {
         // (At the planned landing, 0.8 s on: the swing leaves from where the foot was.)
         let mut state = None;
         for k in 0..=160 {
+            s.phase_remaining = 0.8 - f64::from(k) * DT;
             state = f.update(t + f64::from(k) * DT, &s, [0.0, weight], measured);
         }
         let state = state.unwrap();
@@ -1005,6 +1051,7 @@ mod tests {
         // At the planned landing, 0.8 s on (the swing leaves from where the foot was).
         let mut state = None;
         for k in 0..=160 {
+            s.phase_remaining = 0.8 - f64::from(k) * DT;
             state = f.update(t + f64::from(k) * DT, &s, [0.0, WEIGHT], measured);
         }
         let state = state.unwrap();
