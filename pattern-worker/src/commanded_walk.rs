@@ -267,7 +267,11 @@ impl CommandedWalk {
         let soonest = (end - t) * (1.0 - RETIMED_MOVE_TIME_S / left).max(0.0);
         let shift = if swing.retime_by == 0.0 {
             let shift = touchdown_shift(error, &way, omega, earlier.min(0.5 * (end - t)).min(soonest), later);
-            if shift.abs() >= MIN_RETIME_S { shift } else { 0.0 }
+            if shift.abs() >= MIN_RETIME_S {
+                shift
+            } else {
+                0.0
+            }
         } else {
             0.0
         };
@@ -292,7 +296,8 @@ impl CommandedWalk {
         if shift != 0.0 {
             self.retimes.push((step, t - start, shift));
             self.stats.swings_retimed += 1;
-            self.stats.retime_max = if shift.abs() > self.stats.retime_max.abs() { shift } else { self.stats.retime_max };
+            self.stats.retime_max =
+                if shift.abs() > self.stats.retime_max.abs() { shift } else { self.stats.retime_max };
         }
         if moved {
             if self.moved_step != Some(step) {

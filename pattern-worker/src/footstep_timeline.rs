@@ -858,7 +858,8 @@ mod tests {
         let (plan, config) = load("walk_forward_2m.toml");
         let laid = FootstepTimeline::new(&plan, &config, 0.005);
         let mut tl = laid.clone();
-        let (step, start, end, swing) = laid.single_support_at(laid.transfer_start(3).unwrap() + plan.double_support_duration + 0.1).unwrap();
+        let (step, start, end, swing) =
+            laid.single_support_at(laid.transfer_start(3).unwrap() + plan.double_support_duration + 0.1).unwrap();
         let at = 0.3;
         for by in [-0.12, 0.1] {
             let mut tl = laid.clone();

@@ -175,7 +175,11 @@ impl Swing {
     /// outside the horizontal motion, or one faster than that returns it unchanged.
     pub fn retimed(mut self, at: f64, by: f64) -> Self {
         let rest = self.duration - at;
-        if self.retime_by != 0.0 || by == 0.0 || at < self.takeoff || at >= self.horizontal_end() || rest + by < 0.5 * rest
+        if self.retime_by != 0.0
+            || by == 0.0
+            || at < self.takeoff
+            || at >= self.horizontal_end()
+            || rest + by < 0.5 * rest
         {
             return self;
         }
