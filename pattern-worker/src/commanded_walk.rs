@@ -266,31 +266,25 @@ impl CommandedWalk {
         let [earlier, later] = self.config.walk_command.step_retime;
         let soonest = (end - t) * (1.0 - RETIMED_MOVE_TIME_S / left).max(0.0);
         let shift = if swing.retime_by == 0.0 {
-            let shift = touchdown_shift(error, &way, omega, earlier.min(0.5 * (end - t)).min(soonest), later);
-            if shift.abs() >= MIN_RETIME_S {
-                shift
-            } else {
-                0.0
-            }
+            touchdown_shift(error, &way, omega, earlier.min(0.5 * (end - t)).min(soonest), later)
         } else {
             0.0
         };
+        let shift = if shift.abs() >= MIN_RETIME_S { shift } else { 0.0 };
         let error = error_after_shift(error, &way, omega, shift);
         // The landing, while enough of the horizontal motion is left (at the new pace).
         let left = left * (end + shift - t) / (end - t);
-        let mut delta = Vector2::zeros();
-        let mut pose = self.placed[s + 2].pose;
-        if left >= MIN_MOVE_TIME_S && swing.move_count < MAX_LANDING_MOVES {
-            let wanted = landing_move(&error, &zmp, &instant.zmp_box, omega, end + shift - t, transfer, share);
-            if wanted.norm() >= MIN_MOVE_M {
-                let landing = self.placed[s + 2].pose;
-                let target = GroundPose { x: landing.x + wanted.x, y: landing.y + wanted.y, ..landing };
-                pose = within_reach(&self.limits, &self.placed[s + 1].pose, self.placed[s + 2].foot, &target);
-                delta = Vector2::new(pose.x - landing.x, pose.y - landing.y);
-            }
-        }
-        let moved = delta.norm() >= MIN_MOVE_M;
-        if shift == 0.0 && !moved {
+        let c = s + 2;
+        let landing = self.placed[c];
+        let moved_to = (left >= MIN_MOVE_TIME_S && swing.move_count < MAX_LANDING_MOVES)
+            .then(|| landing_move(&error, &zmp, &instant.zmp_box, omega, end + shift - t, transfer, share))
+            .filter(|wanted| wanted.norm() >= MIN_MOVE_M)
+            .map(|wanted| {
+                let target = GroundPose { x: landing.pose.x + wanted.x, y: landing.pose.y + wanted.y, ..landing.pose };
+                within_reach(&self.limits, &self.placed[c - 1].pose, landing.foot, &target)
+            })
+            .filter(|pose| (pose.x - landing.pose.x).hypot(pose.y - landing.pose.y) >= MIN_MOVE_M);
+        if shift == 0.0 && moved_to.is_none() {
             return false;
         }
         if shift != 0.0 {
@@ -299,7 +293,8 @@ impl CommandedWalk {
             self.stats.retime_max =
                 if shift.abs() > self.stats.retime_max.abs() { shift } else { self.stats.retime_max };
         }
-        if moved {
+        if let Some(pose) = moved_to {
+            let delta = Vector2::new(pose.x - landing.pose.x, pose.y - landing.pose.y);
             if self.moved_step != Some(step) {
                 self.moved_step = Some(step);
                 self.moves.clear();
@@ -309,8 +304,6 @@ impl CommandedWalk {
             self.stats.landing_moves += 1;
             self.stats.landing_move_max = self.stats.landing_move_max.max(delta.norm());
             // The walk goes on from the moved landing: its frame moves with it.
-            let c = s + 2;
-            let landing = self.placed[c];
             let frame = GroundPose { x: landing.frame.x + delta.x, y: landing.frame.y + delta.y, ..landing.frame };
             self.placed[c] = Placement { pose, frame, ..landing };
             self.plan.contacts[c].position[0] = pose.x;

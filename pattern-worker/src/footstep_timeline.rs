@@ -412,19 +412,30 @@ impl FootstepTimeline {
             }
             _ => return false,
         };
-        let shift = |s: &Span| Span { start: s.start + delta, end: s.end + delta, ..*s };
         let mut spans: Vec<Span> = self.spans[..k].to_vec();
+        let after = k + inserted.len();
         spans.extend(inserted);
-        spans.extend(self.spans[rest_from..].iter().map(shift));
+        spans.extend_from_slice(&self.spans[rest_from..]);
         self.spans = spans;
         let pivot = self.spans[k].end;
+        self.shift_from(after, pivot, delta);
+        self.integrate_dcm();
+        true
+    }
+
+    /// Shifts the spans from index `first` on, the ground-level changes starting at or after
+    /// `pivot` [s] and the walk's end by `delta` [s] (the reference DCM is the caller's to
+    /// integrate again).
+    fn shift_from(&mut self, first: usize, pivot: f64, delta: f64) {
+        for s in &mut self.spans[first..] {
+            s.start += delta;
+            s.end += delta;
+        }
         for c in self.levels.iter_mut().filter(|c| c.start >= pivot - 1e-9) {
             c.start += delta;
             c.end += delta;
         }
         self.end += delta;
-        self.integrate_dcm();
-        true
     }
 
     /// The instant `t` [s] of the pattern.
@@ -561,15 +572,7 @@ impl FootstepTimeline {
             let pivot = self.spans[k].end;
             self.spans[k].segment = Segment::Single { swing: retimed, swing_foot, zmp, zmp_box };
             self.spans[k].end += by;
-            for s in &mut self.spans[k + 1..] {
-                s.start += by;
-                s.end += by;
-            }
-            for c in self.levels.iter_mut().filter(|c| c.start >= pivot - 1e-9) {
-                c.start += by;
-                c.end += by;
-            }
-            self.end += by;
+            self.shift_from(k + 1, pivot, by);
             done += 1;
         }
         if done > 0 {

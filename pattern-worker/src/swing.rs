@@ -171,8 +171,8 @@ impl Swing {
     /// are scaled from `at` on (by the pace and its square), so they jump at `at`. Landing
     /// later, the foot is also lifted back up over the rest of its horizontal motion, to the
     /// apex half-way (a swing re-timed as it descends would otherwise cross the rest of its way,
-    /// its landing moved further, just above the ground). A swing is re-timed once: a second call, one
-    /// outside the horizontal motion, or one faster than that returns it unchanged.
+    /// its landing moved further, just above the ground). A swing is re-timed once: a second
+    /// call, one outside the horizontal motion, or one faster than that returns it unchanged.
     pub fn retimed(mut self, at: f64, by: f64) -> Self {
         let rest = self.duration - at;
         if self.retime_by != 0.0

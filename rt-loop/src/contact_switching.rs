@@ -116,8 +116,9 @@ impl SwingMonitor {
         Self { params, planned_end, state: State::Lifting, streak: 0, late_since: None, started: None }
     }
 
-    /// The swing re-timed in the air (a walk on command lengthened it to move its landing): it is
-    /// now planned to land at `planned_end` [s]. Not once it is late, nor once it is over.
+    /// The swing re-timed in the air (a walk on command moved its touchdown to catch a DCM
+    /// error): it is now planned to land at `planned_end` [s]. Not once it is late, nor once it is
+    /// over.
     pub fn retime(&mut self, planned_end: f64) {
         if self.late_since.is_none() && self.state != State::Done {
             self.planned_end = planned_end;

@@ -29,6 +29,15 @@ pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
+/// The shipped robot configuration's text, its model path made absolute: a copy of it written
+/// anywhere (with a test's edits) loads the shipped model.
+pub fn shipped_robot_config_text() -> String {
+    let shipped = repo_root().join("robot-model/models/hrp4c/robot.toml");
+    let text = std::fs::read_to_string(&shipped).expect("read the shipped robot configuration");
+    let urdf = repo_root().join("robot-model/models/hrp4c/hrp4c.urdf");
+    text.replace("model = \"hrp4c.urdf\"", &format!("model = {:?}", urdf.display().to_string()))
+}
+
 /// A fresh temporary directory for one test, removed when dropped, unless the test is failing
 /// (then it is kept for inspection, and its path is in the failure's output).
 #[derive(Debug)]

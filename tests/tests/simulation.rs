@@ -4,10 +4,7 @@
 use stack_tests::*;
 
 fn robot_config_with_legs(dir: &std::path::Path, hip: f64, knee: f64, ankle: f64) -> std::path::PathBuf {
-    let shipped = repo_root().join("robot-model/models/hrp4c/robot.toml");
-    let mut text = std::fs::read_to_string(&shipped).unwrap();
-    let urdf = repo_root().join("robot-model/models/hrp4c/hrp4c.urdf");
-    text = text.replace("model = \"hrp4c.urdf\"", &format!("model = \"{}\"", urdf.display()));
+    let mut text = shipped_robot_config_text();
     for side in ["L", "R"] {
         text = text
             .replace(&format!("{side}_HIP_P = -0.38"), &format!("{side}_HIP_P = {hip}"))

@@ -62,10 +62,7 @@ fn a_sideways_push_mid_swing_is_caught_by_moving_the_landing_and_falls_without()
 /// The shipped robot configuration with the walk's step timing fixed (`walk_command.step_retime`
 /// `[0, 0]`), written into `dir`.
 fn robot_with_fixed_timing(dir: &std::path::Path) -> std::path::PathBuf {
-    let shipped = repo_root().join("robot-model/models/hrp4c/robot.toml");
-    let text = std::fs::read_to_string(&shipped).expect("read the robot configuration");
-    let urdf = repo_root().join("robot-model/models/hrp4c/hrp4c.urdf");
-    let text = text.replace("model = \"hrp4c.urdf\"", &format!("model = {:?}", urdf.display().to_string()));
+    let text = shipped_robot_config_text();
     assert!(!text.contains("[walk_command]"), "the shipped configuration sets its own walk_command");
     let path = dir.join("robot_fixed_timing.toml");
     std::fs::write(&path, format!("{text}\n[walk_command]\nstep_retime = [0.0, 0.0]\n")).expect("write it");
