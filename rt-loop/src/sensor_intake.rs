@@ -146,18 +146,12 @@ impl SensorIntake {
 
     /// Waits for the HAL's notification and takes the newest frame.
     fn wait_hal_clock(&mut self, stats: &mut RunStats) {
-        // Two system calls per frame (`ppoll`, `recvfrom`: shm_types::wake).
-        let mut waited = false;
+        // Two system calls per frame (`ppoll`, `recvfrom`: shm_types::wake), the wait first: a
+        // frame already there has its notification pending (or about to be: the HAL publishes,
+        // then notifies), so the wait returns at once. Reading first raced the HAL between its
+        // publish and its notify: the frame was read, the notification not yet sent, so taking
+        // it failed (`EAGAIN`) and it ended a later wait early.
         while !self.have_frame {
-            self.receive(stats);
-            if self.have_frame {
-                if !waited {
-                    // Read before its notification was waited for: take it, or it would end the
-                    // next wait at once.
-                    let _ = wake::take(&self.listener);
-                }
-                break;
-            }
             if signals::termination_requested() {
                 break;
             }
@@ -176,7 +170,7 @@ impl SensorIntake {
             let miss_at = self.miss_window_start + self.period_ns * 3 / 2 + 1;
             let timeout = miss_at.saturating_sub(now).max(MIN_WAIT_NS);
             let _ = wake::wait(&self.listener, Duration::from_nanos(timeout));
-            waited = true;
+            self.receive(stats);
         }
     }
 
