@@ -2,16 +2,20 @@
 //! horizontal axes) on the pendulum benchmark's walk, and one foot-guided evaluation (nominal, and
 //! with step-timing adaptation), the VHIP capture problem (n = 10, a step up; and its vertical
 //! part alone, as the walking VHIP solves it), and one whole walking preview (400 samples of 5 ms; the LMPC's 320, its horizon)
-//! per generator on the staircase plan.
+//! per generator on the staircase plan. And a walk on command's re-plan (its footsteps placed
+//! again for a new command, the timeline laid out anew, the LMPC preview) after 1 and after 30
+//! minutes of walking: it must not grow with the walk (docs/walking.md, "Walking on command").
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
 use pattern_worker::capture_problem::{CaptureProblem, Params as CaptureParams};
+use pattern_worker::commanded_walk::{scripted, CommandInForce, CommandedWalk};
 use pattern_worker::foot_guided::{self, Rect, TimingBounds};
 use pattern_worker::pendulum_harness::{Controller, LmpcController};
 use pattern_worker::walking_pattern::WalkingPattern;
 use robot_model::footstep_plan::Plan;
-use robot_model::scenario::Generator;
+use robot_model::scenario::{Generator, CONTROL_PERIOD_S};
+use robot_model::walk_command::WalkCommand;
 use robot_model::RobotConfig;
 use shm_types::{PlanRequest, Preview};
 
@@ -86,5 +90,43 @@ fn walking_previews(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, lmpc, foot_guided_control, capture_problem, walking_previews);
+fn commanded_walk_replan(c: &mut Criterion) {
+    let config = RobotConfig::hrp4c_defaults().unwrap();
+    let model = config.load_model().unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans/gait_walk.toml");
+    let gait = Plan::from_file(&path, &model, &config).unwrap();
+    let mut preview = Box::new(Preview::zeroed());
+    // A drive changing its command every 2 s between turning and walking forward, never stopping.
+    let script: Vec<WalkCommand> = (0..1000)
+        .map(|k| {
+            let (vx, wz) = if k % 2 == 0 { (0.0, 0.1) } else { (0.1, 0.0) };
+            WalkCommand { t: 1.0 + 2.0 * k as f64, vx, vy: 0.0, wz, stop: false }
+        })
+        .collect();
+    for minutes in [1, 30] {
+        let mut walk = CommandedWalk::new(&gait, &model, &config, Generator::Lmpc);
+        let mut request = PlanRequest::zeroed();
+        request.com = [0.0, 0.0, 0.78];
+        let end = (minutes * 60 * 200) as u64;
+        for cycle in (0..end).step_by(20) {
+            (request.cycle, request.pattern_cycle) = (cycle, cycle);
+            walk.plan_once(&request, scripted(&script, cycle as f64 * CONTROL_PERIOD_S), &mut preview);
+            let s = preview.samples[20];
+            (request.com, request.com_velocity, request.com_acceleration) = (s.com, s.com_velocity, s.com_acceleration);
+        }
+        (request.cycle, request.pattern_cycle) = (end, end);
+        // A new command at every request: the steps ahead placed again, the timeline laid out anew.
+        let mut id = 1_000_000;
+        c.bench_function(&format!("commanded_walk_replan_after_{minutes}_min"), |b| {
+            b.iter(|| {
+                id += 1;
+                let velocity = if id % 2 == 0 { [0.1, 0.0, 0.0] } else { [0.0, 0.0, 0.1] };
+                walk.plan_once(&request, Some(CommandInForce { id, velocity, stop: false }), &mut preview);
+                std::hint::black_box(preview.samples[preview.sample_count as usize - 1].com)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, lmpc, foot_guided_control, capture_problem, walking_previews, commanded_walk_replan);
 criterion_main!(benches);

@@ -40,6 +40,8 @@ const MIN_RETIME_TIME_S: f64 = 0.02;
 /// Time of horizontal motion a swing re-timed to land sooner keeps [s]: two of the worker's
 /// requests, so that its landing can still move.
 const RETIMED_MOVE_TIME_S: f64 = 0.25;
+/// How far back from the request a re-laid-out walk's reference DCM is integrated [s].
+const DCM_HISTORY_S: f64 = 1.0;
 /// Smallest change of a touchdown's time made [s] (four control periods).
 const MIN_RETIME_S: f64 = 0.02;
 
@@ -112,6 +114,8 @@ pub struct CommandedWalk {
     /// The step whose landing moved, and its moves.
     moved_step: Option<u32>,
     moves: Vec<LandingMove>,
+    /// Pattern time of the request being answered [s].
+    now: f64,
     /// The swings of this walk re-timed: `(step, at, by)`
     /// ([`FootstepTimeline::retime_single_supports`]).
     retimes: Vec<(u32, f64, f64)>,
@@ -166,6 +170,7 @@ impl CommandedWalk {
             velocity: None,
             moved_step: None,
             moves: Vec::with_capacity(MAX_LANDING_MOVES),
+            now: 0.0,
             retimes: Vec::new(),
             stats: CommandStats::default(),
         }
@@ -211,6 +216,7 @@ impl CommandedWalk {
     /// `command`, the command in force.
     pub fn plan_once(&mut self, request: &PlanRequest, command: Option<CommandInForce>, preview: &mut Preview) {
         let t = request.pattern_cycle as f64 * CONTROL_PERIOD_S;
+        self.now = t;
         if request.is_halted() && self.halted_at != Some(request.pattern_cycle) {
             self.halted_at = Some(request.pattern_cycle);
             self.halt(t, &request.stance, request.step_index, request.steps_completed);
@@ -320,12 +326,7 @@ impl CommandedWalk {
 
     /// Steps of the walk whose double support has begun by `t`.
     fn begun(&self, t: f64) -> usize {
-        let timeline = self.pattern.timeline();
-        (0..self.steps())
-            .take_while(|&s| {
-                timeline.transfer_start(self.first_step + s as u32 + 1).is_some_and(|start| start <= t + 1e-9)
-            })
-            .count()
+        self.pattern.timeline().steps_begun(self.first_step + 1, t).min(self.steps())
     }
 
     fn update(&mut self, t: f64, command: Option<CommandInForce>) {
@@ -411,8 +412,16 @@ impl CommandedWalk {
     }
 
     fn relayout(&mut self) {
-        let mut timeline =
-            FootstepTimeline::starting(&self.plan, &self.config, CONTROL_PERIOD_S, self.start, self.first_step);
+        // The reference DCM from a second before the request on: the walk's past is not planned
+        // from again.
+        let mut timeline = FootstepTimeline::starting_from(
+            &self.plan,
+            &self.config,
+            CONTROL_PERIOD_S,
+            self.start,
+            self.first_step,
+            self.now - DCM_HISTORY_S,
+        );
         if let Some(step) = self.moved_step {
             timeline.set_landing_moves(step, &self.moves);
         }

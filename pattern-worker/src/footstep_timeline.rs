@@ -153,7 +153,9 @@ pub struct FootstepTimeline {
     torso_pitch: f64,
     omega: f64,
     dt: f64,
+    /// The reference DCM on the grid, from the grid index `dcm_first` on.
     dcm: Vec<Vector2<f64>>,
+    dcm_first: usize,
     steps: u32,
     end: f64,
 }
@@ -192,6 +194,22 @@ impl FootstepTimeline {
     /// (a walk on command goes on from the stance an earlier walk stopped in: the rt-loop counts
     /// its steps on).
     pub fn starting(plan: &Plan, config: &RobotConfig, dt: f64, start: f64, first_step: u32) -> Self {
+        Self::starting_from(plan, config, dt, start, first_step, 0.0)
+    }
+
+    /// [`FootstepTimeline::starting`] whose reference DCM is integrated back to `dcm_from` [s]
+    /// only (on the same grid: the values are those of the whole integration), and held there
+    /// before: a walk on command, laid out anew at every re-plan, would otherwise integrate its
+    /// whole past each time, and its re-plans slowed down as it walked on (60 ms on average after
+    /// 30 minutes, up to 0.9 s).
+    pub fn starting_from(
+        plan: &Plan,
+        config: &RobotConfig,
+        dt: f64,
+        start: f64,
+        first_step: u32,
+        dcm_from: f64,
+    ) -> Self {
         let sole_box = |c: usize| -> ZmpBox {
             let contact = &plan.contacts[c];
             let y = config.feet.sole_y(contact.foot);
@@ -326,6 +344,7 @@ impl FootstepTimeline {
             omega,
             dt,
             dcm: Vec::new(),
+            dcm_first: (dcm_from.max(0.0) / dt).floor() as usize,
             steps: steps.len() as u32,
             end: t,
         };
@@ -336,12 +355,14 @@ impl FootstepTimeline {
     /// Reference DCM, backwards from the final stance (2 s past the end of the walk).
     fn integrate_dcm(&mut self) {
         let count = ((self.end + 2.0) / self.dt).ceil() as usize;
-        let mut dcm = vec![Vector2::zeros(); count + 1];
-        dcm[count] = self.at(self.end + 2.0).zmp.xy();
+        let first = self.dcm_first.min(count.saturating_sub(1));
+        self.dcm_first = first;
+        let mut dcm = vec![Vector2::zeros(); count + 1 - first];
+        dcm[count - first] = self.at(self.end + 2.0).zmp.xy();
         let decay = (-self.omega * self.dt).exp();
-        for k in (0..count).rev() {
+        for k in (first..count).rev() {
             let z = self.at((k as f64 + 0.5) * self.dt).zmp.xy();
-            dcm[k] = z + (dcm[k + 1] - z) * decay;
+            dcm[k - first] = z + (dcm[k + 1 - first] - z) * decay;
         }
         self.dcm = dcm;
     }
@@ -497,10 +518,12 @@ impl FootstepTimeline {
 
     /// Reference DCM at `t` (horizontal) [m].
     pub fn dcm(&self, t: f64) -> Vector2<f64> {
-        let x = (t / self.dt).clamp(0.0, (self.dcm.len() - 1) as f64);
-        let k = (x.floor() as usize).min(self.dcm.len() - 2);
+        // On the grid of the whole integration (its first samples left out): the same values.
+        let first = self.dcm_first;
+        let x = (t / self.dt).clamp(first as f64, (first + self.dcm.len() - 1) as f64);
+        let k = (x.floor() as usize).min(first + self.dcm.len() - 2);
         let s = x - k as f64;
-        self.dcm[k] * (1.0 - s) + self.dcm[k + 1] * s
+        self.dcm[k - first] * (1.0 - s) + self.dcm[k + 1 - first] * s
     }
 
     /// LIPM natural frequency of the plan's CoM height [1/s].
@@ -542,7 +565,31 @@ impl FootstepTimeline {
 
     /// The span in progress at `t` [s] (the first, standing, before it).
     fn span_at(&self, t: f64) -> &Span {
-        self.spans.iter().rev().find(|s| t >= s.start).unwrap_or(&self.spans[0])
+        // The spans follow each other in time: the last one started by `t`.
+        let k = self.spans.partition_point(|s| s.start <= t);
+        &self.spans[k.saturating_sub(1)]
+    }
+
+    /// How many steps from `first` on, in order, have their double support begun by `t` [s].
+    pub fn steps_begun(&self, first: u32, t: f64) -> usize {
+        let mut begun = 0;
+        let mut transfer = None;
+        for span in &self.spans {
+            match span.segment {
+                Segment::Transfer { .. } => transfer = Some(span.start),
+                Segment::Single { .. } if span.step == first + begun as u32 => {
+                    if !transfer.is_some_and(|start| start <= t + 1e-9) {
+                        break;
+                    }
+                    begun += 1;
+                }
+                _ => {}
+            }
+            if span.start > t + 1e-9 && matches!(span.segment, Segment::Transfer { .. }) {
+                break;
+            }
+        }
+        begun
     }
 
     /// The single support in progress at `t` [s]: its step, start and end [s] and swing.
@@ -623,6 +670,45 @@ mod tests {
             assert!((d - rhs).norm() < 0.02, "t={t}: {d:?} vs {rhs:?}");
             t += dt;
         }
+    }
+
+    #[test]
+    fn a_timeline_integrated_from_an_instant_has_the_whole_integrations_dcm_from_there_on() {
+        for name in ["walk_forward_2m.toml", "hrp4_staircase.toml"] {
+            let (plan, config) = load(name);
+            let whole = FootstepTimeline::starting(&plan, &config, 0.005, WALK_START_S, 3);
+            let from = 0.5 * whole.end();
+            let part = FootstepTimeline::starting_from(&plan, &config, 0.005, WALK_START_S, 3, from);
+            // Only the samples from `from` on (a period's rounding), the same values.
+            let samples = ((whole.end() + 2.0 - from) / 0.005).ceil() as usize;
+            assert!(part.dcm.len() <= samples + 2 && part.dcm.len() + 2 >= samples, "{name}: {}", part.dcm.len());
+            assert!(whole.dcm.len() > part.dcm.len() + 1000, "{name}");
+            let mut t = from;
+            while t < whole.end() + 2.0 {
+                assert_eq!(part.dcm(t), whole.dcm(t), "{name}: t={t}");
+                t += 0.0025;
+            }
+            // Before it the DCM is held at its first value.
+            assert_eq!(part.dcm(0.0), part.dcm[0]);
+        }
+    }
+
+    #[test]
+    fn the_steps_begun_are_those_whose_double_support_has_started() {
+        let (plan, config) = load("walk_forward_2m.toml");
+        let tl = FootstepTimeline::starting(&plan, &config, 0.005, WALK_START_S, 4);
+        let steps = plan.steps().len();
+        let mut t = 0.0;
+        while t < tl.end() + 1.0 {
+            // Each step's double support, searched one by one.
+            let expected = (0..steps)
+                .take_while(|&s| tl.transfer_start(4 + s as u32 + 1).is_some_and(|start| start <= t + 1e-9))
+                .count();
+            assert_eq!(tl.steps_begun(5, t), expected, "t={t}");
+            t += 0.01;
+        }
+        assert_eq!(tl.steps_begun(5, tl.end()), steps);
+        assert_eq!(tl.steps_begun(5, 0.0), 0);
     }
 
     #[test]
