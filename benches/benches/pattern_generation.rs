@@ -16,7 +16,7 @@ use pattern_worker::walking_pattern::WalkingPattern;
 use robot_model::footstep_plan::Plan;
 use robot_model::scenario::{Generator, CONTROL_PERIOD_S};
 use robot_model::walk_command::WalkCommand;
-use robot_model::RobotConfig;
+use robot_model::{Model, RobotConfig};
 use shm_types::{PlanRequest, Preview};
 
 fn lmpc(c: &mut Criterion) {
@@ -61,11 +61,17 @@ fn capture_problem(c: &mut Criterion) {
     });
 }
 
-fn walking_previews(c: &mut Criterion) {
+/// The shipped configuration, its model and the shipped plan `name` (`plans/`).
+fn shipped_plan(name: &str) -> (RobotConfig, Model, Plan) {
     let config = RobotConfig::hrp4c_defaults().unwrap();
     let model = config.load_model().unwrap();
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans/hrp4_staircase.toml");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans").join(name);
     let plan = Plan::from_file(&path, &model, &config).unwrap();
+    (config, model, plan)
+}
+
+fn walking_previews(c: &mut Criterion) {
+    let (config, _, plan) = shipped_plan("hrp4_staircase.toml");
     let mut preview = Box::new(Preview::zeroed());
     // Mid-climb: the request of the reference state 3.1 s in (the double support onto tread 1).
     for (generator, name) in
@@ -91,10 +97,7 @@ fn walking_previews(c: &mut Criterion) {
 }
 
 fn commanded_walk_replan(c: &mut Criterion) {
-    let config = RobotConfig::hrp4c_defaults().unwrap();
-    let model = config.load_model().unwrap();
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../plans/gait_walk.toml");
-    let gait = Plan::from_file(&path, &model, &config).unwrap();
+    let (config, model, gait) = shipped_plan("gait_walk.toml");
     let mut preview = Box::new(Preview::zeroed());
     // A drive changing its command every 2 s between turning and walking forward, never stopping.
     let script: Vec<WalkCommand> = (0..1000)
