@@ -326,7 +326,7 @@ impl CommandedWalk {
 
     /// Steps of the walk whose double support has begun by `t`.
     fn begun(&self, t: f64) -> usize {
-        self.pattern.timeline().steps_begun(self.first_step + 1, t).min(self.steps())
+        self.pattern.timeline().steps_begun(self.first_step + 1, t)
     }
 
     fn update(&mut self, t: f64, command: Option<CommandInForce>) {

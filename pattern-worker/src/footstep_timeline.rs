@@ -537,7 +537,9 @@ impl FootstepTimeline {
     }
 
     /// Start of the double support before the single support of step `step` (numbered as in the
-    /// preview: 1 is the first swing), `None` for a step the timeline does not have.
+    /// preview: 1 is the first swing), `None` for a step the timeline does not have (the tests'
+    /// step-by-step search; the walk counts the steps begun with [`FootstepTimeline::steps_begun`]).
+    #[cfg(test)]
     pub fn transfer_start(&self, step: u32) -> Option<f64> {
         let k = self.spans.iter().position(|s| s.step == step && matches!(s.segment, Segment::Single { .. }))?;
         self.spans[..k].iter().rev().find(|s| matches!(s.segment, Segment::Transfer { .. })).map(|s| s.start)
@@ -573,20 +575,19 @@ impl FootstepTimeline {
     /// How many steps from `first` on, in order, have their double support begun by `t` [s].
     pub fn steps_begun(&self, first: u32, t: f64) -> usize {
         let mut begun = 0;
-        let mut transfer = None;
+        let mut transferred = false;
         for span in &self.spans {
             match span.segment {
-                Segment::Transfer { .. } => transfer = Some(span.start),
+                // The spans follow each other in time: no later step's double support has begun.
+                Segment::Transfer { .. } if span.start > t + 1e-9 => break,
+                Segment::Transfer { .. } => transferred = true,
                 Segment::Single { .. } if span.step == first + begun as u32 => {
-                    if !transfer.is_some_and(|start| start <= t + 1e-9) {
+                    if !transferred {
                         break;
                     }
                     begun += 1;
                 }
                 _ => {}
-            }
-            if span.start > t + 1e-9 && matches!(span.segment, Segment::Transfer { .. }) {
-                break;
             }
         }
         begun
