@@ -15,8 +15,6 @@ pub const WARMUP_CYCLES: u64 = 50;
 pub struct Stamps {
     /// Woken with the frame.
     pub wake: u64,
-    /// The thread's CPU time then (lockstep only).
-    pub cpu_wake: u64,
     /// Frame read and checked.
     pub read: u64,
     /// Estimate updated.
@@ -42,12 +40,14 @@ pub struct CycleMeter {
     /// The last cycle's stages [ns] ([`Stamps::stage_ns`]).
     stages: [u64; 5],
     compute: u64,
+    /// The thread's CPU time when the previous cycle's command was out [ns] (lockstep only).
+    cpu_before: u64,
 }
 
 impl CycleMeter {
     /// A meter of a loop with period `period_ns`.
     pub fn new(lockstep: bool, period_ns: u64) -> Self {
-        Self { lockstep, period_ns, heap_base: 0, pool_base: 0, stages: [0; 5], compute: 0 }
+        Self { lockstep, period_ns, heap_base: 0, pool_base: 0, stages: [0; 5], compute: 0, cpu_before: 0 }
     }
 }
 
@@ -73,6 +73,9 @@ impl Component<Telemetry, RunStats> for CycleMeter {
     fn start(&mut self) {
         self.heap_base = alloc_counter::heap_allocations();
         self.pool_base = alloc_counter::pool_allocations();
+        if self.lockstep {
+            self.cpu_before = clock::thread_cpu_ns();
+        }
     }
 
     fn process(&mut self, (cycle, stamps, stats): (u64, Stamps, &mut RunStats)) {
@@ -101,9 +104,16 @@ impl Component<Telemetry, RunStats> for CycleMeter {
         }
         // In lockstep, simulated time waits for the command, so wall time says nothing about the
         // deadline (and must not make the run depend on the machine's load): the cycle misses it
-        // when its own CPU time exceeds the period.
-        if self.lockstep && clock::thread_cpu_ns() - stamps.cpu_wake > self.period_ns {
-            stats.deadline_misses += 1;
+        // when the thread's CPU time over the whole iteration (the wait, the cycle, the
+        // telemetry) exceeds the period. One sample per cycle, after the command is out: reading
+        // a thread's CPU clock is a system call (1 us on this VM), which at the wake-up delayed
+        // every command.
+        if self.lockstep {
+            let cpu = clock::thread_cpu_ns();
+            if cpu - self.cpu_before > self.period_ns {
+                stats.deadline_misses += 1;
+            }
+            self.cpu_before = cpu;
         }
         stats.cycles += 1;
         stats.compute.record(compute);

@@ -294,7 +294,6 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         // Statistics and telemetry: each stage writes its own part.
         let stamps = Stamps {
             wake: woken.t_wake,
-            cpu_wake: woken.cpu_wake,
             read: t_read,
             observer: t_observer,
             reference: t_reference,

@@ -26,8 +26,6 @@ const MIN_WAIT_NS: u64 = 50_000;
 pub struct Woken {
     /// When the loop woke with the frame [ns, monotonic].
     pub t_wake: u64,
-    /// The thread's CPU time then [ns] (lockstep only, else 0).
-    pub cpu_wake: u64,
     /// Wake-up latency [ns]: after the deadline (own clock) or after the HAL published (HAL clock).
     pub wake_latency: u64,
     /// From the HAL's publication to the wake-up [ns].
@@ -233,7 +231,6 @@ impl Component<Telemetry, RunStats> for SensorIntake {
             return Intake::Stop(StopReason::Signal);
         }
         let t_wake = clock::monotonic_ns();
-        let cpu_wake = if self.lockstep { clock::thread_cpu_ns() } else { 0 };
         if !self.have_frame {
             if t_wake - self.last_frame_wall > SENSOR_TIMEOUT.as_nanos() as u64 {
                 self.timed_out = true;
@@ -273,7 +270,7 @@ impl Component<Telemetry, RunStats> for SensorIntake {
             // Latched by this frame or by the frames missing before it.
             self.safe_mode_at = Some(self.frame.header.stamp_ns as f64 * 1e-9);
         }
-        let woken = Woken { t_wake, cpu_wake, wake_latency, hal_to_rt, valid, entered_safe_mode };
+        let woken = Woken { t_wake, wake_latency, hal_to_rt, valid, entered_safe_mode };
         self.last_wake = Some(woken);
         Intake::Frame(woken)
     }
