@@ -2,9 +2,11 @@
 //! observer, DCM feedback, wrench distribution, whole-body admittance, whole-body IK), closed
 //! loop on the MuJoCo plant of the full HRP-4C model, pushed forward and sideways every second so
 //! that the distribution's active set and the admittance change. Only the controller is timed
-//! (the plant steps between samples). Budget (docs/design.md §10): whole cycle p99 <= 150 us, max <= 500
-//! us; the shared-memory read and publish are measured by `stack bench`. The percentile pass also
-//! counts heap allocations inside the timed section (budget 0).
+//! (the plant steps between samples): from the frame to the command, and apart from it the next
+//! cycle's preparation, which the rt-loop makes after publishing the command (the IK's
+//! kinematics and factor, docs/design.md §5 step 7). Budget (docs/design.md §10): whole cycle p99
+//! <= 150 us, max <= 500 us; the shared-memory read and publish are measured by `stack bench`. The
+//! percentile pass also counts heap allocations inside both timed sections (budget 0).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hal_hrp4::backend::{Backend, SimulationProbe};
@@ -59,7 +61,8 @@ impl Loop {
         Self { model, sim, frame, estimate, stabilizer, params: config.stabilizer, command: q }
     }
 
-    /// One control cycle (timed by the caller), then the plant's period (not timed).
+    /// One control cycle up to its command (timed by the caller); [`Loop::prepare`] then
+    /// prepares the next, as the rt-loop does after publishing the command.
     fn control(&mut self) {
         self.estimate.update(&self.model, &self.frame);
         self.stabilizer.process(
@@ -70,6 +73,10 @@ impl Loop {
             CONTROL_PERIOD_S,
             &mut self.command,
         );
+    }
+
+    fn prepare(&mut self) {
+        self.stabilizer.prepare_next(&self.model, &self.params);
     }
 
     fn plant(&mut self) {
@@ -87,8 +94,11 @@ fn bench(c: &mut Criterion) {
     let mut l = Loop::new();
     for _ in 0..100 {
         l.control();
+        l.prepare();
         l.plant();
     }
+    // The cycle as the rt-loop runs it: from the frame to the command, the next cycle's
+    // preparation after it (not timed here; its own percentiles below).
     c.bench_function("stabilizer_cycle", |b| {
         b.iter_custom(|iters| {
             let mut total = std::time::Duration::ZERO;
@@ -96,6 +106,7 @@ fn bench(c: &mut Criterion) {
                 let t0 = std::time::Instant::now();
                 l.control();
                 total += t0.elapsed();
+                l.prepare();
                 l.plant();
             }
             total
@@ -106,9 +117,10 @@ fn bench(c: &mut Criterion) {
     let mut l = Loop::new();
     for _ in 0..100 {
         l.control();
+        l.prepare();
         l.plant();
     }
-    let names = ["observer", "dcm_feedback", "distribution", "admittance", "ik", "cycle"];
+    let names = ["observer", "dcm_feedback", "distribution", "admittance", "ik", "cycle", "prepare_next"];
     let mut h: Vec<LatencyHistogram> = names.iter().map(|_| LatencyHistogram::new()).collect();
     let mut allocations = 0;
     let mut fell = false;
@@ -125,6 +137,11 @@ fn bench(c: &mut Criterion) {
             h[1 + k].record(u64::from(*ns));
         }
         h[5].record(t2 - t0);
+        let before = heap_allocations();
+        let t3 = monotonic_ns();
+        l.prepare();
+        h[6].record(monotonic_ns() - t3);
+        allocations += heap_allocations() - before;
         l.plant();
         fell |= l.sim.fall_time_ns().is_some();
     }

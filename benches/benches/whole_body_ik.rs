@@ -1,5 +1,6 @@
 //! Whole-body IK step on the full HRP-4C model (docs/design.md §10 budget: p50 <= 50 us): feet, CoM,
-//! pelvis and chest tasks, posture, 36 velocity unknowns.
+//! pelvis and chest tasks, posture, 36 velocity unknowns; whole, and split as the rt-loop runs it
+//! (the preparation after a command, the step from the next frame: docs/design.md §5 step 7).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -26,7 +27,24 @@ fn bench(c: &mut Criterion) {
             chest,
         }
     };
+    // A step that prepares itself (kinematics, Jacobians, factor, then the solve), then the
+    // two halves as the rt-loop runs them: the step from a frame, prepared after the previous
+    // command, and the preparation.
     c.bench_function("whole_body_ik_step", |b| b.iter(|| ik.step(&model, &params, &targets(), 0.005).len()));
+    c.bench_function("whole_body_ik_prepared_step", |b| {
+        b.iter_custom(|iters| {
+            let mut total = std::time::Duration::ZERO;
+            for _ in 0..iters {
+                ik.prepare(&model, &params);
+                let t = targets();
+                let t0 = std::time::Instant::now();
+                std::hint::black_box(ik.step(&model, &params, &t, 0.005).len());
+                total += t0.elapsed();
+            }
+            total
+        })
+    });
+    c.bench_function("whole_body_ik_prepare", |b| b.iter(|| ik.prepare(&model, &params)));
     let mut h = rt_support::LatencyHistogram::new();
     for _ in 0..5000 {
         let t = targets();

@@ -48,6 +48,11 @@ pub trait Controller {
     /// intermediates), after `telemetry.zmp_ref` is set. Must not allocate.
     fn postprocess(&self, telemetry: &mut Telemetry);
 
+    /// Prepares what the next cycle's command needs from the controller's own state alone (the
+    /// whole-body IK's kinematics and factor), after this cycle's command is out. Must not
+    /// allocate, lock or do I/O. Nothing by default.
+    fn prepare_next(&mut self, _model: &Model) {}
+
     /// The stiffness probe's state, for a controller that measures the legs.
     fn stiffness_probe(&self) -> Option<ProbeState> {
         None
@@ -66,6 +71,12 @@ impl Control {
     /// The stage over `controller` (from the registry, [`crate::controllers`]).
     pub fn new(controller: Box<dyn Controller>) -> Self {
         Self { controller, processed: false }
+    }
+
+    /// After the command is out: the controller prepares the next cycle
+    /// ([`Controller::prepare_next`]).
+    pub fn prepare_next(&mut self, model: &Model) {
+        self.controller.prepare_next(model);
     }
 }
 

@@ -204,6 +204,12 @@ impl DcmStabilizer {
         self.probe.state()
     }
 
+    /// After a cycle's command is out: prepares the next cycle's whole-body IK step for the
+    /// control model as this one left it ([`WholeBodyIk::prepare`]). Allocation-free.
+    pub fn prepare_next(&mut self, model: &Model, params: &Params) {
+        self.ik.prepare(model, &params.ik);
+    }
+
     /// One cycle: writes the joint command into `q`. Allocation-free.
     pub fn process(
         &mut self,
@@ -417,6 +423,10 @@ impl Controller for ConfiguredStabilizer {
         t.foot_height_offset = l.foot_height;
         t.com_offset = l.com_offset.into();
         t.stabilizer_ns = l.stage_ns;
+    }
+
+    fn prepare_next(&mut self, model: &Model) {
+        self.stabilizer.prepare_next(model, &self.params);
     }
 
     fn stiffness_probe(&self) -> Option<crate::stiffness_probe::ProbeState> {

@@ -311,6 +311,10 @@ pub fn run(options: &ChildArgs) -> Result<RunStats, RtLoopError> {
         walk.postprocess(t);
         control.postprocess(t, &mut stats);
         output.publish_telemetry(&mut stats);
+        // What the next command needs from the controller's own state alone (the IK's kinematics
+        // and factor), prepared off the path from the next frame to its command.
+        control.prepare_next(&model);
+        stats.after_command.record(clock::monotonic_ns() - t_command);
 
         if last {
             break StopReason::Completed;
@@ -552,6 +556,9 @@ pub struct RtLoopSummary {
     pub hal_to_rt_us: Value,
     /// From the HAL's publication to the command's [us].
     pub sensor_to_command_us: Value,
+    /// From the command's publication to the end of the cycle's work [us]: the plan request, the
+    /// telemetry, the controller's preparation of the next cycle (docs/design.md §5).
+    pub after_command_us: Value,
     /// The bare sleep loop's wake-up latency before the run [us] (real time).
     pub baseline_wake_latency_us: Value,
     /// Every histogram's non-empty bins [ns], for merging runs.
@@ -687,6 +694,7 @@ impl RtLoopSummary {
             wake_latency_us: percentiles_us(&stats.wake_latency),
             hal_to_rt_us: percentiles_us(&stats.hal_to_rt),
             sensor_to_command_us: percentiles_us(&stats.sensor_to_command),
+            after_command_us: percentiles_us(&stats.after_command),
             baseline_wake_latency_us: percentiles_us(&stats.baseline_wake_latency),
             histograms_ns: histograms,
             worker_timeouts: stats.worker_timeouts,

@@ -102,6 +102,9 @@ pub struct RunStats {
     pub hal_to_rt: LatencyHistogram,
     /// HAL publish of the sensor frame to publish of the command answering it [ns].
     pub sensor_to_command: LatencyHistogram,
+    /// From the command's publication to the end of the cycle's work [ns]: the plan request,
+    /// the telemetry and the controller's preparation of the next cycle.
+    pub after_command: LatencyHistogram,
     /// Bare `clock_nanosleep` loop on the same core, same run [ns].
     pub baseline_wake_latency: LatencyHistogram,
     /// Times the lockstep loop waited in vain for a preview (worker unresponsive).

@@ -45,6 +45,13 @@ pub struct Targets {
 /// posture and the damping reach. The free ones are eliminated in closed form (their block is
 /// diagonal plus the CoM's rank-3 term: Woodbury), which leaves a 20 x 20 system instead of
 /// 36 x 36 for the Cholesky; the solution is the dense least squares' (unit-tested against it).
+///
+/// A step splits in two. Everything that depends on the control model and the weights alone (its
+/// kinematics and Jacobians, the normal matrix, its Cholesky factor) is [`WholeBodyIk::prepare`]d
+/// for the model as the last step left it, which the rt-loop does after publishing that step's
+/// command; the next [`WholeBodyIk::step`] then only builds the right-hand side from the targets
+/// and solves. A step whose control model or weights differ from the prepared ones (the first,
+/// a re-based model, new weights) prepares first, so the result never depends on the split.
 #[derive(Debug, Clone)]
 pub struct WholeBodyIk {
     data: Data,
@@ -58,15 +65,21 @@ pub struct WholeBodyIk {
     free_columns: Vec<usize>,
     jac: Matrix6xX<f64>,
     jac_com: Matrix3xX<f64>,
-    /// The normal matrix and right-hand side over the frame columns.
+    /// The Cholesky factor of the normal matrix over the frame columns (lower triangle), and the
+    /// right-hand side.
     normal: DMatrix<f64>,
     rhs: DVector<f64>,
     /// Per free column: its right-hand side.
     free_rhs: Vec<f64>,
     /// The CoM Jacobian's frame columns, gathered.
     frame_com: Vec<[f64; 3]>,
-    /// Scratch: one frame task's Jacobian columns, gathered (the longest chain's length).
-    gathered: Vec<[f64; 6]>,
+    /// Each frame task's Jacobian columns, gathered (`chains`' order).
+    gathered: [Vec<[f64; 6]>; 4],
+    /// The free columns' Woodbury terms: `H = Jf D^-1 Jf'` and `K = (I / w + H)^-1`.
+    free_h: Matrix3<f64>,
+    free_k: Matrix3<f64>,
+    /// What the workspace was prepared for.
+    prepared: Prepared,
     /// The velocity over all columns.
     solution: DVector<f64>,
     posture: Vec<f64>,
@@ -77,6 +90,18 @@ pub struct WholeBodyIk {
     pub q: Vec<f64>,
     /// Base pose of the control model.
     pub base: Isometry3<f64>,
+}
+
+/// The control model and weights the workspace holds the factor of.
+#[derive(Debug, Clone)]
+struct Prepared {
+    /// Whether the workspace holds a preparation at all.
+    valid: bool,
+    /// Whether the normal matrix was positive definite (a step then holds the command).
+    factored: bool,
+    base: Isometry3<f64>,
+    q: Vec<f64>,
+    params: Params,
 }
 
 impl WholeBodyIk {
@@ -90,9 +115,10 @@ impl WholeBodyIk {
         let frame_columns: Vec<usize> = (0..dof).filter(|c| columns.iter().any(|chain| chain.contains(c))).collect();
         let free_columns: Vec<usize> = (0..dof).filter(|c| !frame_columns.contains(c)).collect();
         let position = |c: usize| frame_columns.iter().position(|&f| f == c).expect("a chain column is a frame column");
-        let chains = columns.map(|chain| chain.into_iter().map(|c| (c, position(c))).collect());
+        let chains: [Vec<(usize, usize)>; 4] =
+            columns.map(|chain| chain.into_iter().map(|c| (c, position(c))).collect());
         let (m, f) = (frame_columns.len(), free_columns.len());
-        let longest = chains.iter().map(Vec::len).max().unwrap_or(0);
+        let gathered = std::array::from_fn(|k| vec![[0.0; 6]; chains[k].len()]);
         Some(Self {
             data: Data::new(model),
             soles,
@@ -106,7 +132,10 @@ impl WholeBodyIk {
             rhs: DVector::zeros(m),
             free_rhs: vec![0.0; f],
             frame_com: vec![[0.0; 3]; m],
-            gathered: vec![[0.0; 6]; longest],
+            gathered,
+            free_h: Matrix3::zeros(),
+            free_k: Matrix3::zeros(),
+            prepared: Prepared { valid: false, factored: false, base, q: q.to_vec(), params: Params::hrp4_defaults() },
             solution: DVector::zeros(dof),
             posture: q.to_vec(),
             lower: model.joints.iter().map(|j| j.lower).collect(),
@@ -122,6 +151,7 @@ impl WholeBodyIk {
         &mut self,
         model: &Model,
     ) -> (Vector3<f64>, [Isometry3<f64>; 2], UnitQuaternion<f64>, UnitQuaternion<f64>) {
+        self.prepared.valid = false;
         kinematics::forward_kinematics(model, &mut self.data, &self.base, &self.q);
         (
             self.data.com,
@@ -131,36 +161,103 @@ impl WholeBodyIk {
         )
     }
 
-    /// Adds `w |J v - target|^2` for the frame Jacobian in `self.jac`, over the columns of `chain`
-    /// (the others are zero: [`kinematics::chain_columns`]), to the lower triangle of the normal
-    /// matrix (all that the Cholesky reads) and to its right-hand side: the angular rows towards
-    /// `angular`, after the linear rows towards `linear` when `LINEAR` (each entry takes the two
-    /// terms in that order, as two calls of one block each would add them).
-    fn add_frame_rows<const LINEAR: bool>(
-        &mut self,
-        chain: usize,
-        w: f64,
-        linear: &Vector3<f64>,
-        angular: &Vector3<f64>,
-    ) {
-        let Self { chains, jac, normal, rhs, gathered, .. } = self;
+    /// Whether the workspace is prepared for the control model as it is and for `params`.
+    fn is_prepared(&self, params: &Params) -> bool {
+        let p = &self.prepared;
+        // The rotation's coordinates, not the rotation: `q` and `-q` compare equal as rotations,
+        // and the kinematics of each differ in their signs.
+        p.valid
+            && p.params == *params
+            && p.base.translation == self.base.translation
+            && p.base.rotation.coords == self.base.rotation.coords
+            && p.q == self.q
+    }
+
+    /// Prepares the next step for the control model as it is and the weights of `params`: its
+    /// kinematics and Jacobians, the normal matrix over the frame columns and its Cholesky
+    /// factor. Allocation-free. The rt-loop calls it after publishing a command, off the path
+    /// from a sensor frame to the next one; [`WholeBodyIk::step`] calls it when it was not.
+    pub fn prepare(&mut self, model: &Model, params: &Params) {
+        kinematics::forward_kinematics(model, &mut self.data, &self.base, &self.q);
+        self.normal.as_mut_slice().fill(0.0);
+        let zero = Vector3::zeros();
+        // Feet: full pose; pelvis and chest: orientation only.
+        for (chain, link, w) in [
+            (0, self.soles[0], params.w_foot),
+            (1, self.soles[1], params.w_foot),
+            (PELVIS, 0, params.w_pelvis),
+            (CHEST, self.chest, params.w_chest),
+        ] {
+            kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
+            if chain < PELVIS {
+                self.add_frame_block::<true>(chain, w);
+            } else {
+                self.add_frame_block::<false>(chain, w);
+            }
+        }
+        // CoM, posture and damping. The free columns' block is D + w Jf' Jf (D diagonal), so by
+        // Woodbury, with H = Jf D^-1 Jf' and K = (I / w + H)^-1, eliminating them leaves the CoM
+        // task on the frame columns with the weight W = w I - w^2 (H - H K H) and the target
+        // dc - Jf y, y the free block's solution for its own right-hand side ([`Self::step`]).
+        kinematics::com_jacobian(model, &self.data, &mut self.jac_com);
+        let w = params.w_com;
+        let mut h = Matrix3::zeros();
+        for &c in &self.free_columns {
+            let j = self.com_column(c);
+            h += j * j.transpose() / diagonal(params, c);
+        }
+        let Some(k) = (Matrix3::identity() / w + h).try_inverse() else {
+            self.set_prepared(params, false);
+            return;
+        };
+        (self.free_h, self.free_k) = (h, k);
+        let weight = Matrix3::identity() * w - (h - h * k * h) * (w * w);
+        let m = self.frame_columns.len();
+        for (rb, &b) in self.frame_columns.iter().enumerate() {
+            let j = self.com_column(b);
+            self.frame_com[rb] = [j.x, j.y, j.z];
+        }
+        for rb in 0..m {
+            let b = self.frame_columns[rb];
+            let jb = self.frame_com[rb];
+            let wb = weight * Vector3::from(jb);
+            let wb = [wb.x, wb.y, wb.z];
+            let below = &mut self.normal.as_mut_slice()[rb * m..(rb + 1) * m];
+            below[rb] += diagonal(params, b);
+            for (x, ja) in below[rb..].iter_mut().zip(&self.frame_com[rb..]) {
+                *x += dot3(ja, &wb);
+            }
+        }
+        let factored = cholesky_in_place(&mut self.normal, m);
+        self.set_prepared(params, factored);
+    }
+
+    fn set_prepared(&mut self, params: &Params, factored: bool) {
+        let p = &mut self.prepared;
+        p.valid = true;
+        p.factored = factored;
+        p.params = *params;
+        p.base = self.base;
+        p.q.copy_from_slice(&self.q);
+    }
+
+    /// Gathers the frame Jacobian in `self.jac` over the columns of `chain` (the others are zero:
+    /// [`kinematics::chain_columns`]) and adds `w J' J` to the lower triangle of the normal matrix
+    /// (all that the Cholesky reads): the angular rows, after the linear rows when `LINEAR` (each
+    /// entry takes the two terms in that order, as two calls of one block each would add them).
+    fn add_frame_block<const LINEAR: bool>(&mut self, chain: usize, w: f64) {
+        let Self { chains, jac, normal, gathered, .. } = self;
         let columns = &chains[chain];
+        let gathered = &mut gathered[chain];
         // The chain's columns of the 6-row, column-major Jacobian, side by side.
         let jac = jac.as_slice();
         for (g, &(c, _)) in gathered.iter_mut().zip(columns) {
             g.copy_from_slice(&jac[6 * c..6 * c + 6]);
         }
-        let gathered = &gathered[..columns.len()];
         let rows = normal.nrows();
         let normal = normal.as_mut_slice();
-        let (linear, angular) = ([linear.x, linear.y, linear.z], [angular.x, angular.y, angular.z]);
-        let split = |j: &[f64; 6]| ([j[0], j[1], j[2]], [j[3], j[4], j[5]]);
         for (i, (jb, &(_, rb))) in gathered.iter().zip(columns).enumerate() {
             let (bl, ba) = split(jb);
-            if LINEAR {
-                rhs[rb] += w * dot3(&bl, &linear);
-            }
-            rhs[rb] += w * dot3(&ba, &angular);
             let below = &mut normal[rb * rows..(rb + 1) * rows];
             for (ja, &(_, ra)) in gathered[i..].iter().zip(&columns[i..]) {
                 let (al, aa) = split(ja);
@@ -172,6 +269,25 @@ impl WholeBodyIk {
         }
     }
 
+    /// Adds `w J' target` for the prepared Jacobian of `chain` to the right-hand side: the
+    /// angular rows towards `angular`, after the linear rows towards `linear` when `LINEAR`.
+    fn add_frame_rhs<const LINEAR: bool>(
+        &mut self,
+        chain: usize,
+        w: f64,
+        linear: &Vector3<f64>,
+        angular: &Vector3<f64>,
+    ) {
+        let (linear, angular) = ([linear.x, linear.y, linear.z], [angular.x, angular.y, angular.z]);
+        for (jb, &(_, rb)) in self.gathered[chain].iter().zip(&self.chains[chain]) {
+            let (bl, ba) = split(jb);
+            if LINEAR {
+                self.rhs[rb] += w * dot3(&bl, &linear);
+            }
+            self.rhs[rb] += w * dot3(&ba, &angular);
+        }
+    }
+
     /// The CoM Jacobian's column `c`.
     fn com_column(&self, c: usize) -> Vector3<f64> {
         self.jac_com.fixed_view::<3, 1>(0, c).into_owned()
@@ -179,35 +295,32 @@ impl WholeBodyIk {
 
     /// One step of `dt` [s] towards `targets`; returns the joint command. Allocation-free.
     pub fn step(&mut self, model: &Model, params: &Params, targets: &Targets, dt: f64) -> &[f64] {
-        kinematics::forward_kinematics(model, &mut self.data, &self.base, &self.q);
-        self.normal.as_mut_slice().fill(0.0);
+        if !self.is_prepared(params) {
+            self.prepare(model, params);
+        }
+        self.prepared.valid = false;
+        if !self.prepared.factored {
+            return &self.q;
+        }
         self.rhs.as_mut_slice().fill(0.0);
-        let zero = Vector3::zeros();
         // Feet: full pose.
         for f in 0..2 {
-            let link = self.soles[f];
-            let pose = self.data.link_poses[link];
-            kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
+            let pose = self.data.link_poses[self.soles[f]];
             let dp = (targets.feet[f].translation.vector - pose.translation.vector) * params.gain;
             let dr = (targets.feet[f].rotation * pose.rotation.inverse()).scaled_axis() * params.gain;
-            self.add_frame_rows::<true>(f, params.w_foot, &dp, &dr);
+            self.add_frame_rhs::<true>(f, params.w_foot, &dp, &dr);
         }
         // Pelvis and chest: orientation only.
+        let zero = Vector3::zeros();
         for (chain, link, target, w) in
             [(PELVIS, 0, targets.pelvis, params.w_pelvis), (CHEST, self.chest, targets.chest, params.w_chest)]
         {
-            kinematics::frame_jacobian(model, &self.data, link, &zero, &mut self.jac);
             let dr = (target * self.data.link_poses[link].rotation.inverse()).scaled_axis() * params.gain;
-            self.add_frame_rows::<false>(chain, w, &zero, &dr);
+            self.add_frame_rhs::<false>(chain, w, &zero, &dr);
         }
-        // CoM, posture and damping. The free columns' block is D + w Jf' Jf (D diagonal), so by
-        // Woodbury, with H = Jf D^-1 Jf' and K = (I / w + H)^-1, eliminating them leaves the CoM
-        // task on the frame columns with the weight W = w I - w^2 (H - H K H) and the target
-        // dc - Jf y, y the free block's solution for its own right-hand side.
-        kinematics::com_jacobian(model, &self.data, &mut self.jac_com);
+        // CoM and posture: the free block's own solution y enters the frame columns' CoM target.
         let dc = targets.com_velocity + (targets.com - self.data.com) * params.gain;
         let w = params.w_com;
-        let diagonal = |c: usize| params.damping + if c >= 6 { params.w_posture } else { 0.0 };
         let posture_rhs = |ik: &Self, c: usize| {
             if c >= 6 {
                 -params.w_posture * params.posture_gain * (ik.q[c - 6] - ik.posture[c - 6])
@@ -215,42 +328,21 @@ impl WholeBodyIk {
                 0.0
             }
         };
-        let mut h = Matrix3::zeros();
         let mut u = Vector3::zeros();
         for (i, &c) in self.free_columns.iter().enumerate() {
             let j = self.com_column(c);
-            let d = diagonal(c);
             let b = w * j.dot(&dc) + posture_rhs(self, c);
             self.free_rhs[i] = b;
-            h += j * j.transpose() / d;
-            u += j * (b / d);
+            u += j * (b / diagonal(params, c));
         }
-        let Some(k) = (Matrix3::identity() / w + h).try_inverse() else {
-            return &self.q;
-        };
-        let weight = Matrix3::identity() * w - (h - h * k * h) * (w * w);
+        let (h, k) = (self.free_h, self.free_k);
         let target = dc - (u - h * (k * u));
-        let m = self.frame_columns.len();
-        for (rb, &b) in self.frame_columns.iter().enumerate() {
-            let j = self.com_column(b);
-            self.frame_com[rb] = [j.x, j.y, j.z];
-        }
         let target = [target.x, target.y, target.z];
-        for rb in 0..m {
+        for rb in 0..self.frame_columns.len() {
             let b = self.frame_columns[rb];
-            let jb = self.frame_com[rb];
-            let wb = weight * Vector3::from(jb);
-            let wb = [wb.x, wb.y, wb.z];
-            self.rhs[rb] += w * dot3(&jb, &target) + posture_rhs(self, b);
-            let below = &mut self.normal.as_mut_slice()[rb * m..(rb + 1) * m];
-            below[rb] += diagonal(b);
-            for (x, ja) in below[rb..].iter_mut().zip(&self.frame_com[rb..]) {
-                *x += dot3(ja, &wb);
-            }
+            self.rhs[rb] += w * dot3(&self.frame_com[rb], &target) + posture_rhs(self, b);
         }
-        if !cholesky_in_place(&mut self.normal, m) {
-            return &self.q;
-        }
+        let m = self.frame_columns.len();
         cholesky_solve(&self.normal, m, &mut self.rhs);
         // Back to the free columns: v_f = (D + w Jf' Jf)^-1 (b_f - w Jf' Jr v_r), by Woodbury.
         let mut z = Vector3::zeros();
@@ -262,11 +354,11 @@ impl WholeBodyIk {
         for (i, &c) in self.free_columns.iter().enumerate() {
             let j = self.com_column(c);
             self.free_rhs[i] -= j.dot(&z);
-            t += j * (self.free_rhs[i] / diagonal(c));
+            t += j * (self.free_rhs[i] / diagonal(params, c));
         }
         let s = k * t;
         for (i, &c) in self.free_columns.iter().enumerate() {
-            self.solution[c] = (self.free_rhs[i] - self.com_column(c).dot(&s)) / diagonal(c);
+            self.solution[c] = (self.free_rhs[i] - self.com_column(c).dot(&s)) / diagonal(params, c);
         }
         let v = &self.solution;
         let n = model.joint_count();
@@ -289,6 +381,16 @@ impl WholeBodyIk {
         );
         &self.q
     }
+}
+
+/// The damping, plus the posture's weight on a joint column.
+fn diagonal(params: &Params, c: usize) -> f64 {
+    params.damping + if c >= 6 { params.w_posture } else { 0.0 }
+}
+
+/// A Jacobian column's linear and angular halves.
+fn split(j: &[f64; 6]) -> ([f64; 3], [f64; 3]) {
+    ([j[0], j[1], j[2]], [j[3], j[4], j[5]])
 }
 
 /// `a . b` in nalgebra's order for 3-vectors, `(a0 b0 + a1 b1) + a2 b2`.
@@ -394,6 +496,58 @@ mod tests {
         }
         let lin = (ik.base.translation.vector - base.translation.vector) / dt;
         assert!((lin - Vector3::new(v[0], v[1], v[2])).norm() < 1e-9, "base {lin} against {}", v.rows(0, 3));
+    }
+
+    /// Steps prepared after each command (as the rt-loop does) against steps that prepare
+    /// themselves, bit for bit, through the changes a prepared workspace must not survive: the
+    /// control model re-based, a joint moved from outside, new weights, and a preparation for
+    /// weights the step does not use.
+    #[test]
+    fn a_prepared_step_is_the_step_and_a_changed_model_is_prepared_again() {
+        let (model, _, mut own) = setup();
+        let mut params = Params::hrp4_defaults();
+        let start = targets_now(&mut own, &model);
+        let mut prepared = own.clone();
+        for k in 0..60 {
+            let t = k as f64 * 0.005;
+            let mut targets = start;
+            targets.com += Vector3::new(0.01 * t, 0.03 * (7.0 * t).sin(), -0.005 * t);
+            targets.feet[1].translation.vector.z += 0.02 * t;
+            match k {
+                20 | 25 => {
+                    // Shifted, then turned about the base's own origin.
+                    let rebase = if k == 20 {
+                        Isometry3::translation(0.002, -0.001, 0.0)
+                    } else {
+                        Isometry3::from_parts(
+                            Translation3::identity(),
+                            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.01),
+                        )
+                    };
+                    for ik in [&mut own, &mut prepared] {
+                        ik.base = if k == 20 { rebase * ik.base } else { ik.base * rebase };
+                    }
+                }
+                30 => {
+                    for ik in [&mut own, &mut prepared] {
+                        ik.q[3] += 0.01;
+                    }
+                }
+                40 => params.w_com *= 2.0,
+                _ => {}
+            }
+            let a = own.step(&model, &params, &targets, 0.005).to_vec();
+            let b = prepared.step(&model, &params, &targets, 0.005).to_vec();
+            // Before step 40, the weights it will have; before step 50, weights it will not.
+            let next = match k {
+                39 => Params { w_com: params.w_com * 2.0, ..params },
+                49 => Params { w_foot: params.w_foot * 3.0, ..params },
+                _ => params,
+            };
+            prepared.prepare(&model, &next);
+            assert_eq!(a, b, "step {k}");
+            assert_eq!(own.base.to_homogeneous(), prepared.base.to_homogeneous(), "step {k}");
+        }
     }
 
     #[test]
