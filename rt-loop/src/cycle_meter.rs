@@ -104,10 +104,10 @@ impl Component<Telemetry, RunStats> for CycleMeter {
         }
         // In lockstep, simulated time waits for the command, so wall time says nothing about the
         // deadline (and must not make the run depend on the machine's load): the cycle misses it
-        // when the thread's CPU time over the whole iteration (the wait, the cycle, the
-        // telemetry) exceeds the period. One sample per cycle, after the command is out: reading
-        // a thread's CPU clock is a system call (1 us on this VM), which at the wake-up delayed
-        // every command.
+        // when the thread's CPU time from one cycle's command to the next (a whole iteration of
+        // the loop: the tail of the cycle before, the wait, this cycle) exceeds the period. One
+        // sample per cycle, after the command is out: reading a thread's CPU clock is a system
+        // call (1 us on this VM), which at the wake-up delayed every command.
         if self.lockstep {
             let cpu = clock::thread_cpu_ns();
             if cpu - self.cpu_before > self.period_ns {

@@ -182,3 +182,42 @@ fn nan_sensor_frames_are_rejected_answered_and_named() {
     assert!(f.iter().any(|l| l.starts_with("rt-loop: 10 sensor frames rejected")), "{f:?}");
     assert_no_resources_left(&domain);
 }
+
+/// Ctrl-C (SIGINT to the whole process group) during `stack push-limit`: the trial it interrupts
+/// decides nothing, so the search stops with an error and no limit, instead of counting the
+/// interrupted run (and every later one, started with the signal pending) as survived or fallen
+/// and printing a limit; no process, shared-memory file or trial directory is left.
+#[test]
+fn an_interrupted_push_limit_search_reports_no_limit_and_leaves_nothing() {
+    use std::os::unix::process::CommandExt;
+    let dir = temp_dir("push_limit_sigint");
+    // Standing 30 s in lockstep: the first trial (the bracket's top) runs for seconds of wall time.
+    let scenario = write_scenario(&dir, "pl", "name = \"pl\"\nduration = 30.0\nmode = \"lockstep\"\n");
+    let search = std::process::Command::new(bin_dir().join("stack"))
+        .args(["push-limit", scenario.to_str().unwrap(), "--at", "1.0", "--low", "0", "--high", "40"])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .expect("spawn stack push-limit");
+    let pid = search.id() as libc::pid_t;
+    let domain = format!("pushlimit{pid}");
+    // Wait until the first trial's processes run, then interrupt them all.
+    let start = Instant::now();
+    while processes_of(&domain).len() < 3 {
+        assert!(start.elapsed() < Duration::from_secs(20), "the first trial did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    // SAFETY: kill(2) on the process group of our own child.
+    unsafe { libc::kill(-pid, libc::SIGINT) };
+    let output = search.wait_with_output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    assert_eq!(output.status.code(), Some(1), "an interrupted search is a failed one: {stderr}");
+    assert!(stderr.contains("did not finish") && stderr.contains("no limit reported"), "{stderr}");
+    assert!(!stdout.contains("largest_survived_ns"), "a limit was reported: {stdout}");
+    assert!(processes_of(&domain).is_empty(), "processes left: {:?}", processes_of(&domain));
+    assert_no_resources_left(&domain);
+    assert!(!std::env::temp_dir().join(format!("hrp4-push-limit-{pid}")).exists(), "trial directory left");
+}

@@ -70,6 +70,9 @@ pub enum PushSearchError {
     Run(RunError),
     /// The bracket does not bracket: `low` falls, or `high` is survived.
     NotBracketed(String),
+    /// A trial run did not end as it should (interrupted by a signal, a process lost, out of
+    /// time), so it says nothing about the push: the search stops without a limit.
+    Unfinished(String),
 }
 
 impl fmt::Display for PushSearchError {
@@ -78,6 +81,7 @@ impl fmt::Display for PushSearchError {
             Self::Invalid(e) => write!(f, "{e}"),
             Self::Run(e) => write!(f, "a trial run failed: {e}"),
             Self::NotBracketed(e) => write!(f, "{e}"),
+            Self::Unfinished(e) => write!(f, "{e}; no limit reported"),
         }
     }
 }
@@ -125,6 +129,13 @@ fn trial(
     })
     .map_err(PushSearchError::Run)?;
     let s = &outcome.summary;
+    if !outcome.clean {
+        let faults: Vec<&str> = s["faults"].as_array().into_iter().flatten().filter_map(Value::as_str).collect();
+        return Err(PushSearchError::Unfinished(format!(
+            "the trial at {impulse:.2} N s did not finish: {}",
+            if faults.is_empty() { "a process did not end as it should".to_string() } else { faults.join("; ") }
+        )));
+    }
     let survived = s["fell"] == Value::Bool(false);
     eprintln!("push-limit: {impulse:.2} N s -> {}", if survived { "survived" } else { "fell" });
     Ok((
