@@ -116,7 +116,7 @@ fn stack_round(
     };
     let outcome = supervisor::run(&options).map_err(|e| e.to_string())?;
     if !outcome.clean {
-        return Err(format!("the {clock_name}-clock round did not run cleanly: {:?}", outcome.summary["faults"]));
+        return Err(format!("the {clock_name}-clock round did not run cleanly: {}", outcome.faults_text()));
     }
     Ok(outcome.summary)
 }

@@ -130,10 +130,9 @@ fn trial(
     .map_err(PushSearchError::Run)?;
     let s = &outcome.summary;
     if !outcome.clean {
-        let faults: Vec<&str> = s["faults"].as_array().into_iter().flatten().filter_map(Value::as_str).collect();
         return Err(PushSearchError::Unfinished(format!(
             "the trial at {impulse:.2} N s did not finish: {}",
-            if faults.is_empty() { "a process did not end as it should".to_string() } else { faults.join("; ") }
+            outcome.faults_text()
         )));
     }
     let survived = s["fell"] == Value::Bool(false);

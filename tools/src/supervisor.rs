@@ -128,6 +128,20 @@ pub struct RunOutcome {
     pub clean: bool,
 }
 
+impl RunOutcome {
+    /// The summary's faults joined by "; ", or a line saying that a process did not end as it
+    /// should when there are none (what a run that is not clean reports).
+    pub fn faults_text(&self) -> String {
+        let faults: Vec<&str> =
+            self.summary["faults"].as_array().into_iter().flatten().filter_map(Value::as_str).collect();
+        if faults.is_empty() {
+            "a process did not end as it should".to_string()
+        } else {
+            faults.join("; ")
+        }
+    }
+}
+
 /// Validates a scenario and everything it refers to, without starting anything.
 pub fn validate(path: &Path) -> Result<Scenario, ConfigError> {
     validate_with_warnings(path).map(|(scenario, _)| scenario)
