@@ -114,3 +114,53 @@ fn emitted_jobs_run_elsewhere_are_merged_into_the_same_reports() {
     assert_eq!(results["runs"][0]["summary"]["scenario"], "stand#0001");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// SIGTERM to the sweep alone (as a service manager or `kill PID` sends it): the run in progress
+/// is stopped with it instead of running on orphaned, no further run starts, and the sweep
+/// exits 1 saying so, its report written for the runs made; nothing is left behind.
+#[test]
+fn a_terminated_sweep_stops_its_runs_and_starts_no_more() {
+    let dir = temp_dir("sweep_term");
+    let base = repo_root().join("scenarios/stand.toml");
+    // Three 30 s stands one after the other: the first runs for seconds of wall time.
+    let grid = dir.join("grid.toml");
+    std::fs::write(
+        &grid,
+        format!(
+            "description = \"terminated\"\n[axes]\nscenario = [\"{}\"]\nduration = [30.0]\n\"sensors.latency_cycles\" = [0, 1, 2]\n",
+            base.display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let sweep = stack()
+        .args(["sweep", "--grid", grid.to_str().unwrap(), "--jobs", "1", "--out", out.to_str().unwrap()])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn stack sweep");
+    let first = format!("sw{}x0001", sweep.id());
+    let start = std::time::Instant::now();
+    // The run's stack and its three processes.
+    while processes_of(&first).len() < 4 {
+        assert!(start.elapsed() < std::time::Duration::from_secs(20), "the first run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(sweep.id() as libc::pid_t, libc::SIGTERM) };
+    let output = sweep.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted by signal 15 after 0 of 3 runs"), "{stderr}");
+    assert!(processes_of(&first).is_empty(), "the run outlived its sweep: {:?}", processes_of(&first));
+    assert_no_resources_left(&first);
+    let s: Value = serde_json::from_str(&read(&out.join("runs/0001.json"))).expect("the stopped run's summary");
+    assert!(faults(&s).iter().any(|f| f.starts_with("stack: interrupted by signal 15")), "{:?}", faults(&s));
+    for id in ["0002", "0003"] {
+        assert!(!out.join(format!("runs/{id}.log")).exists(), "run {id} started after the signal");
+    }
+    assert!(out.join("results.json").exists(), "the report of the runs made");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

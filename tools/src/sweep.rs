@@ -20,12 +20,13 @@ use std::collections::BTreeMap;
 use std::fmt::{self, Write as _};
 use std::io::{IsTerminal, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde_json::{json, Value};
 
 use robot_model::ConfigError;
+use rt_support::signals;
 
 /// Why a sweep could not run.
 #[derive(Debug)]
@@ -34,6 +35,9 @@ pub enum SweepError {
     Config(ConfigError),
     /// A file could not be read or written.
     Io(String),
+    /// SIGINT or SIGTERM stopped the sweep: no run was started after it, the runs in progress
+    /// were stopped (their summaries say so), and the report covers the runs made.
+    Interrupted(String),
 }
 
 impl fmt::Display for SweepError {
@@ -41,6 +45,7 @@ impl fmt::Display for SweepError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Io(e) => write!(f, "{e}"),
+            Self::Interrupted(e) => write!(f, "{e}"),
         }
     }
 }
@@ -398,12 +403,41 @@ pub fn run(options: &SweepOptions) -> Result<Value, SweepError> {
         );
         return Ok(json!({"runs": runs.len(), "emitted": jobs_file.display().to_string()}));
     }
-    execute(&manifest, &out, options.jobs);
-    report(std::slice::from_ref(&out), &out)
+    signals::install_termination_handler();
+    let done = execute(&manifest, &out, options.jobs);
+    let totals = report(std::slice::from_ref(&out), &out)?;
+    if signals::termination_requested() {
+        return Err(SweepError::Interrupted(format!(
+            "interrupted by signal {} after {done} of {} runs; the runs in progress were stopped, and the report in {} \
+             counts them as not reaching the goal",
+            signals::received_signal(),
+            runs.len(),
+            out.display()
+        )));
+    }
+    Ok(totals)
 }
 
-/// Runs the manifest's commands, `jobs` at a time, with a progress line on standard error.
-fn execute(manifest: &Value, out: &Path, jobs: usize) {
+/// Waits for a run's stack, passing a termination request of the sweep on to it (SIGTERM: the
+/// stack stops its processes and writes its summary), so that no run outlives the sweep.
+fn wait_passing_termination(child: &mut Child) -> std::io::Result<ExitStatus> {
+    let mut passed = false;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(status);
+        }
+        if !passed && signals::termination_requested() {
+            // SAFETY: kill(2) on our own child, which has not been reaped (try_wait said so).
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+            passed = true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// Runs the manifest's commands, `jobs` at a time, with a progress line on standard error, until
+/// they are done or a termination is requested; returns how many ran to their end.
+fn execute(manifest: &Value, out: &Path, jobs: usize) -> usize {
     let runs: Vec<&Value> = manifest["runs"].as_array().map(|r| r.iter().collect()).unwrap_or_default();
     let next = AtomicUsize::new(0);
     let (done_count, failed_count) = (AtomicUsize::new(0), AtomicUsize::new(0));
@@ -412,6 +446,9 @@ fn execute(manifest: &Value, out: &Path, jobs: usize) {
     std::thread::scope(|scope| {
         for _ in 0..jobs.min(runs.len()) {
             scope.spawn(|| loop {
+                if signals::termination_requested() {
+                    break;
+                }
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(run) = runs.get(i) else { break };
                 let id = run["id"].as_str().unwrap_or_default();
@@ -422,8 +459,17 @@ fn execute(manifest: &Value, out: &Path, jobs: usize) {
                 let log = std::fs::File::create(out.join("runs").join(format!("{id}.log")));
                 let status = log.and_then(|log| {
                     let err = log.try_clone()?;
-                    Command::new(words[0]).args(&words[1..]).stdin(Stdio::null()).stdout(log).stderr(err).status()
+                    let mut child = Command::new(words[0])
+                        .args(&words[1..])
+                        .stdin(Stdio::null())
+                        .stdout(log)
+                        .stderr(err)
+                        .spawn()?;
+                    wait_passing_termination(&mut child)
                 });
+                if signals::termination_requested() {
+                    break;
+                }
                 let missed_goal = read_json(&summary).is_none_or(|s| s["goal_reached"] != Value::Bool(true));
                 let failed = failed_count.fetch_add(usize::from(missed_goal || status.is_err()), Ordering::Relaxed)
                     + usize::from(missed_goal || status.is_err());
@@ -449,6 +495,7 @@ fn execute(manifest: &Value, out: &Path, jobs: usize) {
     if tty {
         eprintln!();
     }
+    done_count.into_inner()
 }
 
 fn read_json(path: &Path) -> Option<Value> {
