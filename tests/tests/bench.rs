@@ -48,6 +48,26 @@ fn the_bench_reports_every_latency_with_its_percentiles() {
     assert!(dir.join("figures/latency_histogram.png").exists() && dir.join("figures/latency_histogram.svg").exists());
 }
 
+/// A round that cannot run (here: the process binaries missing) ends the bench with an error
+/// naming it, exit status 1, and the bench's directory of round scenarios removed all the same.
+#[test]
+fn a_failed_bench_round_is_an_error_and_leaves_no_directory() {
+    let empty = temp_dir("bench_no_binaries");
+    let bench = Command::new(bin_dir().join("stack"))
+        .args(["bench", "--cycles", "20", "--rounds", "1"])
+        .env("HRP4_STACK_BIN_DIR", &*empty)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let scenarios = std::env::temp_dir().join(format!("hrp4-bench-{}", bench.id()));
+    let output = bench.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("error: bench:"), "{stderr}");
+    assert!(!scenarios.exists(), "{} left", scenarios.display());
+}
+
 /// The rt-loop waits for the HAL's frame in two system calls per cycle (`ppoll` on the event's
 /// socket, then one `recvfrom` taking the notification: shm_types::wake; iceoryx2's
 /// `Listener::timed_wait` made seven: four `fcntl`, two `recvfrom`, one `setsockopt`). Counted

@@ -172,6 +172,16 @@ fn cyclictest(cycles: u32, core: usize, priority: i32) -> Option<Value> {
     }))
 }
 
+/// The bench's directory of round scenarios, removed on every way out of [`run`] (a round that
+/// fails or is interrupted returns early).
+struct RemovedOnDrop<'a>(&'a Path);
+
+impl Drop for RemovedOnDrop<'_> {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(self.0);
+    }
+}
+
 /// Runs the bench; returns the report (docs/design.md §9 keys).
 pub fn run(options: &BenchOptions) -> Result<Value, String> {
     let config = RobotConfig::hrp4c_defaults().map_err(|e| e.to_string())?;
@@ -179,6 +189,7 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
     let per_round = (options.cycles / rounds).max(10);
     let dir = std::env::temp_dir().join(format!("hrp4-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let _removed = RemovedOnDrop(&dir);
     let progress = indicatif::ProgressBar::new(u64::from(rounds) * 3);
     progress.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
@@ -220,7 +231,6 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
         progress.inc(1);
     }
     progress.finish_and_clear();
-    let _ = std::fs::remove_dir_all(&dir);
     let ratio = wake.value_at_quantile(0.99) as f64 / baseline.value_at_quantile(0.99).max(1) as f64;
     let mut report = json!({
         "cycles": per_round * rounds,

@@ -161,8 +161,9 @@ fn demo(scenario: Option<&str>) -> Result<(), String> {
 }
 
 /// What the stack and its tests leave in `/tmp` and `/dev/shm`: the tests' directories
-/// (`hrp4-e2e-*`), the supervisor's run directories (`hrp4-stack-*`), iceoryx2's files
-/// (`/tmp/iceoryx2`) and shared memory.
+/// (`hrp4-e2e-*`), the supervisor's run directories (`hrp4-stack-*`), `stack bench`'s and
+/// `stack push-limit`'s scenario directories (`hrp4-bench-*`, `hrp4-push-limit-*`), iceoryx2's
+/// files (`/tmp/iceoryx2`) and shared memory.
 fn leftovers() -> std::collections::BTreeSet<std::path::PathBuf> {
     let mut out = std::collections::BTreeSet::new();
     let tmp = std::env::temp_dir();
@@ -175,7 +176,7 @@ fn leftovers() -> std::collections::BTreeSet<std::path::PathBuf> {
             }
         }
     };
-    scan(&tmp, &|n| n.starts_with("hrp4-e2e-") || n.starts_with("hrp4-stack-"));
+    scan(&tmp, &|n| ["hrp4-e2e-", "hrp4-stack-", "hrp4-bench-", "hrp4-push-limit-"].iter().any(|p| n.starts_with(p)));
     scan(Path::new("/dev/shm"), &|_| true);
     for sub in ["nodes", "services"] {
         scan(&tmp.join("iceoryx2").join(sub), &|_| true);
