@@ -95,7 +95,8 @@ pub struct WholeBodyIk {
 /// The control model and weights the workspace holds the factor of.
 #[derive(Debug, Clone)]
 struct Prepared {
-    /// Whether the workspace holds a preparation at all.
+    /// Whether the workspace holds a preparation at all (none before the first). A step or
+    /// [`WholeBodyIk::current`] leaves it: the key below tells whether it is still the model's.
     valid: bool,
     /// Whether the normal matrix was positive definite (a step then holds the command).
     factored: bool,
@@ -151,7 +152,6 @@ impl WholeBodyIk {
         &mut self,
         model: &Model,
     ) -> (Vector3<f64>, [Isometry3<f64>; 2], UnitQuaternion<f64>, UnitQuaternion<f64>) {
-        self.prepared.valid = false;
         kinematics::forward_kinematics(model, &mut self.data, &self.base, &self.q);
         (
             self.data.com,
@@ -298,7 +298,6 @@ impl WholeBodyIk {
         if !self.is_prepared(params) {
             self.prepare(model, params);
         }
-        self.prepared.valid = false;
         if !self.prepared.factored {
             return &self.q;
         }
