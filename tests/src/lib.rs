@@ -92,6 +92,15 @@ pub fn processes_of(domain: &str) -> Vec<(i32, Vec<String>)> {
     out
 }
 
+/// Waits (up to 20 s, else panics saying `what`) until `count` processes name `--domain domain`.
+pub fn wait_for_processes(domain: &str, count: usize, what: &str) {
+    let start = std::time::Instant::now();
+    while processes_of(domain).len() < count {
+        assert!(start.elapsed() < std::time::Duration::from_secs(20), "{what} did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 /// A domain name unique to this test process and test.
 pub fn domain(test: &str) -> String {
     format!("t{}_{test}", std::process::id())

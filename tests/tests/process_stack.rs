@@ -204,11 +204,7 @@ fn an_interrupted_push_limit_search_reports_no_limit_and_leaves_nothing() {
     let pid = search.id() as libc::pid_t;
     let domain = format!("pushlimit{pid}");
     // Wait until the first trial's processes run, then interrupt them all.
-    let start = Instant::now();
-    while processes_of(&domain).len() < 3 {
-        assert!(start.elapsed() < Duration::from_secs(20), "the first trial did not start");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_processes(&domain, 3, "the first trial");
     std::thread::sleep(Duration::from_millis(500));
     // SAFETY: kill(2) on the process group of our own child.
     unsafe { libc::kill(-pid, libc::SIGINT) };

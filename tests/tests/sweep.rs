@@ -141,12 +141,8 @@ fn a_terminated_sweep_stops_its_runs_and_starts_no_more() {
         .spawn()
         .expect("spawn stack sweep");
     let first = format!("sw{}x0001", sweep.id());
-    let start = std::time::Instant::now();
     // The run's stack and its three processes.
-    while processes_of(&first).len() < 4 {
-        assert!(start.elapsed() < std::time::Duration::from_secs(20), "the first run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    wait_for_processes(&first, 4, "the first run");
     std::thread::sleep(std::time::Duration::from_millis(300));
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(sweep.id() as libc::pid_t, libc::SIGTERM) };
