@@ -217,3 +217,33 @@ fn an_interrupted_push_limit_search_reports_no_limit_and_leaves_nothing() {
     assert_no_resources_left(&domain);
     assert!(!std::env::temp_dir().join(format!("hrp4-push-limit-{pid}")).exists(), "trial directory left");
 }
+
+/// A run refused after its preparation (here: the process binaries are there but cannot be
+/// executed, so the first child cannot start) is an error naming the child, exit status 1, and
+/// gives back what it had made: its run directory and the domain's shared memory. Before, that
+/// early return left both until a later run's stale clean-up.
+#[test]
+fn a_run_whose_processes_cannot_start_leaves_no_run_directory_or_shared_memory() {
+    let dir = temp_dir("unstartable");
+    let bins = dir.join("bin");
+    std::fs::create_dir_all(&bins).unwrap();
+    for name in ["hal-hrp4", "rt-loop", "pattern-worker"] {
+        // Present (the preparation checks that) but not executable (mode 0644).
+        std::fs::write(bins.join(name), b"not a program\n").unwrap();
+    }
+    let domain = domain("unstartable");
+    let scenario = write_scenario(&dir, "unstartable", "name = \"unstartable\"\nduration = 1.0\nmode = \"lockstep\"\n");
+    let stack = stack_command(&scenario, &dir.join("summary.json"), &domain)
+        .env("HRP4_STACK_BIN_DIR", &bins)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_dir = std::env::temp_dir().join(format!("hrp4-stack-{}-{domain}", stack.id()));
+    let output = stack.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("cannot start pattern-worker"), "{stderr}");
+    assert!(!run_dir.exists(), "{} left", run_dir.display());
+    assert_no_resources_left(&domain);
+}

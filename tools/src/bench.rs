@@ -20,6 +20,7 @@ use hdrhistogram::Histogram;
 use plotters::prelude::*;
 use robot_model::scenario::CONTROL_PERIOD_NS;
 use robot_model::RobotConfig;
+use rt_support::fs::OwnedDir;
 use rt_support::{clock, rt_setup, LatencyHistogram};
 use serde_json::{json, Value};
 
@@ -172,24 +173,16 @@ fn cyclictest(cycles: u32, core: usize, priority: i32) -> Option<Value> {
     }))
 }
 
-/// The bench's directory of round scenarios, removed on every way out of [`run`] (a round that
-/// fails or is interrupted returns early).
-struct RemovedOnDrop<'a>(&'a Path);
-
-impl Drop for RemovedOnDrop<'_> {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(self.0);
-    }
-}
-
 /// Runs the bench; returns the report (docs/design.md §9 keys).
 pub fn run(options: &BenchOptions) -> Result<Value, String> {
     let config = RobotConfig::hrp4c_defaults().map_err(|e| e.to_string())?;
     let rounds = options.rounds.max(1);
     let per_round = (options.cycles / rounds).max(10);
-    let dir = std::env::temp_dir().join(format!("hrp4-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-    let _removed = RemovedOnDrop(&dir);
+    // The directory of round scenarios, removed on every way out (a round that fails or is
+    // interrupted returns early).
+    let owned = OwnedDir::create(std::env::temp_dir().join(format!("hrp4-bench-{}", std::process::id())))
+        .map_err(|e| e.to_string())?;
+    let dir = owned.path();
     let progress = indicatif::ProgressBar::new(u64::from(rounds) * 3);
     progress.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
@@ -211,7 +204,7 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
         }
         progress.inc(1);
         progress.set_message(format!("round {}: rt-loop, own clock", round + 1));
-        let own = stack_round(&dir, per_round, "own", round, &options.bin_dir)?;
+        let own = stack_round(dir, per_round, "own", round, &options.bin_dir)?;
         merge_bins(&mut wake, &own, "wake_latency");
         merge_bins(&mut compute, &own, "compute");
         for (h, name) in stages.iter_mut().zip(STAGES) {
@@ -220,7 +213,7 @@ pub fn run(options: &BenchOptions) -> Result<Value, String> {
         misses["own"] = json!(misses["own"].as_u64().unwrap_or(0) + own["deadline_misses"].as_u64().unwrap_or(0));
         progress.inc(1);
         progress.set_message(format!("round {}: rt-loop, HAL clock", round + 1));
-        let hal = stack_round(&dir, per_round, "hal", round, &options.bin_dir)?;
+        let hal = stack_round(dir, per_round, "hal", round, &options.bin_dir)?;
         merge_bins(&mut hal_to_rt, &hal, "hal_to_rt");
         merge_bins(&mut s2c, &hal, "sensor_to_command");
         merge_bins(&mut compute, &hal, "compute");

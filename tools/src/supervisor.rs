@@ -27,6 +27,7 @@ use iceoryx2::prelude::{ipc, PortFactory};
 use robot_model::scenario::{Mode, Scenario};
 use robot_model::ConfigError;
 use rt_support::child_process::RUN_DIR_PREFIX;
+use rt_support::fs::OwnedDir;
 use rt_support::signals;
 use serde_json::Value;
 use shm_types::services::{self, Domain};
@@ -506,12 +507,12 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    let (mut launcher, domain, stale_nodes_removed) = prepare(options)?;
+    let (mut launcher, resources, stale_nodes_removed) = prepare(options)?;
+    let domain = &resources.domain;
     if scenario.mode == Mode::Lockstep && !options.share_cores {
         launcher.hal_core = Some(scenario.robot_config()?.rt.core);
     }
     let mut report = SupervisorReport { domain: launcher.domain.clone(), stale_nodes_removed, ..Default::default() };
-    let run_dir = launcher.run_dir.clone();
 
     // The supervisor's own ports exist before the children, so that the rt-loop connects to
     // them during its warm-up.
@@ -593,7 +594,7 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
             break;
         }
         if faults.restart_due(sim_time) {
-            children.restart_worker(&domain, &restart_notifier, sim_time, &mut report);
+            children.restart_worker(domain, &restart_notifier, sim_time, &mut report);
         }
         progress.set_position(cycles);
         progress.set_message(format!(
@@ -605,14 +606,12 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     children.stop(&mut report);
     progress.finish_and_clear();
     drop((telemetry_subscriber, status_subscriber, restart_notifier, telemetry, status, restarts, node));
-    // Killed processes leave their nodes behind: remove them, then the domain's counter segment.
-    domain.release();
 
     let [hal, rt, worker, logger] = children.summaries();
     clean &= children.all_succeeded();
     report.wall_time_s = wall_start.elapsed().as_secs_f64();
     let summary = summary::build(&scenario, &report, &hal, &rt, &worker, &logger);
-    let _ = std::fs::remove_dir_all(&run_dir);
+    drop(resources);
     if let Some(path) = &options.summary {
         let bytes = serde_json::to_vec_pretty(&summary).expect("a JSON value serialises");
         rt_support::fs::write_atomically(path, &bytes).map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
@@ -620,11 +619,26 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, RunError> {
     Ok(RunOutcome { summary, clean })
 }
 
+/// What a run holds from [`prepare`] on, given back on every way out of [`run`] (its end, and the
+/// early returns: a port that cannot be made, a child that cannot start): the domain is released
+/// (the nodes killed processes left, then its counter segment), then the run directory (the
+/// children's summaries) is removed.
+struct RunResources {
+    domain: Domain,
+    _run_dir: OwnedDir,
+}
+
+impl Drop for RunResources {
+    fn drop(&mut self) {
+        self.domain.release();
+    }
+}
+
 /// Everything checked and made before any child starts (a refused run leaves nothing behind):
 /// the child binaries, the domain (its stale resources removed; refused when a stack runs in it),
-/// the log's directory, the live address, and the run directory. Returns the launcher, the domain
-/// and the count of stale nodes removed.
-fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> {
+/// the log's directory, the live address, and the run directory. Returns the launcher, the
+/// resources to give back and the count of stale nodes removed.
+fn prepare(options: &RunOptions) -> Result<(Launcher, RunResources, usize), RunError> {
     let scenario_path = std::fs::canonicalize(&options.scenario)
         .map_err(|e| RunError::Io(format!("{}: {e}", options.scenario.display())))?;
     let bin_dir = match &options.bin_dir {
@@ -677,7 +691,8 @@ fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> 
     }
     // `RUN_DIR_PREFIX<supervisor pid>-<domain>`: what `clean_stale` looks for.
     let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}-{domain_name}", std::process::id()));
-    std::fs::create_dir_all(&run_dir).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
+    let owned_run_dir =
+        OwnedDir::create(run_dir.clone()).map_err(|e| RunError::Io(format!("{}: {e}", run_dir.display())))?;
     let launcher = Launcher {
         bin_dir,
         scenario: scenario_path,
@@ -687,7 +702,7 @@ fn prepare(options: &RunOptions) -> Result<(Launcher, Domain, usize), RunError> 
         live: options.live.clone(),
         hal_core: None,
     };
-    Ok((launcher, domain, stale_nodes_removed))
+    Ok((launcher, RunResources { domain, _run_dir: owned_run_dir }, stale_nodes_removed))
 }
 
 /// The `rogue_publisher_at` fault: tries to attach a second publisher to the command service.
