@@ -10,6 +10,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use rt_support::fs::OwnedDir;
 use serde_json::{json, Value};
 
 use crate::supervisor::{self, RunError, RunOptions};
@@ -161,11 +162,12 @@ pub fn run(options: &PushSearchOptions) -> Result<Value, PushSearchError> {
         return Err(PushSearchError::Invalid("--resolution must be > 0 and --push-duration in (0, 1] s".into()));
     }
     let base = base_table(&options.scenario)?;
+    // SIGINT and SIGTERM are caught before the trial directory exists: a signal from here on
+    // stops the trial in progress (or the first, at once), and the directory is removed.
+    rt_support::signals::install_termination_handler();
     let dir = std::env::temp_dir().join(format!("hrp4-push-limit-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| PushSearchError::Invalid(format!("{}: {e}", dir.display())))?;
-    let result = search(options, &base, &dir);
-    let _ = std::fs::remove_dir_all(&dir);
-    result
+    let owned = OwnedDir::create(dir).map_err(|e| PushSearchError::Invalid(format!("trial directory: {e}")))?;
+    search(options, &base, owned.path())
 }
 
 /// Bisection of `[low, high]` (`holds(low)`, not `holds(high)`) down to `resolution`, `holds`
