@@ -128,6 +128,33 @@ fn pushed_run(scenario: &str, direction: &str, impulse: f64, extra: &str) -> Val
     s.unwrap_or_else(|| panic!("{tag}: no summary: {}", String::from_utf8_lossy(&output.stderr)))
 }
 
+/// `stack push-limit --scan`: every impulse at the step, in order, each a trial whose outcome a
+/// plain run with that push reproduces; the report's `holds_up_to_ns` is the last before the
+/// first fall (standing, forward: 10 N s held, 20 and 30 fall; the limit is 15.9).
+#[test]
+fn a_push_limit_scan_runs_every_impulse_and_reports_the_first_fall() {
+    let dir = temp_dir("push_limit_scan");
+    let json = dir.join("scan.json");
+    let output = std::process::Command::new(bin_dir().join("stack"))
+        .arg("push-limit")
+        .arg(repo_root().join("scenarios/push_recovery_dcm.toml"))
+        .args(["--direction", "forward", "--low", "0", "--high", "30", "--scan", "10", "--json"])
+        .arg(&json)
+        .output()
+        .expect("run stack push-limit --scan");
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let r: Value = serde_json::from_slice(&std::fs::read(&json).expect("report written")).expect("JSON");
+    let trials: Vec<(f64, bool)> =
+        r["trials"].as_array().expect("trials").iter().map(|t| (f(&t["impulse_ns"]), t["survived"] == true)).collect();
+    assert_eq!(trials.iter().map(|t| t.0).collect::<Vec<_>>(), vec![10.0, 20.0, 30.0], "{r}");
+    for &(impulse, survived) in &trials[..2] {
+        assert_eq!(pushed_run("push_recovery_dcm.toml", "forward", impulse, "")["fell"], !survived, "{impulse} N s");
+    }
+    assert_eq!(trials.iter().map(|t| t.1).collect::<Vec<_>>(), vec![true, false, false], "{r}");
+    assert_eq!((f(&r["holds_up_to_ns"]), f(&r["largest_survived_ns"])), (10.0, 10.0));
+    assert_eq!(r["fallen_ns"], serde_json::json!([20.0, 30.0]));
+}
+
 #[test]
 fn without_a_stabilizer_the_sagittal_push_limit_is_lower() {
     // Measured 12.5 N s without, 15.9 with: the search from 15 N s must find 15 already fatal.

@@ -121,8 +121,8 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// The largest push a scenario survives, by bisection on the impulse (each trial a full
-    /// stack run of the scenario with one more push).
+    /// The largest push a scenario survives, by bisection on the impulse, or every impulse at a
+    /// step with --scan (each trial a full stack run of the scenario with one more push).
     PushLimit {
         /// Base scenario (TOML).
         scenario: PathBuf,
@@ -138,6 +138,10 @@ enum Cmd {
         /// Width of the final bracket [N s].
         #[arg(long, default_value_t = 0.5)]
         resolution: f64,
+        /// Instead of the bisection, run every impulse from --low + STEP to --high at this step
+        /// [N s], and report the largest up to which all held and the ones that fell.
+        #[arg(long, value_name = "STEP")]
+        scan: Option<f64>,
         /// Time of the push [s].
         #[arg(long, default_value_t = 1.0)]
         at: f64,
@@ -488,13 +492,14 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::PushLimit { scenario, direction, low, high, resolution, at, push_duration, link, json } => {
+        Cmd::PushLimit { scenario, direction, low, high, resolution, scan, at, push_duration, link, json } => {
             let options = tools::push_search::PushSearchOptions {
                 scenario,
                 direction,
                 low,
                 high,
                 resolution,
+                scan,
                 at,
                 duration: push_duration,
                 link,

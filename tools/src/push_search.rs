@@ -1,4 +1,7 @@
-//! `stack push-limit`: the largest push a scenario survives, by bisection on the impulse.
+//! `stack push-limit`: the largest push a scenario survives, by bisection on the impulse, or by
+//! a scan of every impulse at a step (`--scan`): a closed loop need not survive every push
+//! smaller than one it survives, and the bisection cannot tell (docs/walking.md, "The push-limit
+//! bisection is not a threshold").
 //!
 //! Each trial is the base scenario plus one more `[[push]]`: a constant force of
 //! `impulse / duration` in the chosen horizontal direction, at `at` seconds, on `link`. A trial
@@ -52,6 +55,8 @@ pub struct PushSearchOptions {
     pub high: f64,
     /// Stop when the bracket is this narrow [N s].
     pub resolution: f64,
+    /// Instead of the bisection, every impulse from `low + scan` to `high` at this step [N s].
+    pub scan: Option<f64>,
     /// Time of the push [s].
     pub at: f64,
     /// Duration of the push [s].
@@ -161,6 +166,13 @@ pub fn run(options: &PushSearchOptions) -> Result<Value, PushSearchError> {
     if !(options.resolution > 0.0 && options.duration > 0.0 && options.duration <= 1.0) {
         return Err(PushSearchError::Invalid("--resolution must be > 0 and --push-duration in (0, 1] s".into()));
     }
+    if let Some(step) = options.scan {
+        if !(step > 0.0 && (options.high - options.low) / step <= 200.0) {
+            return Err(PushSearchError::Invalid(format!(
+                "--scan {step}: need a step > 0 N s and at most 200 impulses from --low to --high"
+            )));
+        }
+    }
     let base = base_table(&options.scenario)?;
     // SIGINT and SIGTERM are caught before the trial directory exists: a signal from here on
     // stops the trial in progress (or the first, at once), and the directory is removed.
@@ -168,6 +180,40 @@ pub fn run(options: &PushSearchOptions) -> Result<Value, PushSearchError> {
     let dir = std::env::temp_dir().join(format!("hrp4-push-limit-{}", std::process::id()));
     let owned = OwnedDir::create(dir).map_err(|e| PushSearchError::Invalid(format!("trial directory: {e}")))?;
     search(options, &base, owned.path())
+}
+
+/// What a scan found: the impulses that held and those that did not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scan {
+    /// The largest impulse scanned such that it and every one below held [N s] (`low` when the
+    /// first did not).
+    pub holds_up_to: f64,
+    /// The largest impulse that held [N s] (`low` when none did).
+    pub largest_holding: f64,
+    /// The impulses that did not hold, in order [N s].
+    pub failing: Vec<f64>,
+}
+
+/// Every impulse `low + k step` (k = 1, 2, ...) up to `high` (within a thousandth of a step),
+/// in order, each through `holds`.
+pub fn scan<E>(low: f64, high: f64, step: f64, mut holds: impl FnMut(f64) -> Result<bool, E>) -> Result<Scan, E> {
+    let mut result = Scan { holds_up_to: low, largest_holding: low, failing: Vec::new() };
+    let mut k = 1;
+    loop {
+        let impulse = low + k as f64 * step;
+        if impulse > high + 1e-3 * step {
+            return Ok(result);
+        }
+        if holds(impulse)? {
+            result.largest_holding = impulse;
+            if result.failing.is_empty() {
+                result.holds_up_to = impulse;
+            }
+        } else {
+            result.failing.push(impulse);
+        }
+        k += 1;
+    }
 }
 
 /// Bisection of `[low, high]` (`holds(low)`, not `holds(high)`) down to `resolution`, `holds`
@@ -199,6 +245,21 @@ fn search(options: &PushSearchOptions, base: &toml::Table, dir: &Path) -> Result
         trials.push(record);
         Ok(survived)
     };
+    if let Some(step) = options.scan {
+        let found = scan(low, high, step, |impulse| run(impulse, &mut trials))?;
+        return Ok(json!({
+            "scenario": options.scenario.display().to_string(),
+            "direction": format!("{:?}", options.direction).to_lowercase(),
+            "link": options.link,
+            "at_s": options.at,
+            "push_duration_s": options.duration,
+            "scan_step_ns": step,
+            "holds_up_to_ns": found.holds_up_to,
+            "largest_survived_ns": found.largest_holding,
+            "fallen_ns": found.failing,
+            "trials": trials,
+        }));
+    }
     if low > 0.0 && !run(low, &mut trials)? {
         return Err(PushSearchError::NotBracketed(format!("the robot already falls at --low {low} N s")));
     }
@@ -216,4 +277,42 @@ fn search(options: &PushSearchOptions, base: &toml::Table, dir: &Path) -> Result
         "smallest_fallen_ns": high,
         "trials": trials,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scan_finds_the_holes_below_the_largest_impulse_that_holds() {
+        // Holds up to 11, fails at 12, holds at 13 and 14, fails from 15 on.
+        let holds = |j: f64| -> Result<bool, ()> { Ok(j < 11.5 || (12.5..14.5).contains(&j)) };
+        let mut seen = Vec::new();
+        let found = scan(5.0, 16.0, 1.0, |j| {
+            seen.push(j);
+            holds(j)
+        })
+        .unwrap();
+        assert_eq!(seen, (6..=16).map(f64::from).collect::<Vec<_>>(), "every impulse, in order, up to --high");
+        assert_eq!(found, Scan { holds_up_to: 11.0, largest_holding: 14.0, failing: vec![12.0, 15.0, 16.0] });
+        // The bisection of the same bracket reports one edge only, here the higher one.
+        let (low, high) = bisect(5.0, 16.0, 1.0, holds).unwrap();
+        assert!(low > 13.0 && high < 15.0, "{low} {high}");
+    }
+
+    #[test]
+    fn a_scan_whose_first_impulse_fails_holds_up_to_low_and_an_error_stops_it() {
+        let found = scan(0.0, 3.0, 1.0, |_| Ok::<_, ()>(false)).unwrap();
+        assert_eq!(found, Scan { holds_up_to: 0.0, largest_holding: 0.0, failing: vec![1.0, 2.0, 3.0] });
+        let mut calls = 0;
+        let stopped = scan(0.0, 10.0, 1.0, |j| {
+            calls += 1;
+            if j > 2.5 {
+                Err("interrupted")
+            } else {
+                Ok(true)
+            }
+        });
+        assert_eq!((stopped, calls), (Err("interrupted"), 3));
+    }
 }
