@@ -245,38 +245,38 @@ fn search(options: &PushSearchOptions, base: &toml::Table, dir: &Path) -> Result
         trials.push(record);
         Ok(survived)
     };
-    if let Some(step) = options.scan {
-        let found = scan(low, high, step, |impulse| run(impulse, &mut trials))?;
-        return Ok(json!({
-            "scenario": options.scenario.display().to_string(),
-            "direction": format!("{:?}", options.direction).to_lowercase(),
-            "link": options.link,
-            "at_s": options.at,
-            "push_duration_s": options.duration,
-            "scan_step_ns": step,
-            "holds_up_to_ns": found.holds_up_to,
-            "largest_survived_ns": found.largest_holding,
-            "fallen_ns": found.failing,
-            "trials": trials,
-        }));
-    }
-    if low > 0.0 && !run(low, &mut trials)? {
-        return Err(PushSearchError::NotBracketed(format!("the robot already falls at --low {low} N s")));
-    }
-    if run(high, &mut trials)? {
-        return Err(PushSearchError::NotBracketed(format!("the robot survives --high {high} N s: raise it")));
-    }
-    let (low, high) = bisect(low, high, options.resolution, |impulse| run(impulse, &mut trials))?;
-    Ok(json!({
+    let outcome = match options.scan {
+        Some(step) => {
+            let found = scan(low, high, step, |impulse| run(impulse, &mut trials))?;
+            json!({
+                "scan_step_ns": step,
+                "holds_up_to_ns": found.holds_up_to,
+                "largest_survived_ns": found.largest_holding,
+                "fallen_ns": found.failing,
+            })
+        }
+        None => {
+            if low > 0.0 && !run(low, &mut trials)? {
+                return Err(PushSearchError::NotBracketed(format!("the robot already falls at --low {low} N s")));
+            }
+            if run(high, &mut trials)? {
+                return Err(PushSearchError::NotBracketed(format!("the robot survives --high {high} N s: raise it")));
+            }
+            let (low, high) = bisect(low, high, options.resolution, |impulse| run(impulse, &mut trials))?;
+            json!({ "largest_survived_ns": low, "smallest_fallen_ns": high })
+        }
+    };
+    let mut report = json!({
         "scenario": options.scenario.display().to_string(),
         "direction": format!("{:?}", options.direction).to_lowercase(),
         "link": options.link,
         "at_s": options.at,
         "push_duration_s": options.duration,
-        "largest_survived_ns": low,
-        "smallest_fallen_ns": high,
-        "trials": trials,
-    }))
+    });
+    let fields = report.as_object_mut().expect("an object");
+    fields.extend(outcome.as_object().expect("an object").clone());
+    fields.insert("trials".into(), Value::Array(trials));
+    Ok(report)
 }
 
 #[cfg(test)]
