@@ -95,6 +95,36 @@ fn fault_time(summary: &Value, prefix: &str) -> Option<f64> {
     })
 }
 
+/// The robot time of a run, read from the HAL's status by a node of this test in the run's domain.
+struct RobotClock {
+    // Declared before the node: a port is dropped before its node.
+    status: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, shm_types::HalStatus, ()>,
+    _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+}
+
+impl RobotClock {
+    fn attach(domain: &str) -> Self {
+        let domain = shm_types::services::Domain::new(domain).expect("domain");
+        let node = domain.node("chaos_clock").expect("a node");
+        let status = shm_types::services::hal_status(&node)
+            .expect("the HAL status service")
+            .subscriber_builder()
+            .create()
+            .expect("a HAL status subscriber");
+        Self { status, _node: node }
+    }
+
+    /// The stamp [s] of the newest status the HAL has published, if any; drops the clock (its node
+    /// leaves the domain before the run's end-of-run clean-up).
+    fn now(self) -> Option<f64> {
+        let mut newest = None;
+        while let Ok(Some(s)) = self.status.receive() {
+            newest = Some(s.header.stamp_ns as f64 * 1e-9);
+        }
+        newest
+    }
+}
+
 /// A small deterministic generator for the instants.
 struct Lcg(u64);
 
@@ -161,6 +191,10 @@ fn one(
         .spawn()
         .expect("spawn stack");
     wait_for_children(&domain);
+    // Where the logger is killed, the robot time of the kill is read from the HAL's status at the
+    // kill, not from the supervisor's fault, which comes up to one poll (and a loaded machine's
+    // scheduling delay) later: in lockstep that is tens of cycles, not lost but counted as lost.
+    let clock = (victim == Victim::Logger && event == Event::Kill).then(|| RobotClock::attach(&domain));
     std::thread::sleep(delay);
     let target = if victim == Victim::Supervisor {
         Some(child.id() as i32)
@@ -176,6 +210,9 @@ fn one(
             signal(pid, libc::SIGCONT);
         }
     }
+    // Read just after the kill, an upper bound of its instant (by the few microseconds of the read,
+    // or more if this test is descheduled): read before, the bound would be a lower one.
+    let killed_at = clock.map(|c| c.now());
     let status = wait(&mut child, Duration::from_secs(60));
     // No process of the run is left (those of a killed supervisor end on their own, at once).
     let start = Instant::now();
@@ -212,16 +249,17 @@ fn one(
     assert!(!cycles.is_empty() || ran_no_cycle, "{tag}: nothing logged");
     assert!(cycles.iter().enumerate().all(|(i, c)| *c == i as u64), "{tag}: cycles missing or out of order");
     if let Some(s) = &summary {
-        if (victim, event) == (Victim::Logger, Event::Kill) {
-            // At most 0.5 s (100 cycles) lost: the logger's open chunk (CHUNK_CYCLES) and what it
-            // had not received. The supervisor notices the death up to one poll later, which in
-            // lockstep is tens of cycles: the loss measured here is an upper bound. Counted in
-            // robot time, as for the rt-loop below: in real time on a loaded machine the rt-loop
-            // runs fewer cycles than the robot time over 5 ms without anything being lost.
-            let t = fault_time(s, "logger died").unwrap_or_else(|| panic!("{tag}: {:?}", faults(s)));
+        if let Some(killed_at) = killed_at {
+            // At most 0.5 s (100 cycles) lost: the logger's open chunk (CHUNK_CYCLES, 0.25 s) and
+            // what it had not yet received. Counted in robot time, as for the rt-loop below: in
+            // real time on a loaded machine the rt-loop runs fewer cycles than the robot time over
+            // 5 ms without anything being lost. The supervisor says the logger died.
+            assert!(fault_time(s, "logger died").is_some(), "{tag}: {:?}", faults(s));
+            let t = killed_at.unwrap_or_else(|| panic!("{tag}: no HAL status before the kill"));
             let last =
                 logged_last_time(&run.join("recovered.mcap")).unwrap_or_else(|| panic!("{tag}: no telemetry time"));
-            assert!(last + 0.5 >= t, "{tag}: the log ends at t={last} s, the logger died at t={t} s");
+            eprintln!("{tag}: {:.3} s of robot time lost", t - last);
+            assert!(last + 0.5 >= t, "{tag}: the log ends at t={last} s, the logger was killed at t={t} s");
         } else if let Some(run_cycles) = s["cycles"].as_u64() {
             assert_eq!(cycles.len() as u64, run_cycles, "{tag}: every cycle of the run is in the log");
         } else {
