@@ -155,6 +155,20 @@ fn a_push_limit_scan_runs_every_impulse_and_reports_the_first_fall() {
     assert_eq!(r["fallen_ns"], serde_json::json!([20.0, 30.0]));
 }
 
+/// `--resolution` is the bisection's: given with `--scan`, the command is refused before any trial.
+#[test]
+fn a_push_limit_scan_refuses_a_resolution() {
+    let output = std::process::Command::new(bin_dir().join("stack"))
+        .arg("push-limit")
+        .arg(repo_root().join("scenarios/push_recovery_dcm.toml"))
+        .args(["--scan", "1", "--resolution", "0.5"])
+        .output()
+        .expect("run stack push-limit");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--scan") && stderr.contains("--resolution"), "{stderr}");
+}
+
 #[test]
 fn without_a_stabilizer_the_sagittal_push_limit_is_lower() {
     // Measured 12.5 N s without, 15.9 with: the search from 15 N s must find 15 already fatal.

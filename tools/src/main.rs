@@ -135,12 +135,12 @@ enum Cmd {
         /// Impulse assumed to topple the robot [N s].
         #[arg(long, default_value_t = 40.0)]
         high: f64,
-        /// Width of the final bracket [N s].
+        /// Width of the final bracket [N s] (the bisection's; refused with --scan).
         #[arg(long, default_value_t = 0.5)]
         resolution: f64,
         /// Instead of the bisection, run every impulse from --low + STEP to --high at this step
         /// [N s], and report the largest up to which all held and the ones that fell.
-        #[arg(long, value_name = "STEP")]
+        #[arg(long, value_name = "STEP", conflicts_with = "resolution")]
         scan: Option<f64>,
         /// Time of the push [s].
         #[arg(long, default_value_t = 1.0)]
