@@ -191,10 +191,12 @@ fn one(
         .spawn()
         .expect("spawn stack");
     wait_for_children(&domain);
-    // Where the logger is killed, the robot time of the kill is read from the HAL's status at the
-    // kill, not from the supervisor's fault, which comes up to one poll (and a loaded machine's
-    // scheduling delay) later: in lockstep that is tens of cycles, not lost but counted as lost.
-    let clock = (victim == Victim::Logger && event == Event::Kill).then(|| RobotClock::attach(&domain));
+    // Where the logger or the rt-loop is killed, the robot time of the kill is read from the HAL's
+    // status at the kill, not from the supervisor's fault, which comes up to one poll (and a
+    // loaded machine's scheduling delay) later: in lockstep that is tens of cycles, not lost but
+    // counted as lost.
+    let clock = (event == Event::Kill && matches!(victim, Victim::Logger | Victim::RtLoop))
+        .then(|| RobotClock::attach(&domain));
     std::thread::sleep(delay);
     let target = if victim == Victim::Supervisor {
         Some(child.id() as i32)
@@ -249,13 +251,13 @@ fn one(
     assert!(!cycles.is_empty() || ran_no_cycle, "{tag}: nothing logged");
     assert!(cycles.iter().enumerate().all(|(i, c)| *c == i as u64), "{tag}: cycles missing or out of order");
     if let Some(s) = &summary {
-        if let Some(killed_at) = killed_at {
+        if (victim, event) == (Victim::Logger, Event::Kill) {
             // At most 0.5 s (100 cycles) lost: the logger's open chunk (CHUNK_CYCLES, 0.25 s) and
             // what it had not yet received. Counted in robot time, as for the rt-loop below: in
             // real time on a loaded machine the rt-loop runs fewer cycles than the robot time over
             // 5 ms without anything being lost. The supervisor says the logger died.
             assert!(fault_time(s, "logger died").is_some(), "{tag}: {:?}", faults(s));
-            let t = killed_at.unwrap_or_else(|| panic!("{tag}: no HAL status before the kill"));
+            let t = killed_at.flatten().unwrap_or_else(|| panic!("{tag}: no HAL status at the kill"));
             let last =
                 logged_last_time(&run.join("recovered.mcap")).unwrap_or_else(|| panic!("{tag}: no telemetry time"));
             eprintln!("{tag}: {:.3} s of robot time lost", t - last);
@@ -267,8 +269,10 @@ fn one(
             // Counted in robot time, not in cycles: in real time on a loaded machine the rt-loop
             // answers fewer frames than the HAL sent (a late start, a stall the HAL reports as
             // "no command"), so its cycle count trails the kill time without anything being lost.
-            let t = fault_time(s, "rt-loop died").unwrap_or_else(|| panic!("{tag}: {:?}", faults(s)));
+            assert!(fault_time(s, "rt-loop died").is_some(), "{tag}: {:?}", faults(s));
+            let t = killed_at.flatten().unwrap_or_else(|| panic!("{tag}: no HAL status at the kill"));
             let last = logged_last_time(&mcap).unwrap_or_else(|| panic!("{tag}: no telemetry time"));
+            eprintln!("{tag}: {:.3} s of robot time past the log", t - last);
             assert!(
                 last + 0.1 >= t,
                 "{tag}: the log ends at t={last} s ({} cycles), the rt-loop was killed at t={t} s",
