@@ -188,11 +188,11 @@ impl FoxgloveChannels {
 const JOINT_HISTORY: usize = 4096;
 
 /// How often the logger closes its chunk and writes it to the file, in wall time and in control
-/// cycles (0.25 s of simulated time: lockstep runs faster than the clock): the most a SIGKILL
-/// loses.
-pub const CHUNK_PERIOD: Duration = Duration::from_millis(250);
+/// cycles (0.125 s of simulated time: lockstep runs faster than the clock): what a SIGKILL loses
+/// of what the logger had read (docs/logs.md).
+pub const CHUNK_PERIOD: Duration = Duration::from_millis(125);
 /// See [`CHUNK_PERIOD`].
-pub const CHUNK_CYCLES: u64 = 50;
+pub const CHUNK_CYCLES: u64 = 25;
 
 /// Runs the logger until SIGINT/SIGTERM; returns its report.
 pub fn run(options: &LoggerOptions) -> Result<Value, String> {
