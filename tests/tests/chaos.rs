@@ -253,9 +253,10 @@ fn one(
     if let Some(s) = &summary {
         if (victim, event) == (Victim::Logger, Event::Kill) {
             // At most 0.5 s (100 cycles) lost: the logger's open chunk (CHUNK_CYCLES, 0.125 s) and
-            // what it had not yet received (a logger behind under this test's load). Counted in robot time, as for the rt-loop below: in
-            // real time on a loaded machine the rt-loop runs fewer cycles than the robot time over
-            // 5 ms without anything being lost. The supervisor says the logger died.
+            // what it had not yet received (a logger behind under this test's load). Counted in
+            // robot time, as for the rt-loop below: in real time on a loaded machine the rt-loop
+            // runs fewer cycles than the robot time over 5 ms without anything being lost. The
+            // supervisor says the logger died.
             assert!(fault_time(s, "logger died").is_some(), "{tag}: {:?}", faults(s));
             let t = killed_at.flatten().unwrap_or_else(|| panic!("{tag}: no HAL status at the kill"));
             let last =
