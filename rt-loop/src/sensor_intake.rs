@@ -240,11 +240,14 @@ impl Component<Telemetry, RunStats> for SensorIntake {
         }
         self.have_frame = false;
         let frame = &self.frame;
-        // Real time, HAL clock: the periods since the previous cycle without one are misses (a
-        // stopped or starved loop counts none while it is stopped).
-        if !self.lockstep && self.clock == Clock::Hal && cycle > 0 {
+        // Real time, HAL clock: the HAL's periods since the previous cycle without one are misses
+        // (a stopped or starved loop counts none while it is stopped). The frame sequence tells
+        // them: one frame per period, the newest taken. The wall-clock gap did not: a cycle woken
+        // late (its frame waiting) and the next one on time rounded to a miss although no frame
+        // went unanswered (12 such in 238 misses in one loaded CI run, 2026-12-24).
+        if !self.lockstep && self.clock == Clock::Hal && cycle > 0 && self.last_seq != 0 {
             let gap = t_wake - self.last_frame_wall;
-            let periods = ((gap + self.period_ns / 2) / self.period_ns).saturating_sub(1);
+            let periods = frame.header.seq.saturating_sub(self.last_seq + 1);
             stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, gap, periods, self.missed_in_wait);
         }
         self.missed_in_wait = 0;

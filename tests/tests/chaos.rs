@@ -389,7 +389,13 @@ fn a_stopped_rt_loop_counts_its_stall_as_deadline_misses() {
     assert_eq!(s["fell"], false);
     // The cycles run and the misses add up to the run's periods.
     let cycles = s["cycles"].as_u64().unwrap();
+    let hal_missed = s["processes"]["hal"]["commands_missed"].as_u64().unwrap();
+    let skipped = s["processes"]["rt_loop"]["frames_skipped"].as_u64().unwrap();
+    eprintln!("{cycles} cycles, {misses} misses, {skipped} frames skipped; the HAL: {hal_missed} periods without a command");
     assert!(cycles + misses >= 790 && cycles + misses <= 810, "{cycles} cycles + {misses} misses");
+    // Each miss is a period in which the HAL had no new command, as the HAL counts them (the
+    // former wall-clock count gave 238 against the HAL's 226 in a loaded CI run).
+    assert!(misses.abs_diff(hal_missed) <= 2, "{misses} misses, the HAL {hal_missed} periods without a command");
     assert_no_resources_left(&domain);
 }
 
