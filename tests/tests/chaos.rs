@@ -391,7 +391,9 @@ fn a_stopped_rt_loop_counts_its_stall_as_deadline_misses() {
     let cycles = s["cycles"].as_u64().unwrap();
     let hal_missed = s["processes"]["hal"]["commands_missed"].as_u64().unwrap();
     let skipped = s["processes"]["rt_loop"]["frames_skipped"].as_u64().unwrap();
-    eprintln!("{cycles} cycles, {misses} misses, {skipped} frames skipped; the HAL: {hal_missed} periods without a command");
+    eprintln!(
+        "{cycles} cycles, {misses} misses, {skipped} frames skipped; the HAL: {hal_missed} periods without a command"
+    );
     assert!(cycles + misses >= 790 && cycles + misses <= 810, "{cycles} cycles + {misses} misses");
     // Each miss is a period in which the HAL had no new command, as the HAL counts them (the
     // former wall-clock count gave 238 against the HAL's 226 in a loaded CI run).
