@@ -32,6 +32,10 @@ use crate::walking_pattern::{PatternStats, WalkingPattern};
 
 /// Shortest time left of a swing's horizontal motion in which its landing may still move [s].
 const MIN_MOVE_TIME_S: f64 = 0.1;
+/// The same for a landing that has moved already [s]: late corrections of a moved landing (some
+/// 3.5 cm of move per centimetre of error there) started the cascades of moves that fell
+/// (docs/walking.md, "Stepping to recover").
+const MIN_REMOVE_TIME_S: f64 = 0.15;
 /// Smallest landing move made [m]: below it the ankles are left the error.
 const MIN_MOVE_M: f64 = 0.005;
 /// Least time of horizontal motion left in which a swing may still be re-timed [s]: later, the
@@ -282,7 +286,8 @@ impl CommandedWalk {
         let left = left * (end + shift - t) / (end - t);
         let c = s + 2;
         let landing = self.placed[c];
-        let moved_to = (left >= MIN_MOVE_TIME_S && swing.move_count < MAX_LANDING_MOVES)
+        let min_left = if swing.move_count == 0 { MIN_MOVE_TIME_S } else { MIN_REMOVE_TIME_S };
+        let moved_to = (left >= min_left && swing.move_count < MAX_LANDING_MOVES)
             .then(|| landing_move(&error, &zmp, &instant.zmp_box, omega, end + shift - t, transfer, share))
             .filter(|wanted| wanted.norm() >= MIN_MOVE_M)
             .map(|wanted| {
@@ -669,6 +674,51 @@ mod tests {
         assert_eq!(walk.pattern_stats().lmpc_fallbacks, 0, "the terminal constraints held");
         let goal = walk.goal().expect("stopped");
         assert!((last.dcm[0] - goal.x).hypot(last.dcm[1] - goal.y) < 0.01, "{last:?} for {goal:?}");
+    }
+
+    #[test]
+    fn a_landing_moved_once_moves_again_only_while_enough_of_the_swing_is_left() {
+        let (plan, model, mut config) = gait();
+        // The timing fixed: the swing's horizontal motion ends where it was laid out.
+        config.walk_command.step_retime = [0.0, 0.0];
+        let commands = [command(1.0, [0.2, 0.0, 0.0])];
+        // Two walks to 6 s; one is pushed leftwards then (1.5 cm beyond the band), the other not.
+        // Both are then pushed leftwards again 0.125 s before the end of the swing's horizontal
+        // motion, between `MIN_MOVE_TIME_S` and `MIN_REMOVE_TIME_S`.
+        let mut outcomes = Vec::new();
+        for first in [[0.0, 0.03], [0.0, 0.0]] {
+            let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
+            let samples = run(&mut walk, &commands, 6.0);
+            let mut request = PlanRequest::zeroed();
+            follow(&mut request, samples.last().unwrap(), 1200);
+            request.header.flags = PlanRequest::FLAG_DCM_ERROR;
+            request.dcm_error = first;
+            let mut preview = Box::new(Preview::zeroed());
+            walk.plan_once(&request, scripted(&commands, 6.0), &mut preview);
+            let moves = walk.stats().landing_moves;
+            let (step, start, _, swing) = walk.pattern.timeline().single_support_at(6.0).expect("a single support");
+            let end = start + swing.horizontal_end();
+            let cycle = ((end - 0.125) / CONTROL_PERIOD_S).round() as u64;
+            let t = cycle as f64 * CONTROL_PERIOD_S;
+            assert!(end - t > MIN_MOVE_TIME_S && end - t < MIN_REMOVE_TIME_S, "{} s left", end - t);
+            let before = walk.contacts().to_vec();
+            follow(&mut request, &preview.samples[(cycle - 1200) as usize], cycle);
+            request.step_index = step;
+            request.dcm_error = [0.0, 0.04];
+            walk.plan_once(&request, scripted(&commands, t), &mut preview);
+            let c = (step - 1 + 2) as usize;
+            let moved = walk.contacts()[c].position[1] - before[c].position[1];
+            let reach = walk.limits.reach.max_width - (before[c].position[1] - before[c - 1].position[1]);
+            outcomes.push((moves, walk.stats().landing_moves, moved, reach));
+        }
+        let [(first_a, second_a, moved_a, reach_a), (first_b, second_b, moved_b, _)] = outcomes[..] else { panic!() };
+        // Not moved before: the late error moves the landing out.
+        assert_eq!((first_b, second_b), (0, 1));
+        assert!(moved_b > 0.01, "moved {moved_b} m");
+        // Moved before, with the reach to move it as far again: it stays.
+        assert_eq!((first_a, second_a), (1, 1));
+        assert!(reach_a > moved_b + 0.01, "{reach_a} m of reach left");
+        assert_eq!(moved_a, 0.0);
     }
 
     #[test]
