@@ -35,7 +35,7 @@ const MIN_MOVE_TIME_S: f64 = 0.1;
 /// The same for a landing that has moved already [s]: late corrections of a moved landing (some
 /// 3.5 cm of move per centimetre of error there) started the cascades of moves that fell
 /// (docs/walking.md, "Stepping to recover").
-const MIN_REMOVE_TIME_S: f64 = 0.15;
+const MIN_MOVE_AGAIN_TIME_S: f64 = 0.15;
 /// Smallest landing move made [m]: below it the ankles are left the error.
 const MIN_MOVE_M: f64 = 0.005;
 /// Least time of horizontal motion left in which a swing may still be re-timed [s]: later, the
@@ -286,7 +286,7 @@ impl CommandedWalk {
         let left = left * (end + shift - t) / (end - t);
         let c = s + 2;
         let landing = self.placed[c];
-        let min_left = if swing.move_count == 0 { MIN_MOVE_TIME_S } else { MIN_REMOVE_TIME_S };
+        let min_left = if swing.move_count == 0 { MIN_MOVE_TIME_S } else { MIN_MOVE_AGAIN_TIME_S };
         let moved_to = (left >= min_left && swing.move_count < MAX_LANDING_MOVES)
             .then(|| landing_move(&error, &zmp, &instant.zmp_box, omega, end + shift - t, transfer, share))
             .filter(|wanted| wanted.norm() >= MIN_MOVE_M)
@@ -684,7 +684,7 @@ mod tests {
         let commands = [command(1.0, [0.2, 0.0, 0.0])];
         // Two walks to 6 s; one is pushed leftwards then (1.5 cm beyond the band), the other not.
         // Both are then pushed leftwards again 0.125 s before the end of the swing's horizontal
-        // motion, between `MIN_MOVE_TIME_S` and `MIN_REMOVE_TIME_S`.
+        // motion, between `MIN_MOVE_TIME_S` and `MIN_MOVE_AGAIN_TIME_S`.
         let mut outcomes = Vec::new();
         for first in [[0.0, 0.03], [0.0, 0.0]] {
             let mut walk = CommandedWalk::new(&plan, &model, &config, Generator::Lmpc);
@@ -700,7 +700,7 @@ mod tests {
             let end = start + swing.horizontal_end();
             let cycle = ((end - 0.125) / CONTROL_PERIOD_S).round() as u64;
             let t = cycle as f64 * CONTROL_PERIOD_S;
-            assert!(end - t > MIN_MOVE_TIME_S && end - t < MIN_REMOVE_TIME_S, "{} s left", end - t);
+            assert!(end - t > MIN_MOVE_TIME_S && end - t < MIN_MOVE_AGAIN_TIME_S, "{} s left", end - t);
             let before = walk.contacts().to_vec();
             follow(&mut request, &preview.samples[(cycle - 1200) as usize], cycle);
             request.step_index = step;

@@ -244,7 +244,7 @@ impl Component<Telemetry, RunStats> for SensorIntake {
         // (a stopped or starved loop counts none while it is stopped). The frame sequence tells
         // them: one frame per period, the newest taken. The wall-clock gap did not: a cycle woken
         // late (its frame waiting) and the next one on time rounded to a miss although no frame
-        // went unanswered (12 such in 238 misses in one loaded CI run, 2026-12-24).
+        // went unanswered (one loaded CI run, 2026-12-24: 238 misses for 225 frames skipped).
         if !self.lockstep && self.clock == Clock::Hal && cycle > 0 && self.last_seq != 0 {
             let gap = t_wake - self.last_frame_wall;
             let periods = frame.header.seq.saturating_sub(self.last_seq + 1);
