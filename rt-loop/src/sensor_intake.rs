@@ -240,6 +240,8 @@ impl Component<Telemetry, RunStats> for SensorIntake {
         }
         self.have_frame = false;
         let frame = &self.frame;
+        // Frames published since the last one processed and never processed.
+        let skipped = if self.last_seq == 0 { 0 } else { frame.header.seq.saturating_sub(self.last_seq + 1) };
         // Real time, HAL clock: the HAL's periods since the previous cycle without one are misses
         // (a stopped or starved loop counts none while it is stopped). The frame sequence tells
         // them: one frame per period, the newest taken. The wall-clock gap did not: a cycle woken
@@ -247,8 +249,7 @@ impl Component<Telemetry, RunStats> for SensorIntake {
         // went unanswered (one loaded CI run, 2026-12-24: 238 misses for 225 frames skipped).
         if !self.lockstep && self.clock == Clock::Hal && cycle > 0 && self.last_seq != 0 {
             let gap = t_wake - self.last_frame_wall;
-            let periods = frame.header.seq.saturating_sub(self.last_seq + 1);
-            stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, gap, periods, self.missed_in_wait);
+            stats.resumed_after(frame.header.stamp_ns as f64 * 1e-9, gap, skipped, self.missed_in_wait);
         }
         self.missed_in_wait = 0;
         self.last_frame_wall = t_wake;
@@ -257,11 +258,10 @@ impl Component<Telemetry, RunStats> for SensorIntake {
         if self.clock == Clock::Hal {
             wake_latency = hal_to_rt;
         }
-        if self.last_seq != 0 && frame.header.seq > self.last_seq + 1 {
-            let skipped = frame.header.seq - self.last_seq - 1;
+        if skipped > 0 {
             stats.frames_skipped += skipped;
-            // In lockstep a sequence gap is a frame that never came; in real time missing frames
-            // are counted by the clock above (a gap there is a frame the loop was too late for).
+            // In lockstep a sequence gap is a frame that never came; in real time it is frames the
+            // loop was too late for, counted as misses above (and missing ones by the wait).
             if self.lockstep {
                 self.watchdog.missing_frames(skipped);
             }
