@@ -396,8 +396,10 @@ fn a_stopped_rt_loop_counts_its_stall_as_deadline_misses() {
     );
     assert!(cycles + misses >= 790 && cycles + misses <= 810, "{cycles} cycles + {misses} misses");
     // Each miss is a period in which the HAL had no new command, as the HAL counts them (the
-    // former wall-clock count gave 238 against the HAL's 226 in a loaded CI run).
-    assert!(misses.abs_diff(hal_missed) <= 2, "{misses} misses, the HAL {hal_missed} periods without a command");
+    // former wall-clock count gave 238 against the HAL's 226 in a loaded CI run). Not the
+    // converse: a frame answered after the HAL's next period began is a period without a command
+    // there, and no miss here (230 against 234 in a CI run; docs/faults.md).
+    assert!(misses <= hal_missed + 2, "{misses} misses, the HAL {hal_missed} periods without a command");
     assert_no_resources_left(&domain);
 }
 
